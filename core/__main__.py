@@ -1,0 +1,31 @@
+"""``python -m core <command>``: run from the checkout root. Errors end in one line, never a traceback."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Each module defines add_parser(subparsers); the parser's ``run`` default does the work.
+COMMANDS = ("info", "gaps")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"core.cli.{name}").add_parser(subparsers)
+    args = parser.parse_args(argv)
+    from .errors import C3DError, MarkerSetError
+
+    try:
+        return int(args.run(args) or 0)
+    except (C3DError, MarkerSetError, OSError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

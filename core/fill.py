@@ -1,0 +1,199 @@
+"""One interface for every fill method: ``fill(take, gaps, method, prior, **options) -> FillResult``.
+
+A method is a function registered by name that fills one gap event::
+
+    @register_method("linear")
+    def fill_linear(take, event, prior=None, **options) -> EventFill: ...
+
+It receives the original take (NaN in every gap, never earlier fills, so results do not depend on
+the order of events) and returns values for the event window ``[event.start, event.stop)`` and the
+event's markers. Samples it cannot fill stay NaN and carry a reason. ``fill`` copies values only into
+missing samples, so observed samples are bit-identical to the input whatever a method returns.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .gaps import Gap, GapEvent, find_gaps, group_events
+from .take import Take
+
+
+class CannotFill(Exception):
+    """Raised by a method for an event it cannot fill; the message is the reason shown to users."""
+
+
+@dataclass
+class EventFill:
+    """A method's answer for one event.
+
+    positions: (event.stop - event.start, len(event.markers), 3), NaN where not filled.
+    confidence: same shape without the last axis, in [0, 1]; None lets ``fill`` use its default.
+    reasons: per marker index, why that marker's gap was not filled (for partially filled events).
+    method: the method that produced the values (``auto`` names the one it chose).
+    info: extra diagnostics (e.g. validation errors), copied into each gap's report.
+    """
+
+    positions: np.ndarray
+    confidence: np.ndarray | None = None
+    reasons: dict[int, str] = field(default_factory=dict)
+    method: str | None = None
+    info: dict = field(default_factory=dict)
+
+
+class FillMethod(Protocol):
+    def __call__(self, take: Take, event: GapEvent, prior=None, **options) -> EventFill: ...
+
+
+METHODS: dict[str, FillMethod] = {}
+
+
+def register_method(name: str) -> Callable[[FillMethod], FillMethod]:
+    def decorate(function: FillMethod) -> FillMethod:
+        METHODS[name] = function
+        return function
+
+    return decorate
+
+
+@dataclass
+class GapReport:
+    """What happened to one gap."""
+
+    marker: str
+    start: int
+    stop: int
+    method: str
+    filled: bool
+    seconds: float
+    reason: str = ""
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class FillResult:
+    positions: np.ndarray  # (frames, markers, 3) mm; observed samples identical to the input
+    filled: np.ndarray  # (frames, markers) bool: True only where a missing sample got a value
+    confidence: np.ndarray  # (frames, markers) in [0, 1]; 1 for observed samples, 0 where still missing
+    reports: list[GapReport]
+
+    @property
+    def n_filled_gaps(self) -> int:
+        return sum(r.filled for r in self.reports)
+
+    @property
+    def unfilled(self) -> list[GapReport]:
+        return [r for r in self.reports if not r.filled]
+
+
+def default_confidence(length: int, rate: float) -> np.ndarray:
+    """Confidence that falls from 1 at the gap's borders towards 0 deep inside long gaps.
+
+    A fill is most trustworthy next to observed data; half-way through a gap of 2 s it is
+    exp(-1) ~ 0.37. Methods with a better estimate (``auto``'s validation error) return their own.
+    """
+    t = np.arange(length)
+    distance = np.minimum(t + 1, length - t) / rate  # seconds to the nearest observed sample
+    return np.exp(-distance)
+
+
+def fill(
+    take: Take,
+    gaps: list[Gap] | None = None,
+    method: str = "auto",
+    prior=None,
+    max_gap: float | None = None,
+    progress: Callable[[int, int], bool] | None = None,
+    **options,
+) -> FillResult:
+    """Fill ``gaps`` (default: every gap of the take) with ``method``.
+
+    max_gap: seconds; longer gaps stay missing with a reason.
+    progress: called as ``progress(done_events, total_events)``; returning False stops early,
+        leaving the remaining gaps unfilled with reason "cancelled".
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown fill method {method!r}; known: {', '.join(sorted(METHODS))}")
+    fill_event = METHODS[method]
+    missing = take.missing
+    if gaps is None:
+        gaps = find_gaps(missing)
+    positions = take.positions.copy()
+    filled = np.zeros(missing.shape, dtype=bool)
+    confidence = (~missing).astype(np.float64)
+    reports: list[GapReport] = []
+
+    too_long = [g for g in gaps if max_gap is not None and g.length > max_gap * take.rate]
+    for gap in too_long:
+        reports.append(GapReport(take.labels[gap.marker], gap.start, gap.stop, method, False, 0.0,
+                                 f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)"))
+    events = group_events([g for g in gaps if g not in too_long])
+    cancelled = False
+    for done, event in enumerate(events):
+        if progress is not None and not cancelled and progress(done, len(events)) is False:
+            cancelled = True
+        if cancelled:
+            reports.extend(_reports(take, event, method, 0.0, None, {}, "cancelled"))
+            continue
+        began = time.perf_counter()
+        try:
+            answer = fill_event(take, event, prior=prior, **options)
+            reason = ""
+        except CannotFill as error:
+            answer, reason = None, str(error)
+        seconds = time.perf_counter() - began
+        if answer is not None:
+            _apply(take, event, answer, positions, filled, confidence)
+        reports.extend(_reports(take, event, method, seconds, answer, filled, reason))
+    if progress is not None and not cancelled:
+        progress(len(events), len(events))
+    reports.sort(key=lambda r: (take.labels.index(r.marker), r.start))
+    return FillResult(positions, filled, confidence, reports)
+
+
+def _apply(take: Take, event: GapEvent, answer: EventFill, positions, filled, confidence) -> None:
+    window = slice(event.start, event.stop)
+    markers = list(event.markers)
+    values = np.asarray(answer.positions, dtype=np.float64)
+    expected = (event.stop - event.start, len(markers), 3)
+    if values.shape != expected:
+        raise ValueError(f"method returned shape {values.shape} for an event of shape {expected}")
+    gap_mask = np.zeros(expected[:2], dtype=bool)
+    for gap in event.gaps:
+        gap_mask[gap.start - event.start:gap.stop - event.start, markers.index(gap.marker)] = True
+    usable = gap_mask & np.isfinite(values).all(axis=2)
+    if answer.confidence is not None:
+        conf = np.clip(np.asarray(answer.confidence, dtype=np.float64), 0.0, 1.0)
+    else:
+        conf = np.zeros(expected[:2])
+        for gap in event.gaps:
+            column = markers.index(gap.marker)
+            conf[gap.start - event.start:gap.stop - event.start, column] = default_confidence(gap.length, take.rate)
+    target = positions[window][:, markers]
+    target[usable] = values[usable]
+    positions[window, markers] = target
+    filled_window = filled[window][:, markers]
+    filled_window |= usable
+    filled[window, markers] = filled_window
+    conf_window = confidence[window][:, markers]
+    conf_window[usable] = conf[usable]
+    confidence[window, markers] = conf_window
+
+
+def _reports(take, event, method, seconds, answer, filled, reason) -> list[GapReport]:
+    reports = []
+    for gap in event.gaps:
+        done = answer is not None and bool(filled[gap.start:gap.stop, gap.marker].all())
+        why = reason
+        if answer is not None and not done:
+            why = answer.reasons.get(gap.marker, "method returned no value for some samples")
+        reports.append(GapReport(
+            marker=take.labels[gap.marker], start=gap.start, stop=gap.stop,
+            method=(answer.method if answer is not None and answer.method else method),
+            filled=done, seconds=seconds, reason="" if done else why,
+            info=dict(answer.info) if answer is not None else {},
+        ))
+    return reports

@@ -1,0 +1,123 @@
+"""Gaps (runs of missing samples), gap events (gaps that overlap in time) and take summaries."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Gap:
+    """Missing samples [start, stop) of one marker (by index into the take's markers)."""
+
+    marker: int
+    start: int
+    stop: int
+    n_frames: int  # frames of the take, to tell edge gaps
+
+    @property
+    def length(self) -> int:
+        return self.stop - self.start
+
+    @property
+    def at_start(self) -> bool:
+        return self.start == 0
+
+    @property
+    def at_end(self) -> bool:
+        return self.stop == self.n_frames
+
+    @property
+    def is_edge(self) -> bool:
+        """True when the gap touches the first or last sample (no data on one side)."""
+        return self.at_start or self.at_end
+
+
+@dataclass(frozen=True)
+class GapEvent:
+    """Gaps of one or more markers that overlap in time and are filled together."""
+
+    gaps: tuple[Gap, ...]
+
+    @property
+    def start(self) -> int:
+        return min(g.start for g in self.gaps)
+
+    @property
+    def stop(self) -> int:
+        return max(g.stop for g in self.gaps)
+
+    @property
+    def markers(self) -> tuple[int, ...]:
+        return tuple(sorted({g.marker for g in self.gaps}))
+
+
+def find_gaps(missing: np.ndarray) -> list[Gap]:
+    """Every gap in a (frames, markers) missing mask, ordered by marker then start."""
+    missing = np.asarray(missing, dtype=bool)
+    frames, markers = missing.shape
+    padded = np.zeros((markers, frames + 2), dtype=np.int8)
+    padded[:, 1:-1] = missing.T
+    edges = np.diff(padded, axis=1)
+    marker_idx, starts = np.nonzero(edges == 1)
+    _, stops = np.nonzero(edges == -1)
+    return [Gap(int(m), int(a), int(b), frames) for m, a, b in zip(marker_idx, starts, stops)]
+
+
+def group_events(gaps: list[Gap]) -> list[GapEvent]:
+    """Group gaps that overlap in time (transitively) into events, ordered by start."""
+    ordered = sorted(gaps, key=lambda g: (g.start, g.marker))
+    events: list[list[Gap]] = []
+    reach = -1
+    for gap in ordered:
+        if events and gap.start < reach:
+            events[-1].append(gap)
+            reach = max(reach, gap.stop)
+        else:
+            events.append([gap])
+            reach = gap.stop
+    return [GapEvent(tuple(sorted(group, key=lambda g: (g.marker, g.start)))) for group in events]
+
+
+@dataclass(frozen=True)
+class MarkerSummary:
+    label: str
+    missing_percent: float
+    n_gaps: int
+    longest_gap: int  # samples
+
+
+@dataclass(frozen=True)
+class TakeSummary:
+    n_frames: int
+    n_markers: int
+    rate: float
+    missing_percent: float
+    n_gaps: int
+    longest_gap: int
+    markers: tuple[MarkerSummary, ...]
+
+
+def summarise(labels: list[str], missing: np.ndarray, rate: float) -> TakeSummary:
+    """Missing percentage per marker and overall, gap counts and longest gaps."""
+    missing = np.asarray(missing, dtype=bool)
+    frames, markers = missing.shape
+    gaps = find_gaps(missing)
+    counts = np.zeros(markers, dtype=int)
+    longest = np.zeros(markers, dtype=int)
+    for gap in gaps:
+        counts[gap.marker] += 1
+        longest[gap.marker] = max(longest[gap.marker], gap.length)
+    per_marker = 100.0 * missing.mean(axis=0) if frames else np.zeros(markers)
+    rows = tuple(
+        MarkerSummary(labels[m], float(per_marker[m]), int(counts[m]), int(longest[m])) for m in range(markers)
+    )
+    return TakeSummary(
+        n_frames=frames,
+        n_markers=markers,
+        rate=rate,
+        missing_percent=float(100.0 * missing.mean()) if missing.size else 0.0,
+        n_gaps=len(gaps),
+        longest_gap=int(longest.max()) if markers else 0,
+        markers=rows,
+    )

@@ -1,0 +1,1 @@
+"""Fill methods; importing a module registers it in ``core.fill.METHODS``."""

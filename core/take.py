@@ -1,0 +1,77 @@
+"""The Take: one motion capture recording as arrays, independent of any file format."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Take:
+    """Marker trajectories of one take.
+
+    positions: (frames, markers, 3) float64 millimetres in the file's world axes; NaN = missing.
+    labels: clean marker names (subject prefix stripped), unique within the take.
+    original_labels: labels as stored in the file, used when writing back.
+    unlabelled: per marker, True for unlabelled/virtual points such as ``*0``.
+    units: the file's point units ("mm", "cm", "m"); positions are always millimetres.
+    source_path: the file this take was read from; used as the template on write-back.
+    """
+
+    labels: list[str]
+    positions: np.ndarray
+    rate: float
+    first_frame: int = 1
+    units: str = "mm"
+    original_labels: list[str] = field(default_factory=list)
+    unlabelled: np.ndarray | None = None
+    source_path: str | None = None
+
+    def __post_init__(self) -> None:
+        self.positions = np.asarray(self.positions, dtype=np.float64)
+        if self.positions.ndim != 3 or self.positions.shape[2] != 3:
+            raise ValueError(f"positions must have shape (frames, markers, 3), got {self.positions.shape}")
+        if self.positions.shape[1] != len(self.labels):
+            raise ValueError(f"{len(self.labels)} labels for {self.positions.shape[1]} markers")
+        if len(set(self.labels)) != len(self.labels):
+            raise ValueError("marker labels must be unique")
+        if not self.original_labels:
+            self.original_labels = list(self.labels)
+        if self.unlabelled is None:
+            self.unlabelled = np.zeros(len(self.labels), dtype=bool)
+
+    @property
+    def n_frames(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def n_markers(self) -> int:
+        return self.positions.shape[1]
+
+    @property
+    def missing(self) -> np.ndarray:
+        """(frames, markers) bool: True where a sample is missing."""
+        return np.isnan(self.positions).any(axis=2)
+
+    @property
+    def duration(self) -> float:
+        return self.n_frames / self.rate
+
+    def index(self, label: str) -> int:
+        return self.labels.index(label)
+
+    def indices(self, labels) -> list[int]:
+        return [self.labels.index(name) for name in labels]
+
+    def with_positions(self, positions: np.ndarray) -> "Take":
+        """A copy of this take with other positions (same markers and metadata)."""
+        return Take(
+            labels=list(self.labels),
+            positions=positions,
+            rate=self.rate,
+            first_frame=self.first_frame,
+            units=self.units,
+            original_labels=list(self.original_labels),
+            unlabelled=self.unlabelled.copy(),
+            source_path=self.source_path,
+        )
