@@ -1,0 +1,106 @@
+"""``evaluate``: the DESIGN §6 protocol on a folder of CMU41 takes; prints a markdown table, writes JSON."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+QUICK_TAKES = 3
+QUICK_PLACEMENTS = 1
+# Placements per (take, scenario, length) cell by default: the whole grid for all six methods runs
+# in about 10 minutes on a 2-core machine (measured; see the README).
+PLACEMENTS = 3
+
+
+def _list(text: str) -> list[str]:
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
+def add_parser(subparsers) -> None:
+    from ..evaluate import DEFAULT_FOLDER, DEFAULT_LENGTHS, DEFAULT_RATE, MARGIN_SECONDS, SCENARIO_NAMES
+
+    parser = subparsers.add_parser(
+        "evaluate", help="remove known data from real takes, fill with each method, print the error table",
+        description="DESIGN §6: takes restricted to the CMU41 markers and resampled to --rate (120 -> 30 Hz "
+                    "keeps every 4th sample; non-integer ratios interpolate linearly); each scenario's markers "
+                    f"removed for each gap length at seeded placements with >= {MARGIN_SECONDS:g} s of data each "
+                    "side; methods using a prior (datadriven, auto) get every other take (leave-one-take-out). "
+                    "Cells: mean error in cm over removed samples, p95 in brackets.")
+    parser.add_argument("--data", default=DEFAULT_FOLDER, help=f"folder of C3D takes (default {DEFAULT_FOLDER})")
+    parser.add_argument("--rate", type=float, default=DEFAULT_RATE,
+                        help=f"evaluation rate in Hz (default {DEFAULT_RATE:g}, as in the paper; 120 -> 30 Hz "
+                             "by keeping every 4th sample, other ratios by linear interpolation)")
+    parser.add_argument("--methods", type=_list, default=None, help="comma-separated (default: every registered method)")
+    parser.add_argument("--scenarios", type=_list, default=list(SCENARIO_NAMES),
+                        help="comma-separated from " + ",".join(SCENARIO_NAMES))
+    parser.add_argument("--lengths", type=lambda t: [float(x) for x in _list(t)], default=list(DEFAULT_LENGTHS),
+                        help="gap lengths in seconds, comma-separated (default 0.5,1,2,4)")
+    parser.add_argument("--placements", type=int, default=None,
+                        help=f"placements per take, scenario and length (default {PLACEMENTS}; --quick {QUICK_PLACEMENTS})")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true",
+                        help=f"under a minute: the first {QUICK_TAKES} takes long enough for every length, "
+                             f"{QUICK_PLACEMENTS} placement each")
+    parser.add_argument("--json", default="out/evaluation.json", help="results file (default out/evaluation.json)")
+    parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from .. import evaluate as ev
+
+    began = time.perf_counter()
+    takes, skipped, notes = ev.load_takes(args.data, args.rate)
+    if args.quick:
+        longest = max(args.lengths) + 2 * ev.MARGIN_SECONDS
+        takes = [t for t in takes if t.duration >= longest][:QUICK_TAKES] or takes[:QUICK_TAKES]
+    per_take = args.placements or (QUICK_PLACEMENTS if args.quick else PLACEMENTS)
+    if per_take < 1:
+        raise ValueError("--placements must be at least 1")
+    methods = ev.ordered_methods(args.methods)
+    log = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
+    for message in skipped:
+        log(message)
+    log(f"{len(takes)} takes ({', '.join(notes)}), methods {', '.join(methods)}, {per_take} placement(s) per cell")
+    results = ev.evaluate(takes, methods, args.scenarios, args.lengths, per_take, args.seed, progress=log)
+    results["skipped"] = skipped + results["skipped"]
+    results["config"]["resampling"] = notes
+    results["config"]["data"] = str(args.data)
+    elapsed = time.perf_counter() - began
+    results["seconds"] = elapsed
+    text = _report(ev, results, takes, notes, per_take, elapsed)
+    print(text)
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(results, indent=1))
+    tmp.replace(path)
+    print(f"\nwrote {path}")
+    if args.markdown:
+        md = Path(args.markdown)
+        md.parent.mkdir(parents=True, exist_ok=True)
+        md.write_text(text + "\n")
+        print(f"wrote {md}")
+    return 0
+
+
+def _report(ev, results, takes, notes, per_take, elapsed) -> str:
+    removed = sum(c["removed_samples"] for c in results["cells"]) // max(1, len(results["config"]["methods"]))
+    lines = [
+        f"Evaluation (DESIGN §6): {len(takes)} takes at {results['config']['rate']:g} Hz ({'; '.join(notes)}), "
+        f"{per_take} seeded placement(s) per take, scenario and length (seed {results['config']['seed']}), "
+        f">= {ev.MARGIN_SECONDS:g} s of data each side, leave-one-take-out priors; {removed} removed samples per method.",
+        "",
+        "Mean error in cm over removed samples (95th percentile in brackets):",
+        "",
+        ev.markdown_table(results),
+        "",
+        "Fill time in ms per second of gap (all scenarios), removed samples left unfilled, observed samples changed:",
+        "",
+        ev.timing_table(results),
+    ]
+    if results["skipped"]:
+        lines += ["", "Skipped:"] + [f"- {s}" for s in results["skipped"]]
+    lines += ["", f"Run time {elapsed:.0f} s."]
+    return "\n".join(lines)

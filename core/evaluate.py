@@ -1,0 +1,389 @@
+"""The evaluation protocol of DESIGN §6: remove known samples from real takes, fill them, compare.
+
+Takes are read from a folder, restricted to the CMU41 markers and resampled (30 Hz by default, as in
+the paper). For every scenario (one marker, or a body part) and gap length, seeded placements with at
+least ``MARGIN_SECONDS`` of observed data of the removed markers on each side are punched into each
+take and filled by every method. Methods that use a prior get the other takes (leave-one-take-out),
+built once per tested take. Metrics pool every removed sample of a (method, scenario, length) cell:
+mean and 95th percentile of the Euclidean error in cm, fill time per second of gap, failures (removed
+samples left unfilled) and observed samples a method changed (must be 0).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import C3DError, MarkerSetError
+from .fill import METHODS, fill
+from .gaps import Gap, find_gaps
+from .markerset import CMU41, SCENARIOS
+from .take import Take
+
+DEFAULT_FOLDER = "../shared/data/c3d41"
+DEFAULT_RATE = 30.0
+DEFAULT_LENGTHS = (0.5, 1.0, 2.0, 4.0)
+SCENARIO_NAMES = ("single",) + tuple(SCENARIOS)
+MARGIN_SECONDS = 0.5
+# Methods that take a prior database; they get every other take (leave-one-take-out).
+USES_PRIOR = frozenset({"datadriven", "auto"})
+# Table order; methods registered later follow alphabetically.
+METHOD_ORDER = ("linear", "spline", "rigid", "pca", "datadriven", "auto")
+
+
+def ordered_methods(names: Sequence[str] | None = None) -> list[str]:
+    """Registered methods (or ``names``) in table order."""
+    names = list(METHODS) if names is None else list(names)
+    known = [m for m in METHOD_ORDER if m in names]
+    return known + sorted(m for m in names if m not in METHOD_ORDER)
+
+
+# --- takes --------------------------------------------------------------------------------------
+
+def restrict(take: Take, labels: Sequence[str] = CMU41) -> Take:
+    """The take with exactly ``labels`` in that order (selected by name); MarkerSetError if absent."""
+    absent = [name for name in labels if name not in take.labels]
+    if absent:
+        raise MarkerSetError(f"{take.source_path or 'take'}: lacks {len(absent)} of the {len(labels)} "
+                             f"markers ({', '.join(absent[:5])}{', ...' if len(absent) > 5 else ''})")
+    index = take.indices(labels)
+    original = [take.original_labels[i] for i in index]
+    return Take(labels=list(labels), positions=take.positions[:, index], rate=take.rate,
+                first_frame=take.first_frame, units=take.units, original_labels=original,
+                unlabelled=take.unlabelled[index].copy(), source_path=take.source_path)
+
+
+def resample(take: Take, rate: float) -> Take:
+    """The take at ``rate`` Hz.
+
+    When the source rate is an integer multiple of ``rate`` (120 -> 30 Hz) this keeps every k-th
+    sample (no filtering, so observed values stay real measurements); otherwise it interpolates
+    linearly between the two neighbouring samples (NaN when either is missing).
+    """
+    if rate <= 0:
+        raise ValueError(f"rate must be positive, got {rate:g}")
+    if np.isclose(rate, take.rate):
+        return take
+    ratio = take.rate / rate
+    if abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1:
+        positions = take.positions[::int(round(ratio))]
+    else:
+        times = np.arange(0.0, (take.n_frames - 1) / take.rate + 1e-12, 1.0 / rate)
+        where = times * take.rate
+        below = np.minimum(np.floor(where).astype(int), take.n_frames - 1)
+        above = np.minimum(below + 1, take.n_frames - 1)
+        frac = (where - below)[:, None, None]
+        exact = np.isclose(frac, 0.0)
+        # On an exact sample keep it (and its NaN-ness) without mixing in the next one.
+        mixed = (1.0 - frac) * take.positions[below] + frac * take.positions[above]
+        positions = np.where(exact, take.positions[below], mixed)
+    out = take.with_positions(np.ascontiguousarray(positions))
+    out.rate = float(rate)
+    return out
+
+
+def resample_note(source_rate: float, rate: float) -> str:
+    """How ``resample`` goes from ``source_rate`` to ``rate``, for help texts and reports."""
+    if np.isclose(source_rate, rate):
+        return f"{rate:g} Hz, no resampling"
+    ratio = source_rate / rate
+    if abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1:
+        return f"{source_rate:g} -> {rate:g} Hz by keeping every {int(round(ratio))}th sample"
+    return f"{source_rate:g} -> {rate:g} Hz by linear interpolation"
+
+
+def load_takes(folder: str | Path, rate: float = DEFAULT_RATE,
+               labels: Sequence[str] = CMU41) -> tuple[list[Take], list[str], list[str]]:
+    """Every C3D file of ``folder`` restricted to ``labels`` and resampled to ``rate``.
+
+    Returns the takes (sorted by file name), one message per file that was skipped, and how each
+    source rate was resampled (``resample_note``).
+    """
+    from .c3d_io import read_c3d
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise OSError(f"{folder}: no such folder (point --data at a folder of C3D files)")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".c3d")
+    if not files:
+        raise OSError(f"{folder}: no C3D files")
+    takes, skipped, notes = [], [], []
+    for path in files:
+        try:
+            take = restrict(read_c3d(path), labels)
+        except (C3DError, MarkerSetError) as error:
+            skipped.append(f"{path.name}: skipped ({error})")
+            continue
+        note = resample_note(take.rate, rate)
+        if note not in notes:
+            notes.append(note)
+        takes.append(resample(take, rate))
+    return takes, skipped, notes
+
+
+def take_name(take: Take, index: int = 0) -> str:
+    return Path(take.source_path).stem if take.source_path else f"take{index}"
+
+
+# --- placements ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Placement:
+    """Samples [start, stop) of ``markers`` removed from take number ``take``."""
+
+    take: int
+    scenario: str
+    length: float  # seconds
+    start: int
+    stop: int
+    markers: tuple[int, ...]
+
+
+def valid_starts(observed: np.ndarray, n_samples: int, margin: int) -> np.ndarray:
+    """Starts ``a`` such that ``observed`` (frames,) is True on [a - margin, a + n_samples + margin)."""
+    frames = observed.shape[0]
+    span = n_samples + 2 * margin
+    if span > frames:
+        return np.zeros(0, dtype=int)
+    counts = np.concatenate([[0], np.cumsum(observed.astype(int))])
+    full = (counts[span:] - counts[:-span]) == span  # window [b, b + span) all observed
+    return np.nonzero(full)[0] + margin
+
+
+def spread_choice(starts: np.ndarray, count: int, rng: np.random.Generator) -> list[int]:
+    """Up to ``count`` distinct starts, one drawn at random from each of ``count`` equal strata,
+    so that placements cover the whole take instead of clustering."""
+    if starts.size == 0:
+        return []
+    count = min(count, starts.size)
+    strata = np.array_split(starts, count)
+    return sorted(int(rng.choice(s)) for s in strata)
+
+
+def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_NAMES,
+                    lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
+                    margin_seconds: float = MARGIN_SECONDS) -> tuple[list[Placement], list[str]]:
+    """Seeded placements for every take, scenario and length, and a message per skipped combination.
+
+    Each (take, scenario, length) draws from its own generator seeded by (seed, take, scenario,
+    length), so a cell's placements do not depend on which other scenarios or lengths are run.
+    """
+    placements, skipped = [], []
+    missed: dict[tuple[int, float], list[str]] = {}
+    for t, take in enumerate(takes):
+        observed = ~take.missing
+        for scenario in scenarios:
+            if scenario != "single" and scenario not in SCENARIOS:
+                raise ValueError(f"unknown scenario {scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
+            for length in lengths:
+                n = int(round(length * take.rate))
+                margin = int(np.ceil(margin_seconds * take.rate))
+                key = [seed, t, SCENARIO_NAMES.index(scenario), int(round(length * 1000))]
+                rng = np.random.default_rng(key)
+                found = []
+                if scenario == "single":
+                    # One marker per placement; each placement draws its marker, then a start in
+                    # its own stratum of that marker's valid starts.
+                    for k in range(per_take):
+                        marker = int(rng.integers(take.n_markers))
+                        starts = valid_starts(observed[:, marker], n, margin)
+                        if starts.size == 0:
+                            continue
+                        stratum = np.array_split(starts, per_take)[k] if starts.size >= per_take else starts
+                        a = int(rng.choice(stratum))
+                        found.append(Placement(t, scenario, float(length), a, a + n, (marker,)))
+                else:
+                    markers = tuple(take.indices(SCENARIOS[scenario]))
+                    starts = valid_starts(observed[:, list(markers)].all(axis=1), n, margin)
+                    found = [Placement(t, scenario, float(length), a, a + n, markers)
+                             for a in spread_choice(starts, per_take, rng)]
+                if not found:
+                    missed.setdefault((t, float(length)), []).append(scenario)
+                placements.extend(found)
+    for (t, length), names in missed.items():
+        what = "every scenario" if len(names) == len(scenarios) else ", ".join(names)
+        skipped.append(f"{take_name(takes[t], t)} ({takes[t].duration:.1f} s): {length:g} s gaps skipped for "
+                       f"{what} (needs {length + 2 * margin_seconds:g} s of observed data)")
+    return placements, skipped
+
+
+def punch(take: Take, placement: Placement) -> tuple[Take, list[Gap]]:
+    """The take with the placement's samples removed, and the gaps to fill (only those)."""
+    positions = take.positions.copy()
+    mask = np.zeros(take.missing.shape, dtype=bool)
+    mask[placement.start:placement.stop, list(placement.markers)] = True
+    positions[mask] = np.nan
+    return take.with_positions(positions), find_gaps(mask)
+
+
+# --- running ------------------------------------------------------------------------------------
+
+@dataclass
+class Cell:
+    """Accumulated results of one (method, scenario, length)."""
+
+    errors: list  # arrays of per-sample errors in mm (filled removed samples)
+    seconds: float = 0.0
+    gap_seconds: float = 0.0
+    placements: int = 0
+    removed: int = 0
+    failures: int = 0
+    changed_observed: int = 0
+
+    def summary(self) -> dict:
+        errors = np.concatenate(self.errors) if self.errors else np.zeros(0)
+        return {
+            "mean_cm": float(errors.mean() / 10.0) if errors.size else None,
+            "p95_cm": float(np.percentile(errors, 95) / 10.0) if errors.size else None,
+            "ms_per_gap_second": 1000.0 * self.seconds / self.gap_seconds if self.gap_seconds else None,
+            "fill_seconds": self.seconds,
+            "gap_seconds": self.gap_seconds,
+            "placements": self.placements,
+            "removed_samples": self.removed,
+            "failures": self.failures,
+            "changed_observed": self.changed_observed,
+        }
+
+
+def score(truth: Take, punched: Take, placement: Placement, positions: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Errors (mm) at the removed samples that got a value, the count left unfilled, and the count of
+    other samples that differ from the input (observed ones must be bit-identical, others stay NaN)."""
+    window = slice(placement.start, placement.stop)
+    markers = list(placement.markers)
+    got = positions[window][:, markers]
+    want = truth.positions[window][:, markers]
+    done = np.isfinite(got).all(axis=2)
+    errors = np.linalg.norm(got[done] - want[done], axis=1)
+    untouched = np.ones(positions.shape[:2], dtype=bool)
+    untouched[window, markers] = False
+    same = (positions == punched.positions) | (np.isnan(positions) & np.isnan(punched.positions))
+    changed = int((~same.all(axis=2) & untouched).sum())
+    return errors, int((~done).sum()), changed
+
+
+def leave_one_out_priors(takes: Sequence[Take], build_prior: Callable | None = None,
+                         progress: Callable[[str], None] | None = None) -> tuple[list, list[float]]:
+    """For each take, a prior built from every other take; and the build time of each (s)."""
+    if build_prior is None:
+        from .prior import build_prior
+    priors, seconds = [], []
+    for t, take in enumerate(takes):
+        others = [other for o, other in enumerate(takes) if o != t]
+        began = time.perf_counter()
+        priors.append(build_prior(others))
+        seconds.append(time.perf_counter() - began)
+        if progress:
+            progress(f"prior without {take_name(take, t)}: {sum(o.n_frames for o in others)} frames, "
+                     f"{seconds[-1]:.2f} s")
+    return priors, seconds
+
+
+def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[str] = SCENARIO_NAMES,
+             lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
+             build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
+             **options) -> dict:
+    """Run the protocol; returns a JSON-ready dict (``cells``, ``placements``, ``skipped``, timings).
+
+    build_prior: ``build_prior(takes) -> prior`` for methods in ``USES_PRIOR`` (default
+        ``core.prior.build_prior``); called once per tested take with every other take.
+    options: passed to every ``fill`` call.
+    """
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
+    began = time.perf_counter()
+    placements, skipped = make_placements(takes, scenarios, lengths, per_take, seed)
+    priors, prior_seconds = [None] * len(takes), []
+    if any(m in USES_PRIOR for m in methods) and len(takes) > 1:
+        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress)
+    cells = {(m, s, float(l)): Cell([]) for m in methods for s in scenarios for l in lengths}
+    records = []
+    for t, take in enumerate(takes):
+        mine = [p for p in placements if p.take == t]
+        for placement in mine:
+            punched, gaps = punch(take, placement)
+            record = {"take": take_name(take, t), "scenario": placement.scenario, "length": placement.length,
+                      "start": placement.start, "stop": placement.stop,
+                      "markers": [take.labels[m] for m in placement.markers], "mean_cm": {}, "methods": {}}
+            for method in methods:
+                prior = priors[t] if method in USES_PRIOR else None
+                tic = time.perf_counter()
+                result = fill(punched, gaps=gaps, method=method, prior=prior, **options)
+                seconds = time.perf_counter() - tic
+                errors, failures, changed = score(take, punched, placement, result.positions)
+                cell = cells[(method, placement.scenario, placement.length)]
+                cell.errors.append(errors)
+                cell.seconds += seconds
+                cell.gap_seconds += (placement.stop - placement.start) / take.rate
+                cell.placements += 1
+                cell.removed += errors.size + failures
+                cell.failures += failures
+                cell.changed_observed += changed
+                record["mean_cm"][method] = float(errors.mean() / 10.0) if errors.size else None
+                chosen = sorted({r.method for r in result.reports})
+                if chosen != [method]:
+                    record["methods"][method] = chosen
+            records.append(record)
+        if progress:
+            progress(f"{take_name(take, t)}: {len(mine)} placements done ({time.perf_counter() - began:.0f} s)")
+    rates = sorted({t.rate for t in takes})
+    return {
+        "config": {"methods": list(methods), "scenarios": list(scenarios), "lengths": [float(l) for l in lengths],
+                   "placements_per_take": per_take, "seed": seed, "rate": rates[0] if len(rates) == 1 else rates,
+                   "margin_seconds": MARGIN_SECONDS, "options": {k: repr(v) for k, v in options.items()}},
+        "takes": [{"name": take_name(tk, i), "frames": tk.n_frames, "seconds": round(tk.duration, 3)}
+                  for i, tk in enumerate(takes)],
+        "skipped": skipped,
+        "prior_build_seconds": prior_seconds,
+        "cells": [{"method": m, "scenario": s, "length": l, **cell.summary()} for (m, s, l), cell in cells.items()],
+        "placements": records,
+        "seconds": time.perf_counter() - began,
+    }
+
+
+# --- reporting ----------------------------------------------------------------------------------
+
+def _cell_text(cell: dict) -> str:
+    if cell["mean_cm"] is None:
+        return "—" if not cell["failures"] else "failed"
+    text = f"{cell['mean_cm']:.2f} ({cell['p95_cm']:.1f})"
+    if cell["failures"]:
+        text += f" ⚠{cell['failures']}"
+    return text
+
+
+def markdown_table(results: dict) -> str:
+    """Rows scenario × method, columns gap lengths: mean error in cm with the p95 in brackets.
+
+    A ⚠n after a cell counts removed samples the method left unfilled (excluded from the errors).
+    """
+    lengths = results["config"]["lengths"]
+    by_key = {(c["method"], c["scenario"], c["length"]): c for c in results["cells"]}
+    header = "| scenario | method | " + " | ".join(f"{l:g} s" for l in lengths) + " |"
+    lines = [header, "|" + "---|" * (2 + len(lengths))]
+    for scenario in results["config"]["scenarios"]:
+        for method in results["config"]["methods"]:
+            cells = [by_key[(method, scenario, float(l))] for l in lengths]
+            lines.append(f"| {scenario} | {method} | " + " | ".join(_cell_text(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def timing_table(results: dict) -> str:
+    """ms of fill time per second of gap, per method and gap length (all scenarios pooled)."""
+    lengths = results["config"]["lengths"]
+    lines = ["| method | " + " | ".join(f"{l:g} s" for l in lengths) + " | failures | observed changed |",
+             "|" + "---|" * (3 + len(lengths))]
+    for method in results["config"]["methods"]:
+        row, failures, changed = [], 0, 0
+        for l in lengths:
+            cells = [c for c in results["cells"] if c["method"] == method and c["length"] == float(l)]
+            seconds = sum(c["fill_seconds"] for c in cells)
+            gap_seconds = sum(c["gap_seconds"] for c in cells)
+            row.append(f"{1000.0 * seconds / gap_seconds:.1f}" if gap_seconds else "—")
+            failures += sum(c["failures"] for c in cells)
+            changed += sum(c["changed_observed"] for c in cells)
+        lines.append(f"| {method} | " + " | ".join(row) + f" | {failures} | {changed} |")
+    return "\n".join(lines)

@@ -1,0 +1,280 @@
+"""``auto``: per gap event, the method that fills the same gap best in nearby observed data.
+
+Self-validation: the event's gap pattern (same markers, same lengths, same relative timing) is
+hidden in up to ``trials`` windows of the same take, as close as possible to the event, where those
+markers are observed throughout with at least ``TRIAL_MARGIN_SECONDS`` of data each side (for an
+edge event the take is cropped so that the trial touches the same edge). Every registered candidate
+(linear, spline, rigid, pca, datadriven; unregistered ones are skipped) fills every trial, and its
+error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
+
+``mode``:
+- ``"marker"`` (default): each marker of the event takes the candidate with the lowest validation
+  error for that marker (a candidate that left any of its trial samples unfilled ranks last);
+- ``"event"``: one candidate for the whole event, the lowest error over all its trial samples;
+- ``"blend"``: per marker, the candidates' fills averaged with weights 1 / error².
+Samples the chosen candidate cannot fill (CannotFill, edge gaps) go to the next candidate in that
+marker's ranking.
+
+When no window fits the event's pattern, the trials use a uniform block of the event's markers of
+half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; when even
+that fails the candidates are used in the fixed ``FALLBACK`` order.
+
+Confidence per filled sample is ``exp(-e / confidence_scale)`` with ``e`` the chosen candidate's
+validation error in mm at the same position of the gap (averaged over the trials), so 2 cm of
+expected error gives 0.37 with the default 20 mm scale. Shortened trials scale their error by the
+length ratio (errors grow about linearly with gap length); without any trial, ``fill``'s default
+distance-to-border confidence is halved.
+
+Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> method), ``auto_validation_mm`` (method ->
+mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker``, ``auto_trials``,
+``auto_trial_seconds`` and ``auto_note`` (fallbacks, candidate failures).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..fill import METHODS, CannotFill, EventFill, default_confidence, register_method
+from ..gaps import GapEvent, find_gaps, group_events
+from ..take import Take
+from ._support import empty_answer
+
+CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
+# Used without validation, best first on the evaluation (single markers and body parts pooled).
+FALLBACK = ("pca", "datadriven", "rigid", "spline", "linear")
+TRIALS = 3
+TRIAL_MARGIN_SECONDS = 0.25
+MIN_TRIAL_SECONDS = 0.25
+CONFIDENCE_SCALE_MM = 20.0
+MODES = ("marker", "event", "blend")
+
+
+@dataclass(frozen=True)
+class Trial:
+    """The event's pattern shifted to start at ``start`` in the take cropped to [lo, hi)."""
+
+    start: int
+    lo: int
+    hi: int
+
+
+def _pattern(event: GapEvent) -> np.ndarray:
+    """(event frames, event markers) bool: the event's missing samples."""
+    mask = np.zeros((event.stop - event.start, len(event.markers)), dtype=bool)
+    column = {m: c for c, m in enumerate(event.markers)}
+    for gap in event.gaps:
+        mask[gap.start - event.start:gap.stop - event.start, column[gap.marker]] = True
+    return mask
+
+
+def _all_observed_windows(observed: np.ndarray, width: int) -> np.ndarray:
+    """Starts b with observed[b:b + width] all True."""
+    if width > observed.size or width <= 0:
+        return np.zeros(0, dtype=int)
+    counts = np.concatenate([[0], np.cumsum(observed, dtype=np.int64)])
+    return np.flatnonzero(counts[width:] - counts[:-width] == width)
+
+
+def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
+                margin: int | None = None) -> list[Trial]:
+    """Up to ``count`` non-overlapping windows of ``span`` samples, closest to the event first, where
+    the event's markers are observed throughout with ``margin`` samples of data each side (only on
+    the sides the event itself has data: an edge event's trials are cropped to the same edge)."""
+    if margin is None:
+        margin = max(2, int(round(TRIAL_MARGIN_SECONDS * take.rate)))
+    n = take.n_frames
+    at_start, at_end = event.start == 0, event.stop == n
+    if at_start and at_end:
+        return []
+    before = 0 if at_start else margin
+    after = 0 if at_end else margin
+    observed = ~take.missing[:, list(event.markers)].any(axis=1)
+    starts = _all_observed_windows(observed, before + span + after) + before
+    if at_start:  # the crop starts at the trial; keep the real event out of it
+        starts = starts[starts >= event.stop]
+    if at_end:
+        starts = starts[starts + span <= event.start]
+    if starts.size == 0:
+        return []
+    distance = np.where(starts + span <= event.start, event.start - (starts + span), starts - event.stop)
+    chosen: list[int] = []
+    for a in starts[np.argsort(distance, kind="stable")]:
+        if all(abs(int(a) - b) >= span for b in chosen):
+            chosen.append(int(a))
+            if len(chosen) == count:
+                break
+    return [Trial(a, a if at_start else 0, a + span if at_end else n) for a in chosen]
+
+
+def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[np.ndarray | None, str]:
+    """A candidate's positions for the event window (NaN where unfilled), or None and why."""
+    try:
+        answer = METHODS[name](take, event, prior=prior, **options)
+    except CannotFill as error:
+        return None, str(error)
+    except Exception as error:  # a candidate's failure must not stop auto; it is reported
+        return None, f"{type(error).__name__}: {error}"
+    return np.asarray(answer.positions, dtype=np.float64), ""
+
+
+def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
+             options: dict) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
+    elsewhere, inf where the candidate left a hidden sample unfilled); and notes on failures."""
+    markers = list(event.markers)
+    span = pattern.shape[0]
+    errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
+    notes = []
+    for k, trial in enumerate(trials):
+        positions = take.positions[trial.lo:trial.hi].copy()
+        a = trial.start - trial.lo
+        truth = positions[a:a + span][:, markers].copy()
+        hidden = np.zeros(positions.shape[:2], dtype=bool)
+        hidden[a:a + span, markers] = pattern
+        positions[hidden] = np.nan
+        trial_take = take.with_positions(positions)
+        # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
+        trial_event = group_events(find_gaps(hidden))[0]
+        for name in names:
+            got, why = _run(name, trial_take, trial_event, prior, options)
+            err = np.full(pattern.shape, np.inf)
+            if got is not None:
+                err = np.linalg.norm(got - truth, axis=2)
+                err[np.isnan(err)] = np.inf
+            elif why and f"{name}: {why}" not in notes:
+                notes.append(f"{name}: {why}")
+            err[~pattern] = np.nan
+            errors[name][k] = err
+    return errors, notes
+
+
+def _marker_scores(errors: np.ndarray) -> np.ndarray:
+    """Mean error per marker over trials and hidden samples (inf if any sample was unfilled)."""
+    scores = []
+    for j in range(errors.shape[2]):
+        values = errors[:, :, j][~np.isnan(errors[:, :, j])]
+        scores.append(float(values.mean()) if values.size else np.inf)
+    return np.array(scores)
+
+
+@register_method("auto")
+def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: int = TRIALS,
+              mode: str = "marker", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
+    """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
+    if mode not in MODES:
+        raise ValueError(f"unknown auto mode {mode!r}; known: {', '.join(MODES)}")
+    names = [n for n in (candidates or CANDIDATES) if n in METHODS and n != "auto"]
+    if not names:
+        raise CannotFill("auto: no candidate fill method is available")
+    labels = [take.labels[m] for m in event.markers]
+    pattern = _pattern(event)
+    span = pattern.shape[0]
+    notes: list[str] = []
+    found = find_trials(take, event, span, trials)
+    scale_up = 1.0
+    trial_pattern = pattern
+    if not found:
+        short = span // 2
+        while not found and short >= max(2, int(round(MIN_TRIAL_SECONDS * take.rate))):
+            found = find_trials(take, event, short, trials)
+            if found:
+                trial_pattern = np.ones((short, len(labels)), dtype=bool)
+                scale_up = span / short
+                notes.append(f"no {span / take.rate:.2f} s window for validation; trials of {short / take.rate:.2f} s")
+            short //= 2
+    n_markers = len(labels)
+    if found:
+        errors, failures = validate(take, event, names, found, trial_pattern, prior, options)
+        notes += failures
+        scores = np.array([_marker_scores(errors[n]) for n in names]) * scale_up  # (candidates, markers)
+    else:
+        notes.append("no window for validation; fallback order " + " > ".join(n for n in FALLBACK if n in names))
+        scores = np.full((len(names), n_markers), np.inf)
+    fallback_rank = {n: (FALLBACK.index(n) if n in FALLBACK else len(FALLBACK)) for n in names}
+    if mode == "event":
+        event_score = np.array([np.mean(s) for s in scores])
+        scores = np.repeat(event_score[:, None], n_markers, axis=1)
+    # Per marker: candidates by validation error, ties (all inf) in fallback order.
+    ranking = [sorted(range(len(names)), key=lambda c: (scores[c, j], fallback_rank[names[c]]))
+               for j in range(n_markers)]
+
+    answers: dict[str, np.ndarray | None] = {}
+
+    def answer(name: str) -> np.ndarray | None:
+        if name not in answers:
+            answers[name], why = _run(name, take, event, prior, options)
+            if answers[name] is None and why:
+                notes.append(f"{name} on the event: {why}")
+        return answers[name]
+
+    out = empty_answer(event)
+    confidence = np.zeros(pattern.shape)
+    source = np.full(pattern.shape, -1)
+    for j in range(n_markers):
+        if mode == "blend" and np.isfinite(scores[:, j]).any():
+            usable = [c for c in ranking[j] if np.isfinite(scores[c, j])]
+            weights = np.array([1.0 / max(scores[c, j], 1e-6) ** 2 for c in usable])
+            stack = [answer(names[c]) for c in usable]
+            keep = [(w, a[:, j]) for w, a in zip(weights, stack) if a is not None]
+            if keep:
+                values = np.stack([a for _, a in keep])
+                w = np.array([w for w, _ in keep])[:, None, None] * np.isfinite(values).all(axis=2, keepdims=True)
+                total = w.sum(axis=0)
+                blended = np.nansum(np.nan_to_num(values) * w, axis=0) / np.where(total > 0, total, 1.0)
+                rows_ok = (total[:, 0] > 0) & pattern[:, j]
+                out[rows_ok, j] = blended[rows_ok]
+                source[rows_ok, j] = usable[0]
+        for c in ranking[j]:
+            todo = pattern[:, j] & np.isnan(out[:, j]).any(axis=1)
+            if not todo.any():
+                break
+            values = answer(names[c])
+            if values is None:
+                continue
+            ok = todo & np.isfinite(values[:, j]).all(axis=1)
+            out[ok, j] = values[ok, j]
+            source[ok, j] = c
+    for j in range(n_markers):
+        for c in np.unique(source[:, j][source[:, j] >= 0]):
+            rows_c = source[:, j] == c
+            if found and np.isfinite(scores[c, j]):
+                if trial_pattern is pattern:  # same positions in the gap: per-sample profile
+                    profile = np.nanmean(np.where(np.isinf(errors[names[c]][:, :, j]), np.nan,
+                                                  errors[names[c]][:, :, j]), axis=0)
+                    profile = np.where(np.isnan(profile), scores[c, j], profile)
+                else:
+                    profile = np.full(span, scores[c, j])
+                confidence[rows_c, j] = np.exp(-profile[rows_c] / confidence_scale)
+            else:
+                # No validation of this candidate here: fill's default shape, halved.
+                shape = np.zeros(span)
+                for gap in event.gaps:
+                    if gap.marker == event.markers[j]:
+                        shape[gap.start - event.start:gap.stop - event.start] = 0.5 * default_confidence(gap.length, take.rate)
+                confidence[rows_c, j] = shape[rows_c]
+    choice = {}
+    for j, label in enumerate(labels):
+        used = [names[c] for c in ranking[j] if np.any(source[:, j] == c)]
+        choice[label] = "+".join(used) if used else None
+    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")},
+                          key=lambda m: names.index(m))
+    method = "auto:" + ("+".join(used_methods) if used_methods else "none")
+    if mode == "blend":
+        method = "auto:blend"
+    info = {
+        "auto_mode": mode,
+        "auto_choice": choice,
+        "auto_validation_mm": {n: (float(np.mean(scores[c])) if np.isfinite(scores[c]).all() else None)
+                               for c, n in enumerate(names)},
+        "auto_validation_mm_per_marker": {label: {n: (float(scores[c, j]) if np.isfinite(scores[c, j]) else None)
+                                                  for c, n in enumerate(names)} for j, label in enumerate(labels)},
+        "auto_trials": len(found),
+        "auto_trial_seconds": (trial_pattern.shape[0] / take.rate) if found else 0.0,
+        "auto_note": "; ".join(notes),
+    }
+    reasons = {}
+    for j, m in enumerate(event.markers):
+        if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
+            reasons[m] = "no candidate could fill it: " + ("; ".join(notes) or "every candidate left it missing")
+    return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
