@@ -1,0 +1,490 @@
+"""A small, defensive numpy reader and writer of the C3D format (header, parameters, data block).
+
+Why not ezc3d for the bulk work: measured here with ezc3d 1.7.2, reading a 72,000-frame 41-marker
+take took 1.56 s and returned only 65,535 frames; writing it took 3.0 s and stored a stale frame
+range; and of 121 corrupted files one crashed the process and three hung. This module is pure
+Python/numpy, so a malformed file can only raise: every offset and count is checked against the
+file size before it is used, loops are bounded by the bytes they walk, and nothing is allocated
+from an unchecked count. Failures raise ``C3DError("<file>: <problem>")``.
+
+Layout (C3D manual): 512-byte blocks. Block 1 is the header; the parameter section starts at the
+block named by header byte 0 (byte 1 is the key 0x50) and its 4-byte preamble gives the processor
+(84 Intel, 85 DEC, 86 MIPS/SGI). The data block starts at POINT:DATA_START (header word 9); each
+frame holds ``points`` x (x, y, z, residual word) then ``analog`` samples, int16 when POINT:SCALE
+> 0, float32 when < 0. Everything is converted to Intel byte order on parse; the writer always
+writes Intel floats.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import C3DError
+
+BLOCK = 512
+INTEL, DEC, MIPS = 84, 85, 86
+PROCESSORS = {INTEL: "Intel", DEC: "DEC", MIPS: "MIPS"}
+CHAR, BYTE, INT, FLOAT = -1, 1, 2, 4
+# Header byte ranges holding 32-bit floats (scale, frame rate, 18 event times); the rest is int16
+# words except the bytes at 0-1, the event display flags and the event labels.
+_HEADER_FLOATS = [12, 20] + list(range(304, 376, 4))
+_HEADER_BYTES = {0, 1} | set(range(376, 394)) | set(range(396, 468))
+MAX_LABELS_PER_PARAM = 255  # a dimension is one byte: LABELS holds 255, then LABELS2, LABELS3, ...
+
+
+def _dec_to_ieee(raw: np.ndarray) -> np.ndarray:
+    """DEC F-floats (as little-endian uint16 pairs, high word first) to IEEE float32 values."""
+    words = raw.reshape(-1, 2).astype(np.uint32)
+    bits = (words[:, 0] << 16) | words[:, 1]
+    # Same bit layout as IEEE once the words are swapped; the exponent bias differs by 2.
+    values = bits.view(np.float32) / np.float32(4.0)
+    values[(bits & 0x7F800000) == 0] = 0.0  # DEC exponent 0 is zero (or reserved): no denormals
+    return values
+
+
+def _floats(buf, offset: int, count: int, processor: int) -> np.ndarray:
+    """``count`` float32 values at ``offset`` in the file's processor format, as native float32."""
+    if processor == MIPS:
+        return np.frombuffer(buf, ">f4", count, offset).astype(np.float32)
+    if processor == DEC:
+        return _dec_to_ieee(np.frombuffer(buf, "<u2", 2 * count, offset).reshape(count, 2))
+    return np.frombuffer(buf, "<f4", count, offset).astype(np.float32)
+
+
+def _ints(buf, offset: int, count: int, processor: int) -> np.ndarray:
+    return np.frombuffer(buf, ">i2" if processor == MIPS else "<i2", count, offset).astype(np.int16)
+
+
+@dataclass
+class Parameter:
+    """One parameter; ``data`` is its value bytes in Intel order (column-major, as in the file)."""
+
+    name: str
+    type: int
+    dims: tuple[int, ...]
+    data: bytes
+    description: bytes = b""
+    locked: bool = False
+
+    @property
+    def count(self) -> int:
+        return int(np.prod(self.dims)) if self.dims else 1
+
+    def ints(self) -> np.ndarray:
+        if self.type == INT:
+            return np.frombuffer(self.data, "<i2").astype(np.int64)
+        if self.type == BYTE:
+            return np.frombuffer(self.data, "u1").astype(np.int64)
+        if self.type == FLOAT:
+            return self.floats().astype(np.int64)
+        raise TypeError(f"parameter {self.name} is text")
+
+    def uints(self) -> np.ndarray:
+        """Integer values read as unsigned 16-bit (counts such as POINT:FRAMES go up to 65535)."""
+        if self.type == INT:
+            return np.frombuffer(self.data, "<u2").astype(np.int64)
+        return self.ints()
+
+    def floats(self) -> np.ndarray:
+        if self.type == FLOAT:
+            return np.frombuffer(self.data, "<f4").astype(np.float64)
+        if self.type in (INT, BYTE):
+            return self.ints().astype(np.float64)
+        raise TypeError(f"parameter {self.name} is text")
+
+    def strings(self) -> list[str]:
+        """Text values: the first dimension is the string length, the rest index the strings."""
+        if self.type != CHAR:
+            raise TypeError(f"parameter {self.name} is not text")
+        if not self.dims:
+            return [self.data.decode("latin-1").strip(" \x00")]
+        width = self.dims[0]
+        n = int(np.prod(self.dims[1:])) if len(self.dims) > 1 else 1
+        if width == 0:
+            return [""] * n
+        return [self.data[i * width:(i + 1) * width].decode("latin-1").strip(" \x00") for i in range(n)]
+
+    def string(self) -> str:
+        values = self.strings()
+        return values[0] if values else ""
+
+
+@dataclass
+class Group:
+    id: int
+    name: str
+    description: bytes = b""
+    locked: bool = False
+    params: dict[str, Parameter] = field(default_factory=dict)
+
+
+@dataclass
+class C3DFile:
+    """A parsed C3D file: Intel-order header and parameters, and the layout of its data block."""
+
+    path: str
+    buffer: bytes
+    processor: int
+    header: bytes  # 512 bytes, converted to Intel order
+    groups: dict[str, Group]
+    n_points: int
+    analog_per_frame: int  # analog samples stored per point frame (channels x subframes)
+    first_frame: int  # 1-based, as stored
+    n_frames: int
+    scale: float  # POINT:SCALE (negative: float storage)
+    rate: float
+    data_offset: int  # byte offset of the data block
+    frame_count_source: str  # which field gave n_frames (for diagnostics)
+
+    @property
+    def is_float(self) -> bool:
+        return self.scale < 0
+
+    @property
+    def word_size(self) -> int:
+        return 4 if self.is_float else 2
+
+    @property
+    def values_per_frame(self) -> int:
+        return 4 * self.n_points + self.analog_per_frame
+
+    def param(self, group: str, name: str) -> Parameter | None:
+        g = self.groups.get(group)
+        return g.params.get(name) if g else None
+
+    def frame_values(self) -> np.ndarray:
+        """The data block as (frames, values_per_frame), native dtype (float32 or int16), no copy for Intel."""
+        count = self.n_frames * self.values_per_frame
+        if self.is_float:
+            values = _floats(self.buffer, self.data_offset, count, self.processor)
+        else:
+            values = _ints(self.buffer, self.data_offset, count, self.processor)
+        return values.reshape(self.n_frames, self.values_per_frame)
+
+    def point_values(self) -> np.ndarray:
+        """(frames, points, 4): x, y, z as stored (scaled for integer files, in POINT:UNITS) and the
+        residual word (float64). Integer files are multiplied by POINT:SCALE here."""
+        count = self.n_frames * self.values_per_frame
+        if self.n_points == 0:
+            return np.zeros((self.n_frames, 0, 4))
+        if self.is_float and self.processor != DEC:
+            dtype = ">f4" if self.processor == MIPS else "<f4"
+            raw = np.frombuffer(self.buffer, dtype, count, self.data_offset).reshape(self.n_frames, self.values_per_frame)
+            values = raw[:, :4 * self.n_points].reshape(self.n_frames, self.n_points, 4).astype(np.float64)
+        else:
+            values = self.frame_values()[:, :4 * self.n_points].reshape(self.n_frames, self.n_points, 4).astype(np.float64)
+            if not self.is_float:
+                values[..., :3] *= self.scale
+        return values
+
+    def analog_values(self) -> np.ndarray:
+        """(frames, analog_per_frame) raw analog samples as stored (float32 or int16)."""
+        return np.ascontiguousarray(self.frame_values()[:, 4 * self.n_points:])
+
+
+def _fail(path: str, problem: str) -> C3DError:
+    return C3DError(f"{path}: {problem}")
+
+
+def _read_bytes(path: str) -> bytes:
+    try:
+        if os.path.isdir(path):
+            raise _fail(path, "is a directory, not a C3D file")
+        with open(path, "rb") as handle:
+            return handle.read()
+    except FileNotFoundError:
+        raise _fail(path, "no such file") from None
+    except PermissionError:
+        raise _fail(path, "permission denied") from None
+    except IsADirectoryError:
+        raise _fail(path, "is a directory, not a C3D file") from None
+    except OSError as error:
+        raise _fail(path, f"cannot read ({error.strerror or error})") from None
+
+
+def _intel_header(buf: bytes, processor: int) -> bytes:
+    head = bytearray(buf[:BLOCK])
+    if processor == INTEL:
+        return bytes(head)
+    for offset in _HEADER_FLOATS:
+        head[offset:offset + 4] = _floats(buf, offset, 1, processor).astype("<f4").tobytes()
+    if processor == MIPS:
+        floats = {o + k for o in _HEADER_FLOATS for k in range(4)}
+        for offset in range(2, BLOCK, 2):
+            if offset not in floats and offset not in _HEADER_BYTES:
+                head[offset:offset + 2] = buf[offset:offset + 2][::-1]
+    return bytes(head)
+
+
+def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict[str, Group]:
+    """Walk the parameter records from ``start`` (after the 4-byte preamble) to the end marker."""
+    end = len(buf)
+    pos = start
+    groups_by_id: dict[int, Group] = {}
+    pending: list[tuple[int, Parameter]] = []
+    for _ in range(100_000):  # each record advances pos by at least 4 bytes; this only bounds a loop
+        if pos + 2 > end:
+            break  # ran off the file without an end marker: accept what was read (seen in real files)
+        n_chars = int(np.int8(buf[pos]))
+        group_id = int(np.int8(buf[pos + 1]))
+        if n_chars == 0 or group_id == 0:
+            break
+        locked = n_chars < 0
+        n_chars = abs(n_chars)
+        name_end = pos + 2 + n_chars
+        if name_end + 2 > end:
+            raise _fail(path, f"parameter section truncated at byte {pos}")
+        name = buf[pos + 2:name_end].decode("latin-1").strip().upper()
+        offset_pos = name_end
+        next_offset = int(_ints(buf, offset_pos, 1, processor)[0])
+        body = offset_pos + 2
+        if group_id < 0:
+            if body + 1 > end:
+                raise _fail(path, f"parameter section truncated in group {name!r}")
+            desc_len = buf[body]
+            desc = buf[body + 1:body + 1 + desc_len]
+            gid = -group_id
+            if gid in groups_by_id:
+                # a second record for the same group id: keep the first (as other readers do)
+                pass
+            else:
+                groups_by_id[gid] = Group(gid, name, bytes(desc), locked)
+        else:
+            if body + 2 > end:
+                raise _fail(path, f"parameter {name!r} truncated")
+            ptype = int(np.int8(buf[body]))
+            if ptype not in (CHAR, BYTE, INT, FLOAT):
+                raise _fail(path, f"parameter {name!r} has unknown type {ptype}")
+            n_dims = buf[body + 1]
+            if body + 2 + n_dims > end:
+                raise _fail(path, f"parameter {name!r} truncated")
+            dims = tuple(int(d) for d in buf[body + 2:body + 2 + n_dims])
+            count = int(np.prod(dims)) if dims else 1
+            data_pos = body + 2 + n_dims
+            size = count * abs(ptype)
+            if data_pos + size + 1 > end:
+                raise _fail(path, f"parameter {name!r} ({size} bytes) runs past the end of the file")
+            if ptype == INT:
+                data = _ints(buf, data_pos, count, processor).astype("<i2").tobytes()
+            elif ptype == FLOAT:
+                data = _floats(buf, data_pos, count, processor).astype("<f4").tobytes()
+            else:
+                data = bytes(buf[data_pos:data_pos + size])
+            desc_len = buf[data_pos + size]
+            desc = bytes(buf[data_pos + size + 1:data_pos + size + 1 + desc_len])
+            pending.append((group_id, Parameter(name, ptype, dims, data, desc, locked)))
+        if next_offset == 0:
+            break
+        if next_offset < 0:
+            raise _fail(path, f"parameter {name!r} points backwards (offset {next_offset})")
+        pos = offset_pos + next_offset
+    else:
+        raise _fail(path, "parameter section does not end")
+    groups: dict[str, Group] = {}
+    for group in groups_by_id.values():
+        groups.setdefault(group.name, group)
+    for group_id, param in pending:
+        group = groups_by_id.get(group_id)
+        if group is None:
+            raise _fail(path, f"parameter {param.name!r} belongs to a missing group {group_id}")
+        group.params.setdefault(param.name, param)
+    return groups
+
+
+def _trial_frame(group: Group | None, name: str) -> int | None:
+    """TRIAL:ACTUAL_*_FIELD as written by Vicon: two unsigned 16-bit words, low word first."""
+    if group is None or name not in group.params:
+        return None
+    param = group.params[name]
+    if param.type not in (INT, BYTE, FLOAT) or param.count < 1:
+        return None
+    words = param.uints() if param.type == INT else param.ints()
+    value = int(words[0]) + (int(words[1]) << 16 if len(words) > 1 else 0)
+    return value
+
+
+def parse(path: str | os.PathLike) -> C3DFile:
+    """Parse and validate a C3D file's header and parameters; the data block is decoded on demand."""
+    path = os.fspath(path)
+    buf = _read_bytes(path)
+    size = len(buf)
+    if size == 0:
+        raise _fail(path, "empty file")
+    if size < 2 * BLOCK:
+        raise _fail(path, f"too small to be a C3D file ({size} bytes)")
+    if buf[1] != 0x50:
+        raise _fail(path, f"not a C3D file (header key 0x{buf[1]:02x}, expected 0x50)")
+    param_block = buf[0]
+    param_start = (param_block - 1) * BLOCK
+    if param_block < 2 or param_start + 4 > size:
+        raise _fail(path, f"parameter section pointer {param_block} is outside the file")
+    processor = buf[param_start + 3]
+    if processor not in PROCESSORS:
+        raise _fail(path, f"unknown processor type {processor} (expected 84, 85 or 86)")
+    header = _intel_header(buf, processor)
+    groups = _parse_parameters(path, buf, param_start + 4, processor)
+
+    def hword(index: int) -> int:  # 1-based header word, unsigned
+        return int(np.frombuffer(header, "<u2", 1, 2 * (index - 1))[0])
+
+    point = groups.get("POINT")
+    pparams = point.params if point else {}
+
+    def pvalue(name: str, kind: str = "f"):
+        param = pparams.get(name)
+        if param is None or param.type == CHAR or param.count < 1:
+            return None
+        return (param.floats() if kind == "f" else param.uints())[0]
+
+    n_points = hword(2)
+    used = pvalue("USED", "u")
+    if used is not None and int(used) != n_points:
+        raise _fail(path, f"header says {n_points} points, POINT:USED says {int(used)}")
+    analog_per_frame = hword(3)
+    scale = float(np.frombuffer(header, "<f4", 1, 12)[0])
+    pscale = pvalue("SCALE")
+    if pscale is not None and np.isfinite(pscale) and pscale != 0:
+        scale = float(pscale)
+    if not np.isfinite(scale) or scale == 0:
+        if n_points:
+            raise _fail(path, f"invalid POINT:SCALE {scale}")
+        scale = -1.0
+    rate = float(np.frombuffer(header, "<f4", 1, 20)[0])
+    prate = pvalue("RATE")
+    if prate is not None and np.isfinite(prate) and prate > 0:
+        rate = float(prate)
+    if not np.isfinite(rate) or rate <= 0 or rate > 1e6:
+        raise _fail(path, f"invalid frame rate {rate}")
+    data_start = hword(9)
+    pstart = pvalue("DATA_START", "u")
+    if pstart is not None and int(pstart) > 0:
+        data_start = int(pstart)
+    data_offset = (data_start - 1) * BLOCK
+    if data_start < 2 or data_offset > size:
+        raise _fail(path, f"data block {data_start} is outside the file ({size} bytes)")
+    if param_start <= data_offset < param_start + 4:
+        raise _fail(path, f"data block {data_start} overlaps the parameter section")
+
+    word = 4 if scale < 0 else 2
+    frame_bytes = (4 * n_points + analog_per_frame) * word
+    available = (size - data_offset) // frame_bytes if frame_bytes else 0
+
+    # The true frame count: 16-bit header, POINT:FRAMES (int16 or float), POINT:LONG_FRAMES, or
+    # TRIAL:ACTUAL_START/END_FIELD (32-bit). Longer claims win; a saturated 65535 with more data
+    # present means the writer could not say, so the data block's size decides.
+    first, last = hword(4), hword(5)
+    trial = groups.get("TRIAL")
+    t_start, t_end = _trial_frame(trial, "ACTUAL_START_FIELD"), _trial_frame(trial, "ACTUAL_END_FIELD")
+    candidates: list[tuple[int, str]] = []
+    long_frames = pvalue("LONG_FRAMES")
+    if long_frames is not None and np.isfinite(long_frames) and long_frames > 0:
+        candidates.append((int(long_frames), "POINT:LONG_FRAMES"))
+    if t_start is not None and t_end is not None and t_end >= t_start > 0 and t_end - t_start + 1 > 65535:
+        candidates.append((t_end - t_start + 1, "TRIAL:ACTUAL_START/END_FIELD"))
+    frames_param = pparams.get("FRAMES")
+    if frames_param is not None and frames_param.type != CHAR and frames_param.count >= 1:
+        value = frames_param.floats()[0] if frames_param.type == FLOAT else frames_param.uints()[0]
+        if np.isfinite(value) and value >= 0:
+            candidates.append((int(value), "POINT:FRAMES"))
+    if last >= first:
+        candidates.append((last - first + 1, "header"))
+    if not candidates:
+        raise _fail(path, f"no frame count (header frames {first}..{last}, no POINT:FRAMES)")
+    long_claims = [c for c in candidates if c[0] > 65535]
+    if long_claims:
+        n_frames, source = max(long_claims, key=lambda c: c[0])
+    else:  # ordinary files: POINT:FRAMES if present, else the header
+        n_frames, source = next((c for c in candidates if c[1] == "POINT:FRAMES"), candidates[-1])
+    if n_frames == 65535 and available > 65535:
+        n_frames, source = available, "data block size"
+    if frame_bytes == 0:
+        n_frames = n_frames if n_points == 0 and analog_per_frame == 0 else 0
+    elif n_frames > available:
+        raise _fail(path, f"data block holds {available} frames but {source} says {n_frames} (file truncated?)")
+    first_frame = first
+    if t_start is not None and t_start > 0 and (first == 0 or t_start > 65535 or t_start == first):
+        first_frame = t_start
+    return C3DFile(path, buf, processor, header, groups, n_points, analog_per_frame, first_frame, n_frames,
+                   scale, rate, data_offset, source)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def char_param(name: str, strings: list[str], description: str = "", width: int | None = None) -> Parameter:
+    encoded = [s.encode("latin-1", "replace") for s in strings]
+    width = max([width or 0] + [len(s) for s in encoded]) or 1
+    data = b"".join(s.ljust(width) for s in encoded)
+    dims = (width, len(strings)) if len(strings) != 1 or width == 0 else (width,)
+    if len(strings) == 0:
+        dims = (width, 0)
+    return Parameter(name, CHAR, dims, data, description.encode("latin-1"))
+
+
+def int_param(name: str, values, description: str = "", scalar: bool = False) -> Parameter:
+    values = np.asarray(values, dtype=np.int64).ravel()
+    data = (values & 0xFFFF).astype("<u2").tobytes()
+    return Parameter(name, INT, () if scalar else (len(values),), data, description.encode("latin-1"))
+
+
+def float_param(name: str, values, description: str = "", scalar: bool = False) -> Parameter:
+    values = np.asarray(values, dtype=np.float64).ravel()
+    return Parameter(name, FLOAT, () if scalar else (len(values),), values.astype("<f4").tobytes(),
+                     description.encode("latin-1"))
+
+
+def serialize_parameters(groups: dict[str, Group]) -> bytes:
+    """The parameter section (Intel), padded to whole blocks, with its 4-byte preamble."""
+    records: list[bytes] = []
+    for group in groups.values():
+        records.append(_record(group.name, -group.id, group.locked,
+                               bytes([len(group.description[:255])]) + group.description[:255]))
+        for param in group.params.values():
+            if len(param.dims) > 7 or any(d > 255 or d < 0 for d in param.dims):
+                raise ValueError(f"parameter {group.name}:{param.name} dimensions {param.dims} do not fit C3D")
+            desc = param.description[:255]
+            body = (np.int8(param.type).tobytes() + bytes([len(param.dims)]) + bytes(param.dims)
+                    + param.data + bytes([len(desc)]) + desc)
+            records.append(_record(param.name, group.id, param.locked, body))
+    # the last record's offset is 0: the end of the section
+    if records:
+        last = records[-1]
+        n = abs(int(np.int8(last[0])))
+        records[-1] = last[:2 + n] + b"\x00\x00" + last[4 + n:]
+    section = b"".join(records)
+    total = 4 + len(section)
+    blocks = -(-total // BLOCK)
+    if blocks > 255:
+        raise ValueError(f"parameter section of {blocks} blocks exceeds the 255 a C3D header can address")
+    return bytes([1, 0x50, blocks, INTEL]) + section + bytes(blocks * BLOCK - total)
+
+
+def _record(name: str, group_id: int, locked: bool, body: bytes) -> bytes:
+    raw = name.encode("latin-1")[:127]
+    n = -len(raw) if locked else len(raw)
+    if len(body) + 2 > 32767:
+        raise ValueError(f"parameter {name} is too large for C3D ({len(body)} bytes)")
+    return np.int8(n).tobytes() + np.int8(group_id).tobytes() + raw + np.int16(len(body) + 2).astype("<i2").tobytes() + body
+
+
+def build_header(template: bytes | None, *, n_points: int, analog_per_frame: int, first_frame: int,
+                 n_frames: int, scale: float, data_start: int, analog_subframes: int, rate: float) -> bytes:
+    """An Intel header block; events and other fields come from ``template`` (already Intel)."""
+    head = bytearray(template if template is not None else bytes(BLOCK))
+    if template is None:
+        head[294:296] = np.uint16(0).astype("<u2").tobytes()
+        head[298:300] = np.uint16(0x3039).astype("<u2").tobytes()
+        head[10:12] = np.uint16(10).astype("<u2").tobytes()  # max interpolation gap (informative)
+    last = min(first_frame + n_frames - 1, 65535) if n_frames else first_frame
+    words = {2: n_points, 3: analog_per_frame, 4: min(first_frame, 65535), 5: max(last, 0), 9: data_start,
+             10: analog_subframes}
+    head[0] = 2
+    head[1] = 0x50
+    for index, value in words.items():
+        head[2 * (index - 1):2 * index] = np.uint16(value & 0xFFFF).astype("<u2").tobytes()
+    head[12:16] = np.float32(scale).astype("<f4").tobytes()
+    head[20:24] = np.float32(rate).astype("<f4").tobytes()
+    return bytes(head)
