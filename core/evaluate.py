@@ -284,11 +284,12 @@ def leave_one_out_priors(takes: Sequence[Take], build_prior: Callable | None = N
 def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[str] = SCENARIO_NAMES,
              lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
              build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
-             **options) -> dict:
+             prior_methods: Sequence[str] = USES_PRIOR, **options) -> dict:
     """Run the protocol; returns a JSON-ready dict (``cells``, ``placements``, ``skipped``, timings).
 
-    build_prior: ``build_prior(takes) -> prior`` for methods in ``USES_PRIOR`` (default
-        ``core.prior.build_prior``); called once per tested take with every other take.
+    build_prior: ``build_prior(takes) -> prior`` for methods in ``prior_methods`` (default
+        ``core.prior.build_prior``); called once per tested take with every other take, and the
+        result reused for all its placements (so search structures cached in it are reused too).
     options: passed to every ``fill`` call.
     """
     unknown = [m for m in methods if m not in METHODS]
@@ -297,7 +298,7 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
     began = time.perf_counter()
     placements, skipped = make_placements(takes, scenarios, lengths, per_take, seed)
     priors, prior_seconds = [None] * len(takes), []
-    if any(m in USES_PRIOR for m in methods) and len(takes) > 1:
+    if any(m in prior_methods for m in methods) and len(takes) > 1:
         priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress)
     cells = {(m, s, float(l)): Cell([]) for m in methods for s in scenarios for l in lengths}
     records = []
@@ -309,7 +310,7 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
                       "start": placement.start, "stop": placement.stop,
                       "markers": [take.labels[m] for m in placement.markers], "mean_cm": {}, "methods": {}}
             for method in methods:
-                prior = priors[t] if method in USES_PRIOR else None
+                prior = priors[t] if method in prior_methods else None
                 tic = time.perf_counter()
                 result = fill(punched, gaps=gaps, method=method, prior=prior, **options)
                 seconds = time.perf_counter() - tic
