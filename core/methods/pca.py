@@ -1,0 +1,159 @@
+"""``pca``: marker inter-correlation PCA within the take (Gløersen & Federolf 2016, PLOS ONE 11(3) e0152616).
+
+Written from the published algorithm (their ``PredictMissingMarkers``, strategy R2, which reconstructs
+one gapped marker at a time, building on Federolf 2013, PLOS ONE 8(10) e78689):
+
+1. Subtract the mean trajectory of the donor markers from every marker (a frame moving with the
+   subject).
+2. Donors: markers visible on every frame of the marker's gap. A donor that has gaps elsewhere in the
+   take is dropped if it is distal (mean distance to the missing marker above ``distal_threshold``
+   times the mean distance to all markers), as in R2, because it costs training frames.
+3. Training frames: frames where the marker and all donors are visible. Each coordinate is centred and
+   divided by its standard deviation over them, then multiplied by the marker's weight
+   ``exp(-d^2 / (2 sigma^2))`` (d the marker's mean distance to the missing one, ``sigma`` 200 mm);
+   the missing marker itself gets the small weight ``mm_weight`` (0.02).
+4. PCA (SVD) of the training matrix and of the same matrix with the missing marker's columns zeroed;
+   keep the first components whose singular values sum to ``min_cum_sv`` (99 %) of the total, the
+   larger of the two counts (the published rule).
+5. Reconstruct the gap frames, whose missing columns are zero, by the Federolf transformation
+   ``M0 V0 (V^T V0) V^T`` from the zeroed-marker basis into the full basis; undo weights and
+   normalisation and add the mean trajectory back.
+
+The published code stops there, so its fill can jump where it meets the data. ``join`` ("tail"
+handling) reconstructs the observed samples bordering the gap as well and adds the reconstruction
+error found there, interpolated linearly across the gap (constant for an edge gap), so the fill
+joins the data continuously; measured on c3d41 at 30 Hz it lowers the error (see the report).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..fill import EventFill, register_method
+from ..gaps import GapEvent
+from ..take import Take
+from ._support import empty_answer
+
+SIGMA = 200.0  # mm, the paper's weight scale
+MM_WEIGHT = 0.02  # weight of the missing marker's own columns
+DISTAL_THRESHOLD = 0.5  # R2: drop gapped donors farther than this times the mean distance
+MIN_CUM_SV = 0.99
+MIN_TRAINING_FRAMES = 3
+
+
+def mean_distances(positions: np.ndarray, marker: int) -> np.ndarray:
+    """Mean distance (mm) over frames from ``marker`` to every marker, NaN where never both visible."""
+    d = np.linalg.norm(positions - positions[:, marker:marker + 1], axis=2)
+    seen = np.isfinite(d)
+    count = seen.sum(axis=0)
+    total = np.where(seen, d, 0.0).sum(axis=0)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def _n_components(singular_values: np.ndarray, min_cum_sv: float) -> int:
+    total = singular_values.sum()
+    if total <= 0:
+        return 1
+    return int(np.searchsorted(np.cumsum(singular_values), min_cum_sv * total) + 1)
+
+
+def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, target: int,
+                min_cum_sv: float = MIN_CUM_SV) -> np.ndarray:
+    """Federolf reconstruction of one marker's coordinates.
+
+    train: (n, markers, 3) complete frames, query: (q, markers, 3) with the target marker ignored,
+    weights: (markers,) per-marker weights, target: the marker to reconstruct.
+    Returns (q, 3) coordinates of the target marker in the frame of ``train``.
+    """
+    n, k, _ = train.shape
+    columns = slice(3 * target, 3 * target + 3)
+    full = train.reshape(n, 3 * k)
+    zeroed = full.copy()
+    zeroed[:, columns] = 0.0
+    w = np.repeat(weights, 3)
+    mean = full.mean(axis=0)
+    mean_zeroed = zeroed.mean(axis=0)
+    std = full.std(axis=0)
+    std[std == 0] = 1.0
+    n_full = (full - mean) / std * w
+    n_zero = (zeroed - mean_zeroed) / std * w
+    m_zero = query.reshape(len(query), 3 * k).copy()
+    m_zero[:, columns] = 0.0
+    m_zero = (m_zero - mean_zeroed) / std * w
+    scale = np.sqrt(max(n - 1, 1))
+    _, sv_full, vt_full = np.linalg.svd(n_full / scale, full_matrices=False)
+    _, sv_zero, vt_zero = np.linalg.svd(n_zero / scale, full_matrices=False)
+    count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
+    v = vt_full[:count].T
+    v0 = vt_zero[:count].T
+    transform = v.T @ v0
+    rebuilt = m_zero @ v0 @ transform @ v.T
+    rebuilt = mean + rebuilt * std / w
+    return rebuilt[:, columns]
+
+
+def _donors(take: Take, visible: np.ndarray, marker: int, frames: np.ndarray, distal_threshold: float,
+            distances: np.ndarray) -> np.ndarray:
+    """Donor markers for ``marker`` over gap ``frames`` (R2 rule, see module docstring)."""
+    candidates = visible[frames].all(axis=0)
+    candidates[marker] = False
+    finite = np.isfinite(distances)
+    finite[marker] = False
+    if not finite.any():
+        return np.flatnonzero(candidates)
+    threshold = distal_threshold * np.mean(distances[finite])
+    gapped = ~visible.all(axis=0)
+    distal = ~(distances <= threshold)  # NaN distance counts as distal
+    keep = candidates & ~(gapped & distal)
+    # Beyond the published rule: a near donor visible on only a few frames (e.g. a swapped label
+    # seen briefly) would shrink the training set to nothing; drop donors that halve it.
+    complete = keep & ~gapped
+    base = visible[:, complete].all(axis=1) & visible[:, marker]
+    for j in np.flatnonzero(keep & gapped):
+        if (base & visible[:, j]).sum() < 0.5 * base.sum():
+            keep[j] = False
+    return np.flatnonzero(keep)
+
+
+@register_method("pca")
+def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_weight: float = MM_WEIGHT,
+             distal_threshold: float = DISTAL_THRESHOLD, min_cum_sv: float = MIN_CUM_SV, join: bool = True,
+             **options) -> EventFill:
+    """Fill each marker of the event from the other markers by the take's own PCA (see module docstring)."""
+    positions = take.positions
+    visible = ~take.missing
+    out = empty_answer(event)
+    reasons: dict[int, str] = {}
+    window = np.arange(event.start, event.stop)
+    for column, marker in enumerate(event.markers):
+        frames = window[~visible[window, marker]]  # this marker's missing frames in the event
+        distances = mean_distances(positions, marker)
+        donors = _donors(take, visible, marker, frames, distal_threshold, distances)
+        if len(donors) == 0:
+            reasons[marker] = "pca: no other marker is visible throughout the gap"
+            continue
+        training = visible[:, donors].all(axis=1) & visible[:, marker]
+        if training.sum() < MIN_TRAINING_FRAMES:
+            reasons[marker] = (f"pca: only {int(training.sum())} frames show this marker with its "
+                               f"{len(donors)} donor markers")
+            continue
+        # Observed samples bordering each gap, reconstructed too for the join.
+        borders = np.unique(np.concatenate([frames - 1, frames + 1]))
+        borders = borders[(borders >= 0) & (borders < take.n_frames)]
+        borders = borders[visible[borders, marker] & visible[borders][:, donors].all(axis=1)]
+        query_frames = np.concatenate([frames, borders])
+        markers = np.concatenate([[marker], donors])
+        data = positions[:, markers]
+        # Mean donor trajectory: a coordinate system moving with the subject.
+        moving = positions[:, donors].mean(axis=1, keepdims=True)
+        weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
+        weights = np.concatenate([[mm_weight], weights])
+        rebuilt = reconstruct((data - moving)[training], (data - moving)[query_frames], weights, 0, min_cum_sv)
+        rebuilt += moving[query_frames, 0]
+        values = rebuilt[:len(frames)]
+        if join and len(borders):
+            error = positions[borders, marker] - rebuilt[len(frames):]
+            # Linear in time between the nearest border on each side (constant beyond the last one).
+            correction = np.stack([np.interp(frames, borders, error[:, axis]) for axis in range(3)], axis=1)
+            values = values + correction
+        out[frames - event.start, column] = values
+    return EventFill(out, reasons=reasons, method="pca")

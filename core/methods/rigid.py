@@ -1,0 +1,135 @@
+"""``rigid``: rigid-body fill from at least three visible donor markers (Vicon rigid body, QTM relational fill).
+
+Donors: for CMU41 labels the markers sharing a segment with the missing one (``markerset.SEGMENTS``)
+come first; then, for any marker set, the markers whose distance to the missing marker varied least
+over the take (standard deviation of the distance up to ``max_std`` mm). The first ``donors`` of them
+(default 3) that are visible throughout the gap and not collinear are used; fewer than three and the
+gap stays missing with a reason.
+
+Reference frames: the nearest frame before and the nearest after the gap where the missing marker
+and its donors are all visible. For every gap frame a least-squares rigid transform (Kabsch, proper
+rotation only) maps the donors at a reference frame onto the donors at the gap frame and carries the
+missing marker along; the predictions from the two sides are blended linearly across the gap. Edge
+gaps use the one side there is, so rigid fills them too.
+
+Confidence per sample: ``exp(-rms / 10 mm)`` of the donors' fit residual, so clusters that are not
+really rigid report lower confidence.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..fill import EventFill, register_method
+from ..gaps import Gap, GapEvent
+from ..markerset import SEGMENTS
+from ..take import Take
+from ._support import empty_answer, event_gaps, kabsch, rows
+
+DONORS = 3
+MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
+RESIDUAL_SCALE = 10.0  # mm: fit residual at which confidence is exp(-1)
+MIN_SPREAD = 5.0  # mm: donors whose second principal spread is below this are collinear
+
+
+def segment_mates(label: str) -> set[str]:
+    """Labels sharing a CMU41 segment with ``label`` (empty for labels outside the marker set)."""
+    return {other for members in SEGMENTS.values() if label in members for other in members} - {label}
+
+
+def distance_std(positions: np.ndarray, marker: int) -> np.ndarray:
+    """Std (mm) over frames of the distance from ``marker`` to every marker; inf if seen together < 3 times."""
+    d = np.linalg.norm(positions - positions[:, marker:marker + 1], axis=2)
+    seen = np.isfinite(d)
+    count = seen.sum(axis=0)
+    d0 = np.where(seen, d, 0.0)
+    mean = d0.sum(axis=0) / np.maximum(count, 1)
+    var = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
+    std = np.sqrt(var)
+    std[count < 3] = np.inf
+    std[marker] = np.inf
+    return std
+
+
+def rank_donors(take: Take, marker: int, max_std: float = MAX_STD) -> list[int]:
+    """Candidate donors for ``marker``, best first (segment mates, then by distance std)."""
+    std = distance_std(take.positions, marker)
+    mates = segment_mates(take.labels[marker])
+    order = sorted(range(take.n_markers), key=lambda j: (take.labels[j] not in mates, std[j]))
+    return [j for j in order if j != marker and np.isfinite(std[j])
+            and (take.labels[j] in mates or std[j] <= max_std)]
+
+
+def _spread(points: np.ndarray) -> float:
+    """Second singular value of centred points (n, 3): ~0 when they lie on a line."""
+    centred = points - points.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    return float(sv[1]) if len(sv) > 1 else 0.0
+
+
+def choose_donors(take: Take, gap: Gap, count: int = DONORS, max_std: float = MAX_STD) -> list[int]:
+    """Up to ``count`` ranked donors visible throughout the gap, skipping ones collinear with those chosen."""
+    visible = ~take.missing
+    chosen: list[int] = []
+    for j in rank_donors(take, gap.marker, max_std):
+        if not visible[gap.start:gap.stop, j].all():
+            continue
+        trial = chosen + [j]
+        if len(trial) == 3:
+            both = visible[:, trial].all(axis=1)
+            if not both.any() or _spread(take.positions[np.flatnonzero(both)[0], trial]) < MIN_SPREAD:
+                continue
+        chosen = trial
+        if len(chosen) >= count:
+            break
+    return chosen
+
+
+def _reference(visible_rows: np.ndarray, frames: np.ndarray) -> int | None:
+    """The frame nearest the gap in ``frames`` (ordered nearest first) where all are visible."""
+    hits = frames[visible_rows[frames]]
+    return int(hits[0]) if len(hits) else None
+
+
+def _carry(take: Take, marker: int, donors: list[int], reference: int, frames: slice):
+    """Missing marker predicted at ``frames`` from ``reference`` via the donors' rigid motion, and fit rms."""
+    source = take.positions[reference, donors]
+    target = take.positions[frames, donors]
+    rotation, translation = kabsch(np.broadcast_to(source, target.shape), target)
+    moved = source @ np.swapaxes(rotation, -1, -2) + translation[:, None, :]
+    rms = np.sqrt(((moved - target) ** 2).sum(axis=2).mean(axis=1))
+    value = (rotation @ take.positions[reference, marker])
+    return value + translation, rms
+
+
+@register_method("rigid")
+def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, max_std: float = MAX_STD,
+               **options) -> EventFill:
+    """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
+    out = empty_answer(event)
+    confidence = np.zeros(out.shape[:2])
+    reasons: dict[int, str] = {}
+    visible = ~take.missing
+    for column, gap in event_gaps(event):
+        chosen = choose_donors(take, gap, max(3, int(donors)), max_std)
+        if len(chosen) < 3:
+            reasons[gap.marker] = (f"rigid: only {len(chosen)} usable donor marker(s) visible throughout the "
+                                   f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
+            continue
+        complete = visible[:, chosen].all(axis=1) & visible[:, gap.marker]
+        before = _reference(complete, np.arange(gap.start - 1, -1, -1))
+        after = _reference(complete, np.arange(gap.stop, take.n_frames))
+        if before is None and after is None:
+            reasons[gap.marker] = "rigid: no frame shows this marker together with its donors"
+            continue
+        frames = slice(gap.start, gap.stop)
+        sides = [(ref, *_carry(take, gap.marker, chosen, ref, frames)) for ref in (before, after) if ref is not None]
+        if len(sides) == 1:
+            value, rms = sides[0][1], sides[0][2]
+        else:
+            (b, vb, rb), (a, va, ra) = sides
+            w = ((np.arange(gap.start, gap.stop) - b) / (a - b))[:, None]
+            value = (1 - w) * vb + w * va
+            rms = (1 - w[:, 0]) * rb + w[:, 0] * ra
+        out[rows(event, gap), column] = value
+        confidence[rows(event, gap), column] = np.exp(-rms / RESIDUAL_SCALE)
+    return EventFill(out, confidence=confidence, reasons=reasons, method="rigid")
