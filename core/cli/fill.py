@@ -1,0 +1,89 @@
+"""``fill IN.c3d -o OUT.c3d [--method NAME] [--max-gap SECONDS] [--report R.json]``: fill a file headless.
+
+Reads with ``read_c3d``, calls ``core.fill`` once, writes with ``write_c3d`` (the input is the template,
+so parameters, analogs and events are kept; observed samples are unchanged). ``--report`` writes the
+per-gap results as JSON.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+DEFAULT_METHOD = "auto"
+
+
+def _method_names() -> list[str]:
+    from .. import methods  # noqa: F401  (registers every method)
+    from ..fill import METHODS
+
+    return sorted(name for name in METHODS if not name.startswith("_"))
+
+
+def add_parser(subparsers) -> None:
+    names = _method_names()
+    parser = subparsers.add_parser("fill", help="fill the gaps of a C3D file and write a new file",
+                                   description="Fill every gap of IN with one method and write OUT (the input "
+                                               "file is the template: everything else in it is kept).")
+    parser.add_argument("file", help="input C3D file")
+    parser.add_argument("-o", "--output", required=True, help="output C3D file")
+    parser.add_argument("--method", choices=names, default=DEFAULT_METHOD if DEFAULT_METHOD in names else None,
+                        help=f"fill method (default {DEFAULT_METHOD})")
+    parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
+                        help="leave gaps longer than this missing")
+    parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
+    parser.add_argument("--overwrite", action="store_true", help="allow replacing OUT (and the input itself)")
+    parser.set_defaults(run=run)
+
+
+def fill_options(args) -> dict:
+    """Keyword arguments for ``core.fill`` from the command line: the one place options are built."""
+    options = {"method": args.method, "max_gap": args.max_gap}
+    return options
+
+
+def report_rows(take, result) -> list[dict]:
+    return [{
+        "marker": r.marker, "start": r.start, "stop": r.stop, "method": r.method, "filled": r.filled,
+        "seconds": r.seconds, "reason": r.reason, "info": r.info,
+    } for r in result.reports]
+
+
+def _same_path(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+def run(args) -> int:
+    from ..c3d_io import read_c3d, write_c3d
+    from ..fill import fill
+
+    if args.method is None:
+        raise ValueError(f"no method given and the default {DEFAULT_METHOD!r} is not available; "
+                         f"choose one of {', '.join(_method_names())}")
+    if args.max_gap is not None and args.max_gap <= 0:
+        raise ValueError(f"--max-gap must be positive, got {args.max_gap:g}")
+    if _same_path(args.file, args.output) and not args.overwrite:
+        raise ValueError(f"{args.output}: is the input file; choose another output or pass --overwrite")
+    take = read_c3d(args.file)
+    result = fill(take, **fill_options(args))
+    write_c3d(take.with_positions(result.positions), args.output, overwrite=args.overwrite, template=args.file)
+    if args.report:
+        payload = {"file": args.file, "output": args.output, "method": args.method, "max_gap": args.max_gap,
+                   "gaps": report_rows(take, result)}
+        with open(args.report, "w", encoding="utf-8") as handle:
+            json.dump(payload, handle, indent=1, default=_jsonable)
+    unfilled = len(result.unfilled)
+    print(f"{args.output}: filled {result.n_filled_gaps} of {len(result.reports)} gaps "
+          f"({int(result.filled.sum())} samples) with {args.method}"
+          + (f"; {unfilled} left missing (see --report)" if unfilled else ""), file=sys.stderr)
+    return 0
+
+
+def _jsonable(value):
+    """numpy scalars/arrays in gap diagnostics."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return str(value)
