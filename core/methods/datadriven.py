@@ -1,0 +1,273 @@
+"""``datadriven``: Baumann et al. 2011 — prior database + kNN search + energy minimisation (DESIGN §3).
+
+For one gap event:
+1. visible set m: markers observed on every frame of the event window (not event markers, present in
+   every prior source); features m~ ∧ m: the reliable ones among them (paper Table 1);
+2. every window frame is normalised (``core.normalise``) and its k nearest prior poses are searched
+   (``core.search``) in the library prior and, by default, in the take's own complete frames away
+   from its gaps (``include_self``), so a take with no library still gets a data-driven fill;
+3. the neighbours' positions, velocities and accelerations of the event markers are mapped into the
+   query's world frame and averaged into per-frame targets;
+4. the energy (``core.energy``) is minimised with the observed border samples fixed, exactly by the
+   banded solver (default) or by the paper's multi-resolution gradient descent.
+
+Options beyond the paper (off unless measured to help; see the evaluation in the closing notes):
+``align`` "heading" (the paper: body-frame translation + heading) | "kabsch" (rigid fit of each
+neighbour to the query's visible markers) | "local" (per event marker, rigid fit on the visible
+markers most rigidly linked to it, which carries the inter-marker correlation PCA exploits);
+``kernel`` (Gaussian distance weights); ``blend`` (shift the targets so they meet the observed
+border samples, linearly across the gap); ``bones`` (segment distance terms, iterative solver).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..fill import CannotFill, EventFill, register_method
+from ..markerset import RELIABLE, SEGMENTS
+from ..normalise import (frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up,
+                         vertical_axis)
+from ..prior import Prior, build_prior
+from ..search import get_index, query
+from ..energy import Problem
+from ..solvers import solve_banded, solve_gradient
+from ..take import Take
+
+PAD = 2  # observed samples each side of the event used by the finite differences
+
+
+def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
+    """The take's own complete frames (over ``labels``) at least ``margin`` samples from any missing one."""
+    cols = take.indices(labels)
+    missing = np.isnan(take.positions[:, cols]).any(axis=(1, 2))
+    if margin > 0 and missing.any():
+        near = np.convolve(missing.astype(np.int8), np.ones(2 * margin + 1, np.int8), mode="same") > 0
+    else:
+        near = missing
+    if near.all():
+        return None
+    masked = take.positions[:, cols].copy()
+    masked[near] = np.nan
+    prior = build_prior([Take(list(labels), masked, take.rate)], labels=labels, up=up)
+    return prior if prior.n_frames else None
+
+
+def _kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None):
+    """Batched rigid fits: rotation R (n, 3, 3) and translation t (n, 3) with R src + t ≈ dst.
+
+    src, dst: (n, m, 3).
+    """
+    cs = src.mean(axis=1, keepdims=True)
+    cd = dst.mean(axis=1, keepdims=True)
+    h = np.einsum("nmi,nmj->nij", src - cs, dst - cd)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
+    u[:, :, 2] *= d[:, None]
+    r = np.einsum("nij,njk->nik", u, vt).transpose(0, 2, 1)
+    t = cd[:, 0] - np.einsum("nij,nj->ni", r, cs[:, 0])
+    return r, t
+
+
+def _rigid_anchors(prior_positions: np.ndarray, target: int, candidates: list[int], n: int) -> list[int]:
+    """The ``n`` candidate markers whose distance to ``target`` varies least over the given frames."""
+    step = max(1, len(prior_positions) // 5000)
+    sample = prior_positions[::step].astype(np.float64)
+    dist = np.linalg.norm(sample[:, candidates] - sample[:, [target]], axis=2)
+    spread = dist.std(axis=0) + 0.02 * dist.mean(axis=0)  # prefer near markers when equally rigid
+    return [candidates[i] for i in np.argsort(spread)[:n]]
+
+
+@register_method("datadriven")
+def fill_datadriven(take, event, prior: Prior | None = None, k: int = 16, solver: str = "banded",
+                    include_self: bool = True, self_margin: float = 0.25, align: str = "heading",
+                    kernel: bool = False, blend: bool = False, bones: float = 0.0, anchors: int = 4,
+                    levels: int = 3, workers: int = 1, **_ignored) -> EventFill:
+    n_frames = take.n_frames
+    w0, w1 = max(0, event.start - PAD), min(n_frames, event.stop + PAD)
+    labels = list(take.labels)
+    markers = list(event.markers)
+    event_labels = [labels[m] for m in markers]
+    up = vertical_axis(take.positions, labels)
+    window = to_z_up(take.positions[w0:w1], up)
+    L = w1 - w0
+
+    library = prior if (prior is not None and all(n in prior.labels for n in event_labels)) else None
+    observed = np.isfinite(window).all(axis=(0, 2))
+    visible = [labels[m] for m in range(len(labels))
+               if observed[m] and m not in markers and not take.unlabelled[m]
+               and (library is None or labels[m] in library.labels)]
+    if not visible:
+        raise CannotFill("no marker is visible throughout the gap to search the prior with")
+    reliable = [v for v in visible if v in RELIABLE]
+    features = reliable if len(reliable) >= 3 else visible
+
+    sources: list[Prior] = []
+    if library is not None and library.n_frames:
+        sources.append(library)
+    if include_self:
+        own = _self_prior(take, event_labels + visible, up, int(round(self_margin * take.rate)))
+        if own is not None:
+            sources.append(own)
+    if not sources:
+        raise CannotFill("no prior frames: give a prior database or a take with complete frames outside its gaps")
+
+    # Query frames: every window frame, normalised from the visible markers.
+    nset = normalisation_set(labels, visible)
+    centres, rotations = frame_transforms(window, nset)
+    fcols = [labels.index(f) for f in features]
+    qfeat = normalise(window[:, fcols], centres, rotations).reshape(L, -1)
+
+    candidates = []  # (distances, frame indices, source) per source
+    for src in sources:
+        index = get_index(src, tuple(features), tuple(visible))
+        dist, idx = query(index, qfeat, k, workers=workers)
+        candidates.append((dist, idx, src, index))
+    all_dist = np.concatenate([c[0] for c in candidates], axis=1)
+    order = np.argsort(all_dist, axis=1, kind="stable")[:, :k]
+    dist = np.take_along_axis(all_dist, order, axis=1)
+    kk = dist.shape[1]
+
+    vis_cols_take = [labels.index(v) for v in visible]
+
+    def targets(rate: float):
+        """Per-frame neighbour positions, velocities, accelerations in the query's world frame: (L, kk, q, 3)."""
+        out = [np.zeros((L, kk, len(markers), 3)) for _ in range(3)]
+        offset = 0
+        for d, idx, src, index in candidates:
+            width = d.shape[1]
+            pick = (order >= offset) & (order < offset + width)  # slots filled from this source
+            offset += width
+            if not pick.any():
+                continue
+            rows, slots = np.nonzero(pick)
+            frames = idx[rows, order[rows, slots] - (offset - width)]
+            p, v, a = src.motion(frames, src.indices(event_labels), rate)
+            if align == "heading":
+                c_j, r_j = index.centres[frames], index.rotations[frames]
+                p = rotate(p - c_j[:, None, :], r_j)
+                v, a = rotate(v, r_j), rotate(a, r_j)
+                p = rotate(p, rotations[rows], inverse=True) + centres[rows][:, None, :]
+                v, a = rotate(v, rotations[rows], inverse=True), rotate(a, rotations[rows], inverse=True)
+            else:
+                vis_src = src.positions[frames][:, src.indices(visible)].astype(np.float64)
+                vis_query = window[rows][:, vis_cols_take]
+                if align == "kabsch":
+                    r, t = _kabsch(vis_src, vis_query)
+                    p = np.einsum("nij,nmj->nmi", r, p) + t[:, None, :]
+                    v = np.einsum("nij,nmj->nmi", r, v)
+                    a = np.einsum("nij,nmj->nmi", r, a)
+                elif align == "local":
+                    for j, m in enumerate(markers):
+                        src_m = src.labels.index(labels[m])
+                        anchor = local_anchor[(id(src), j)]
+                        r, t = _kabsch(vis_src[:, anchor], vis_query[:, anchor])
+                        p[:, j] = np.einsum("nij,nj->ni", r, p[:, j]) + t
+                        v[:, j] = np.einsum("nij,nj->ni", r, v[:, j])
+                        a[:, j] = np.einsum("nij,nj->ni", r, a[:, j])
+                else:
+                    raise ValueError(f"unknown align {align!r}; known: heading, kabsch, local")
+            for o, val in zip(out, (p, v, a)):
+                o[rows, slots] = val
+        return out
+
+    local_anchor = {}
+    if align == "local":
+        for _, _, src, _ in candidates:
+            src_vis = src.indices(visible)
+            for j, m in enumerate(markers):
+                chosen = _rigid_anchors(src.positions, src.labels.index(labels[m]), src_vis, max(3, anchors))
+                local_anchor[(id(src), j)] = [src_vis.index(c) for c in chosen]
+
+    if kernel:
+        scale = np.maximum(dist.mean(axis=1, keepdims=True), 1e-6)
+        weights = np.exp(-0.5 * (dist / scale) ** 2)
+    else:
+        weights = np.ones_like(dist)
+    total = weights.sum(axis=1)
+    wn = weights / total[:, None]
+
+    def mean_targets(rate: float):
+        p, v, a = targets(rate)
+        return tuple(np.einsum("tk,tkmc->tmc", wn, q) for q in (p, v, a))
+
+    pose, vel, acc = mean_targets(take.rate)
+    known = window[:, markers]
+    unknown = ~np.isfinite(known).all(axis=2)
+    dt = 1.0 / take.rate
+
+    if blend:
+        pose, vel = _blend(known, unknown, pose, vel, dt)
+
+    problem = Problem(known=np.where(unknown[..., None], np.nan, known), unknown=unknown, pose=pose,
+                      velocity=vel, acceleration=acc, weight=total, dt=dt)
+    if bones > 0:
+        _add_bones(problem, window, to_z_up(take.positions, up), labels, markers, visible, bones)
+    if solver == "banded" and bones <= 0:
+        x = solve_banded(problem)
+    elif solver in ("banded", "gradient"):
+        def coarse(stride: int):
+            _, v, a = mean_targets(take.rate / stride)
+            return v, a
+
+        x0 = solve_banded(problem) if solver == "banded" else None  # bones: refine the exact quadratic fill
+        x = solve_gradient(problem, coarse_targets=coarse if x0 is None else None, levels=levels, x0=x0)
+    else:
+        raise ValueError(f"unknown solver {solver!r}; known: banded, gradient")
+
+    values = from_z_up(x, up)
+    start = event.start - w0
+    result = values[start:start + (event.stop - event.start)]
+    info = {"k": int(kk), "prior_frames": int(sum(s.n_frames for s in sources)),
+            "features": len(features), "mean_neighbour_distance_mm": float(dist.mean())}
+    return EventFill(positions=result, method="datadriven", info=info)
+
+
+def _blend(known, unknown, pose, vel, dt):
+    """Shift targets by the offset between data and targets at the borders, linear across each run."""
+    pose = pose.copy()
+    vel = vel.copy()
+    L, q = unknown.shape
+    for m in range(q):
+        u = unknown[:, m]
+        if not u.any():
+            continue
+        padded = np.concatenate([[False], u, [False]]).astype(np.int8)
+        starts = np.nonzero(np.diff(padded) == 1)[0]
+        stops = np.nonzero(np.diff(padded) == -1)[0]
+        for a, b in zip(starts, stops):
+            left = known[a - 1, m] - pose[a - 1, m] if a > 0 else None
+            right = known[b, m] - pose[b, m] if b < L else None
+            if left is None and right is None:
+                continue
+            left = right if left is None else left
+            right = left if right is None else right
+            span = (b - a + 1)
+            frac = (np.arange(a, b) - (a - 1)) / span
+            pose[a:b, m] += left + frac[:, None] * (right - left)
+            vel[a - 1 if a > 0 else a:min(b + 1, L), m] += (right - left) / (span * dt)
+    return pose, vel
+
+
+def _add_bones(problem: Problem, window, positions, labels, markers, visible, weight):
+    """Distance terms for marker pairs of one rigid segment with at least one event marker."""
+    event_labels = [labels[m] for m in markers]
+    anchor_labels = [v for v in visible]
+    names = event_labels + anchor_labels
+    pairs, lengths = [], []
+    for members in SEGMENTS.values():
+        present = [n for n in members if n in names]
+        for i, a in enumerate(present):
+            for b in present[i + 1:]:
+                if a not in event_labels and b not in event_labels:
+                    continue
+                pa, pb = positions[:, labels.index(a)], positions[:, labels.index(b)]
+                d = np.linalg.norm(pa - pb, axis=1)
+                d = d[np.isfinite(d)]
+                if len(d) < 2:
+                    continue
+                pairs.append((names.index(a), names.index(b)))
+                lengths.append(float(np.median(d)))
+    if pairs:
+        problem.anchors = window[:, [labels.index(v) for v in anchor_labels]]
+        problem.bones = np.asarray(pairs, dtype=int)
+        problem.lengths = np.asarray(lengths)
+        problem.bone_weight = float(weight)

@@ -1,0 +1,379 @@
+"""The prior database of the data-driven filler (DESIGN §4): complete poses of many takes.
+
+A ``Prior`` holds the complete frames (every prior marker observed) of its source takes as one
+float32 array in Z-up millimetres, cut into clips of consecutive frames. Velocities and
+accelerations are not stored: ``Prior.motion`` computes them for the frames a search returns, at
+any resolution r_max / 2^i, with central differences of stride 2^i inside the clip. Every level
+therefore uses all frames of the finest level (all sampling phases), so the multi-resolution
+pyramid of the paper costs no memory beyond the positions (the paper's bound is twice the data).
+
+Caches are ``.npz`` files (uncompressed, so they load fast) with an embedded JSON manifest of
+source paths, sizes and mtimes: ``update_prior`` re-reads only sources that are new or changed.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from .errors import MarkerSetError
+from .markerset import CMU41
+from .normalise import to_z_up, vertical_axis
+from .take import Take
+
+CACHE_VERSION = 1
+DEFAULT_LEVELS = 3
+
+
+@dataclass(eq=False)
+class Prior:
+    """Complete poses of a set of takes.
+
+    labels: marker names, the columns of ``positions``.
+    positions: (frames, markers, 3) float32, mm, Z-up; every sample observed.
+    clips: (n_clips + 1,) frame offsets; clip c is frames clips[c]:clips[c + 1] (consecutive samples).
+    rates: (n_clips,) sampling rate of each clip in Hz.
+    sources: one dict per source take (path, size, mtime, clips: [first, stop) clip range, frames).
+    levels: number of resolutions r_max / 2^i, i < levels, used by the multi-resolution solver.
+    """
+
+    labels: tuple[str, ...]
+    positions: np.ndarray
+    clips: np.ndarray
+    rates: np.ndarray
+    sources: list[dict] = field(default_factory=list)
+    levels: int = DEFAULT_LEVELS
+    cache: dict = field(default_factory=dict, repr=False)  # search structures (core.search)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def n_clips(self) -> int:
+        return int(len(self.rates))
+
+    @property
+    def rate(self) -> float:
+        """r_max: the highest clip rate."""
+        return float(self.rates.max()) if len(self.rates) else 0.0
+
+    @property
+    def level_rates(self) -> list[float]:
+        return [self.rate / 2 ** i for i in range(self.levels)]
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.positions.nbytes + self.clips.nbytes + self.rates.nbytes)
+
+    def indices(self, labels: Iterable[str]) -> list[int]:
+        missing = [n for n in labels if n not in self.labels]
+        if missing:
+            raise MarkerSetError(f"prior has no marker {', '.join(missing)}")
+        return [self.labels.index(n) for n in labels]
+
+    def clip_of(self, frames: np.ndarray) -> np.ndarray:
+        return np.searchsorted(self.clips, frames, side="right") - 1
+
+    def motion(self, frames: np.ndarray, markers: Sequence[int] | None, rate: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, velocities (mm/s) and accelerations (mm/s²) of ``frames`` at resolution ``rate``.
+
+        Central differences with stride s = round(clip rate / rate) samples (s = 2^i for level i),
+        clamped to the clip: at clip ends velocities become one-sided and accelerations zero.
+        Returns float64 arrays of shape frames.shape + (markers, 3).
+        """
+        frames = np.asarray(frames, dtype=np.int64)
+        flat = frames.ravel()
+        cols = slice(None) if markers is None else list(markers)
+        clip = self.clip_of(flat)
+        lo_bound, hi_bound = self.clips[clip], self.clips[clip + 1] - 1
+        clip_rate = self.rates[clip]
+        stride = np.maximum(1, np.rint(clip_rate / rate)).astype(np.int64)
+        lo = np.maximum(flat - stride, lo_bound)
+        hi = np.minimum(flat + stride, hi_bound)
+        p = self.positions[flat][:, cols].astype(np.float64)
+        p_lo = self.positions[lo][:, cols].astype(np.float64)
+        p_hi = self.positions[hi][:, cols].astype(np.float64)
+        span = (hi - lo) / clip_rate
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v = (p_hi - p_lo) / span[:, None, None]
+        v[span == 0] = 0.0
+        symmetric = (flat - lo == stride) & (hi - flat == stride)
+        h = (stride / clip_rate)[:, None, None]
+        a = np.where(symmetric[:, None, None], (p_hi - 2.0 * p + p_lo) / h ** 2, 0.0)
+        shape = frames.shape + p.shape[1:]
+        return p.reshape(shape), v.reshape(shape), a.reshape(shape)
+
+    def subset(self, labels: Sequence[str]) -> "Prior":
+        """The same frames with only ``labels`` (a copy of those columns)."""
+        cols = self.indices(labels)
+        return Prior(tuple(labels), np.ascontiguousarray(self.positions[:, cols]), self.clips.copy(),
+                     self.rates.copy(), [dict(s) for s in self.sources], self.levels)
+
+
+# --------------------------------------------------------------------------------------------- build
+
+def _source_label(take: Take, index: int) -> str:
+    return take.source_path or f"take {index}"
+
+
+def default_labels(takes: Sequence[Take]) -> tuple[str, ...]:
+    """CMU41 when every take has it, else the labelled markers common to all takes (first take's order)."""
+    if not takes:
+        return CMU41
+    sets = [set(t.labels) for t in takes]
+    if all(set(CMU41) <= s for s in sets):
+        return CMU41
+    first = takes[0]
+    common = [n for i, n in enumerate(first.labels) if not first.unlabelled[i] and all(n in s for s in sets)]
+    if not common:
+        raise MarkerSetError("the takes share no marker label; they cannot form one prior")
+    return tuple(common)
+
+
+def _complete_runs(complete: np.ndarray, min_length: int) -> list[tuple[int, int]]:
+    padded = np.concatenate([[False], complete, [False]]).astype(np.int8)
+    edges = np.diff(padded)
+    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= min_length]
+
+
+def _take_block(take: Take, labels: Sequence[str], name: str, min_clip: int, up: int | None):
+    missing = [n for n in labels if n not in take.labels]
+    if missing:
+        raise MarkerSetError(f"{name}: marker set does not fit the prior: no {', '.join(missing)}")
+    cols = take.indices(labels)
+    points = take.positions[:, cols]
+    axis = vertical_axis(points, labels) if up is None else up
+    points = to_z_up(points, axis)
+    complete = np.isfinite(points).all(axis=(1, 2))
+    runs = _complete_runs(complete, min_clip)
+    if runs:
+        keep = np.concatenate([np.arange(a, b) for a, b in runs])
+        block = points[keep].astype(np.float32)
+    else:
+        block = np.zeros((0, len(labels), 3), np.float32)
+    lengths = [b - a for a, b in runs]
+    return block, lengths, axis
+
+
+def _stat(path: str | None) -> dict:
+    if path and os.path.isfile(path):
+        st = os.stat(path)
+        return {"path": os.path.abspath(path), "size": int(st.st_size), "mtime": float(st.st_mtime)}
+    return {"path": os.path.abspath(path) if path else None, "size": None, "mtime": None}
+
+
+def build_prior(takes: Sequence[Take], labels: Sequence[str] | None = None, levels: int = DEFAULT_LEVELS,
+                min_clip: int = 3, up: int | None = None) -> Prior:
+    """A prior from takes: their complete frames (every label observed), matched by label.
+
+    labels: the prior's markers (default ``default_labels``). A take lacking one raises
+        ``MarkerSetError`` naming the take's file and the missing markers.
+    min_clip: shortest run of complete frames kept (accelerations need 3).
+    up: vertical axis of the takes (default: detected per take, see ``normalise.vertical_axis``).
+    """
+    takes = list(takes)
+    labels = tuple(labels) if labels is not None else default_labels(takes)
+    blocks, lengths, rates, sources = [], [], [], []
+    for i, take in enumerate(takes):
+        block, runs, axis = _take_block(take, labels, _source_label(take, i), min_clip, up)
+        info = _stat(take.source_path)
+        info.update(clips=[len(lengths), len(lengths) + len(runs)], frames=int(take.n_frames),
+                    kept=int(block.shape[0]), up=int(axis))
+        sources.append(info)
+        blocks.append(block)
+        lengths.extend(runs)
+        rates.extend([float(take.rate)] * len(runs))
+    positions = np.concatenate(blocks) if blocks else np.zeros((0, len(labels), 3), np.float32)
+    clips = np.concatenate([[0], np.cumsum(lengths, dtype=np.int64)]).astype(np.int64)
+    return Prior(labels, positions, clips, np.asarray(rates, dtype=np.float64), sources, levels)
+
+
+def merge_priors(priors: Sequence[Prior], labels: Sequence[str] | None = None) -> Prior:
+    """One prior of several, on their common labels (or ``labels``)."""
+    priors = [p for p in priors if p is not None]
+    if not priors:
+        raise ValueError("no prior to merge")
+    if labels is None:
+        labels = [n for n in priors[0].labels if all(n in p.labels for p in priors)]
+        if not labels:
+            raise MarkerSetError("the priors share no marker label")
+    if len(priors) == 1 and tuple(labels) == priors[0].labels:
+        return priors[0]
+    parts = [p if p.labels == tuple(labels) else p.subset(labels) for p in priors]
+    positions = np.concatenate([p.positions for p in parts])
+    offsets = np.cumsum([0] + [p.n_frames for p in parts])
+    clips = np.concatenate([[0]] + [p.clips[1:] + o for p, o in zip(parts, offsets)]).astype(np.int64)
+    rates = np.concatenate([p.rates for p in parts])
+    sources, clip_offset = [], 0
+    for p in parts:
+        for s in p.sources:
+            s = dict(s)
+            s["clips"] = [s["clips"][0] + clip_offset, s["clips"][1] + clip_offset]
+            sources.append(s)
+        clip_offset += p.n_clips
+    return Prior(tuple(labels), positions, clips, rates, sources, max(p.levels for p in parts))
+
+
+# --------------------------------------------------------------------------------------------- files
+
+def c3d_files(paths: Iterable[str | os.PathLike]) -> list[Path]:
+    """C3D files of the given files and folders (folders searched recursively), sorted, unique."""
+    found: list[Path] = []
+    for path in paths:
+        path = Path(path)
+        if path.is_dir():
+            found.extend(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() == ".c3d")
+        elif path.is_file():
+            found.append(path)
+        else:
+            raise FileNotFoundError(f"{path}: no such file or folder")
+    return sorted({p.resolve() for p in found})
+
+
+def _read(path: Path) -> Take:
+    from .c3d_io import read_c3d  # late import: prior building from takes needs no C3D reader
+
+    return read_c3d(str(path))
+
+
+def _atomic_savez(path: Path, **arrays) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.npz", dir=path.parent)
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def save_prior(prior: Prior, path: str | os.PathLike) -> None:
+    """Write ``prior`` to a ``.npz`` cache (atomically), manifest embedded as JSON."""
+    path = Path(path)
+    manifest = {"version": CACHE_VERSION, "saved": time.time(), "levels": prior.levels,
+                "labels": list(prior.labels), "sources": prior.sources}
+    _atomic_savez(path, positions=prior.positions, clips=prior.clips, rates=prior.rates,
+                  manifest=np.array(json.dumps(manifest)))
+
+
+def read_manifest(path: str | os.PathLike) -> dict:
+    """The JSON manifest of a cache (without loading its arrays)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return json.loads(str(data["manifest"]))
+    except (OSError, KeyError, ValueError) as error:
+        raise ValueError(f"{path}: not a prior cache ({error})") from None
+
+
+def load_prior(path: str | os.PathLike) -> Prior:
+    """Read a cache written by ``save_prior``."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            manifest = json.loads(str(data["manifest"]))
+            if manifest.get("version") != CACHE_VERSION:
+                raise ValueError(f"cache version {manifest.get('version')}, expected {CACHE_VERSION}")
+            positions = data["positions"]
+            clips = data["clips"].astype(np.int64)
+            rates = data["rates"].astype(np.float64)
+    except (OSError, KeyError, ValueError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: not a prior cache ({error})") from None
+    labels = tuple(manifest["labels"])
+    if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3) or clips[-1] != positions.shape[0]:
+        raise ValueError(f"{path}: prior cache is inconsistent (positions {positions.shape}, {len(labels)} labels)")
+    return Prior(labels, positions, clips, rates, manifest["sources"], int(manifest.get("levels", DEFAULT_LEVELS)))
+
+
+def _source_block(prior: Prior, source: dict) -> Prior:
+    """The frames of one cached source as a prior of its own (for incremental updates)."""
+    c0, c1 = source["clips"]
+    f0, f1 = int(prior.clips[c0]), int(prior.clips[c1])
+    s = dict(source)
+    s["clips"] = [0, c1 - c0]
+    return Prior(prior.labels, prior.positions[f0:f1], prior.clips[c0:c1 + 1] - f0, prior.rates[c0:c1],
+                 [s], prior.levels)
+
+
+def _unchanged(source: dict) -> bool:
+    path = source.get("path")
+    if not path or not os.path.isfile(path):
+        return False
+    st = os.stat(path)
+    return st.st_size == source.get("size") and st.st_mtime == source.get("mtime")
+
+
+def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
+                 labels: Sequence[str] | None = None, keep_others: bool = True,
+                 levels: int = DEFAULT_LEVELS) -> Prior:
+    """Bring the cache up to date with the C3D files under ``paths`` and save it.
+
+    Sources already in the cache whose size and mtime are unchanged are reused without reading the
+    file; new and changed files are read. Cached sources outside ``paths`` are kept while their
+    files exist unchanged (``keep_others``), so ``update_prior([new_folder], cache)`` adds a folder.
+    """
+    cache = Path(cache)
+    files = [str(p) for p in c3d_files(paths)]
+    old = load_prior(cache) if cache.exists() else None
+    if old is not None and labels is not None and tuple(labels) != old.labels:
+        old = None  # another marker set: rebuild from the files
+    labels = tuple(labels) if labels is not None else (old.labels if old is not None else None)
+    reuse: dict[str, Prior] = {}
+    if old is not None:
+        for source in old.sources:
+            path = source.get("path")
+            if path and _unchanged(source) and (keep_others or path in files):
+                reuse[path] = _source_block(old, source)
+    to_read = [f for f in files if f not in reuse]
+    takes = [_read(Path(f)) for f in to_read]
+    if labels is None:
+        labels = default_labels(takes)
+    parts = list(reuse.values())
+    if takes:
+        parts.append(build_prior(takes, labels, levels=levels))
+    prior = merge_priors(parts, labels) if parts else build_prior([], labels, levels=levels)
+    prior.levels = levels
+    save_prior(prior, cache)
+    return prior
+
+
+def is_cache(path: str | os.PathLike) -> bool:
+    return Path(path).suffix.lower() == ".npz"
+
+
+def prior_from_paths(paths: Iterable[str | os.PathLike], labels: Sequence[str] | None = None,
+                     levels: int = DEFAULT_LEVELS) -> Prior:
+    """One prior from folders of C3D files, C3D files and ``.npz`` caches (merged on common labels)."""
+    paths = list(paths)
+    caches = [load_prior(p) for p in paths if is_cache(p)]
+    files = c3d_files([p for p in paths if not is_cache(p)])
+    takes = [_read(f) for f in files]
+    parts = list(caches)
+    if takes:
+        take_labels = labels if labels is not None else (caches[0].labels if caches else None)
+        parts.append(build_prior(takes, take_labels, levels=levels))
+    if not parts:
+        raise ValueError("no prior source given")
+    return merge_priors(parts, labels)
+
+
+def describe(prior: Prior) -> str:
+    """A short human-readable summary (``python -m core prior info``)."""
+    seconds = float(np.sum(np.diff(prior.clips) / prior.rates)) if prior.n_clips else 0.0
+    lines = [
+        f"frames: {prior.n_frames} in {prior.n_clips} clips ({seconds:.1f} s), {len(prior.labels)} markers",
+        f"rates: r_max {prior.rate:g} Hz; levels {', '.join(f'{r:g}' for r in prior.level_rates)} Hz",
+        f"memory: {prior.nbytes / 2 ** 20:.1f} MiB (float32 positions)",
+        f"sources: {len(prior.sources)}",
+    ]
+    for s in prior.sources:
+        lines.append(f"  {s.get('path')}: {s.get('kept')} of {s.get('frames')} frames complete")
+    return "\n".join(lines)
