@@ -221,6 +221,10 @@ def _intel_header(buf: bytes, processor: int) -> bytes:
 def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict[str, Group]:
     """Walk the parameter records from ``start`` (after the 4-byte preamble) to the end marker."""
     end = len(buf)
+    blocks = buf[start - 2]
+    # the declared section end; a record whose "next" offset leaves it falls back to its natural end
+    # (the c3d.org SGI sample stores one offset in the wrong byte order)
+    section_end = start - 4 + blocks * BLOCK if blocks and start - 4 + blocks * BLOCK <= end else end
     pos = start
     groups_by_id: dict[int, Group] = {}
     pending: list[tuple[int, Parameter]] = []
@@ -245,6 +249,7 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
                 raise _fail(path, f"parameter section truncated in group {name!r}")
             desc_len = buf[body]
             desc = buf[body + 1:body + 1 + desc_len]
+            natural = body + 1 + desc_len
             gid = -group_id
             if gid in groups_by_id:
                 # a second record for the same group id: keep the first (as other readers do)
@@ -274,12 +279,15 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
                 data = bytes(buf[data_pos:data_pos + size])
             desc_len = buf[data_pos + size]
             desc = bytes(buf[data_pos + size + 1:data_pos + size + 1 + desc_len])
+            natural = data_pos + size + 1 + desc_len
             pending.append((group_id, Parameter(name, ptype, dims, data, desc, locked)))
         if next_offset == 0:
             break
         if next_offset < 0:
             raise _fail(path, f"parameter {name!r} points backwards (offset {next_offset})")
         pos = offset_pos + next_offset
+        if pos + 2 > section_end and natural + 2 <= section_end:
+            pos = natural
     else:
         raise _fail(path, "parameter section does not end")
     groups: dict[str, Group] = {}

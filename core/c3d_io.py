@@ -288,8 +288,8 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     if n <= 65535:
         _set(point, fmt.int_param("FRAMES", [n]))
         point.params.pop("LONG_FRAMES", None)
-    else:  # c3d.org: long counts in POINT:FRAMES as a float, plus LONG_FRAMES and TRIAL for others
-        _set(point, fmt.float_param("FRAMES", [n]))
+    else:  # the true count in POINT:LONG_FRAMES and TRIAL; FRAMES saturates (ezc3d refuses a float FRAMES)
+        _set(point, fmt.int_param("FRAMES", [65535]))
         _set(point, fmt.float_param("LONG_FRAMES", [n]))
     _set(point, fmt.float_param("SCALE", [scale]))
     _set(point, fmt.float_param("RATE", [take.rate]))
