@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DATA ?= ../shared/data
 
-.PHONY: demo test venv clean
+.PHONY: demo test venv clean extension test-blender-legs test-bpy42 test-bpy53
 
 $(VENV)/.installed: requirements.txt
 	$(PYTHON) -m venv $(VENV)
@@ -17,8 +17,28 @@ venv: $(VENV)/.installed
 demo: venv
 	$(PY) scripts/demo.py --data $(DATA)
 
+# The whole suite on bpy 5.0.1, then the Blender tests on the other supported Blender versions.
 test: venv
 	$(PY) -m pytest -q tests
+	$(MAKE) --no-print-directory test-blender-legs
+
+# Blender tests on bpy 4.2 LTS (Python 3.11) and bpy 5.3 (Python 3.13; skipped with a message where
+# no python3.13 exists or bpy 5.3 is not on the package index). Each leg makes its venv on first use.
+BLENDER_TESTS := tests/blender tests/blender_install
+PYTHON313 ?=
+test-blender-legs: test-bpy42 test-bpy53
+
+test-bpy42: venv
+	$(PY) scripts/blender_leg.py --name "bpy 4.2" --python-version 3.11 --python $(PYTHON) \
+		--requirements requirements-bpy42.txt --venv .venv-bpy42 -- -q $(BLENDER_TESTS)
+
+test-bpy53: venv
+	$(PY) scripts/blender_leg.py --name "bpy 5.3" --python-version 3.13 $(if $(PYTHON313),--python $(PYTHON313)) \
+		--optional --requirements requirements-bpy53.txt --venv .venv-bpy53 -- -q $(BLENDER_TESTS)
+
+# Per-platform extension zips in dist/ (downloads the scipy and ezc3d wheels into wheels/).
+extension: venv
+	$(PY) scripts/build_extension.py
 
 clean:
-	rm -rf $(VENV) out dist wheels
+	rm -rf $(VENV) .venv-bpy42 .venv-bpy53 out dist wheels
