@@ -240,9 +240,11 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
             rows_c = source[:, j] == c
             if found and np.isfinite(scores[c, j]):
                 if trial_pattern is pattern:  # same positions in the gap: per-sample profile
-                    profile = np.nanmean(np.where(np.isinf(errors[names[c]][:, :, j]), np.nan,
-                                                  errors[names[c]][:, :, j]), axis=0)
-                    profile = np.where(np.isnan(profile), scores[c, j], profile)
+                    err = errors[names[c]][:, :, j]
+                    ok = np.isfinite(err)
+                    count = ok.sum(axis=0)
+                    profile = np.where(count > 0, np.where(ok, err, 0.0).sum(axis=0) / np.maximum(count, 1),
+                                       scores[c, j])
                 else:
                     profile = np.full(span, scores[c, j])
                 confidence[rows_c, j] = np.exp(-profile[rows_c] / confidence_scale)

@@ -1,0 +1,230 @@
+"""``auto``: self-validation on nearby windows picks the method that is truly better; diagnostics."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.fill import METHODS, CannotFill, EventFill, fill
+from core.gaps import Gap, GapEvent, find_gaps
+from core.methods import auto
+from core.methods._support import empty_answer, event_gaps, rows
+from core.take import Take
+
+RATE = 30.0
+
+
+def shifted_linear(offset_mm: float):
+    """A fake candidate: linear interpolation shifted by ``offset_mm`` along x."""
+    def method(take, event, prior=None, **options):
+        out = empty_answer(event)
+        for column, gap in event_gaps(event):
+            if gap.is_edge:
+                continue
+            a, b = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
+            f = np.arange(1, gap.length + 1)[:, None] / (gap.length + 1)
+            out[rows(event, gap), column] = a + f * (b - a) + np.array([offset_mm, 0.0, 0.0])
+        return EventFill(out, method=f"shift{offset_mm:g}")
+    return method
+
+
+def refuses(take, event, prior=None, **options):
+    raise CannotFill("never fills")
+
+
+def smooth_walk(rng, frames, amplitude=300.0):
+    """Smooth random trajectories (sums of random sines): uncorrelated with everything else."""
+    t = np.arange(frames)[:, None] / RATE
+    out = np.zeros((frames, 3))
+    for _ in range(4):
+        out += amplitude * np.sin(2 * np.pi * rng.uniform(0.3, 1.5, 3) * t + rng.uniform(0, 6, 3))
+    return out
+
+
+def punch(take: Take, marker: int, start: int, stop: int) -> tuple[Take, list[Gap]]:
+    positions = take.positions.copy()
+    positions[start:stop, marker] = np.nan
+    mask = np.zeros(take.missing.shape, dtype=bool)
+    mask[start:stop, marker] = True
+    return take.with_positions(positions), find_gaps(mask)
+
+
+def true_errors(truth: Take, punched: Take, gaps, names) -> dict[str, float]:
+    """Each method's actual mean error (mm) on the punched gap; inf where it left samples missing."""
+    out = {}
+    for name in names:
+        result = fill(punched, gaps=gaps, method=name)
+        g = gaps[0]
+        got = result.positions[g.start:g.stop, g.marker]
+        err = np.linalg.norm(got - truth.positions[g.start:g.stop, g.marker], axis=1)
+        out[name] = float(err.mean()) if np.isfinite(err).all() else np.inf
+    return out
+
+
+def linear_noisy_case(seed=0):
+    """Marker 0 moves on a straight line with 2 mm of measurement noise; the others wander smoothly
+    and independently, so neither donors (rigid) nor correlations (pca) help: linear is best."""
+    rng = np.random.default_rng(seed)
+    frames = 600
+    t = np.arange(frames)[:, None] / RATE
+    positions = np.stack([smooth_walk(rng, frames) + rng.uniform(-500, 500, 3) for _ in range(8)], axis=1)
+    positions[:, 0] = np.array([100.0, -50.0, 900.0]) + np.array([400.0, 250.0, -30.0]) * t
+    positions[:, 0] += rng.normal(0.0, 2.0, (frames, 3))
+    return Take(labels=[f"M{i}" for i in range(8)], positions=positions, rate=RATE)
+
+
+def rigid_case(seed=1):
+    """Markers A-D form a rigid cluster tumbling fast through space; E-G wander independently."""
+    rng = np.random.default_rng(seed)
+    frames = 600
+    t = np.arange(frames) / RATE
+    local = rng.uniform(-120, 120, (4, 3))
+    angle = np.stack([2.1 * t, 1.3 * np.sin(1.7 * t), 0.8 * t], axis=1)
+    cx, cy, cz = np.cos(angle).T
+    sx, sy, sz = np.sin(angle).T
+    rx = np.stack([np.ones_like(t), 0 * t, 0 * t, 0 * t, cx, -sx, 0 * t, sx, cx], 1).reshape(-1, 3, 3)
+    ry = np.stack([cy, 0 * t, sy, 0 * t, np.ones_like(t), 0 * t, -sy, 0 * t, cy], 1).reshape(-1, 3, 3)
+    rz = np.stack([cz, -sz, 0 * t, sz, cz, 0 * t, 0 * t, 0 * t, np.ones_like(t)], 1).reshape(-1, 3, 3)
+    rotation = rz @ ry @ rx
+    centre = np.stack([600 * np.sin(0.9 * t), 400 * np.cos(0.6 * t), 1000 + 150 * np.sin(2.3 * t)], 1)
+    cluster = np.einsum("fij,mj->fmi", rotation, local) + centre[:, None]
+    others = np.stack([smooth_walk(rng, frames) + rng.uniform(-800, 800, 3) for _ in range(3)], axis=1)
+    return Take(labels=list("ABCDEFG"), positions=np.concatenate([cluster, others], axis=1), rate=RATE)
+
+
+def classic(*names):
+    present = [n for n in names if n in METHODS]
+    return present
+
+
+def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
+    monkeypatch.setitem(METHODS, "shift1", shifted_linear(1.0))
+    monkeypatch.setitem(METHODS, "shift10", shifted_linear(10.0))
+    truth = linear_noisy_case()
+    truth.positions[:, 0] -= np.random.default_rng(5).normal(0, 2.0, truth.positions[:, 0].shape) * 0  # keep
+    exact = truth.with_positions(truth.positions.copy())
+    exact.positions[:, 0] = np.array([100.0, -50.0, 900.0]) + np.array([400.0, 250.0, -30.0]) * (
+        np.arange(600)[:, None] / RATE)  # exactly linear: the shifted fills err by exactly their shift
+    punched, gaps = punch(exact, 0, 200, 230)
+    result = fill(punched, gaps=gaps, method="auto", candidates=("shift10", "shift1"))
+    report = result.reports[0]
+    assert report.filled and report.method == "auto:shift1"
+    info = report.info
+    assert info["auto_choice"] == {"M0": "shift1"}
+    assert info["auto_validation_mm"]["shift1"] == pytest.approx(1.0)
+    assert info["auto_validation_mm"]["shift10"] == pytest.approx(10.0)
+    assert info["auto_trials"] == auto.TRIALS and info["auto_trial_seconds"] == pytest.approx(1.0)
+    # Confidence derives from the validation error: exp(-1 mm / 20 mm) on every filled sample.
+    assert np.allclose(result.confidence[200:230, 0], np.exp(-1.0 / auto.CONFIDENCE_SCALE_MM))
+    assert np.array_equal(result.positions[~punched.missing], punched.positions[~punched.missing])
+
+
+def test_linear_motion_with_noise_picks_linear():
+    names = classic("linear", "spline", "rigid", "pca")
+    truth = linear_noisy_case()
+    punched, gaps = punch(truth, 0, 300, 330)
+    actual = true_errors(truth, punched, gaps, names)
+    best = min(actual, key=actual.get)
+    assert best == "linear"
+    runner_up = sorted(actual.values())[1]
+    assert runner_up > 1.5 * actual["linear"]  # the construction is decisive
+    result = fill(punched, gaps=gaps, method="auto", candidates=names)
+    assert result.reports[0].info["auto_choice"] == {"M0": "linear"}
+    assert result.reports[0].method == "auto:linear"
+
+
+def test_rigid_cluster_picks_rigid():
+    if "rigid" not in METHODS:
+        pytest.skip("rigid method not registered yet")
+    names = classic("linear", "spline", "rigid", "pca")
+    truth = rigid_case()
+    punched, gaps = punch(truth, 0, 300, 345)
+    actual = true_errors(truth, punched, gaps, names)
+    assert min(actual, key=actual.get) == "rigid" and actual["rigid"] < 1e-3
+    result = fill(punched, gaps=gaps, method="auto", candidates=names)
+    info = result.reports[0].info
+    assert info["auto_choice"] == {"A": "rigid"}
+    assert info["auto_validation_mm"]["rigid"] < 1e-3
+    assert np.abs(result.positions[300:345, 0] - truth.positions[300:345, 0]).max() < 1e-3
+    assert np.all(result.confidence[300:345, 0] > 0.99)
+
+
+def test_edge_gap_validates_on_a_cropped_edge():
+    if "rigid" not in METHODS:
+        pytest.skip("rigid method not registered yet")
+    truth = rigid_case()
+    punched, gaps = punch(truth, 0, 0, 30)  # no data before: interpolating methods cannot fill it
+    result = fill(punched, gaps=gaps, method="auto", candidates=("linear", "spline", "rigid"))
+    report = result.reports[0]
+    assert report.filled and report.info["auto_choice"] == {"A": "rigid"}
+    assert report.info["auto_trials"] >= 1
+    assert report.info["auto_validation_mm"]["linear"] is None  # it left its trials unfilled
+    assert np.abs(result.positions[:30, 0] - truth.positions[:30, 0]).max() < 1e-3
+
+
+def test_find_trials_are_nearby_disjoint_and_observed():
+    take, gaps = punch(linear_noisy_case(), 2, 300, 330)
+    event = GapEvent(tuple(gaps))
+    trials = auto.find_trials(take, event, 30, count=4, margin=5)
+    assert len(trials) == 4
+    starts = sorted(t.start for t in trials)
+    # Closest first: right before and right after the event (with the margin), then the next ones.
+    assert starts == [300 - 5 - 30 - 30, 300 - 5 - 30, 330 + 5, 330 + 5 + 30]
+    for trial in trials:
+        assert (trial.lo, trial.hi) == (0, take.n_frames)
+        assert not take.missing[trial.start - 5:trial.start + 35, 2].any()
+
+
+def test_failing_candidate_is_reported_and_skipped(monkeypatch):
+    monkeypatch.setitem(METHODS, "refuses", refuses)
+    truth = linear_noisy_case()
+    punched, gaps = punch(truth, 0, 300, 330)
+    result = fill(punched, gaps=gaps, method="auto", candidates=("refuses", "linear"))
+    info = result.reports[0].info
+    assert result.reports[0].filled and info["auto_choice"] == {"M0": "linear"}
+    assert info["auto_validation_mm"]["refuses"] is None
+    assert "refuses: never fills" in info["auto_note"]
+
+
+def test_no_trial_window_uses_the_fallback_order_and_says_so():
+    truth = linear_noisy_case()
+    short = truth.with_positions(truth.positions[:48].copy())  # 1.6 s take
+    punched, gaps = punch(short, 0, 9, 39)  # 1 s gap, 0.3 s of data each side
+    result = fill(punched, gaps=gaps, method="auto", candidates=("linear", "spline"))
+    report = result.reports[0]
+    assert report.filled and report.info["auto_trials"] == 0
+    assert "fallback order spline > linear" in report.info["auto_note"]
+    assert report.info["auto_choice"] == {"M0": "spline"}
+    conf = result.confidence[9:39, 0]
+    assert np.all((conf > 0) & (conf <= 0.5))
+
+
+def test_long_event_falls_back_to_shorter_trials():
+    truth = linear_noisy_case()
+    short = truth.with_positions(truth.positions[:150].copy())  # 5 s take
+    punched, gaps = punch(short, 0, 20, 110)  # 3 s gap: no 3 s window with margins is left
+    result = fill(punched, gaps=gaps, method="auto", candidates=("linear", "spline"))
+    info = result.reports[0].info
+    assert info["auto_trials"] >= 1 and info["auto_trial_seconds"] < 3.0
+    assert "no 3.00 s window for validation" in info["auto_note"]
+    assert result.reports[0].filled
+
+
+@pytest.mark.parametrize("mode", auto.MODES)
+def test_modes_fill_every_sample_of_a_body_part_event(mode):
+    truth = linear_noisy_case()
+    positions = truth.positions.copy()
+    positions[200:240, 0] = np.nan
+    positions[210:250, 1] = np.nan
+    punched = truth.with_positions(positions)
+    result = fill(punched, method="auto", mode=mode, candidates=classic("linear", "spline", "pca"))
+    assert result.filled[punched.missing].all()
+    assert np.array_equal(result.positions[~punched.missing], punched.positions[~punched.missing])
+    assert ((result.confidence >= 0) & (result.confidence <= 1)).all()
+    assert result.reports[0].info["auto_mode"] == mode
+    assert set(result.reports[0].info["auto_choice"]) == {"M0", "M1"}
+
+
+def test_unknown_mode_is_refused():
+    take, gaps = punch(linear_noisy_case(), 0, 300, 330)
+    with pytest.raises(ValueError, match="unknown auto mode"):
+        fill(take, gaps=gaps, method="auto", mode="nosuch")
