@@ -1,0 +1,73 @@
+"""File > Export > C3D: the take back from the keys, written by core with the source file as template."""
+from __future__ import annotations
+
+import os
+
+import bpy
+from bpy.props import BoolProperty, StringProperty
+from bpy_extras.io_utils import ExportHelper
+
+from ..core.c3d_io import write_c3d
+from ..core.errors import C3DError
+from . import take_data
+
+
+class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
+    """Export the take to C3D: observed and filled samples as data, still-missing samples as invalid"""
+
+    bl_idname = "mocap_gapfill.export_c3d"
+    bl_label = "Export C3D"
+    bl_options = {'REGISTER'}
+
+    filename_ext = ".c3d"
+    filter_glob: StringProperty(default="*.c3d;*.C3D", options={'HIDDEN'})
+    overwrite_source: BoolProperty(
+        name="Allow Overwriting the Source File", default=False,
+        description="Let the export replace the C3D file the take was imported from",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return take_data.active_root(context) is not None
+
+    def invoke(self, context, event):
+        root = take_data.active_root(context)
+        source = str(root.get("mocap_source", "")) if root is not None else ""
+        if source and not self.filepath:
+            stem, _ = os.path.splitext(source)
+            self.filepath = stem + "_filled.c3d"  # a new file by default, next to the source
+        return super().invoke(context, event)
+
+    def execute(self, context):
+        root = take_data.active_root(context)
+        if root is None:
+            self.report({'ERROR'}, "no take to export")
+            return {'CANCELLED'}
+        path = bpy.path.abspath(self.filepath)
+        try:
+            take, generated = take_data.read(root, include_generated=True)
+        except take_data.SceneTakeError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        source = take.source_path
+        if source and not os.path.isfile(source):
+            self.report({'ERROR'}, f"{os.path.basename(path)}: the source file {source} (the template) is missing")
+            return {'CANCELLED'}
+        is_source = bool(source) and os.path.exists(path) and os.path.samefile(path, source)
+        if is_source and not self.overwrite_source:
+            self.report({'ERROR'}, f"{os.path.basename(path)} is the take's source file; choose another name "
+                                   "or enable Allow Overwriting the Source File")
+            return {'CANCELLED'}
+        try:
+            # ExportHelper already asked before replacing another existing file.
+            write_c3d(take, path, overwrite=True)
+        except (C3DError, OSError, ValueError) as error:
+            self.report({'ERROR'}, str(error).splitlines()[0])
+            return {'CANCELLED'}
+        missing = int(take.missing.sum())
+        self.report({'INFO'}, f"Exported {os.path.basename(path)}: {take.n_markers} markers, {take.n_frames} frames, "
+                              f"{int(generated.sum())} filled and {missing} missing samples")
+        return {'FINISHED'}
+
+
+classes = (MOCAP_GAPFILL_OT_export_c3d,)

@@ -1,0 +1,147 @@
+"""The gap list of the panel, derived from the keys: a gap is a run of samples with no observed key.
+
+``refresh`` reads the keys with ``foreach_get`` (x channel only), lets ``core.gaps`` find the runs,
+and rebuilds the scene's ``mocap_gapfill.gaps`` collection. A gap whose samples all carry GENERATED
+keys is shown as filled, with the method and confidence the fill stored on the take root.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import bpy
+from bpy.props import IntProperty
+
+from ..core.gaps import find_gaps
+from ..core.markerset import body_part
+from . import take_data
+
+
+@dataclass(frozen=True)
+class Summary:
+    n_gaps: int
+    n_filled: int
+    missing_percent: float  # samples without any key (filled samples count as present)
+
+
+def observed_gaps(root):
+    """(gaps of the observed keys, keyed mask, generated mask)."""
+    keyed, generated = take_data.key_masks(root)
+    return find_gaps(~keyed | generated), keyed, generated
+
+
+def refresh(scene, root) -> Summary:
+    settings = scene.mocap_gapfill
+    items = settings.gaps
+    items.clear()
+    if root is None:
+        settings.missing_percent = 0.0
+        settings.gap_index = -1
+        return Summary(0, 0, 0.0)
+    gaps, keyed, generated = observed_gaps(root)
+    labels = take_data.labels(root)
+    rate = float(root["mocap_rate"])
+    start = take_data.frame_start(root)
+    records = take_data.fill_records(root)
+    n_filled = 0
+    settings.is_refreshing = True  # keep gap_index's update (select + jump) quiet while rebuilding
+    try:
+        for gap in gaps:
+            item = items.add()
+            label = labels[gap.marker]
+            item.marker = label
+            item.body_part = body_part(label) or "other"
+            item.marker_index = gap.marker
+            item.start = gap.start
+            item.stop = gap.stop
+            item.frame_start = start + gap.start
+            item.frame_end = start + gap.stop - 1
+            item.seconds = gap.length / rate
+            item.edge = gap.is_edge
+            span = generated[gap.start:gap.stop, gap.marker]
+            if span.all():
+                record = records.get(take_data.gap_key(label, gap.start, gap.stop), {})
+                item.status = 'FILLED'
+                item.method = str(record.get("method", "?"))
+                item.confidence = float(record.get("confidence", 0.0))
+                n_filled += 1
+            else:
+                item.status = 'PARTIAL' if span.any() else 'UNFILLED'
+                item.method = ""
+                item.confidence = 0.0
+        settings.missing_percent = 100.0 * float((~keyed).mean()) if keyed.size else 0.0
+        settings.observed_missing_percent = 100.0 * float((~keyed | generated).mean()) if keyed.size else 0.0
+        if settings.gap_index >= len(items):
+            settings.gap_index = len(items) - 1
+    finally:
+        settings.is_refreshing = False
+    settings.take = root
+    return Summary(len(gaps), n_filled, settings.missing_percent)
+
+
+def select_gap(context, index: int) -> None:
+    """Select the gap's marker (only it) and move the playhead to the gap's first frame."""
+    settings = context.scene.mocap_gapfill
+    if not 0 <= index < len(settings.gaps):
+        return
+    item = settings.gaps[index]
+    root = settings.take
+    if not take_data.is_root(root):
+        return
+    try:
+        obj = take_data.markers(root)[item.marker_index]
+    except (take_data.SceneTakeError, IndexError):
+        return
+    view_layer = context.view_layer
+    for other in view_layer.objects.selected:
+        other.select_set(False)
+    if view_layer.objects.get(obj.name) is not None:
+        obj.select_set(True)
+        view_layer.objects.active = obj
+    context.scene.frame_set(item.frame_start)
+
+
+class MOCAP_GAPFILL_OT_refresh_gaps(bpy.types.Operator):
+    """Rebuild the gap list from the keys of the take (after editing keys by hand)"""
+
+    bl_idname = "mocap_gapfill.refresh_gaps"
+    bl_label = "Refresh Gaps"
+    bl_options = {'REGISTER'}
+
+    @classmethod
+    def poll(cls, context):
+        return take_data.active_root(context) is not None
+
+    def execute(self, context):
+        try:
+            summary = refresh(context.scene, take_data.active_root(context))
+        except take_data.SceneTakeError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{summary.n_gaps} gaps, {summary.n_filled} filled")
+        return {'FINISHED'}
+
+
+class MOCAP_GAPFILL_OT_select_gap(bpy.types.Operator):
+    """Select a gap's marker and move the playhead to the gap"""
+
+    bl_idname = "mocap_gapfill.select_gap"
+    bl_label = "Go to Gap"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    index: IntProperty(name="Index", default=-1, description="Row of the gap list (-1: the active row)")
+
+    @classmethod
+    def poll(cls, context):
+        return len(context.scene.mocap_gapfill.gaps) > 0
+
+    def execute(self, context):
+        settings = context.scene.mocap_gapfill
+        index = settings.gap_index if self.index < 0 else self.index
+        if not 0 <= index < len(settings.gaps):
+            self.report({'ERROR'}, "no gap selected")
+            return {'CANCELLED'}
+        select_gap(context, index)
+        return {'FINISHED'}
+
+
+classes = (MOCAP_GAPFILL_OT_refresh_gaps, MOCAP_GAPFILL_OT_select_gap)

@@ -1,0 +1,282 @@
+"""A take in the scene: build it from a ``core.Take`` and read it back from the keys.
+
+Representation (DESIGN §5): a collection per take holding a root empty (custom properties carry the
+metadata) and one child empty per marker, named by its clean label, whose location keys are the
+observed samples in metres (plus ``GENERATED`` keys for filled samples). A gap is a sample frame with
+no key. Each marker also has a derived constant-interpolation ``empty_display_size`` channel that is
+0 on missing samples, so an unfilled gap shows the marker as missing instead of sliding it along the
+straight line between the keys around the gap, while the marker stays selectable and its F-curves
+stay listed in the Graph Editor (a keyed ``hide_viewport`` would hide both).
+"""
+from __future__ import annotations
+
+import os
+
+import bpy
+import numpy as np
+
+from ..core.take import Take
+from . import keys
+from .anim_compat import CONSTANT, FILL_KEY, fcurves, find_fcurve, new_fcurve
+
+ROOT_FLAG = "mocap_gapfill_take"
+LABEL = "mocap_label"
+FILLS = "mocap_fills"  # root property: per filled gap "label|start|stop" -> {method, confidence}
+MM = 0.001  # metres per millimetre
+
+
+class SceneTakeError(Exception):
+    """The take in the scene is not usable (e.g. a marker object was deleted); the message says why."""
+
+
+# ---- finding takes ---------------------------------------------------------------------------------
+
+def is_root(obj) -> bool:
+    return obj is not None and obj.get(ROOT_FLAG) is not None
+
+
+def root_of(obj):
+    """The take root of a root or marker object, else None."""
+    if obj is None:
+        return None
+    if is_root(obj):
+        return obj
+    if obj.get(LABEL) is not None and is_root(obj.parent):
+        return obj.parent
+    return None
+
+
+def scene_roots(scene) -> list:
+    return [obj for obj in scene.objects if is_root(obj)]
+
+
+def active_root(context):
+    """The take the user works on: the active object's take, else the panel's take, else the only one."""
+    root = root_of(getattr(context, "active_object", None))
+    if root is not None:
+        return root
+    settings = getattr(context.scene, "mocap_gapfill", None)
+    chosen = getattr(settings, "take", None) if settings is not None else None
+    if is_root(chosen) and context.scene.objects.get(chosen.name) is not None:
+        return chosen
+    roots = scene_roots(context.scene)
+    return roots[0] if len(roots) == 1 else None
+
+
+def labels(root) -> list[str]:
+    return [str(label) for label in root["mocap_labels"]]
+
+
+def markers(root) -> list:
+    """The marker objects of ``root`` in the take's marker order."""
+    by_label = {child.get(LABEL): child for child in root.children if child.get(LABEL) is not None}
+    missing = [label for label in labels(root) if label not in by_label]
+    if missing:
+        raise SceneTakeError(f"take {root.name!r}: marker object(s) {', '.join(missing[:5])} were deleted")
+    return [by_label[label] for label in labels(root)]
+
+
+def frame_start(root) -> int:
+    return int(root["mocap_frame_start"])
+
+
+def n_frames(root) -> int:
+    return int(root["mocap_n_frames"])
+
+
+def unit(root) -> float:
+    """Blender units per millimetre."""
+    return float(root["mocap_unit"])
+
+
+# ---- building --------------------------------------------------------------------------------------
+
+def build(context, take: Take, name: str, scale: float = 1.0, start: int | None = None,
+          marker_size: float = 0.02) -> bpy.types.Object:
+    """Create the collection, root and marker empties of ``take`` with keys on every observed sample.
+
+    scale: multiplies the conversion to metres (1 = true size). start: Blender frame of the take's
+    first sample (default: the file's first frame number).
+    """
+    start = take.first_frame if start is None else int(start)
+    factor = MM * scale
+    collection = bpy.data.collections.new(name)
+    context.scene.collection.children.link(collection)
+    root = bpy.data.objects.new(name, None)
+    root.empty_display_type = 'ARROWS'
+    root.empty_display_size = 0.2
+    collection.objects.link(root)
+    root[ROOT_FLAG] = 1
+    root["mocap_source"] = os.path.abspath(take.source_path) if take.source_path else ""
+    root["mocap_rate"] = float(take.rate)
+    root["mocap_units"] = take.units
+    root["mocap_first_frame"] = int(take.first_frame)
+    root["mocap_frame_start"] = start
+    root["mocap_n_frames"] = int(take.n_frames)
+    root["mocap_unit"] = factor
+    root["mocap_marker_size"] = float(marker_size)
+    root["mocap_labels"] = list(take.labels)
+    root["mocap_original_labels"] = list(take.original_labels)
+    root["mocap_unlabelled"] = [int(u) for u in take.unlabelled]
+    root[FILLS] = {}
+
+    frames = np.arange(take.n_frames, dtype=np.float32) + start
+    observed = ~take.missing
+    for m, label in enumerate(take.labels):
+        obj = bpy.data.objects.new(label, None)
+        obj.empty_display_type = 'SPHERE'
+        obj.empty_display_size = marker_size
+        obj[LABEL] = label
+        collection.objects.link(obj)
+        obj.parent = root
+        seen = observed[:, m]
+        curves = fcurves(obj, ensure=True)
+        co = np.empty((int(seen.sum()), 2), dtype=np.float32)
+        co[:, 0] = frames[seen]
+        for axis in range(3):
+            co[:, 1] = take.positions[seen, m, axis] * factor
+            keys.write(new_fcurve(curves, "location", axis, label), co)
+        if seen.any():
+            obj.location = take.positions[np.argmax(seen), m] * factor
+        _write_visibility(obj, seen, start, marker_size, curves)
+    return root
+
+
+def _write_visibility(obj, present: np.ndarray, start: int, size: float, curves=None) -> None:
+    """Key ``empty_display_size``: ``size`` where the marker has a sample, 0 where it is missing."""
+    curves = curves if curves is not None else fcurves(obj, ensure=True)
+    curve = curves.find("empty_display_size")
+    if curve is None:
+        curve = new_fcurve(curves, "empty_display_size", 0, obj.get(LABEL, ""))
+    present = np.asarray(present, dtype=bool)
+    changes = np.flatnonzero(present[1:] != present[:-1]) + 1
+    at = np.concatenate(([0], changes)) if len(present) else np.zeros(0, dtype=int)
+    co = np.column_stack((at + start, np.where(present[at], size, 0.0)))
+    keys.write(curve, co, interpolation=CONSTANT)
+
+
+# ---- reading ---------------------------------------------------------------------------------------
+
+def _samples(root, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sample indices of key frames and which of them fall on a sample of the take."""
+    rel = frames.astype(np.float64) - frame_start(root)
+    index = np.rint(rel).astype(np.int64)
+    valid = (np.abs(rel - index) < 1e-3) & (index >= 0) & (index < n_frames(root))
+    return index, valid
+
+
+def key_masks(root) -> tuple[np.ndarray, np.ndarray]:
+    """(keyed, generated): (frames, markers) bool from the x-location keys only (fast: the gap list)."""
+    n = n_frames(root)
+    objs = markers(root)
+    keyed = np.zeros((n, len(objs)), dtype=bool)
+    generated = np.zeros((n, len(objs)), dtype=bool)
+    for m, obj in enumerate(objs):
+        curve = find_fcurve(obj, "location", 0)
+        if curve is None:
+            continue
+        co = keys.read_co(curve)
+        index, valid = _samples(root, co[:, 0])
+        keyed[index[valid], m] = True
+        kind = keys.read_types(curve)
+        generated[index[valid & (kind == FILL_KEY)], m] = True
+    return keyed, generated
+
+
+def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:
+    """The take from the keys, and a (frames, markers) mask of samples that come from GENERATED keys.
+
+    include_generated=False leaves filled samples NaN: the take as observed.
+    A sample counts only when all three location channels have a key on it.
+    """
+    n = n_frames(root)
+    objs = markers(root)
+    factor = unit(root)
+    positions = np.full((n, len(objs), 3), np.nan)
+    generated = np.zeros((n, len(objs)), dtype=bool)
+    for m, obj in enumerate(objs):
+        for axis in range(3):
+            curve = find_fcurve(obj, "location", axis)
+            if curve is None:
+                positions[:, m] = np.nan
+                break
+            co, kind, _ = keys.read(curve)
+            index, valid = _samples(root, co[:, 0])
+            gen = kind == FILL_KEY
+            use = valid if include_generated else valid & ~gen
+            column = np.full(n, np.nan)
+            column[index[use]] = co[use, 1] / factor
+            positions[:, m, axis] = column
+            if axis == 0:
+                generated[index[valid & gen], m] = True
+    missing = np.isnan(positions).any(axis=2)
+    positions[missing] = np.nan
+    generated &= ~missing
+    take = Take(
+        labels=labels(root), positions=positions, rate=float(root["mocap_rate"]),
+        first_frame=int(root["mocap_first_frame"]), units=str(root["mocap_units"]),
+        original_labels=[str(s) for s in root["mocap_original_labels"]],
+        unlabelled=np.array([bool(u) for u in root["mocap_unlabelled"]], dtype=bool),
+        source_path=str(root["mocap_source"]) or None,
+    )
+    return take, generated
+
+
+# ---- writing fills back ----------------------------------------------------------------------------
+
+def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
+            values: np.ndarray | None = None) -> int:
+    """Delete the GENERATED keys of one marker on samples ``drop`` and add GENERATED keys.
+
+    drop: (frames,) bool. add: (frames,) bool of samples to key with ``values`` (frames, 3) mm.
+    Observed (non-GENERATED) keys are never touched. Returns the number of samples keyed.
+    """
+    obj = markers(root)[marker]
+    start = frame_start(root)
+    factor = unit(root)
+    n_add = 0
+    for axis in range(3):
+        curve = find_fcurve(obj, "location", axis, ensure=True, group=obj.get(LABEL, ""))
+        co, kind, interpolation = keys.read(curve)
+        index, valid = _samples(root, co[:, 0])
+        keep = ~((kind == FILL_KEY) & valid & drop[np.clip(index, 0, len(drop) - 1)])
+        co, kind, interpolation = co[keep], kind[keep], interpolation[keep]
+        if add is not None and add.any():
+            new = np.flatnonzero(add)
+            n_add = len(new)
+            new_co = np.column_stack((new + start, values[new, axis] * factor)).astype(np.float32)
+            co = np.concatenate((co, new_co))
+            kind = np.concatenate((kind, np.full(len(new), FILL_KEY, dtype=np.uint8)))
+            interpolation = np.concatenate((interpolation, np.full(len(new), keys.LINEAR, dtype=np.uint8)))
+            order = np.argsort(co[:, 0], kind="stable")
+            co, kind, interpolation = co[order], kind[order], interpolation[order]
+        keys.write(curve, co, kind, interpolation)
+    return n_add
+
+
+def refresh_visibility(root, marker_indices=None) -> None:
+    """Re-derive the display-size channel of markers from their keys (after a fill or remove)."""
+    keyed, _ = key_masks(root)
+    objs = markers(root)
+    size = float(root.get("mocap_marker_size", 0.02))
+    for m in (range(len(objs)) if marker_indices is None else marker_indices):
+        _write_visibility(objs[m], keyed[:, m], frame_start(root), size)
+    tag_update(root)
+
+
+def tag_update(root) -> None:
+    """Tell the depsgraph the markers' animation changed."""
+    for obj in markers(root):
+        adt = obj.animation_data
+        if adt is not None and adt.action is not None:
+            adt.action.update_tag()
+        obj.update_tag(refresh={'OBJECT', 'TIME'})
+
+
+def gap_key(label: str, start: int, stop: int) -> str:
+    return f"{label}|{start}|{stop}"
+
+
+def fill_records(root) -> dict:
+    records = root.get(FILLS)
+    return records.to_dict() if records is not None and hasattr(records, "to_dict") else {}

@@ -1,0 +1,182 @@
+"""The "Mocap" tab of the 3D Viewport sidebar, the gap list, and the File > Import / Export entries."""
+from __future__ import annotations
+
+import os
+
+import bpy
+from bpy.props import EnumProperty
+
+from ..operators import prior, take_data
+
+PARTS = (
+    ('ALL', "All Body Parts", ""),
+    ('head', "Head", ""), ('torso', "Torso", ""), ('pelvis', "Pelvis", ""),
+    ('left_arm', "Left Arm", ""), ('right_arm', "Right Arm", ""),
+    ('left_leg', "Left Leg", ""), ('right_leg', "Right Leg", ""), ('other', "Other", ""),
+)
+
+
+def status_text(item) -> str:
+    if item.status == 'FILLED':
+        return f"{item.method} {item.confidence:.2f}"
+    return "partly filled" if item.status == 'PARTIAL' else "unfilled"
+
+
+class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
+    """Gaps: marker, frames, seconds, status; filter by marker name and body part, sort by column."""
+
+    filter_part: EnumProperty(name="Body Part", items=PARTS, default='ALL')
+    sort_key: EnumProperty(name="Sort By", default='MARKER', items=(
+        ('MARKER', "Marker", "Marker name, then start frame"),
+        ('START', "Start", "Start frame"),
+        ('LENGTH', "Length", "Gap length"),
+        ('STATUS', "Status", "Unfilled first"),
+    ))
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        row = layout.row(align=True)
+        row.label(text=item.marker, icon='CHECKMARK' if item.status == 'FILLED' else 'ERROR')
+        row.label(text=f"{item.frame_start}-{item.frame_end}")
+        row.label(text=f"{item.seconds:.2f} s")
+        row.label(text=status_text(item))
+
+    def draw_filter(self, context, layout):
+        row = layout.row(align=True)
+        row.prop(self, "filter_name", text="")
+        row.prop(self, "use_filter_invert", text="", icon='ARROW_LEFTRIGHT')
+        row = layout.row(align=True)
+        row.prop(self, "filter_part", text="")
+        row.prop(self, "sort_key", text="")
+        row.prop(self, "use_filter_sort_reverse", text="", icon='SORT_DESC')
+
+    def filter_items(self, context, data, propname):
+        items = getattr(data, propname)
+        helper = bpy.types.UI_UL_list
+        flags = helper.filter_items_by_name(self.filter_name, self.bitflag_filter_item, items, "marker") \
+            if self.filter_name else [self.bitflag_filter_item] * len(items)
+        if self.filter_part != 'ALL':
+            flags = [f if item.body_part == self.filter_part else 0 for f, item in zip(flags, items)]
+        keys = {
+            'MARKER': lambda i: (items[i].marker, items[i].start),
+            'START': lambda i: (items[i].start, items[i].marker),
+            'LENGTH': lambda i: (-(items[i].stop - items[i].start), items[i].start),
+            'STATUS': lambda i: (items[i].status != 'UNFILLED', items[i].start),
+        }
+        order = sorted(range(len(items)), key=keys[self.sort_key])
+        new_order = [0] * len(items)
+        for position, index in enumerate(order):
+            new_order[index] = position
+        return flags, new_order
+
+
+class MocapPanel:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Mocap"
+
+
+class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
+    bl_label = "Take"
+
+    def draw(self, context):
+        layout = self.layout
+        root = take_data.active_root(context)
+        if root is None:
+            layout.label(text="No take in the scene", icon='INFO')
+            layout.operator("mocap_gapfill.import_c3d", icon='IMPORT')
+            return
+        settings = context.scene.mocap_gapfill
+        source = str(root.get("mocap_source", ""))
+        col = layout.column(align=True)
+        col.label(text=os.path.basename(source) or root.name, icon='FILE')
+        col.label(text=f"Markers: {len(take_data.labels(root))}")
+        col.label(text=f"Frames: {take_data.n_frames(root)} "
+                       f"({take_data.frame_start(root)}-{take_data.frame_start(root) + take_data.n_frames(root) - 1})")
+        col.label(text=f"Rate: {float(root['mocap_rate']):g} Hz")
+        col.label(text=f"Missing: {settings.observed_missing_percent:.1f} % in the file, "
+                       f"{settings.missing_percent:.1f} % now")
+        row = layout.row(align=True)
+        row.operator("mocap_gapfill.import_c3d", text="Import", icon='IMPORT')
+        row.operator("mocap_gapfill.export_c3d", text="Export", icon='EXPORT')
+
+
+class MOCAP_GAPFILL_PT_gaps(MocapPanel, bpy.types.Panel):
+    bl_label = "Gaps"
+
+    @classmethod
+    def poll(cls, context):
+        return take_data.active_root(context) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.mocap_gapfill
+        gaps = settings.gaps
+        unfilled = sum(1 for g in gaps if g.status != 'FILLED')
+        row = layout.row()
+        row.label(text=f"{len(gaps)} gaps, {unfilled} unfilled")
+        row.operator("mocap_gapfill.refresh_gaps", text="", icon='FILE_REFRESH')
+        if not gaps:
+            layout.label(text="No gaps: every sample has a key", icon='CHECKMARK')
+            return
+        layout.template_list("MOCAP_GAPFILL_UL_gaps", "", settings, "gaps", settings, "gap_index", rows=6)
+        if 0 <= settings.gap_index < len(gaps):
+            item = gaps[settings.gap_index]
+            col = layout.column(align=True)
+            col.label(text=f"{item.marker} ({item.body_part}): frames {item.frame_start}-{item.frame_end}, "
+                           f"{item.seconds:.2f} s{', edge gap' if item.edge else ''}")
+            col.label(text=f"Status: {status_text(item)}")
+
+
+class MOCAP_GAPFILL_PT_fill(MocapPanel, bpy.types.Panel):
+    bl_label = "Fill"
+
+    @classmethod
+    def poll(cls, context):
+        return take_data.active_root(context) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.mocap_gapfill
+        col = layout.column()
+        col.use_property_split = True
+        col.prop(settings, "method")
+        col.prop(settings, "scope")
+        col.prop(settings, "max_gap")
+        col.prop(settings, "prior_source", expand=True)
+        if settings.prior_source == 'LIBRARY':
+            layout.label(text=prior.cache_summary(), icon='ASSET_MANAGER')
+        row = layout.row(align=True)
+        row.scale_y = 1.4
+        op = row.operator("mocap_gapfill.fill_gaps", icon='MOD_SMOOTH')
+        op.method = settings.method
+        op.scope = settings.scope
+        op.max_gap = settings.max_gap
+        op.prior_source = settings.prior_source
+        row = layout.row(align=True)
+        op = row.operator("mocap_gapfill.remove_fill", icon='TRASH')
+        op.scope = settings.scope
+
+
+def menu_import(self, context):
+    self.layout.operator("mocap_gapfill.import_c3d", text="C3D Markers (.c3d)")
+
+
+def menu_export(self, context):
+    self.layout.operator("mocap_gapfill.export_c3d", text="C3D Markers (.c3d)")
+
+
+classes = (MOCAP_GAPFILL_UL_gaps, MOCAP_GAPFILL_PT_take, MOCAP_GAPFILL_PT_gaps, MOCAP_GAPFILL_PT_fill)
+
+_register, _unregister = bpy.utils.register_classes_factory(classes)
+
+
+def register() -> None:
+    _register()
+    bpy.types.TOPBAR_MT_file_import.append(menu_import)
+    bpy.types.TOPBAR_MT_file_export.append(menu_export)
+
+
+def unregister() -> None:
+    bpy.types.TOPBAR_MT_file_export.remove(menu_export)
+    bpy.types.TOPBAR_MT_file_import.remove(menu_import)
+    _unregister()

@@ -1,0 +1,39 @@
+"""Add-on preferences: the prior library folders, building the prior, and where its cache lives."""
+from __future__ import annotations
+
+import bpy
+from bpy.props import CollectionProperty, StringProperty
+
+from ..operators import prior
+
+
+class MOCAP_GAPFILL_PG_folder(bpy.types.PropertyGroup):
+    path: StringProperty(name="Folder", subtype='DIR_PATH', description="A folder of C3D takes (searched recursively)")
+
+
+class MOCAP_GAPFILL_AP_preferences(bpy.types.AddonPreferences):
+    bl_idname = prior.ADDON
+
+    library_folders: CollectionProperty(type=MOCAP_GAPFILL_PG_folder)
+
+    def draw(self, context):
+        layout = self.layout
+        box = layout.box()
+        box.label(text="Prior Library", icon='ASSET_MANAGER')
+        for index, item in enumerate(self.library_folders):
+            row = box.row(align=True)
+            row.prop(item, "path", text="")
+            row.operator("mocap_gapfill.library_folder_remove", text="", icon='X').index = index
+        box.operator("mocap_gapfill.library_folder_add", icon='ADD')
+        row = box.row()
+        row.enabled = len(self.library_folders) > 0
+        row.operator("mocap_gapfill.build_prior", icon='FILE_REFRESH')
+        box.label(text=prior.cache_summary())
+        col = box.column(align=True)
+        col.enabled = False
+        col.label(text=f"Cache: {prior.cache_path()}")
+
+
+classes = (MOCAP_GAPFILL_PG_folder, MOCAP_GAPFILL_AP_preferences)
+
+register, unregister = bpy.utils.register_classes_factory(classes)

@@ -1,0 +1,78 @@
+"""Scene settings of the panel: the active take, its gap list and the Fill box's options."""
+from __future__ import annotations
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
+
+from ..operators import fill, gap_list, take_data
+
+STATUS = (
+    ('UNFILLED', "Unfilled", "No key on these samples"),
+    ('PARTIAL', "Partly Filled", "Some samples of the gap carry GENERATED keys"),
+    ('FILLED', "Filled", "Every sample carries a GENERATED key"),
+)
+
+
+class MOCAP_GAPFILL_PG_gap(bpy.types.PropertyGroup):
+    """One row of the gap list (derived from the keys; rebuilt by Refresh)."""
+
+    marker: StringProperty(name="Marker")
+    body_part: StringProperty(name="Body Part")
+    marker_index: IntProperty()
+    start: IntProperty(description="First missing sample (index into the take)")
+    stop: IntProperty(description="One past the last missing sample")
+    frame_start: IntProperty(name="Start")
+    frame_end: IntProperty(name="End")
+    seconds: FloatProperty(name="Seconds", precision=2)
+    edge: BoolProperty(name="Edge Gap", description="Touches the first or last sample of the take")
+    status: EnumProperty(name="Status", items=STATUS, default='UNFILLED')
+    method: StringProperty(name="Method")
+    confidence: FloatProperty(name="Confidence", min=0.0, max=1.0, precision=2)
+
+
+def _take_poll(self, obj):
+    return take_data.is_root(obj)
+
+
+def _gap_index_update(self, context):
+    if not self.is_refreshing:
+        gap_list.select_gap(context, self.gap_index)
+
+
+def _method_items(self, context):
+    return fill.method_items(self, context)
+
+
+class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
+    take: PointerProperty(name="Take", type=bpy.types.Object, poll=_take_poll,
+                          description="Root empty of the take the panel shows")
+    gaps: CollectionProperty(type=MOCAP_GAPFILL_PG_gap)
+    gap_index: IntProperty(name="Gap", default=-1, update=_gap_index_update,
+                           description="Selecting a gap selects its marker and moves the playhead to it")
+    is_refreshing: BoolProperty(default=False, options={'HIDDEN', 'SKIP_SAVE'})
+    missing_percent: FloatProperty(name="Missing", subtype='PERCENTAGE', precision=1,
+                                   description="Samples without a key (filled samples count as present)")
+    observed_missing_percent: FloatProperty(name="Missing in the File", subtype='PERCENTAGE', precision=1,
+                                            description="Samples without an observed key")
+    # The Fill box; the Fill button passes these to mocap_gapfill.fill_gaps.
+    method: EnumProperty(name="Method", items=_method_items, description="Fill method")
+    scope: EnumProperty(name="Scope", items=fill.SCOPES, default='ALL')
+    max_gap: FloatProperty(name="Max Gap", default=0.0, min=0.0, soft_max=10.0, unit='TIME_ABSOLUTE',
+                           description="Leave gaps longer than this many seconds unfilled (0: no limit)")
+    prior_source: EnumProperty(name="Prior", items=fill.PRIOR_SOURCES, default='TAKE')
+
+
+classes = (MOCAP_GAPFILL_PG_gap, MOCAP_GAPFILL_PG_settings)
+
+_register, _unregister = bpy.utils.register_classes_factory(classes)
+
+
+def register() -> None:
+    _register()
+    bpy.types.Scene.mocap_gapfill = PointerProperty(type=MOCAP_GAPFILL_PG_settings)
+
+
+def unregister() -> None:
+    del bpy.types.Scene.mocap_gapfill
+    _unregister()
