@@ -44,6 +44,10 @@ def _dec_to_ieee(raw: np.ndarray) -> np.ndarray:
     return values
 
 
+def _s8(byte: int) -> int:
+    return byte - 256 if byte > 127 else byte
+
+
 def _floats(buf, offset: int, count: int, processor: int) -> np.ndarray:
     """``count`` float32 values at ``offset`` in the file's processor format, as native float32."""
     if processor == MIPS:
@@ -231,8 +235,8 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
     for _ in range(100_000):  # each record advances pos by at least 4 bytes; this only bounds a loop
         if pos + 2 > end:
             break  # ran off the file without an end marker: accept what was read (seen in real files)
-        n_chars = int(np.int8(buf[pos]))
-        group_id = int(np.int8(buf[pos + 1]))
+        n_chars = _s8(buf[pos])
+        group_id = _s8(buf[pos + 1])
         if n_chars == 0 or group_id == 0:
             break
         locked = n_chars < 0
@@ -259,7 +263,7 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
         else:
             if body + 2 > end:
                 raise _fail(path, f"parameter {name!r} truncated")
-            ptype = int(np.int8(buf[body]))
+            ptype = _s8(buf[body])
             if ptype not in (CHAR, BYTE, INT, FLOAT):
                 raise _fail(path, f"parameter {name!r} has unknown type {ptype}")
             n_dims = buf[body + 1]
@@ -460,7 +464,7 @@ def serialize_parameters(groups: dict[str, Group]) -> bytes:
     # the last record's offset is 0: the end of the section
     if records:
         last = records[-1]
-        n = abs(int(np.int8(last[0])))
+        n = abs(_s8(last[0]))
         records[-1] = last[:2 + n] + b"\x00\x00" + last[4 + n:]
     section = b"".join(records)
     total = 4 + len(section)

@@ -285,11 +285,10 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     groups = _copy_groups(source.groups) if source is not None else {}
     point = _group(groups, "POINT")
     _set(point, fmt.int_param("USED", [m]))
-    if n <= 65535:
-        _set(point, fmt.int_param("FRAMES", [n]))
-        point.params.pop("LONG_FRAMES", None)
-    else:  # the true count in POINT:LONG_FRAMES and TRIAL; FRAMES saturates (ezc3d refuses a float FRAMES)
-        _set(point, fmt.int_param("FRAMES", [65535]))
+    # POINT:FRAMES is 16-bit (ezc3d refuses a float FRAMES, though c3d.org allows it): past 65535
+    # it saturates and the true count goes in POINT:LONG_FRAMES (Vicon writes it always) and TRIAL.
+    _set(point, fmt.int_param("FRAMES", [min(n, 65535)]))
+    if n > 65535 or "LONG_FRAMES" in point.params:
         _set(point, fmt.float_param("LONG_FRAMES", [n]))
     _set(point, fmt.float_param("SCALE", [scale]))
     _set(point, fmt.float_param("RATE", [take.rate]))
