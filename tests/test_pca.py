@@ -1,0 +1,115 @@
+"""pca: recovers synthetic low-rank motion; joins the data; beats linear on real takes."""
+import numpy as np
+import pytest
+
+from conftest import data_files
+from core.fill import fill
+from core.gaps import Gap
+from core.markerset import CMU41
+from core.take import Take
+
+
+def _low_rank_take(frames=600, markers=12, rank=3, seed=5, rate=60.0):
+    """Markers that move as fixed linear combinations of a few smooth latent signals."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / rate
+    freqs = rng.uniform(0.2, 1.5, size=rank)
+    phases = rng.uniform(0, 2 * np.pi, size=rank)
+    latent = np.sin(2 * np.pi * freqs * t[:, None] + phases)  # (frames, rank)
+    mixing = rng.normal(size=(rank, markers * 3)) * 100.0
+    offsets = rng.normal(size=markers * 3) * 60.0  # a compact body: neighbours within the 200 mm weight scale
+    positions = (latent @ mixing + offsets).reshape(frames, markers, 3)
+    return Take([f"M{i}" for i in range(markers)], positions, rate)
+
+
+@pytest.mark.parametrize("start, stop, join", [(200, 320, True), (200, 320, False), (0, 90, True), (500, 600, True)])
+def test_pca_recovers_low_rank_motion(start, stop, join):
+    take = _low_rank_take()
+    truth = take.positions.copy()
+    positions = truth.copy()
+    positions[start:stop, 3] = np.nan
+    result = fill(take.with_positions(positions), method="pca", join=join)
+    assert result.filled[start:stop, 3].all()
+    error = np.linalg.norm(result.positions[start:stop, 3] - truth[start:stop, 3], axis=1)
+    motion = np.ptp(truth[:, 3], axis=0).max()
+    assert error.max() < 1e-3 * motion, (error.max(), motion)
+
+
+def test_pca_fills_several_markers_of_one_event():
+    take = _low_rank_take(seed=6)
+    truth = take.positions.copy()
+    positions = truth.copy()
+    positions[100:250, 0] = np.nan
+    positions[150:300, 5] = np.nan
+    result = fill(take.with_positions(positions), method="pca")
+    assert result.filled.sum() == 150 + 150
+    motion = np.ptp(truth, axis=0).max()
+    assert np.abs(result.positions - truth).max() < 1e-3 * motion
+
+
+def test_join_makes_the_fill_meet_the_data():
+    # Marker 2 also moves in a way the others do not explain: the raw reconstruction misses the
+    # border samples by that much, the joined fill meets them.
+    take = _low_rank_take(seed=8)
+    data = take.positions.copy()
+    t = np.arange(take.n_frames) / take.rate
+    data[:, 2, 0] += 40.0 * np.sin(2 * np.pi * 0.05 * t)
+    positions = data.copy()
+    positions[300:360, 2] = np.nan
+    raw = fill(take.with_positions(positions), method="pca", join=False).positions[:, 2]
+    joined = fill(take.with_positions(positions), method="pca").positions[:, 2]
+    # Error at the gap's first and last samples, next to the observed data.
+    border = lambda p: max(np.linalg.norm(p[300] - data[300, 2]), np.linalg.norm(p[359] - data[359, 2]))  # noqa: E731
+    assert border(raw) > 10.0  # mm: the published reconstruction jumps where it meets the data
+    assert border(joined) < 0.1 * border(raw)
+    assert np.abs(joined[300:360] - data[300:360, 2]).mean() < np.abs(raw[300:360] - data[300:360, 2]).mean()
+
+
+def test_pca_reason_without_donors():
+    take = _low_rank_take(markers=3)
+    positions = take.positions.copy()
+    positions[100:200] = np.nan  # every marker missing together
+    result = fill(take.with_positions(positions), method="pca")
+    assert not result.filled.any()
+    assert all("no other marker" in r.reason for r in result.reports)
+
+
+def _thirty_hz(take):
+    return take.with_positions(take.positions[::4]) if take.rate == 120 else take
+
+
+def test_pca_beats_linear_on_real_takes_for_half_second_single_marker_gaps():
+    """Measured on the 9 c3d41 takes at 30 Hz, 3 seeded placements each: pca had the lower mean error on
+    every take, at most 0.2x linear's (pca 0.3-1.1 cm, linear 2.7-19 cm per take). Bound asserted:
+    pca wins on at least 80 % of takes and its overall mean error is below a quarter of linear's."""
+    from core.c3d_io import read_c3d
+
+    files = data_files("c3d41")
+    if not files:
+        pytest.skip("real data not found: ../shared/data/c3d41")
+    wins, pca_all, linear_all = 0, [], []
+    for number, path in enumerate(files):
+        take = read_c3d(path)
+        take = take.with_positions(take.positions[::4])
+        take.rate = take.rate / 4
+        rng = np.random.default_rng(number)
+        length, margin = 15, 15  # 0.5 s gap, >= 0.5 s of data each side
+        errors = {"pca": [], "linear": []}
+        for _ in range(3):
+            start = int(rng.integers(margin, take.n_frames - length - margin + 1))
+            marker = take.index(CMU41[int(rng.integers(len(CMU41)))])
+            truth = take.positions[start:start + length, marker].copy()
+            if np.isnan(truth).any():
+                continue
+            positions = take.positions.copy()
+            positions[start:start + length, marker] = np.nan
+            gap = [Gap(marker, start, start + length, take.n_frames)]
+            for method in errors:
+                got = fill(take.with_positions(positions), gaps=gap, method=method).positions
+                errors[method].append(np.linalg.norm(got[start:start + length, marker] - truth, axis=1).mean())
+        pca, linear = np.mean(errors["pca"]), np.mean(errors["linear"])
+        wins += pca < linear
+        pca_all += errors["pca"]
+        linear_all += errors["linear"]
+    assert wins >= 0.8 * len(files), f"pca beat linear on {wins} of {len(files)} takes"
+    assert np.mean(pca_all) < 0.25 * np.mean(linear_all), (np.mean(pca_all), np.mean(linear_all))

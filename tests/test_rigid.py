@@ -1,0 +1,84 @@
+"""rigid: exact for a rigid cluster under arbitrary motion; donors by segment or distance variance."""
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from core.fill import fill
+from core.methods._support import kabsch
+from core.methods.rigid import choose_donors, rank_donors
+from core.gaps import Gap
+from core.take import Take
+
+
+def _rigid_take(frames=120, seed=4, labels=None, extra_wobbly=0):
+    """A 5-marker rigid cluster under random rotations and translations, plus wobbly distractors."""
+    rng = np.random.default_rng(seed)
+    body = rng.normal(size=(5, 3)) * 80.0
+    rotations = Rotation.random(frames, random_state=seed).as_matrix()
+    translations = np.cumsum(rng.normal(size=(frames, 3)) * 30.0, axis=0)
+    positions = body @ np.swapaxes(rotations, 1, 2) + translations[:, None, :]
+    if extra_wobbly:
+        wobble = translations[:, None, :] + rng.normal(size=(frames, extra_wobbly, 3)) * 60.0
+        positions = np.concatenate([positions, wobble], axis=1)
+    labels = labels or [f"M{i}" for i in range(positions.shape[1])]
+    return Take(labels, positions, 60.0)
+
+
+@pytest.mark.parametrize("start, stop", [(40, 80), (0, 30), (100, 120), (60, 61)])
+def test_rigid_recovers_rigid_cluster_exactly(start, stop):
+    take = _rigid_take(extra_wobbly=2)
+    truth = take.positions.copy()
+    positions = truth.copy()
+    positions[start:stop, 2] = np.nan
+    result = fill(take.with_positions(positions), method="rigid")
+    assert result.filled[start:stop, 2].all() and result.filled.sum() == stop - start
+    error = np.linalg.norm(result.positions - truth, axis=2)
+    assert error.max() < 1e-6  # mm
+    assert np.allclose(result.confidence[start:stop, 2], 1.0)  # zero fit residual
+
+
+def test_rigid_fills_two_missing_markers_from_the_other_three():
+    take = _rigid_take(seed=7)
+    truth = take.positions.copy()
+    positions = truth.copy()
+    positions[30:90, 0] = np.nan
+    positions[50:100, 4] = np.nan
+    result = fill(take.with_positions(positions), method="rigid")
+    assert result.filled.sum() == 60 + 50
+    assert np.abs(result.positions - truth).max() < 1e-6
+
+
+def test_rigid_needs_three_donors():
+    take = _rigid_take()
+    positions = take.positions.copy()
+    positions[40:80, :3] = np.nan  # only two cluster markers left visible
+    result = fill(take.with_positions(positions), method="rigid")
+    assert not result.filled.any()
+    assert all("donor" in r.reason for r in result.reports)
+
+
+def test_unknown_marker_set_donors_by_distance_variance():
+    take = _rigid_take(extra_wobbly=3)
+    ranked = rank_donors(take, 0)
+    assert set(ranked[:4]) == {1, 2, 3, 4}
+    assert not set(ranked) & {5, 6, 7}  # wobbly markers exceed the distance-std limit
+    assert choose_donors(take, Gap(0, 10, 20, take.n_frames), 3) == ranked[:3]
+
+
+def test_cmu41_segment_mates_come_first():
+    labels = ["LKNE", "LSHN", "LANK", "LHEE", "LTOE", "LMT5"]  # left_shank + left_foot
+    take = _rigid_take(frames=80, extra_wobbly=1, labels=labels)
+    ranked = rank_donors(take, 0)  # LKNE: mates LSHN and LANK (shank), then the rigid rest
+    assert {take.labels[j] for j in ranked[:2]} == {"LSHN", "LANK"}
+
+
+def test_kabsch_returns_proper_rotations_for_reflected_points():
+    rng = np.random.default_rng(0)
+    source = rng.normal(size=(6, 3))
+    target = source * [1, 1, -1]  # a mirror image: the best proper rotation is not a reflection
+    rotation, _ = kabsch(source, target)
+    assert np.isclose(np.linalg.det(rotation), 1.0)
+    r = Rotation.random(random_state=1).as_matrix()
+    rotation, translation = kabsch(source, source @ r.T + [1, 2, 3])
+    np.testing.assert_allclose(rotation, r, atol=1e-12)
+    np.testing.assert_allclose(translation, [1, 2, 3], atol=1e-12)
