@@ -1,0 +1,95 @@
+"""``python -m core fill``: round trip keeps parameters and analogs; report; refusals."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import DATA, ROOT
+from core.__main__ import main
+
+ezc3d = pytest.importorskip("ezc3d")
+SAMPLE = DATA / "formats" / "c3d_org" / "Sample01" / "Eb015pr.c3d"  # 26 markers with gaps, 16 analogs
+CMU = DATA / "c3d41" / "02_01.c3d"
+
+
+def _need(path):
+    if not path.is_file():
+        pytest.skip(f"real data not found: {path}")
+    return path
+
+
+def _parameters(c3d) -> dict:
+    return {(group, name): np.asarray(param["value"])
+            for group, params in c3d["parameters"].items() if not group.startswith("__")
+            for name, param in params.items() if not name.startswith("__")}
+
+
+@pytest.mark.parametrize("method", ["linear", "pca"])
+def test_round_trip_keeps_parameters_analogs_and_observed_points(tmp_path, method):
+    source = _need(SAMPLE)
+    out, report = tmp_path / "out.c3d", tmp_path / "r.json"
+    assert main(["fill", str(source), "-o", str(out), "--method", method, "--report", str(report)]) == 0
+    a, b = ezc3d.c3d(str(source)), ezc3d.c3d(str(out))
+    pa, pb = _parameters(a), _parameters(b)
+    assert pa.keys() == pb.keys()
+    for key in pa:
+        assert np.array_equal(pa[key], pb[key]), key
+    assert a["data"]["analogs"].shape[1] > 0
+    assert np.array_equal(a["data"]["analogs"], b["data"]["analogs"])
+    observed = a["data"]["meta_points"]["residuals"][0] >= 0
+    assert np.array_equal(a["data"]["points"][:3][:, observed], b["data"]["points"][:3][:, observed])
+    filled_now = (b["data"]["meta_points"]["residuals"][0] >= 0) & ~observed
+    rows = json.loads(report.read_text())["gaps"]
+    assert rows and set(rows[0]) == {"marker", "start", "stop", "method", "filled", "seconds", "reason", "info"}
+    assert sum(r["stop"] - r["start"] for r in rows if r["filled"]) == filled_now.sum() > 0
+    assert all(r["reason"] for r in rows if not r["filled"])
+
+
+def test_max_gap_leaves_long_gaps(tmp_path):
+    source = _need(SAMPLE)
+    report = tmp_path / "r.json"
+    assert main(["fill", str(source), "-o", str(tmp_path / "o.c3d"), "--method", "rigid",
+                 "--max-gap", "0.1", "--report", str(report)]) == 0
+    rows = json.loads(report.read_text())["gaps"]
+    long = [r for r in rows if (r["stop"] - r["start"]) > 0.1 * 50]
+    assert long and all(not r["filled"] and "max gap" in r["reason"] for r in long)
+
+
+def test_refuses_to_overwrite_input_or_existing_output(tmp_path, capsys):
+    source = _need(CMU)
+    copy = tmp_path / "in.c3d"
+    copy.write_bytes(source.read_bytes())
+    before = copy.read_bytes()
+    assert main(["fill", str(copy), "-o", str(copy), "--method", "linear"]) != 0
+    assert "input file" in capsys.readouterr().err
+    assert copy.read_bytes() == before
+    other = tmp_path / "exists.c3d"
+    other.write_bytes(b"x")
+    assert main(["fill", str(copy), "-o", str(other), "--method", "linear"]) != 0
+    assert other.read_bytes() == b"x"
+    assert main(["fill", str(copy), "-o", str(other), "--method", "linear", "--overwrite"]) == 0
+
+
+def test_bad_input_is_one_line_error(tmp_path):
+    bad = tmp_path / "bad.c3d"
+    bad.write_bytes(b"not a c3d file at all")
+    run = subprocess.run([sys.executable, "-m", "core", "fill", str(bad), "-o", str(tmp_path / "o.c3d"),
+                          "--method", "linear"], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode != 0
+    assert run.stderr.strip().count("\n") == 0 and run.stderr.startswith("error:") and "bad.c3d" in run.stderr
+    assert "Traceback" not in run.stderr
+
+
+def test_default_method_is_auto():
+    from core.cli import fill as cli
+
+    assert cli.DEFAULT_METHOD == "auto"
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["fill", "a.c3d", "-o", "b.c3d"])
+    options = cli.fill_options(args)
+    assert args.method == "auto" and options["method"] == "auto" and options["max_gap"] is None

@@ -1,0 +1,110 @@
+"""The fill interface: registry, max_gap, copying only into missing samples, reports, progress."""
+import numpy as np
+import pytest
+
+from core.fill import METHODS, CannotFill, EventFill, default_confidence, fill, register_method
+from core.take import Take
+
+
+def _take(frames=50, markers=3, rate=10.0):
+    t = np.arange(frames, dtype=float)[:, None, None]
+    offsets = np.random.default_rng(0).normal(size=(1, markers, 3)) * 100  # not collinear (rigid needs that)
+    positions = offsets + t
+    return Take([f"M{i}" for i in range(markers)], positions, rate)
+
+
+@pytest.fixture
+def scratch_methods():
+    added = []
+
+    def add(name, function):
+        register_method(name)(function)
+        added.append(name)
+
+    yield add
+    for name in added:
+        METHODS.pop(name, None)
+
+
+def test_classic_methods_are_registered():
+    assert {"linear", "spline", "rigid", "pca"} <= set(METHODS)
+
+
+def test_unknown_method_is_a_value_error():
+    with pytest.raises(ValueError, match="unknown fill method"):
+        fill(_take(), method="nope")
+
+
+def test_values_go_only_into_missing_samples(scratch_methods):
+    def everywhere(take, event, prior=None, **options):
+        return EventFill(np.full((event.stop - event.start, len(event.markers), 3), -1.0), method="everywhere")
+
+    scratch_methods("everywhere", everywhere)
+    take = _take()
+    positions = take.positions.copy()
+    positions[10:20, 0] = np.nan
+    positions[15:30, 1] = np.nan  # same event, overlapping window
+    result = fill(take.with_positions(positions), method="everywhere")
+    missing = np.isnan(positions).any(axis=2)
+    assert (result.positions[missing] == -1).all()
+    assert np.array_equal(result.positions[~missing], positions[~missing])
+    assert np.array_equal(result.filled, missing)
+    np.testing.assert_allclose(result.confidence[10:20, 0], default_confidence(10, take.rate))
+    assert [r.filled for r in result.reports] == [True, True]
+
+
+def test_cannot_fill_and_partial_answers_carry_reasons(scratch_methods):
+    def refuse(take, event, prior=None, **options):
+        raise CannotFill("nothing to go on")
+
+    def half(take, event, prior=None, **options):
+        out = np.full((event.stop - event.start, len(event.markers), 3), np.nan)
+        out[:, 0] = 1.0
+        return EventFill(out, reasons={m: "second marker too hard" for m in event.markers[1:]})
+
+    scratch_methods("refuse", refuse)
+    scratch_methods("half", half)
+    positions = _take().positions.copy()
+    positions[10:20, :2] = np.nan
+    take = _take().with_positions(positions)
+    result = fill(take, method="refuse")
+    assert not result.filled.any() and {r.reason for r in result.reports} == {"nothing to go on"}
+    assert np.isnan(result.positions[10:20, :2]).all()
+    result = fill(take, method="half")
+    assert [(r.marker, r.filled, r.reason) for r in result.reports] == [
+        ("M0", True, ""), ("M1", False, "second marker too hard")]
+
+
+def test_max_gap_leaves_long_gaps_missing():
+    positions = _take().positions.copy()
+    positions[5:8, 0] = np.nan  # 0.3 s
+    positions[20:40, 1] = np.nan  # 2 s
+    result = fill(_take().with_positions(positions), method="linear", max_gap=1.0)
+    by_marker = {r.marker: r for r in result.reports}
+    assert by_marker["M0"].filled and not by_marker["M1"].filled
+    assert "max gap" in by_marker["M1"].reason
+    assert np.isnan(result.positions[20:40, 1]).all()
+
+
+def test_progress_can_cancel():
+    positions = _take().positions.copy()
+    positions[5:8, 0] = np.nan
+    positions[20:25, 1] = np.nan
+    calls = []
+
+    def progress(done, total):
+        calls.append((done, total))
+        return done < 1  # stop before the second event
+
+    result = fill(_take().with_positions(positions), method="linear", progress=progress)
+    assert [r.filled for r in result.reports] == [True, False]
+    assert result.reports[1].reason == "cancelled"
+
+
+@pytest.mark.parametrize("method", ["linear", "spline", "rigid", "pca"])
+def test_unknown_options_do_not_crash(method):
+    positions = _take(markers=5).positions.copy()
+    positions[10:20, 0] = np.nan
+    result = fill(_take(markers=5).with_positions(positions), method=method, some_future_option=3)
+    assert result.reports[0].filled, result.reports[0].reason
+    np.testing.assert_allclose(result.positions[10:20, 0], _take(markers=5).positions[10:20, 0], atol=1e-6)
