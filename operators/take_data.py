@@ -4,7 +4,7 @@ Representation (DESIGN §5): a collection per take holding a root empty (custom 
 metadata) and one child empty per marker, named by its clean label, whose location keys are the
 observed samples in metres (plus ``GENERATED`` keys for filled samples). A gap is a sample frame with
 no key. Each marker also has a derived constant-interpolation ``empty_display_size`` channel that is
-0 on missing samples, so an unfilled gap shows the marker as missing instead of sliding it along the
+(practically) 0 on missing samples, so an unfilled gap shows the marker as missing instead of sliding it along the
 straight line between the keys around the gap, while the marker stays selectable and its F-curves
 stay listed in the Graph Editor (a keyed ``hide_viewport`` would hide both).
 """
@@ -23,6 +23,8 @@ ROOT_FLAG = "mocap_gapfill_take"
 LABEL = "mocap_label"
 FILLS = "mocap_fills"  # root property: per filled gap "label|start|stop" -> {method, confidence}
 MM = 0.001  # metres per millimetre
+# The smallest display size Blender allows (0.1 mm): a missing marker shrinks to an invisible point.
+HIDDEN_SIZE = bpy.types.Object.bl_rna.properties["empty_display_size"].hard_min
 
 
 class SceneTakeError(Exception):
@@ -143,7 +145,7 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
 
 
 def _write_visibility(obj, present: np.ndarray, start: int, size: float, curves=None) -> None:
-    """Key ``empty_display_size``: ``size`` where the marker has a sample, 0 where it is missing."""
+    """Key ``empty_display_size``: ``size`` where the marker has a sample, HIDDEN_SIZE where it is missing."""
     curves = curves if curves is not None else fcurves(obj, ensure=True)
     curve = curves.find("empty_display_size")
     if curve is None:
@@ -151,7 +153,7 @@ def _write_visibility(obj, present: np.ndarray, start: int, size: float, curves=
     present = np.asarray(present, dtype=bool)
     changes = np.flatnonzero(present[1:] != present[:-1]) + 1
     at = np.concatenate(([0], changes)) if len(present) else np.zeros(0, dtype=int)
-    co = np.column_stack((at + start, np.where(present[at], size, 0.0)))
+    co = np.column_stack((at + start, np.where(present[at], size, HIDDEN_SIZE)))
     keys.write(curve, co, interpolation=CONSTANT)
 
 

@@ -1,0 +1,83 @@
+"""Blender tests: the bpy module of the running venv, the checkout registered as the add-on package.
+
+Inside Blender the add-on is ``bl_ext.<repo>.mocap_gapfill``; here a temporary folder holding a
+symlink ``mocap_gapfill`` -> checkout root goes on ``sys.path`` and ``addon_utils.enable`` registers
+it like a legacy add-on (so its AddonPreferences exist). Nothing here depends on the bpy version:
+the same tests run on bpy 4.2 and 5.x (see the Makefile's Blender legs).
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+bpy = pytest.importorskip("bpy", reason="the bpy module is not installed in this Python")
+
+ROOT = Path(__file__).resolve().parents[2]
+ADDON = "mocap_gapfill"
+_LINK_DIR = tempfile.mkdtemp(prefix="mocap_gapfill_addon_")
+os.symlink(ROOT, os.path.join(_LINK_DIR, ADDON))
+sys.path.insert(0, _LINK_DIR)
+# The prior cache of these tests never goes to the user's Blender config.
+os.environ.setdefault("MOCAP_GAPFILL_PRIOR_DIR", tempfile.mkdtemp(prefix="mocap_gapfill_prior_"))
+
+
+def _enable():
+    import addon_utils
+
+    module = sys.modules.get(ADDON)
+    if module is None or bpy.context.preferences.addons.get(ADDON) is None:
+        module = addon_utils.enable(ADDON, default_set=True, handle_error=_raise)
+    return module
+
+
+def _raise(error):
+    raise error
+
+
+@pytest.fixture(scope="session")
+def addon():
+    """The add-on package (registered once per session)."""
+    module = _enable()
+    assert hasattr(bpy.ops.mocap_gapfill, "import_c3d"), "the add-on did not register its operators"
+    return module
+
+
+@pytest.fixture
+def scene(addon):
+    """An empty scene, the add-on registered."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    _enable()
+    for action in list(bpy.data.actions):
+        bpy.data.actions.remove(action)
+    return bpy.context.scene
+
+
+@pytest.fixture
+def prior_dir(tmp_path, monkeypatch):
+    path = tmp_path / "prior"
+    monkeypatch.setenv("MOCAP_GAPFILL_PRIOR_DIR", str(path))
+    return path
+
+
+def run_op(op, **kwargs):
+    """Call an operator; an ERROR report makes bpy.ops raise RuntimeError (message = the report)."""
+    return op(**kwargs)
+
+
+def assert_error_report(excinfo, *words):
+    """The RuntimeError bpy.ops raised carries the operator's one-line report, not a Python traceback."""
+    text = str(excinfo.value)
+    assert "Traceback" not in text and "Python:" not in text, text
+    for word in words:
+        assert word.lower() in text.lower(), text
+
+
+def data_file(*parts) -> Path:
+    path = ROOT.parent.joinpath("shared", "data", *parts)
+    if not path.exists():
+        pytest.skip(f"real data not found: {path} (place the shared data folder beside the checkout)")
+    return path

@@ -1,0 +1,180 @@
+"""Fill, remove fill and export through the operators on a real take with real gaps."""
+from __future__ import annotations
+
+import bpy
+import numpy as np
+import pytest
+
+from conftest import assert_error_report, data_file
+
+
+def _snapshot(addon, root):
+    """Every key of every marker: {(label, axis): (co, type)}."""
+    ops = addon.operators
+    out = {}
+    for obj in ops.take_data.markers(root):
+        for axis in range(3):
+            co, kind, interpolation = ops.keys.read(ops.anim_compat.find_fcurve(obj, "location", axis))
+            out[obj[ops.take_data.LABEL], axis] = (co.copy(), kind.copy(), interpolation.copy())
+    return out
+
+
+@pytest.fixture
+def squat(scene, addon):
+    path = data_file("real_gaps", "squat.c3d")
+    assert bpy.ops.mocap_gapfill.import_c3d(filepath=str(path)) == {'FINISHED'}
+    return path, scene.mocap_gapfill.take
+
+
+def test_method_menu_lists_only_registered_methods(addon):
+    ids = [item[0] for item in addon.operators.fill.method_items()]
+    registered = set(addon.core.METHODS)
+    assert ids == [name.upper() for name, _, _ in addon.operators.fill.METHOD_ORDER if name in registered]
+    assert 'LINEAR' in ids and 'SPLINE' in ids
+
+
+def test_fill_keys_exactly_the_filled_samples(squat, addon):
+    path, root = squat
+    ops = addon.operators
+    before = _snapshot(addon, root)
+    take, _ = ops.take_data.read(root)
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='SPLINE') == {'FINISHED'}
+    expected = addon.core.fill(take, method="spline")
+    after_take, generated = ops.take_data.read(root)
+    np.testing.assert_array_equal(generated, expected.filled)
+    # Filled values as GENERATED keys (float32 metres), observed keys bit-identical.
+    np.testing.assert_allclose(after_take.positions[expected.filled], expected.positions[expected.filled], atol=1e-3)
+    fill_type = ops.anim_compat.FILL_KEY
+    for obj in ops.take_data.markers(root):
+        label = obj[ops.take_data.LABEL]
+        for axis in range(3):
+            co, kind, _ = ops.keys.read(ops.anim_compat.find_fcurve(obj, "location", axis))
+            old_co, old_kind, _ = before[label, axis]
+            assert np.all(np.diff(co[:, 0]) > 0), "keys must stay sorted"
+            keep = kind != fill_type
+            np.testing.assert_array_equal(co[keep], old_co)
+            np.testing.assert_array_equal(kind[keep], old_kind)
+    # The panel's list: filled gaps with method and confidence; the edge gap unfilled.
+    items = bpy.context.scene.mocap_gapfill.gaps
+    filled = [i for i in items if i.status == 'FILLED']
+    assert len(filled) == expected.n_filled_gaps and all(i.method == "spline" for i in filled)
+    assert all(0.0 < i.confidence <= 1.0 for i in filled)
+    assert {(i.marker, i.start) for i in items if i.status == 'UNFILLED'} == \
+        {(r.marker, r.start) for r in expected.unfilled}
+    assert root["mocap_last_fill"]["samples"] == int(expected.filled.sum())
+
+
+def test_filled_marker_is_visible_in_the_gap(squat, addon):
+    _, root = squat
+    scene = bpy.context.scene
+    item = next(i for i in scene.mocap_gapfill.gaps if not i.edge and i.stop - i.start > 2)
+    obj = addon.operators.take_data.markers(root)[item.marker_index]
+    scene.frame_set(item.frame_start + 1)
+    assert obj.empty_display_size <= 1e-4
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    scene.frame_set(item.frame_start)  # frame_set to another frame and back: the depsgraph re-evaluates
+    scene.frame_set(item.frame_start + 1)
+    assert obj.empty_display_size == pytest.approx(root["mocap_marker_size"])
+
+
+def test_remove_fill_restores_the_exact_keys(squat, addon):
+    _, root = squat
+    before = _snapshot(addon, root)
+    gaps_before = [(i.marker, i.start, i.stop, i.status) for i in bpy.context.scene.mocap_gapfill.gaps]
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    assert bpy.ops.mocap_gapfill.remove_fill(scope='ALL') == {'FINISHED'}
+    after = _snapshot(addon, root)
+    assert after.keys() == before.keys()
+    for key in before:
+        for a, b in zip(after[key], before[key]):
+            np.testing.assert_array_equal(a, b)
+    assert [(i.marker, i.start, i.stop, i.status) for i in bpy.context.scene.mocap_gapfill.gaps] == gaps_before
+    assert addon.operators.take_data.fill_records(root) == {}
+
+
+def test_selected_gap_and_selected_markers_scopes(squat, addon):
+    _, root = squat
+    scene = bpy.context.scene
+    settings = scene.mocap_gapfill
+    index = next(k for k, i in enumerate(settings.gaps) if not i.edge)
+    settings.gap_index = index
+    chosen = (settings.gaps[index].marker, settings.gaps[index].start)
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', scope='SELECTED_GAP')
+    assert [(i.marker, i.start) for i in settings.gaps if i.status == 'FILLED'] == [chosen]
+    # Selected markers: every gap of the selected marker (selecting a gap selected its marker).
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', scope='SELECTED_MARKERS')
+    statuses = {i.status for i in settings.gaps if i.marker == chosen[0] and not i.edge}
+    assert statuses == {'FILLED'}
+    assert any(i.status == 'UNFILLED' and i.marker != chosen[0] for i in settings.gaps)
+    # Remove just the selected gap's fill.
+    settings.gap_index = next(k for k, i in enumerate(settings.gaps) if (i.marker, i.start) == chosen)
+    bpy.ops.mocap_gapfill.remove_fill(scope='SELECTED_GAP')
+    item = next(i for i in settings.gaps if (i.marker, i.start) == chosen)
+    assert item.status == 'UNFILLED'
+
+
+def test_max_gap_leaves_long_gaps_with_a_reason(squat, addon):
+    _, root = squat
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', max_gap=0.05)
+    items = bpy.context.scene.mocap_gapfill.gaps
+    rate = root["mocap_rate"]
+    longer = [i for i in items if i.stop - i.start > 0.05 * rate]
+    assert longer and all(i.status == 'UNFILLED' for i in longer)
+    assert any(i.status == 'FILLED' for i in items)
+    assert root["mocap_last_fill"]["not_filled"] >= len(longer)
+
+
+def test_export_keeps_observed_samples_and_writes_fills(squat, addon, tmp_path):
+    import ezc3d
+
+    path, root = squat
+    take = addon.core.read_c3d(str(path))
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    out = tmp_path / "squat_filled.c3d"
+    assert bpy.ops.mocap_gapfill.export_c3d(filepath=str(out)) == {'FINISHED'}
+    original, written = ezc3d.c3d(str(path)), ezc3d.c3d(str(out))
+    labels_in = original["parameters"]["POINT"]["LABELS"]["value"]
+    labels_out = written["parameters"]["POINT"]["LABELS"]["value"]
+    assert labels_out[:len(labels_in)] == labels_in
+    a = original["data"]["points"][:3]
+    b = written["data"]["points"][:3, :a.shape[1]]
+    observed = ~take.missing.T  # (markers, frames) in the file's label order == take order
+    for axis in range(3):
+        # Float32 keys: observed samples within 1e-3 mm of the file.
+        np.testing.assert_allclose(b[axis][observed], a[axis][observed], atol=1e-3)
+    filled, _ = addon.operators.take_data.read(root)
+    still_missing = filled.missing.T
+    assert still_missing.any()  # the edge gap
+    assert np.isnan(b[0][still_missing]).all() or (b[:, still_missing] == 0).all()
+    assert np.isfinite(b[0][take.missing.T & ~still_missing]).all()
+
+
+def test_export_never_replaces_the_source_by_default(squat, addon, tmp_path):
+    path, _ = squat
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.export_c3d(filepath=str(path))
+    assert_error_report(excinfo, "source")
+
+
+def test_fill_runs_in_a_job_that_can_be_cancelled(squat, addon):
+    """The interactive fill's worker: Esc sets ``cancelled``; core stops before the next gap event."""
+    _, root = squat
+    ops = addon.operators
+    take, _ = ops.take_data.read(root, include_generated=False)
+    gaps = addon.core.find_gaps(take.missing)
+    job = ops.fill.FillJob(take, gaps, "linear", None, None)
+    calls = []
+
+    def progress(done, total):
+        calls.append(done)
+        if done == 3:
+            job.cancelled = True
+        return ops.fill.FillJob.progress(job, done, total)
+
+    job.progress = progress
+    job.start()
+    job._thread.join(30)
+    assert not job.running and job.error is None
+    reasons = {r.reason for r in job.result.unfilled}
+    assert "cancelled" in reasons
+    assert 0 < job.result.n_filled_gaps < len(gaps)
