@@ -1,0 +1,113 @@
+"""blender_manifest.toml passes Blender's own validator and lists the wheels `make extension` packs."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+import build_extension as bx  # noqa: E402
+
+MANIFEST = ROOT / "blender_manifest.toml"
+
+
+def blender_ext() -> tuple[Path, Path | None]:
+    try:
+        tool = bx.blender_ext_script()
+    except bx.BuildError as exc:
+        pytest.skip(str(exc))
+    return tool, bx.blender_tags_file(tool)
+
+
+def validate(source: Path) -> subprocess.CompletedProcess:
+    tool, tags = blender_ext()
+    assert tags is not None, "Blender's tags list not found beside blender_ext.py"
+    return subprocess.run([sys.executable, str(tool), "validate", str(source), f"--valid-tags={tags}"],
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_blender_validator_accepts_the_checkout():
+    # Blender's validator does not open the wheel files, so this passes in a clean clone (wheels/ empty).
+    proc = validate(ROOT)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Success" in proc.stdout
+
+
+@pytest.mark.parametrize("line, bad", [
+    ('tags = ["Animation", "Import-Export"]', 'tags = ["Animation", "Gap Filling"]'),
+    ('id = "mocap_gapfill"', 'id = "mocap-gapfill"'),
+    ('blender_version_min = "4.2.0"', 'blender_version_min = "4.2"'),
+])
+def test_blender_validator_rejects_a_broken_copy(tmp_path, line, bad):
+    # The same run on a copy with one bad field must fail: the check above can fail.
+    text = MANIFEST.read_text()
+    assert line in text
+    (tmp_path / "blender_manifest.toml").write_text(text.replace(line, bad))
+    (tmp_path / "__init__.py").write_text("def register():\n    pass\n\n\ndef unregister():\n    pass\n")
+    assert validate(tmp_path).returncode != 0
+
+
+def test_manifest_fields():
+    m = tomllib.loads(MANIFEST.read_text())
+    assert (m["id"], m["name"], m["type"], m["version"]) == ("mocap_gapfill", "Mocap Gap Fill", "add-on", "0.1.0")
+    assert m["blender_version_min"] == "4.2.0"
+    assert m["license"] == ["SPDX:GPL-3.0-or-later"]
+    assert m["permissions"]["files"]
+    assert set(m["platforms"]) == set(bx.PLATFORMS)
+    for pattern in ("/tests/", "/scripts/", ".*", "__pycache__/", "/wheels/", "/dist/", "/out/"):
+        assert pattern in m["build"]["paths_exclude_pattern"]
+
+
+def test_manifest_lists_one_wheel_per_package_python_and_platform():
+    # What `make extension` downloads: the versions pinned in requirements.txt, for every combination.
+    wheels = tomllib.loads(MANIFEST.read_text())["wheels"]
+    pins = bx.pinned_versions(ROOT / "requirements.txt")
+    assert not any(name.startswith("numpy") for name in wheels), "numpy ships with Blender"
+    seen = {}
+    for path in wheels:
+        assert path.startswith("./wheels/") and path.endswith(".whl")
+        name, version, python, abi, _ = Path(path).name[:-4].split("-", 4)
+        assert pins[name] == version, f"{path} does not match requirements.txt ({name}=={pins[name]})"
+        assert python == abi
+        key = (name, python, bx.wheel_platform(Path(path).name))
+        assert key not in seen, f"{path} and {seen[key]} are for the same platform"
+        seen[key] = path
+    expected = {(n, "cp" + py.replace(".", ""), p) for n in bx.PACKAGES for py in bx.PYTHONS for p in bx.PLATFORMS}
+    assert set(seen) == expected
+
+
+@pytest.mark.parametrize("filename, platform", [
+    ("scipy-1.15.3-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl", "linux-x64"),
+    ("ezc3d-1.7.2-cp313-cp313-manylinux_2_24_x86_64.manylinux_2_28_x86_64.whl", "linux-x64"),
+    ("scipy-1.15.3-cp311-cp311-win_amd64.whl", "windows-x64"),
+    ("scipy-1.15.3-cp311-cp311-macosx_12_0_arm64.whl", "macos-arm64"),
+    ("ezc3d-1.7.2-cp311-cp311-macosx_10_9_x86_64.whl", "macos-x64"),
+    ("scipy-1.15.3-cp311-cp311-manylinux_2_17_aarch64.manylinux2014_aarch64.whl", None),
+    ("scipy-1.15.3-cp311-cp311-win32.whl", None),
+])
+def test_wheel_platform(filename, platform):
+    assert bx.wheel_platform(filename) == platform
+
+
+def test_with_wheels_rewrites_only_the_lists():
+    text = MANIFEST.read_text()
+    new = bx.with_wheels(text, ["./wheels/a-1-cp311-cp311-win_amd64.whl"], ["windows-x64"])
+    assert bx.manifest_wheels(new) == ["./wheels/a-1-cp311-cp311-win_amd64.whl"]
+    parsed, old = tomllib.loads(new), tomllib.loads(text)
+    assert parsed["platforms"] == ["windows-x64"]
+    assert {k: v for k, v in parsed.items() if k not in ("wheels", "platforms")} == \
+           {k: v for k, v in old.items() if k not in ("wheels", "platforms")}
+    assert bx.with_wheels(new, bx.manifest_wheels(text), old["platforms"]) == text
+
+
+def test_pinned_versions_requires_pins(tmp_path):
+    req = tmp_path / "requirements.txt"
+    req.write_text("# comment\nscipy==1.15.3\nezc3d>=1.7\n")
+    with pytest.raises(bx.BuildError, match="ezc3d"):
+        bx.pinned_versions(req)
+    req.write_text("scipy==1.15.3  # pinned\nezc3d == 1.7.2\nnumpy==1.26.4\n")
+    assert bx.pinned_versions(req) == {"scipy": "1.15.3", "ezc3d": "1.7.2"}
