@@ -1,0 +1,85 @@
+"""A recording stand-in for ``bpy.types.UILayout``: Blender cannot draw UI headless, so panels draw
+into this and the tests read back what each panel would show."""
+from __future__ import annotations
+
+
+class OperatorProps:
+    """What ``layout.operator`` returns: records the properties the panel sets on the button."""
+
+    def __init__(self):
+        object.__setattr__(self, "props", {})
+
+    def __setattr__(self, name, value):
+        self.props[name] = value
+
+    def __getattr__(self, name):
+        try:
+            return self.props[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+class Layout:
+    def __init__(self, records: list | None = None, kind: str = "layout"):
+        self.records = records if records is not None else []
+        self.kind = kind
+        self.enabled = True
+        self.active = True
+        self.alert = False
+        self.scale_x = self.scale_y = 1.0
+        self.use_property_split = False
+        self.use_property_decorate = True
+
+    # containers
+    def _child(self, kind):
+        self.records.append(("container", kind))
+        return Layout(self.records, kind)
+
+    def row(self, align=False, heading="", heading_ctxt="", translate=True):
+        return self._child("row")
+
+    def column(self, align=False, heading="", heading_ctxt="", translate=True):
+        return self._child("column")
+
+    def box(self):
+        return self._child("box")
+
+    def split(self, factor=0.0, align=False):
+        return self._child("split")
+
+    def column_flow(self, columns=0, align=False):
+        return self._child("column_flow")
+
+    # items
+    def label(self, text="", icon='NONE', **_):
+        self.records.append(("label", text, icon))
+
+    def operator(self, idname, text=None, icon='NONE', **_):
+        props = OperatorProps()
+        self.records.append(("operator", idname, text, props))
+        return props
+
+    def prop(self, data, name, text=None, icon='NONE', expand=False, **_):
+        self.records.append(("prop", name, text, data))
+
+    def template_list(self, list_type, list_id, data, propname, active_data, active_propname, **_):
+        self.records.append(("template_list", list_type, propname, active_propname))
+
+    def separator(self, factor=1.0, **_):
+        self.records.append(("separator",))
+
+    # reading back
+    def labels(self) -> list[str]:
+        return [r[1] for r in self.records if r[0] == "label"]
+
+    def text(self) -> str:
+        return "\n".join(self.labels())
+
+    def operators(self) -> dict:
+        return {r[1]: r[3] for r in self.records if r[0] == "operator"}
+
+    def props(self) -> list[str]:
+        return [r[1] for r in self.records if r[0] == "prop"]
+
+    def lists(self) -> list[tuple]:
+        return [r[1:] for r in self.records if r[0] == "template_list"]

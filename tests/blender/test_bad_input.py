@@ -1,0 +1,117 @@
+"""Bad input through the operators ends in one error report (bpy.ops raises it as RuntimeError), never
+a Python exception escaping, and leaves the scene unchanged."""
+from __future__ import annotations
+
+import os
+import shutil
+
+import bpy
+import pytest
+
+from conftest import assert_error_report, data_file
+
+
+def _import_error(path):
+    n = len(bpy.data.objects)
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
+    assert len(bpy.data.objects) == n, "a failed import must not leave objects behind"
+    return excinfo
+
+
+def test_truncated_c3d(scene, tmp_path):
+    source = data_file("c3d41", "02_01.c3d")
+    broken = tmp_path / "truncated.c3d"
+    broken.write_bytes(source.read_bytes()[: os.path.getsize(source) // 3])
+    assert_error_report(_import_error(broken), "truncated.c3d")
+
+
+def test_not_a_c3d_file(scene, tmp_path):
+    text = tmp_path / "notes.c3d"
+    text.write_text("this is not motion capture data\n" * 50)
+    assert_error_report(_import_error(text), "notes.c3d")
+
+
+def test_missing_file(scene, tmp_path):
+    assert_error_report(_import_error(tmp_path / "nowhere.c3d"), "nowhere.c3d")
+
+
+@pytest.mark.parametrize("name", ["badParameterOffset.c3d", "parameterOverflow.c3d"])
+def test_odd_files_load_or_are_refused_cleanly(scene, name):
+    path = data_file("formats", "btk", name)
+    try:
+        result = bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
+    except RuntimeError as error:
+        assert "Traceback" not in str(error) and name in str(error), str(error)
+    else:
+        assert result == {'FINISHED'}
+
+
+def test_unknown_marker_set_for_the_prior(scene, addon, prior_dir, tmp_path):
+    """A library prior of the 41-marker set cannot fill a take of another marker set: an error report."""
+    library = tmp_path / "library"
+    library.mkdir()
+    for name in ("02_01.c3d", "HDM_dg_06-03_03_120.c3d"):
+        os.symlink(data_file("c3d41", name), library / name)
+    prefs = bpy.context.preferences.addons[addon.__name__].preferences
+    prefs.library_folders.clear()
+    prefs.library_folders.add().path = str(library)
+    assert bpy.ops.mocap_gapfill.build_prior() == {'FINISHED'}
+    summary = addon.operators.prior.cache_summary()
+    assert "2 takes" in summary and "41 markers" in summary, summary
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+    root = scene.mocap_gapfill.take
+    method = next(m for m in ('DATADRIVEN', 'AUTO') if m.lower() in addon.core.METHODS)
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.fill_gaps(method=method, prior_source='LIBRARY')
+    assert_error_report(excinfo, "marker set")
+    assert all(g.status == 'UNFILLED' for g in scene.mocap_gapfill.gaps)
+    assert addon.operators.take_data.key_masks(root)[1].sum() == 0
+
+
+def test_library_prior_not_built(scene, addon, prior_dir):
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.fill_gaps(method='AUTO', prior_source='LIBRARY')
+    assert_error_report(excinfo, "no library prior")
+
+
+def test_build_prior_without_folders(scene, addon, prior_dir):
+    bpy.context.preferences.addons[addon.__name__].preferences.library_folders.clear()
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.build_prior()
+    assert_error_report(excinfo, "library folder")
+
+
+def test_deleted_marker_object(scene, addon, tmp_path):
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+    root = scene.mocap_gapfill.take
+    bpy.data.objects.remove(addon.operators.take_data.markers(root)[3])
+    bpy.context.view_layer.objects.active = root
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    assert_error_report(excinfo, "deleted")
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.export_c3d(filepath=str(tmp_path / "never_written.c3d"))
+    assert_error_report(excinfo, "deleted")
+
+
+def test_export_without_its_source_file(scene, addon, tmp_path):
+    copy = tmp_path / "copy.c3d"
+    shutil.copy(data_file("c3d41", "02_01.c3d"), copy)
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(copy))
+    copy.unlink()
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.export_c3d(filepath=str(tmp_path / "out.c3d"))
+    assert_error_report(excinfo, "source file")
+    assert not (tmp_path / "out.c3d").exists()
+
+
+def test_selected_gap_scope_without_a_selection(scene):
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+    scene.mocap_gapfill.is_refreshing = True
+    scene.mocap_gapfill.gap_index = -1
+    scene.mocap_gapfill.is_refreshing = False
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', scope='SELECTED_GAP')
+    assert_error_report(excinfo, "no gap selected")

@@ -1,0 +1,118 @@
+"""Panels, the gap list and preferences drawn into a recording layout: no take, with gaps, after a fill."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import bpy
+import pytest
+
+from conftest import data_file
+from layout_recorder import Layout
+
+
+def draw(panel_cls, context=None):
+    layout = Layout()
+    panel_cls.draw(SimpleNamespace(layout=layout), context or bpy.context)
+    return layout
+
+
+def panels(addon):
+    p = addon.ui.panels
+    return p.MOCAP_GAPFILL_PT_take, p.MOCAP_GAPFILL_PT_gaps, p.MOCAP_GAPFILL_PT_fill
+
+
+def test_panels_are_in_the_mocap_tab(addon):
+    for cls in panels(addon):
+        assert (cls.bl_space_type, cls.bl_region_type, cls.bl_category) == ('VIEW_3D', 'UI', "Mocap")
+        assert cls.is_registered
+
+
+def test_no_take(scene, addon):
+    take_panel, gaps_panel, fill_panel = panels(addon)
+    assert not gaps_panel.poll(bpy.context) and not fill_panel.poll(bpy.context)
+    layout = draw(take_panel)
+    assert "No take in the scene" in layout.labels()
+    assert "mocap_gapfill.import_c3d" in layout.operators()
+    assert "mocap_gapfill.export_c3d" not in layout.operators()
+
+
+@pytest.fixture
+def squat(scene):
+    path = data_file("real_gaps", "squat.c3d")
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
+    return scene.mocap_gapfill.take
+
+
+def test_with_gaps(squat, addon):
+    take_panel, gaps_panel, fill_panel = panels(addon)
+    settings = bpy.context.scene.mocap_gapfill
+    assert gaps_panel.poll(bpy.context) and fill_panel.poll(bpy.context)
+    text = draw(take_panel).text()
+    assert "squat.c3d" in text and "Markers: 53" in text and "Rate: 120 Hz" in text
+    assert f"Frames: {squat['mocap_n_frames']}" in text
+    assert f"{settings.missing_percent:.1f} % in the file" in text
+    layout = draw(gaps_panel)
+    n = len(settings.gaps)
+    assert f"{n} gaps, {n} unfilled" in layout.labels()
+    assert layout.lists() == [("MOCAP_GAPFILL_UL_gaps", "gaps", "gap_index")]
+    layout = draw(fill_panel)
+    assert {"method", "scope", "max_gap", "prior_source"} <= set(layout.props())
+    settings.method, settings.scope, settings.max_gap = 'LINEAR', 'SELECTED_MARKERS', 0.5
+    button = draw(fill_panel).operators()["mocap_gapfill.fill_gaps"]
+    assert (button.method, button.scope, button.max_gap, button.prior_source) == ('LINEAR', 'SELECTED_MARKERS', 0.5, 'TAKE')
+    settings.prior_source = 'LIBRARY'
+    assert any("library prior" in label for label in draw(fill_panel).labels())
+
+
+def test_after_a_fill(squat, addon):
+    take_panel, gaps_panel, _ = panels(addon)
+    settings = bpy.context.scene.mocap_gapfill
+    bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    unfilled = sum(1 for g in settings.gaps if g.status != 'FILLED')
+    assert 0 < unfilled < len(settings.gaps)  # squat has an edge gap linear cannot fill
+    assert f"{len(settings.gaps)} gaps, {unfilled} unfilled" in draw(gaps_panel).labels()
+    assert 0 < settings.missing_percent < settings.observed_missing_percent
+    assert f"{settings.missing_percent:.1f} % now" in draw(take_panel).text()
+    settings.gap_index = next(k for k, g in enumerate(settings.gaps) if g.status == 'FILLED')
+    assert any(label.startswith("Status: linear 0.") or label.startswith("Status: linear 1.")
+               for label in draw(gaps_panel).labels())
+
+
+def test_gap_list_rows_filter_and_sort(squat, addon):
+    ul = addon.ui.panels.MOCAP_GAPFILL_UL_gaps
+    settings = bpy.context.scene.mocap_gapfill
+    items = settings.gaps
+    row = Layout()
+    ul.draw_item(None, bpy.context, row, settings, items[0], 0, settings, "gap_index")
+    assert row.labels() == [items[0].marker, f"{items[0].frame_start}-{items[0].frame_end}",
+                            f"{items[0].seconds:.2f} s", "unfilled"]
+
+    def run(**state):
+        values = dict(filter_name="", filter_part='ALL', sort_key='MARKER', bitflag_filter_item=1 << 30)
+        values.update(state)  # UIList.bitflag_filter_item is 1 << 30 in every Blender version
+        stub = SimpleNamespace(**values)
+        flags, order = ul.filter_items(stub, bpy.context, settings, "gaps")
+        shown = [i for i, f in enumerate(flags) if f]
+        return shown, order
+
+    shown, _ = run(filter_name="LFHD")
+    assert shown and all(items[i].marker == "LFHD" for i in shown)
+    assert len(shown) == sum(1 for i in items if i.marker == "LFHD")
+    part = next(i.body_part for i in items if i.body_part != "other")
+    shown, _ = run(filter_part=part)
+    assert len(shown) == sum(1 for i in items if i.body_part == part)
+    assert {items[i].marker for i in shown} <= set(addon.core.markerset.BODY_PARTS[part])
+    _, order = run(sort_key='LENGTH')
+    by_position = sorted(range(len(items)), key=lambda i: order[i])
+    lengths = [items[i].stop - items[i].start for i in by_position]
+    assert lengths == sorted(lengths, reverse=True)
+
+
+def test_preferences(scene, addon, prior_dir):
+    prefs = bpy.context.preferences.addons[addon.__name__].preferences
+    prefs.library_folders.clear()
+    layout = Layout()
+    type(prefs).draw(SimpleNamespace(layout=layout, library_folders=prefs.library_folders), bpy.context)
+    assert "mocap_gapfill.library_folder_add" in layout.operators()
+    assert "no library prior built" in layout.labels()
+    assert any(str(prior_dir) in label for label in layout.labels())
