@@ -265,15 +265,19 @@ def score(truth: Take, punched: Take, placement: Placement, positions: np.ndarra
 
 
 def leave_one_out_priors(takes: Sequence[Take], build_prior: Callable | None = None,
-                         progress: Callable[[str], None] | None = None) -> tuple[list, list[float]]:
-    """For each take, a prior built from every other take; and the build time of each (s)."""
+                         progress: Callable[[str], None] | None = None,
+                         tested: Sequence[int] | None = None) -> tuple[list, list[float]]:
+    """For each take (or each index in ``tested``; None for the others), a prior built from every
+    other take; and the build time of each (s)."""
     if build_prior is None:
         from .prior import build_prior
-    priors, seconds = [], []
+    priors, seconds = [None] * len(takes), []
     for t, take in enumerate(takes):
+        if tested is not None and t not in tested:
+            continue
         others = [other for o, other in enumerate(takes) if o != t]
         began = time.perf_counter()
-        priors.append(build_prior(others))
+        priors[t] = build_prior(others)
         seconds.append(time.perf_counter() - began)
         if progress:
             progress(f"prior without {take_name(take, t)}: {sum(o.n_frames for o in others)} frames, "
@@ -284,9 +288,12 @@ def leave_one_out_priors(takes: Sequence[Take], build_prior: Callable | None = N
 def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[str] = SCENARIO_NAMES,
              lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
              build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
-             prior_methods: Sequence[str] = USES_PRIOR, **options) -> dict:
+             prior_methods: Sequence[str] = USES_PRIOR, tested: Sequence[int] | None = None,
+             **options) -> dict:
     """Run the protocol; returns a JSON-ready dict (``cells``, ``placements``, ``skipped``, timings).
 
+    tested: indices of the takes to test (default all); every take still serves in the priors of
+        the others (``--quick`` tests a few takes against priors of all the rest).
     build_prior: ``build_prior(takes) -> prior`` for methods in ``prior_methods`` (default
         ``core.prior.build_prior``); called once per tested take with every other take, and the
         result reused for all its placements (so search structures cached in it are reused too).
@@ -296,13 +303,17 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
     if unknown:
         raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
     began = time.perf_counter()
+    tested = list(range(len(takes))) if tested is None else sorted(set(tested))
     placements, skipped = make_placements(takes, scenarios, lengths, per_take, seed)
+    placements = [p for p in placements if p.take in tested]
+    skipped = [s for s in skipped if any(s.startswith(take_name(takes[t], t) + " (") for t in tested)]
     priors, prior_seconds = [None] * len(takes), []
     if any(m in prior_methods for m in methods) and len(takes) > 1:
-        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress)
+        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested)
     cells = {(m, s, float(l)): Cell([]) for m in methods for s in scenarios for l in lengths}
     records = []
-    for t, take in enumerate(takes):
+    for t in tested:
+        take = takes[t]
         mine = [p for p in placements if p.take == t]
         for placement in mine:
             punched, gaps = punch(take, placement)
@@ -335,8 +346,8 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
         "config": {"methods": list(methods), "scenarios": list(scenarios), "lengths": [float(l) for l in lengths],
                    "placements_per_take": per_take, "seed": seed, "rate": rates[0] if len(rates) == 1 else rates,
                    "margin_seconds": MARGIN_SECONDS, "options": {k: repr(v) for k, v in options.items()}},
-        "takes": [{"name": take_name(tk, i), "frames": tk.n_frames, "seconds": round(tk.duration, 3)}
-                  for i, tk in enumerate(takes)],
+        "takes": [{"name": take_name(tk, i), "frames": tk.n_frames, "seconds": round(tk.duration, 3),
+                   "tested": i in tested} for i, tk in enumerate(takes)],
         "skipped": skipped,
         "prior_build_seconds": prior_seconds,
         "cells": [{"method": m, "scenario": s, "length": l, **cell.summary()} for (m, s, l), cell in cells.items()],

@@ -181,6 +181,13 @@ def test_leave_one_out_prior_never_contains_the_tested_take(monkeypatch):
     assert len(seen) == 6
     for path, prior in seen:
         assert path not in prior and len(prior) == 2
+    # Testing a subset: its priors still hold every other take, tested or not.
+    built.clear(), seen.clear()
+    results = ev.evaluate(takes, ["spy"], scenarios=["single"], lengths=[0.5], per_take=2,
+                          build_prior=fake_build, prior_methods={"spy"}, tested=[1])
+    assert built == [["/nowhere/take0.c3d", "/nowhere/take2.c3d"]]
+    assert {path for path, _ in seen} == {"/nowhere/take1.c3d"}
+    assert [t["tested"] for t in results["takes"]] == [False, True, False]
 
 
 def test_leave_one_out_with_the_real_prior_builder(monkeypatch):
@@ -224,7 +231,8 @@ def test_cli_writes_json_and_prints_the_table(c3d41_dir, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "| single | linear |" in text and "| single | spline |" in text and "every 4th sample" in text
     results = json.loads(out.read_text())
-    assert results["config"]["methods"] == ["linear", "spline"] and len(results["takes"]) == 3
+    assert results["config"]["methods"] == ["linear", "spline"]
+    assert sum(t["tested"] for t in results["takes"]) == 3 and len(results["takes"]) == 9
     assert (tmp_path / "eval.md").read_text().startswith("Evaluation")
 
 

@@ -40,7 +40,7 @@ def add_parser(subparsers) -> None:
                         help=f"placements per take, scenario and length (default {PLACEMENTS}; --quick {QUICK_PLACEMENTS})")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true",
-                        help=f"under a minute: the first {QUICK_TAKES} takes long enough for every length, "
+                        help=f"under a minute: the {QUICK_TAKES} shortest takes long enough for every length, "
                              f"{QUICK_PLACEMENTS} placement each")
     parser.add_argument("--json", default="out/evaluation.json", help="results file (default out/evaluation.json)")
     parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file")
@@ -52,9 +52,13 @@ def run(args) -> int:
 
     began = time.perf_counter()
     takes, skipped, notes = ev.load_takes(args.data, args.rate)
+    tested = None
     if args.quick:
+        # The shortest takes that fit every length (the cost of within-take methods grows with take
+        # length), tested against priors of all the other takes.
         longest = max(args.lengths) + 2 * ev.MARGIN_SECONDS
-        takes = [t for t in takes if t.duration >= longest][:QUICK_TAKES] or takes[:QUICK_TAKES]
+        fits = sorted((i for i, t in enumerate(takes) if t.duration >= longest), key=lambda i: takes[i].duration)
+        tested = sorted(fits[:QUICK_TAKES] or range(min(QUICK_TAKES, len(takes))))
     per_take = args.placements or (QUICK_PLACEMENTS if args.quick else PLACEMENTS)
     if per_take < 1:
         raise ValueError("--placements must be at least 1")
@@ -62,14 +66,17 @@ def run(args) -> int:
     log = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
     for message in skipped:
         log(message)
-    log(f"{len(takes)} takes ({', '.join(notes)}), methods {', '.join(methods)}, {per_take} placement(s) per cell")
-    results = ev.evaluate(takes, methods, args.scenarios, args.lengths, per_take, args.seed, progress=log)
+    count = len(takes) if tested is None else len(tested)
+    log(f"{count} of {len(takes)} takes tested ({', '.join(notes)}), methods {', '.join(methods)}, "
+        f"{per_take} placement(s) per cell")
+    results = ev.evaluate(takes, methods, args.scenarios, args.lengths, per_take, args.seed, progress=log,
+                          tested=tested)
     results["skipped"] = skipped + results["skipped"]
     results["config"]["resampling"] = notes
     results["config"]["data"] = str(args.data)
     elapsed = time.perf_counter() - began
     results["seconds"] = elapsed
-    text = _report(ev, results, takes, notes, per_take, elapsed)
+    text = _report(ev, results, count, len(takes), notes, per_take, elapsed)
     print(text)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -85,10 +92,11 @@ def run(args) -> int:
     return 0
 
 
-def _report(ev, results, takes, notes, per_take, elapsed) -> str:
+def _report(ev, results, count, total, notes, per_take, elapsed) -> str:
     removed = sum(c["removed_samples"] for c in results["cells"]) // max(1, len(results["config"]["methods"]))
+    tested = f"{count} takes" if count == total else f"{count} of {total} takes (priors from all others)"
     lines = [
-        f"Evaluation (DESIGN §6): {len(takes)} takes at {results['config']['rate']:g} Hz ({'; '.join(notes)}), "
+        f"Evaluation (DESIGN §6): {tested} at {results['config']['rate']:g} Hz ({'; '.join(notes)}), "
         f"{per_take} seeded placement(s) per take, scenario and length (seed {results['config']['seed']}), "
         f">= {ev.MARGIN_SECONDS:g} s of data each side, leave-one-take-out priors; {removed} removed samples per method.",
         "",

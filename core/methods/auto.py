@@ -21,9 +21,10 @@ that fails the candidates are used in the fixed ``FALLBACK`` order.
 
 Confidence per filled sample is ``exp(-e / confidence_scale)`` with ``e`` the chosen candidate's
 validation error in mm at the same position of the gap (averaged over the trials), so 2 cm of
-expected error gives 0.37 with the default 20 mm scale. Shortened trials scale their error by the
-length ratio (errors grow about linearly with gap length); without any trial, ``fill``'s default
-distance-to-border confidence is halved.
+expected error gives 0.37 with the default 20 mm scale. Errors of shortened trials are extrapolated
+to the event's length as ``error * (event length / trial length) ** GROWTH[method]`` (growth rates
+measured on the evaluation: interpolators degrade faster with length than model-based methods);
+without any trial, ``fill``'s default distance-to-border confidence is halved.
 
 Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> method), ``auto_validation_mm`` (method ->
 mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker``, ``auto_trials``,
@@ -47,6 +48,11 @@ TRIALS = 3
 TRIAL_MARGIN_SECONDS = 0.25
 MIN_TRIAL_SECONDS = 0.25
 CONFIDENCE_SCALE_MM = 20.0
+# How each method's error grows with gap length, error ~ length**g: slopes of log mean error against
+# log length on the c3d41 evaluation at 30 Hz (pooled over scenarios). Used only to extrapolate
+# shortened trials to the event's length, where interpolators fall behind the model-based methods.
+GROWTH = {"linear": 0.55, "spline": 0.75, "rigid": 0.45, "pca": 0.45, "datadriven": 0.15}
+DEFAULT_GROWTH = 0.5
 MODES = ("marker", "event", "blend")
 
 
@@ -172,7 +178,7 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
     span = pattern.shape[0]
     notes: list[str] = []
     found = find_trials(take, event, span, trials)
-    scale_up = 1.0
+    ratio = 1.0  # event length / trial length
     trial_pattern = pattern
     if not found:
         short = span // 2
@@ -180,14 +186,15 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
             found = find_trials(take, event, short, trials)
             if found:
                 trial_pattern = np.ones((short, len(labels)), dtype=bool)
-                scale_up = span / short
+                ratio = span / short
                 notes.append(f"no {span / take.rate:.2f} s window for validation; trials of {short / take.rate:.2f} s")
             short //= 2
     n_markers = len(labels)
     if found:
         errors, failures = validate(take, event, names, found, trial_pattern, prior, options)
         notes += failures
-        scores = np.array([_marker_scores(errors[n]) for n in names]) * scale_up  # (candidates, markers)
+        growth = np.array([GROWTH.get(n, DEFAULT_GROWTH) for n in names])[:, None]
+        scores = np.array([_marker_scores(errors[n]) for n in names]) * ratio ** growth  # (candidates, markers)
     else:
         notes.append("no window for validation; fallback order " + " > ".join(n for n in FALLBACK if n in names))
         scores = np.full((len(names), n_markers), np.inf)
