@@ -244,7 +244,10 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
         name_end = pos + 2 + n_chars
         if name_end + 2 > end:
             raise _fail(path, f"parameter section truncated at byte {pos}")
-        name = buf[pos + 2:name_end].decode("latin-1").strip().upper()
+        raw_name = bytes(buf[pos + 2:name_end])
+        if not all(32 <= b < 127 for b in raw_name):
+            raise _fail(path, f"unreadable parameter name at byte {pos} (corrupt parameter section)")
+        name = raw_name.decode("ascii").strip().upper()
         offset_pos = name_end
         next_offset = int(_ints(buf, offset_pos, 1, processor)[0])
         body = offset_pos + 2

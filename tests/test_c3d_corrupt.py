@@ -1,0 +1,72 @@
+"""Malformed C3D files end in a one-line C3DError naming the file: never a crash, hang or traceback."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from conftest import DATA, data_dir
+from core import C3DError, read_c3d
+from core.benchmarks.corrupt import DEFAULT_SOURCES, OURS, classify, make_corpus, run_corpus
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    data_dir("c3d41")
+    sources = [DATA / s for s in DEFAULT_SOURCES[:2]]
+    return make_corpus(sources, tmp_path_factory.mktemp("corrupt"), seed=2, flips=4)
+
+
+@pytest.mark.slow
+def test_each_corrupt_file_in_a_child_process_ends_cleanly(corpus):
+    """Every read runs in its own child process: it must exit normally (no signal), within the time
+    limit, with either a loaded take or a clean C3DError (no other exception, no traceback)."""
+    results = run_corpus(corpus, OURS, timeout=20.0)
+    bad = [(p.name, kind, detail) for p, (kind, detail, _) in zip(corpus, results) if kind not in ("loaded", "refused")]
+    assert not bad
+    refused = [(p, detail) for p, (kind, detail, _) in zip(corpus, results) if kind == "refused"]
+    assert len(refused) > len(corpus) // 2  # most of these files are broken, and are said to be
+    for path, detail in refused:
+        assert detail.startswith(str(path)) and "\n" not in detail
+
+
+def test_corrupt_files_in_process_are_fast_and_one_line(corpus):
+    for path in corpus:
+        start = time.perf_counter()
+        try:
+            take = read_c3d(path)
+        except C3DError as error:
+            message = str(error)
+            assert message.startswith(f"{path}: ") and "\n" not in message and len(message) < 300
+        else:
+            assert take.positions.ndim == 3  # a flip in a description or a data value still loads
+        assert time.perf_counter() - start < 3.0, path.name
+
+
+@pytest.mark.parametrize("name,problem", [
+    ("empty.c3d", "empty file"), ("a_directory.c3d", "directory"), ("does_not_exist.c3d", "no such file"),
+    ("02_01_cut100.c3d", "too small"), ("02_01_cut1024.c3d", "parameter"), ("02_01_hit1.c3d", "not a C3D file"),
+    ("02_01_cut7144.c3d", "truncated"), ("random0.c3d", "C3D"),
+])
+def test_messages_say_what_is_wrong(corpus, name, problem):
+    path = next(p for p in corpus if p.name == name)
+    with pytest.raises(C3DError, match=problem):
+        read_c3d(path)
+
+
+def test_truncated_data_is_refused_not_shortened(corpus):
+    """A file cut inside its data block is refused: the frame count it claims is not there."""
+    for path in corpus:
+        if "_cut" in path.name and path.name.startswith("02_01"):
+            cut = int(path.name.split("cut")[1].split(".")[0])
+            if cut >= 6144:  # inside the data block of 02_01.c3d
+                with pytest.raises(C3DError, match="truncated"):
+                    read_c3d(path)
+
+
+def test_child_classifier_sees_signals(tmp_path):
+    """The harness itself tells a crash from a refusal (so the test above can fail)."""
+    crash = "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)"
+    assert classify(tmp_path / "x", crash, timeout=20.0)[0] == "crashed"
+    assert classify(tmp_path / "x", "import time; time.sleep(5)", timeout=0.5)[0] == "hung"
+    assert classify(tmp_path / "x", "raise ValueError('boom')", timeout=20.0)[0] == "error"
