@@ -86,8 +86,9 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(args.venv, ignore_errors=True)     # retried next time: the release may appear
             wanted = next((line.strip() for line in args.requirements.read_text().splitlines()
                            if line.strip().startswith("bpy")), "bpy")
-            print(f"SKIPPED {title}: {wanted} is not available from the package index for "
-                  f"Python {args.python_version}. pip said: {lines[-1] if lines else '(nothing)'}")
+            why = [line.strip() for line in lines if any(word in line for word in NOT_AVAILABLE)]
+            print(f"SKIPPED {title}: {args.requirements} ({wanted}) cannot be installed from the package "
+                  f"index for Python {args.python_version}. pip said: {' / '.join(why)}")
             return 0
         print(f"FAILED {title}: installing {args.requirements} failed:\n" + "\n".join(lines[-15:]),
               file=sys.stderr)
