@@ -1,0 +1,127 @@
+"""Fill every C3D file of a folder into an output folder, through the add-on's operators.
+
+In Blender (the extension installed and enabled):
+    blender -b --python scripts/batch_fill.py -- IN_DIR OUT_DIR [--method auto] [--max-gap 2] [--library]
+With the bpy module (registers this checkout as the add-on):
+    python scripts/batch_fill.py IN_DIR OUT_DIR [options]
+
+Prints one progress line per file and a summary; exit status 1 when a file failed. Input files are
+never replaced: each output goes to OUT_DIR under the same relative path.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import bpy
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def ensure_addon() -> None:
+    """Use the installed add-on, or register this checkout as the package ``mocap_gapfill``."""
+    if hasattr(bpy.types, "MOCAP_GAPFILL_OT_import_c3d"):
+        return
+    import addon_utils
+
+    folder = tempfile.mkdtemp(prefix="mocap_gapfill_addon_")
+    os.symlink(ROOT, os.path.join(folder, "mocap_gapfill"))
+    sys.path.insert(0, folder)
+    addon_utils.enable("mocap_gapfill", default_set=True, handle_error=lambda error: (_ for _ in ()).throw(error))
+
+
+def c3d_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() == ".c3d")
+
+
+def remove_take(root) -> None:
+    """Delete a take's objects, actions and collection so memory stays flat over many files."""
+    collections = list(root.users_collection)
+    objects = [root, *root.children]
+    actions = [o.animation_data.action for o in objects if o.animation_data and o.animation_data.action]
+    for obj in objects:
+        bpy.data.objects.remove(obj)
+    for action in actions:
+        if action.users == 0:
+            bpy.data.actions.remove(action)
+    for collection in collections:
+        if collection.name in bpy.data.collections and not collection.objects:
+            bpy.data.collections.remove(collection)
+
+
+def fill_file(source: Path, target: Path, method: str, max_gap: float, prior: str) -> dict:
+    """Import, fill, export one file; returns the fill's counts. Raises RuntimeError with the report."""
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(source), set_scene=True)
+    root = bpy.context.scene.mocap_gapfill.take
+    try:
+        n_gaps = len(bpy.context.scene.mocap_gapfill.gaps)
+        counts = {"gaps": n_gaps, "filled": 0, "samples": 0, "not_filled": 0}
+        if n_gaps:
+            bpy.ops.mocap_gapfill.fill_gaps(method=method.upper(), max_gap=max_gap, prior_source=prior)
+            last = root.get("mocap_last_fill")
+            if last is not None:
+                counts.update({k: int(last[k]) for k in ("filled", "samples", "not_filled")})
+        target.parent.mkdir(parents=True, exist_ok=True)
+        bpy.ops.mocap_gapfill.export_c3d(filepath=str(target))
+        return counts
+    finally:
+        remove_take(root)
+
+
+def _error_text(error: Exception) -> str:
+    text = str(error).strip().splitlines()
+    lines = [line[len("Error: "):] if line.startswith("Error: ") else line for line in text]
+    return lines[0] if lines else type(error).__name__
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="batch_fill.py", description=__doc__.splitlines()[0])
+    parser.add_argument("input", type=Path, help="folder of C3D files (searched recursively)")
+    parser.add_argument("output", type=Path, help="folder for the filled files")
+    parser.add_argument("--method", default="auto", help="fill method (default: auto)")
+    parser.add_argument("--max-gap", type=float, default=0.0, help="leave gaps longer than this many seconds (0: no limit)")
+    parser.add_argument("--library", action="store_true", help="use the prior library (Preferences) + each take")
+    args = parser.parse_args(argv)
+    ensure_addon()
+    inputs = args.input.resolve()
+    outputs = args.output.resolve()
+    if not inputs.is_dir():
+        print(f"error: {args.input}: not a folder", file=sys.stderr)
+        return 2
+    if outputs == inputs:
+        print("error: the output folder must differ from the input folder (inputs are never replaced)", file=sys.stderr)
+        return 2
+    files = c3d_files(inputs)
+    if not files:
+        print(f"error: {args.input}: no C3D files", file=sys.stderr)
+        return 2
+    total = {"gaps": 0, "filled": 0, "samples": 0, "not_filled": 0}
+    failed = 0
+    began = time.perf_counter()
+    for number, source in enumerate(files, 1):
+        target = outputs / source.relative_to(inputs)
+        start = time.perf_counter()
+        prefix = f"[{number}/{len(files)}] {source.relative_to(inputs)}"
+        try:
+            counts = fill_file(source, target, args.method, args.max_gap, 'LIBRARY' if args.library else 'TAKE')
+        except (RuntimeError, TypeError) as error:  # operator error reports; a method not available
+            failed += 1
+            print(f"{prefix}: error: {_error_text(error)}", flush=True)
+            continue
+        for key in total:
+            total[key] += counts[key]
+        print(f"{prefix}: {counts['gaps']} gaps, {counts['filled']} filled ({counts['samples']} samples), "
+              f"{counts['not_filled']} not filled, {time.perf_counter() - start:.1f} s -> {target}", flush=True)
+    print(f"{len(files)} files: {len(files) - failed} written, {failed} failed; {total['gaps']} gaps, "
+          f"{total['filled']} filled ({total['samples']} samples), {total['not_filled']} not filled; "
+          f"{time.perf_counter() - began:.1f} s", flush=True)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    sys.exit(main(argv))

@@ -1,0 +1,48 @@
+"""scripts/batch_fill.py run with the bpy module: a folder in, filled files out, a line per file."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import ROOT, data_file
+
+SCRIPT = ROOT / "scripts" / "batch_fill.py"
+
+
+def test_batch_fills_a_folder(tmp_path):
+    import ezc3d
+
+    inputs = tmp_path / "in"
+    (inputs / "sub").mkdir(parents=True)
+    squat = data_file("real_gaps", "squat.c3d")
+    os.symlink(squat, inputs / "squat.c3d")
+    os.symlink(data_file("c3d41", "02_01.c3d"), inputs / "sub" / "walk.c3d")
+    (inputs / "broken.c3d").write_bytes(b"not a c3d file" * 10)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(out), "--method", "linear"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    lines = proc.stdout.splitlines()
+    progress = [line for line in lines if line.startswith("[")]
+    assert [line.split(":")[0] for line in progress] == ["[1/3] broken.c3d", "[2/3] squat.c3d", "[3/3] sub/walk.c3d"]
+    assert "error:" in progress[0] and "broken.c3d" in progress[0]
+    assert "147 gaps, 146 filled" in progress[1], proc.stdout
+    assert lines[-1].startswith("3 files: 2 written, 1 failed"), proc.stdout
+    assert proc.returncode == 1  # a file failed
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert (out / "sub" / "walk.c3d").is_file()
+    points = ezc3d.c3d(str(out / "squat.c3d"))["data"]["points"]
+    original = ezc3d.c3d(str(squat))["data"]["points"]
+    valid = np.isfinite(points[:3]).all(axis=0)
+    assert valid.sum() > np.isfinite(original[:3]).all(axis=0).sum()  # gaps were filled
+
+
+def test_batch_refuses_writing_into_its_input(tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    os.symlink(data_file("c3d41", "02_01.c3d"), inputs / "walk.c3d")
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(inputs)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "must differ" in proc.stderr
