@@ -130,7 +130,8 @@ def fill(
     for gap in too_long:
         reports.append(GapReport(take.labels[gap.marker], gap.start, gap.stop, method, False, 0.0,
                                  f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)"))
-    events = group_events([g for g in gaps if g not in too_long])
+    skipped = set(too_long)  # Gap is frozen (hashable): O(1) membership for takes with many gaps
+    events = group_events([g for g in gaps if g not in skipped])
     cancelled = False
     for done, event in enumerate(events):
         if progress is not None and not cancelled and progress(done, len(events)) is False:
@@ -147,7 +148,7 @@ def fill(
         seconds = time.perf_counter() - began
         if answer is not None:
             _apply(take, event, answer, positions, filled, confidence)
-        reports.extend(_reports(take, event, method, seconds, answer, filled, reason))
+        reports.extend(_reports(take, event, method, seconds, answer, filled | ~missing, reason))
     if progress is not None and not cancelled:
         progress(len(events), len(events))
     reports.sort(key=lambda r: (take.labels.index(r.marker), r.start))
@@ -164,7 +165,9 @@ def _apply(take: Take, event: GapEvent, answer: EventFill, positions, filled, co
     gap_mask = np.zeros(expected[:2], dtype=bool)
     for gap in event.gaps:
         gap_mask[gap.start - event.start:gap.stop - event.start, markers.index(gap.marker)] = True
-    usable = gap_mask & np.isfinite(values).all(axis=2)
+    # Only samples that are really missing: a caller's gap list covering observed samples must not
+    # let a method overwrite them.
+    usable = gap_mask & np.isfinite(values).all(axis=2) & take.missing[window][:, markers]
     if answer.confidence is not None:
         conf = np.clip(np.asarray(answer.confidence, dtype=np.float64), 0.0, 1.0)
     else:
@@ -183,10 +186,11 @@ def _apply(take: Take, event: GapEvent, answer: EventFill, positions, filled, co
     confidence[window, markers] = conf_window
 
 
-def _reports(take, event, method, seconds, answer, filled, reason) -> list[GapReport]:
+def _reports(take, event, method, seconds, answer, done_mask, reason) -> list[GapReport]:
+    """done_mask: filled or observed (a gap given over observed samples is done when its missing ones are)."""
     reports = []
     for gap in event.gaps:
-        done = answer is not None and bool(filled[gap.start:gap.stop, gap.marker].all())
+        done = answer is not None and bool(done_mask[gap.start:gap.stop, gap.marker].all())
         why = reason
         if answer is not None and not done:
             why = answer.reasons.get(gap.marker, "method returned no value for some samples")

@@ -108,3 +108,15 @@ def test_unknown_options_do_not_crash(method):
     result = fill(_take(markers=5).with_positions(positions), method=method, some_future_option=3)
     assert result.reports[0].filled, result.reports[0].reason
     np.testing.assert_allclose(result.positions[10:20, 0], _take(markers=5).positions[10:20, 0], atol=1e-6)
+
+
+def test_gaps_over_observed_samples_never_overwrite_them():
+    from core.gaps import Gap
+
+    take = _take()
+    positions = take.positions.copy()
+    positions[12:15, 0] = np.nan
+    gap = Gap(0, 10, 20, take.n_frames)  # claims more than is missing
+    result = fill(take.with_positions(positions), gaps=[gap], method="linear")
+    assert np.array_equal(result.positions[[10, 11, 15, 16, 17, 18, 19], 0], positions[[10, 11, 15, 16, 17, 18, 19], 0])
+    assert result.filled[:, 0].sum() == 3 and result.reports[0].filled
