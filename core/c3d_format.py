@@ -183,6 +183,17 @@ class C3DFile:
                 values[..., :3] *= self.scale
         return values
 
+    def raw_points(self) -> np.ndarray:
+        """(frames, points, 4) like ``point_values``, without copies where possible: a float32 view
+        of the file's bytes for Intel/MIPS float files; float64 for DEC and integer files (where
+        int16 * scale is kept in double precision)."""
+        if self.n_points and self.is_float and self.processor != DEC:
+            dtype = ">f4" if self.processor == MIPS else "<f4"
+            raw = np.frombuffer(self.buffer, dtype, self.n_frames * self.values_per_frame, self.data_offset)
+            return raw.reshape(self.n_frames, self.values_per_frame)[:, :4 * self.n_points].reshape(
+                self.n_frames, self.n_points, 4)
+        return self.point_values()
+
     def analog_values(self) -> np.ndarray:
         """(frames, analog_per_frame) raw analog samples as stored (float32 or int16)."""
         return np.ascontiguousarray(self.frame_values()[:, 4 * self.n_points:])

@@ -103,14 +103,18 @@ def read_c3d(path: str | os.PathLike) -> Take:
     try:
         c3d = fmt.parse(path)
         units, _ = _file_units(c3d)
-        values = c3d.point_values()
+        raw = c3d.raw_points()
     except C3DError:
         raise
     except (ValueError, TypeError, IndexError, OverflowError, MemoryError) as error:  # defensive: one line
         raise C3DError(f"{path}: malformed C3D file ({type(error).__name__}: {error})") from None
-    xyz = values[..., :3]
+    # Per-component passes over (frames, points) planes: much faster than reductions over axis 2.
+    x, y, z, word = raw[..., 0], raw[..., 1], raw[..., 2], raw[..., 3]
     with np.errstate(invalid="ignore"):
-        missing = (values[..., 3] < 0) | (xyz == 0).all(axis=2) | ~np.isfinite(xyz).all(axis=2)
+        missing = (word < 0) | ((x == 0) & (y == 0) & (z == 0))
+        missing |= ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(z))
+    xyz = np.empty(raw.shape[:2] + (3,), dtype=np.float64)
+    xyz[...] = raw[..., :3]
     if units != "mm":
         xyz *= UNIT_SCALE[units]
     xyz[missing] = np.nan
@@ -118,7 +122,7 @@ def read_c3d(path: str | os.PathLike) -> Take:
     labels, unlabelled = clean_labels(original)
     return Take(
         labels=labels,
-        positions=np.ascontiguousarray(xyz),
+        positions=xyz,
         rate=c3d.rate,
         first_frame=int(c3d.first_frame),
         units=units,
@@ -185,15 +189,6 @@ def _check_take(take: Take, path: str) -> None:
         raise C3DError(f"{path}: invalid frame rate {take.rate}")
     if take.n_markers > 65535:
         raise C3DError(f"{path}: {take.n_markers} markers do not fit a C3D header")
-    finite = np.isfinite(take.positions)
-    if (np.isinf(take.positions)).any():
-        raise C3DError(f"{path}: positions contain infinite values")
-    if np.abs(take.positions[finite]).max(initial=0.0) / UNIT_SCALE[take.units] > 3e38:
-        raise C3DError(f"{path}: positions too large for float32")
-    partial = finite.any(axis=2) & ~finite.all(axis=2)
-    if partial.any():
-        f, m = np.argwhere(partial)[0]
-        raise C3DError(f"{path}: sample {f} of {take.labels[m]} has some but not all coordinates missing")
 
 
 def _same_file(a: str, b: str | None) -> bool:
@@ -268,10 +263,18 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     # Point block: x, y, z in the take's units, then the residual/camera word.
     values = np.zeros((n, 4 * m + analog_per_frame), dtype="<f4")
     points = values[:, :4 * m].reshape(n, m, 4)
-    missing = np.isnan(take.positions).any(axis=2)
-    with np.errstate(invalid="ignore"):
-        points[..., :3] = take.positions / factor if factor != 1.0 else take.positions
-    points[..., :3][missing] = 0.0
+    pos = take.positions
+    nan = np.isnan(pos[..., 0]), np.isnan(pos[..., 1]), np.isnan(pos[..., 2])
+    missing = nan[0] | nan[1] | nan[2]
+    if (missing & ~(nan[0] & nan[1] & nan[2])).any():
+        f, k = np.argwhere(missing & ~(nan[0] & nan[1] & nan[2]))[0]
+        raise C3DError(f"{path}: sample {f} of {take.labels[k]} has some but not all coordinates missing")
+    with np.errstate(invalid="ignore", over="ignore"):
+        points[..., :3] = pos / factor if factor != 1.0 else pos
+    xyz = points[..., :3]
+    if np.isinf(xyz[..., 0] + xyz[..., 1] + xyz[..., 2]).any():  # inf input, or too large for float32
+        raise C3DError(f"{path}: positions are infinite or too large for float32")
+    xyz[missing] = 0.0
     words = points[..., 3]
     words[missing] = -1.0
     scale = -0.1
