@@ -317,15 +317,51 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
         _set(analog_group, fmt.float_param("RATE", [take.rate]))
 
     _set(point, fmt.int_param("DATA_START", [0]))
+    extras = _extra_blocks(source, path, n) if source is not None else []
+    for group, _ in extras:
+        _set(groups[group], fmt.int_param("DATA_START", [0]))
     section = fmt.serialize_parameters(groups)
     data_start = 2 + len(section) // fmt.BLOCK
     _set(point, fmt.int_param("DATA_START", [data_start]))
+    pad = (-values.nbytes) % fmt.BLOCK
+    block = data_start + (values.nbytes + pad) // fmt.BLOCK
+    tail: list = []
+    for group, segment in extras:  # other data blocks (e.g. ROTATION) follow the point data
+        _set(groups[group], fmt.int_param("DATA_START", [block]))
+        tail += [segment, bytes((-len(segment)) % fmt.BLOCK)]
+        block += -(-len(segment) // fmt.BLOCK)
+    if extras and block > 65535:
+        raise C3DError(f"{path}: too large for C3D (a block pointer would pass 65535)")
     section = fmt.serialize_parameters(groups)
     header = fmt.build_header(source.header if source is not None else None, n_points=m,
                               analog_per_frame=analog_per_frame, first_frame=first, n_frames=n, scale=scale,
                               data_start=data_start, analog_subframes=analog_subframes, rate=take.rate)
-    pad = (-values.nbytes) % fmt.BLOCK
-    return [header, section, memoryview(values).cast("B"), bytes(pad)]
+    data = memoryview(values.reshape(-1)).cast("B") if values.size else b""
+    return [header, section, data, bytes(pad)] + tail
+
+
+def _extra_blocks(source: fmt.C3DFile, path: str, n: int) -> list[tuple[str, bytes]]:
+    """Data blocks of other groups (``ROTATION:DATA_START``...) after the point data, copied as-is.
+
+    Each runs to the next such block or the end of the file; they hold per-frame data, so the
+    take must keep the template's frame count."""
+    starts = []
+    for name, group in source.groups.items():
+        param = group.params.get("DATA_START")
+        if name == "POINT" or param is None or param.type != fmt.INT or param.count != 1:
+            continue
+        offset = (int(param.uints()[0]) - 1) * fmt.BLOCK
+        if source.data_offset < offset < len(source.buffer):
+            starts.append((offset, name))
+    if not starts:
+        return []
+    if source.n_frames != n:
+        names = ", ".join(name for _, name in starts)
+        raise C3DError(f"{path}: the take has {n} frames but its template {source.path} has "
+                       f"{source.n_frames}: its {names} data cannot be kept aligned")
+    starts.sort()
+    ends = [offset for offset, _ in starts[1:]] + [len(source.buffer)]
+    return [(name, bytes(source.buffer[offset:end])) for (offset, name), end in zip(starts, ends)]
 
 
 def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, missing: np.ndarray) -> None:

@@ -177,3 +177,31 @@ def test_dec_and_sgi_sources_convert_to_intel(tmp_path, name):
     assert sorted(dst.groups) == sorted(src.groups)
     np.testing.assert_allclose(dst.analog_values(), src.analog_values().astype(np.float32))
     ezc3d.c3d(str(out))  # ezc3d cannot read SGI files, but reads our Intel copy
+
+
+@pytest.mark.parametrize("path", data_files("formats"), ids=lambda p: p.name)
+def test_format_files_round_trip(path, tmp_path):
+    """Every odd file of the formats corpus that loads also writes back with its analogs and groups."""
+    take = read_c3d(path)
+    out = tmp_path / "out.c3d"
+    write_c3d(take, out)
+    _assert_same_take(take, read_c3d(out))
+    src, dst = fmt.parse(path), fmt.parse(out)
+    assert list(dst.groups) == list(src.groups)
+    for name, group in src.groups.items():
+        assert set(group.params) <= set(dst.groups[name].params)
+    analog = src.analog_values()
+    if not src.is_float and (src.param("ANALOG", "FORMAT") is not None
+                             and src.param("ANALOG", "FORMAT").string().upper() == "UNSIGNED"):
+        analog = analog.view(np.uint16)
+    np.testing.assert_array_equal(dst.analog_values(), analog.astype(np.float32))
+
+
+def test_rotation_data_block_survives(tmp_path):
+    """C3DRotationExample keeps 21 4x4 rotations per frame in a ROTATION data block of its own."""
+    path = data_dir("formats") / "c3d_org" / "others" / "C3DRotationExample.c3d"
+    out = tmp_path / "rot.c3d"
+    write_c3d(read_c3d(path), out)
+    src, dst = ezc3d.c3d(str(path)), ezc3d.c3d(str(out))
+    assert dst["data"]["rotations"].shape == src["data"]["rotations"].shape == (4, 4, 21, 340)
+    np.testing.assert_array_equal(dst["data"]["rotations"], src["data"]["rotations"])
