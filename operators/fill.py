@@ -141,8 +141,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
             return None
-        keyed, _ = take_data.key_masks(root)
-        unfilled = ~keyed
+        unfilled = take.missing & ~generated  # no key at all
         # Gaps of the observed take that still have an unkeyed sample; a fully filled gap is kept.
         candidates = [g for g in find_gaps(take.missing) if unfilled[g.start:g.stop, g.marker].any()]
         gaps = scope_gaps(context, root, candidates, self.scope, take.labels)
@@ -274,7 +273,7 @@ def write_result(root, take, gaps, result) -> int:
         else:
             records.pop(key, None)
     root[take_data.FILLS] = records
-    take_data.refresh_visibility(root, sorted(by_marker))
+    take_data.tag_update(root)
     return written
 
 
@@ -315,7 +314,7 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
             removed += int((generated[:, marker] & drop).sum())
             take_data.rewrite(root, marker, drop)
         root[take_data.FILLS] = records
-        take_data.refresh_visibility(root, sorted(by_marker))
+        take_data.tag_update(root)
         gap_list.refresh(context.scene, root)
         self.report({'INFO'}, f"Removed the fill of {len(chosen)} gaps ({removed} samples)")
         return {'FINISHED'}

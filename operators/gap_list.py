@@ -113,7 +113,9 @@ class MOCAP_GAPFILL_OT_refresh_gaps(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            summary = refresh(context.scene, take_data.active_root(context))
+            root = take_data.active_root(context)
+            take_data.refresh_visibility(root)  # keys edited by hand: re-derive the missing display
+            summary = refresh(context.scene, root)
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}

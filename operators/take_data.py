@@ -124,6 +124,8 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
 
     frames = np.arange(take.n_frames, dtype=np.float32) + start
     observed = ~take.missing
+    # (markers, 3, frames) float32 metres: each channel's values contiguous for the key buffers.
+    metres = np.ascontiguousarray((take.positions * factor).astype(np.float32).transpose(1, 2, 0))
     for m, label in enumerate(take.labels):
         obj = bpy.data.objects.new(label, None)
         obj.empty_display_type = 'SPHERE'
@@ -136,10 +138,10 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
         co = np.empty((int(seen.sum()), 2), dtype=np.float32)
         co[:, 0] = frames[seen]
         for axis in range(3):
-            co[:, 1] = take.positions[seen, m, axis] * factor
+            co[:, 1] = metres[m, axis, seen]
             keys.write(new_fcurve(curves, "location", axis, label), co)
         if seen.any():
-            obj.location = take.positions[np.argmax(seen), m] * factor
+            obj.location = metres[m, :, np.argmax(seen)]
         _write_visibility(obj, seen, start, marker_size, curves)
     return root
 
@@ -160,10 +162,10 @@ def _write_visibility(obj, present: np.ndarray, start: int, size: float, curves=
 # ---- reading ---------------------------------------------------------------------------------------
 
 def _samples(root, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sample indices of key frames and which of them fall on a sample of the take."""
-    rel = frames.astype(np.float64) - frame_start(root)
-    index = np.rint(rel).astype(np.int64)
-    valid = (np.abs(rel - index) < 1e-3) & (index >= 0) & (index < n_frames(root))
+    """Sample indices of key frames and which of them fall exactly on a sample of the take."""
+    rel = frames - np.float32(frame_start(root))  # float32 holds whole frame numbers exactly
+    index = rel.astype(np.int64)
+    valid = (index == rel) & (index >= 0) & (index < n_frames(root))
     return index, valid
 
 
@@ -213,7 +215,8 @@ def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:
                 generated[index[valid & gen], m] = True
     missing = np.isnan(positions).any(axis=2)
     positions[missing] = np.nan
-    generated &= ~missing
+    if include_generated:
+        generated &= ~missing
     take = Take(
         labels=labels(root), positions=positions, rate=float(root["mocap_rate"]),
         first_frame=int(root["mocap_first_frame"]), units=str(root["mocap_units"]),
@@ -231,7 +234,8 @@ def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
     """Delete the GENERATED keys of one marker on samples ``drop`` and add GENERATED keys.
 
     drop: (frames,) bool. add: (frames,) bool of samples to key with ``values`` (frames, 3) mm.
-    Observed (non-GENERATED) keys are never touched. Returns the number of samples keyed.
+    Observed (non-GENERATED) keys are never touched; the marker's display-size channel is
+    re-derived from its new keys. Returns the number of samples keyed.
     """
     obj = markers(root)[marker]
     start = frame_start(root)
@@ -253,16 +257,20 @@ def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
             order = np.argsort(co[:, 0], kind="stable")
             co, kind, interpolation = co[order], kind[order], interpolation[order]
         keys.write(curve, co, kind, interpolation)
+        if axis == 0:
+            index, valid = _samples(root, co[:, 0])
+            present = np.zeros(len(drop), dtype=bool)
+            present[index[valid]] = True
+    _write_visibility(obj, present, start, float(root.get("mocap_marker_size", 0.02)))
     return n_add
 
 
-def refresh_visibility(root, marker_indices=None) -> None:
-    """Re-derive the display-size channel of markers from their keys (after a fill or remove)."""
+def refresh_visibility(root) -> None:
+    """Re-derive every marker's display-size channel from its keys (after editing keys by hand)."""
     keyed, _ = key_masks(root)
-    objs = markers(root)
     size = float(root.get("mocap_marker_size", 0.02))
-    for m in (range(len(objs)) if marker_indices is None else marker_indices):
-        _write_visibility(objs[m], keyed[:, m], frame_start(root), size)
+    for m, obj in enumerate(markers(root)):
+        _write_visibility(obj, keyed[:, m], frame_start(root), size)
     tag_update(root)
 
 

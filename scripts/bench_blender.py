@@ -1,0 +1,145 @@
+"""Blender-side speed figures (DESIGN / issue 5 benchmark), printed as medians; not a timed test.
+
+    .venv/bin/python scripts/bench_blender.py [--repeats 5] [--source ../shared/data/c3d41/85_12.c3d]
+
+1. import: ``bpy.ops.mocap_gapfill.import_c3d`` of a 10-minute take (72,000 frames, 41 markers,
+   120 Hz) tiled from a real one and written to a temporary C3D file. Two figures: the operator's own
+   work (read + build, inside ``execute``) and the whole ``bpy.ops`` call, which adds Blender's
+   view-layer update (the depsgraph's first evaluation of 8.9 million keys).
+2. write back: the GENERATED keys of a fill written into the keys of that take
+   (``operators.fill.write_result``), for the gaps of one body part (left arm, 6 markers) and for gaps
+   on all 41 markers: 1,000 gaps of 0.5 s either way, placed with a fixed seed, filled by ``linear``.
+3. gap list: ``operators.gap_list.refresh`` (keys -> masks -> ``core.gaps`` -> UIList rows) of that
+   take with 1,000 gaps.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+from batch_fill import ensure_addon, remove_take  # noqa: E402
+
+FRAMES = 72_000
+
+
+def tiled_file(source: Path, folder: str, frames: int = FRAMES) -> str:
+    from mocap_gapfill.core import read_c3d, write_c3d
+
+    take = read_c3d(str(source))
+    reps = -(-frames // take.n_frames)
+    big = take.with_positions(np.tile(take.positions, (reps, 1, 1))[:frames])
+    path = os.path.join(folder, f"tiled_{frames}.c3d")
+    write_c3d(big, path, overwrite=True)
+    return path
+
+
+def clear() -> None:
+    for root in [o for o in bpy.context.scene.objects if o.get("mocap_gapfill_take") is not None]:
+        remove_take(root)
+
+
+def punch(take, markers: list[int], n_gaps: int, length: int, seed: int = 0):
+    """The take with ``n_gaps`` non-overlapping gaps per marker list (each ``length`` samples)."""
+    rng = np.random.default_rng(seed)
+    positions = take.positions.copy()
+    slots = (take.n_frames - 2 * length) // (2 * length)
+    per_marker = -(-n_gaps // len(markers))
+    placed = 0
+    for m in markers:
+        for slot in rng.choice(slots, size=min(per_marker, n_gaps - placed), replace=False):
+            start = length + 2 * length * int(slot)
+            positions[start:start + length, m] = np.nan
+            placed += 1
+    return take.with_positions(positions)
+
+
+def median_time(function, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        began = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - began)
+    return statistics.median(times)
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--source", type=Path, default=ROOT.parent / "shared" / "data" / "c3d41" / "85_12.c3d")
+    args = parser.parse_args(argv)
+    if not args.source.is_file():
+        print(f"error: {args.source}: not found (place the shared data folder beside the checkout)", file=sys.stderr)
+        return 2
+    ensure_addon()
+    from mocap_gapfill.core import fill, find_gaps, read_c3d
+    from mocap_gapfill.operators import fill as fill_ops, gap_list, import_c3d, take_data
+
+    print(f"bpy {bpy.app.version_string}; source {args.source.name}; medians of {args.repeats} runs")
+    folder = tempfile.mkdtemp(prefix="mocap_gapfill_bench_")
+    path = tiled_file(args.source, folder)
+
+    # 1. import: time execute() alone (wrapping it) and the whole bpy.ops call.
+    inner: list[float] = []
+    execute = import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute
+
+    def timed_execute(self, context):
+        began = time.perf_counter()
+        try:
+            return execute(self, context)
+        finally:
+            inner.append(time.perf_counter() - began)
+
+    import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute = timed_execute
+    outer = []
+    try:
+        for _ in range(args.repeats):
+            clear()
+            began = time.perf_counter()
+            bpy.ops.mocap_gapfill.import_c3d(filepath=path)
+            outer.append(time.perf_counter() - began)
+    finally:
+        import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute = execute
+    root = bpy.context.scene.mocap_gapfill.take
+    n_keys = sum(len(c.keyframe_points) for o in take_data.markers(root)
+                 for c in [take_data.find_fcurve(o, "location", a) for a in range(3)])
+    print(f"import {FRAMES} frames x 41 markers ({n_keys:,} location keys): operator work "
+          f"{statistics.median(inner):.2f} s, whole bpy.ops call {statistics.median(outer):.2f} s")
+    began = time.perf_counter()
+    read_c3d(path)
+    print(f"  of which reading the C3D file (core.read_c3d): {time.perf_counter() - began:.2f} s (one run)")
+
+    # 2. write back a fill, 3. gap list: the tiled take with gaps, re-imported.
+    take = read_c3d(path)
+    left_arm = take.indices(["LUPA", "LELB", "LFRM", "LWRA", "LWRB", "LFIN"])
+    for name, markers in (("left arm, 6 markers", left_arm), ("all 41 markers", list(range(take.n_markers)))):
+        gappy = punch(take, markers, 1000, 60)
+        gaps = find_gaps(gappy.missing)
+        result = fill(gappy, gaps, method="linear")
+        times = []
+        for _ in range(args.repeats):
+            clear()
+            root = take_data.build(bpy.context, gappy, "bench")
+            began = time.perf_counter()
+            fill_ops.write_result(root, gappy, gaps, result)
+            times.append(time.perf_counter() - began)
+        print(f"write back a fill of {len(gaps)} gaps ({int(result.filled.sum()):,} samples, {name}): "
+              f"{statistics.median(times):.3f} s")
+    seconds = median_time(lambda: gap_list.refresh(bpy.context.scene, root), args.repeats)
+    print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames): {seconds:.3f} s")
+    clear()
+    return 0
+
+
+if __name__ == "__main__":
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    sys.exit(main(argv))
