@@ -110,6 +110,10 @@ class MOCAP_GAPFILL_PT_gaps(MocapPanel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         settings = context.scene.mocap_gapfill
+        if settings.take != take_data.active_root(context):
+            layout.label(text="The list shows another take: refresh it", icon='ERROR')
+            layout.operator("mocap_gapfill.refresh_gaps", icon='FILE_REFRESH')
+            return
         gaps = settings.gaps
         unfilled = sum(1 for g in gaps if g.status != 'FILLED')
         row = layout.row()

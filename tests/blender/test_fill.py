@@ -1,6 +1,8 @@
 """Fill, remove fill and export through the operators on a real take with real gaps."""
 from __future__ import annotations
 
+import os
+
 import bpy
 import numpy as np
 import pytest
@@ -178,3 +180,69 @@ def test_fill_runs_in_a_job_that_can_be_cancelled(squat, addon):
     reasons = {r.reason for r in job.result.unfilled}
     assert "cancelled" in reasons
     assert 0 < job.result.n_filled_gaps < len(gaps)
+
+
+def test_fill_and_remove_are_undoable_operators(addon):
+    """Blender pushes an undo step for operators with the UNDO flag. Headless bpy has no window and
+    no undo stack (``bpy.ops.ed.undo.poll()`` is False), so the undo itself is not run here; the exact
+    restore is tested through remove_fill above."""
+    for cls in (addon.operators.fill.MOCAP_GAPFILL_OT_fill_gaps, addon.operators.fill.MOCAP_GAPFILL_OT_remove_fill,
+                addon.operators.import_c3d.MOCAP_GAPFILL_OT_import_c3d):
+        assert {'REGISTER', 'UNDO'} <= cls.bl_options
+
+
+def test_refresh_after_editing_keys_by_hand(squat, addon):
+    """Deleting observed keys by hand makes a new gap; Refresh lists it and shows the marker missing."""
+    _, root = squat
+    ops = addon.operators
+    obj = ops.take_data.markers(root)[0]
+    settings = bpy.context.scene.mocap_gapfill
+    before = {(i.marker, i.start, i.stop) for i in settings.gaps}
+    frames = [root["mocap_frame_start"] + k for k in range(1000, 1010)]
+    for axis in range(3):
+        curve = ops.anim_compat.find_fcurve(obj, "location", axis)
+        for frame in frames:
+            point = next(p for p in curve.keyframe_points if p.co[0] == frame)
+            curve.keyframe_points.remove(point)
+    assert bpy.ops.mocap_gapfill.refresh_gaps() == {'FINISHED'}
+    after = {(i.marker, i.start, i.stop) for i in settings.gaps}
+    assert after - before == {(obj.name, 1000, 1010)}
+    bpy.context.scene.frame_set(frames[5])
+    assert obj.empty_display_size <= 1e-4
+
+
+def test_data_driven_fill_with_the_library_prior(scene, addon, prior_dir, tmp_path):
+    """library + this take: a 41-marker take with a real-length gap filled from a library prior."""
+    core = addon.core
+    method = next((m for m in ('DATADRIVEN', 'AUTO') if m.lower() in core.METHODS), None)
+    if method is None:
+        pytest.skip("no prior-based fill method registered in core yet")
+    library = tmp_path / "library"
+    library.mkdir()
+    os.symlink(data_file("c3d41", "HDM_dg_06-03_03_120.c3d"), library / "dg.c3d")
+    os.symlink(data_file("c3d41", "cmu_dribble_shoot_basketball.c3d"), library / "dribble.c3d")
+    prefs = bpy.context.preferences.addons[addon.__name__].preferences
+    prefs.library_folders.clear()
+    prefs.library_folders.add().path = str(library)
+    assert bpy.ops.mocap_gapfill.build_prior() == {'FINISHED'}
+    take = core.read_c3d(str(data_file("c3d41", "02_01.c3d")))
+    positions = take.positions.copy()
+    elbow = take.index("LELB")
+    positions[100:160, elbow] = np.nan
+    gappy = tmp_path / "walk_gap.c3d"
+    core.write_c3d(take.with_positions(positions), str(gappy))
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(gappy))
+    assert bpy.ops.mocap_gapfill.fill_gaps(method=method, prior_source='LIBRARY') == {'FINISHED'}
+    item = next(i for i in scene.mocap_gapfill.gaps if i.marker == "LELB" and i.start == 100)
+    assert item.status == 'FILLED'
+    filled, generated = addon.operators.take_data.read(scene.mocap_gapfill.take)
+    assert generated[100:160, elbow].all()
+    error_cm = np.linalg.norm(filled.positions[100:160, elbow] - take.positions[100:160, elbow], axis=1).mean() / 10
+    assert error_cm < 10.0, f"fill error {error_cm:.1f} cm"
+
+
+def test_invoke_runs_straight_through_in_background(squat, addon):
+    """INVOKE_DEFAULT (the panel's button) without a window fills at once instead of going modal."""
+    assert bpy.app.background
+    assert bpy.ops.mocap_gapfill.fill_gaps('INVOKE_DEFAULT', method='LINEAR') == {'FINISHED'}
+    assert any(i.status == 'FILLED' for i in bpy.context.scene.mocap_gapfill.gaps)

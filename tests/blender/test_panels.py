@@ -116,3 +116,15 @@ def test_preferences(scene, addon, prior_dir):
     assert "mocap_gapfill.library_folder_add" in layout.operators()
     assert "no library prior built" in layout.labels()
     assert any(str(prior_dir) in label for label in layout.labels())
+
+
+def test_two_takes_the_list_follows_the_active_one(squat, addon):
+    _, gaps_panel, _ = panels(addon)
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("c3d41", "02_01.c3d")))
+    walk = bpy.context.scene.mocap_gapfill.take
+    assert walk != squat and len(bpy.context.scene.mocap_gapfill.gaps) == 0
+    bpy.context.view_layer.objects.active = squat
+    assert "The list shows another take: refresh it" in draw(gaps_panel).labels()
+    bpy.ops.mocap_gapfill.refresh_gaps()
+    assert bpy.context.scene.mocap_gapfill.take == squat and len(bpy.context.scene.mocap_gapfill.gaps) == 147
+    assert "147 gaps, 147 unfilled" in draw(gaps_panel).labels()
