@@ -2,12 +2,15 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import DATA, ROOT
 from core.__main__ import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"  # as tests/conftest.py; not imported (tests/blender has a conftest too)
 
 ezc3d = pytest.importorskip("ezc3d")
 SAMPLE = DATA / "formats" / "c3d_org" / "Sample01" / "Eb015pr.c3d"  # 26 markers with gaps, 16 analogs

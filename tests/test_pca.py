@@ -2,7 +2,6 @@
 import numpy as np
 import pytest
 
-from conftest import data_files
 from core.fill import fill
 from core.gaps import Gap
 from core.markerset import CMU41
@@ -32,7 +31,7 @@ def test_pca_recovers_low_rank_motion(start, stop, join):
     assert result.filled[start:stop, 3].all()
     error = np.linalg.norm(result.positions[start:stop, 3] - truth[start:stop, 3], axis=1)
     motion = np.ptp(truth[:, 3], axis=0).max()
-    assert error.max() < 1e-3 * motion, (error.max(), motion)
+    assert error.max() < 1e-6 * motion, (error.max(), motion)
 
 
 def test_pca_fills_several_markers_of_one_event():
@@ -44,7 +43,7 @@ def test_pca_fills_several_markers_of_one_event():
     result = fill(take.with_positions(positions), method="pca")
     assert result.filled.sum() == 150 + 150
     motion = np.ptp(truth, axis=0).max()
-    assert np.abs(result.positions - truth).max() < 1e-3 * motion
+    assert np.abs(result.positions - truth).max() < 1e-6 * motion
 
 
 def test_join_makes_the_fill_meet_the_data():
@@ -78,15 +77,13 @@ def _thirty_hz(take):
     return take.with_positions(take.positions[::4]) if take.rate == 120 else take
 
 
-def test_pca_beats_linear_on_real_takes_for_half_second_single_marker_gaps():
+def test_pca_beats_linear_on_real_takes_for_half_second_single_marker_gaps(c3d41_dir):
     """Measured on the 9 c3d41 takes at 30 Hz, 3 seeded placements each: pca had the lower mean error on
     every take, at most 0.2x linear's (pca 0.3-1.1 cm, linear 2.7-19 cm per take). Bound asserted:
     pca wins on at least 80 % of takes and its overall mean error is below a quarter of linear's."""
     from core.c3d_io import read_c3d
 
-    files = data_files("c3d41")
-    if not files:
-        pytest.skip("real data not found: ../shared/data/c3d41")
+    files = sorted(p for p in c3d41_dir.iterdir() if p.suffix.lower() == ".c3d")
     wins, pca_all, linear_all = 0, [], []
     for number, path in enumerate(files):
         take = read_c3d(path)
@@ -113,3 +110,25 @@ def test_pca_beats_linear_on_real_takes_for_half_second_single_marker_gaps():
         linear_all += errors["linear"]
     assert wins >= 0.8 * len(files), f"pca beat linear on {wins} of {len(files)} takes"
     assert np.mean(pca_all) < 0.25 * np.mean(linear_all), (np.mean(pca_all), np.mean(linear_all))
+
+
+def test_published_transform_is_close_on_low_rank_motion():
+    # The paper's T = V^T V0 is an approximation (about 0.02 % of the motion here, measured); lstsq is exact.
+    take = _low_rank_take()
+    truth = take.positions.copy()
+    positions = truth.copy()
+    positions[200:320, 3] = np.nan
+    motion = np.ptp(truth[:, 3], axis=0).max()
+    published = fill(take.with_positions(positions), method="pca", transform="published", join=False)
+    exact = fill(take.with_positions(positions), method="pca", join=False)
+    error = lambda r: np.linalg.norm(r.positions[200:320, 3] - truth[200:320, 3], axis=1).max()  # noqa: E731
+    assert error(published) < 1e-2 * motion
+    assert error(exact) < 1e-6 * motion < error(published)
+
+
+def test_unknown_transform_is_an_error():
+    take = _low_rank_take()
+    positions = take.positions.copy()
+    positions[10:20, 0] = np.nan
+    with pytest.raises(ValueError, match="transform"):
+        fill(take.with_positions(positions), method="pca", transform="nope")

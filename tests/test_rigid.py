@@ -24,13 +24,14 @@ def _rigid_take(frames=120, seed=4, labels=None, extra_wobbly=0):
     return Take(labels, positions, 60.0)
 
 
+@pytest.mark.parametrize("references", [1, 4])
 @pytest.mark.parametrize("start, stop", [(40, 80), (0, 30), (100, 120), (60, 61)])
-def test_rigid_recovers_rigid_cluster_exactly(start, stop):
+def test_rigid_recovers_rigid_cluster_exactly(start, stop, references):
     take = _rigid_take(extra_wobbly=2)
     truth = take.positions.copy()
     positions = truth.copy()
     positions[start:stop, 2] = np.nan
-    result = fill(take.with_positions(positions), method="rigid")
+    result = fill(take.with_positions(positions), method="rigid", references=references)
     assert result.filled[start:stop, 2].all() and result.filled.sum() == stop - start
     error = np.linalg.norm(result.positions - truth, axis=2)
     assert error.max() < 1e-6  # mm

@@ -28,6 +28,7 @@ from ._support import empty_answer, event_gaps, kabsch, rows
 DONORS = 3
 MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
 RESIDUAL_SCALE = 10.0  # mm: fit residual at which confidence is exp(-1)
+REFERENCES = 1  # reference frames per side, nearest the gap first
 MIN_SPREAD = 5.0  # mm: donors whose second principal spread is below this are collinear
 
 
@@ -84,26 +85,28 @@ def choose_donors(take: Take, gap: Gap, count: int = DONORS, max_std: float = MA
     return chosen
 
 
-def _reference(visible_rows: np.ndarray, frames: np.ndarray) -> int | None:
-    """The frame nearest the gap in ``frames`` (ordered nearest first) where all are visible."""
-    hits = frames[visible_rows[frames]]
-    return int(hits[0]) if len(hits) else None
+def _references(visible_rows: np.ndarray, frames: np.ndarray, count: int) -> np.ndarray:
+    """Up to ``count`` frames of ``frames`` (ordered nearest the gap first) where all are visible."""
+    return frames[visible_rows[frames]][:count]
 
 
-def _carry(take: Take, marker: int, donors: list[int], reference: int, frames: slice):
-    """Missing marker predicted at ``frames`` from ``reference`` via the donors' rigid motion, and fit rms."""
-    source = take.positions[reference, donors]
-    target = take.positions[frames, donors]
-    rotation, translation = kabsch(np.broadcast_to(source, target.shape), target)
-    moved = source @ np.swapaxes(rotation, -1, -2) + translation[:, None, :]
-    rms = np.sqrt(((moved - target) ** 2).sum(axis=2).mean(axis=1))
-    value = (rotation @ take.positions[reference, marker])
-    return value + translation, rms
+def _carry(take: Take, marker: int, donors: list[int], references: np.ndarray, frames: slice):
+    """Missing marker predicted at ``frames`` from each reference frame via the donors' rigid motion,
+    averaged over the references, and the mean fit rms."""
+    target = take.positions[frames, donors]  # (L, donors, 3)
+    values, residuals = [], []
+    for reference in references:
+        source = take.positions[reference, donors]
+        rotation, translation = kabsch(np.broadcast_to(source, target.shape), target)
+        moved = source @ np.swapaxes(rotation, -1, -2) + translation[:, None, :]
+        residuals.append(np.sqrt(((moved - target) ** 2).sum(axis=2).mean(axis=1)))
+        values.append(rotation @ take.positions[reference, marker] + translation)
+    return np.mean(values, axis=0), np.mean(residuals, axis=0)
 
 
 @register_method("rigid")
 def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, max_std: float = MAX_STD,
-               **options) -> EventFill:
+               references: int = REFERENCES, **options) -> EventFill:
     """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
     out = empty_answer(event)
     confidence = np.zeros(out.shape[:2])
@@ -116,13 +119,14 @@ def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, ma
                                    f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
             continue
         complete = visible[:, chosen].all(axis=1) & visible[:, gap.marker]
-        before = _reference(complete, np.arange(gap.start - 1, -1, -1))
-        after = _reference(complete, np.arange(gap.stop, take.n_frames))
-        if before is None and after is None:
+        count = max(1, int(references))
+        before = _references(complete, np.arange(gap.start - 1, -1, -1), count)
+        after = _references(complete, np.arange(gap.stop, take.n_frames), count)
+        if len(before) == 0 and len(after) == 0:
             reasons[gap.marker] = "rigid: no frame shows this marker together with its donors"
             continue
         frames = slice(gap.start, gap.stop)
-        sides = [(ref, *_carry(take, gap.marker, chosen, ref, frames)) for ref in (before, after) if ref is not None]
+        sides = [(refs[0], *_carry(take, gap.marker, chosen, refs, frames)) for refs in (before, after) if len(refs)]
         if len(sides) == 1:
             value, rms = sides[0][1], sides[0][2]
         else:
