@@ -25,6 +25,15 @@ def rows(event: GapEvent, gap: Gap) -> slice:
     return slice(gap.start - event.start, gap.stop - event.start)
 
 
+STATISTIC_FRAMES = 1000
+
+
+def statistic_frames(n_frames: int, limit: int = STATISTIC_FRAMES) -> slice:
+    """Evenly spaced frames (at most ``limit``) for take-wide statistics such as inter-marker distances;
+    like the published PCA code's downsampling, it keeps long takes fast without changing the figures."""
+    return slice(None, None, max(1, -(-n_frames // limit)))
+
+
 EDGE_REASON = "edge gap: {method} needs observed data on both sides"
 
 

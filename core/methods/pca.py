@@ -40,7 +40,7 @@ import numpy as np
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..take import Take
-from ._support import empty_answer
+from ._support import empty_answer, statistic_frames
 
 SIGMA = 200.0  # mm, the paper's weight scale
 MM_WEIGHT = 0.02  # weight of the missing marker's own columns
@@ -52,7 +52,8 @@ TRANSFORMS = ("lstsq", "published")
 
 def mean_distances(positions: np.ndarray, marker: int) -> np.ndarray:
     """Mean distance (mm) over frames from ``marker`` to every marker, NaN where never both visible."""
-    d = np.linalg.norm(positions - positions[:, marker:marker + 1], axis=2)
+    positions = positions[statistic_frames(len(positions))]
+    d = np.sqrt(np.square(positions - positions[:, marker:marker + 1]).sum(axis=2))
     seen = np.isfinite(d)
     count = seen.sum(axis=0)
     total = np.where(seen, d, 0.0).sum(axis=0)

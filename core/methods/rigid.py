@@ -23,7 +23,7 @@ from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..markerset import SEGMENTS
 from ..take import Take
-from ._support import empty_answer, event_gaps, kabsch, rows
+from ._support import empty_answer, event_gaps, kabsch, rows, statistic_frames
 
 DONORS = 3
 MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
@@ -39,7 +39,8 @@ def segment_mates(label: str) -> set[str]:
 
 def distance_std(positions: np.ndarray, marker: int) -> np.ndarray:
     """Std (mm) over frames of the distance from ``marker`` to every marker; inf if seen together < 3 times."""
-    d = np.linalg.norm(positions - positions[:, marker:marker + 1], axis=2)
+    positions = positions[statistic_frames(len(positions))]
+    d = np.sqrt((np.square(positions - positions[:, marker:marker + 1])).sum(axis=2))
     seen = np.isfinite(d)
     count = seen.sum(axis=0)
     d0 = np.where(seen, d, 0.0)
@@ -67,9 +68,10 @@ def _spread(points: np.ndarray) -> float:
     return float(sv[1]) if len(sv) > 1 else 0.0
 
 
-def choose_donors(take: Take, gap: Gap, count: int = DONORS, max_std: float = MAX_STD) -> list[int]:
+def choose_donors(take: Take, gap: Gap, count: int = DONORS, max_std: float = MAX_STD,
+                  visible: np.ndarray | None = None) -> list[int]:
     """Up to ``count`` ranked donors visible throughout the gap, skipping ones collinear with those chosen."""
-    visible = ~take.missing
+    visible = ~take.missing if visible is None else visible
     chosen: list[int] = []
     for j in rank_donors(take, gap.marker, max_std):
         if not visible[gap.start:gap.stop, j].all():
@@ -113,7 +115,7 @@ def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, ma
     reasons: dict[int, str] = {}
     visible = ~take.missing
     for column, gap in event_gaps(event):
-        chosen = choose_donors(take, gap, max(3, int(donors)), max_std)
+        chosen = choose_donors(take, gap, max(3, int(donors)), max_std, visible)
         if len(chosen) < 3:
             reasons[gap.marker] = (f"rigid: only {len(chosen)} usable donor marker(s) visible throughout the "
                                    f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
