@@ -39,7 +39,6 @@ import numpy as np
 from ..fill import METHODS, CannotFill, EventFill, default_confidence, register_method
 from ..gaps import GapEvent, find_gaps, group_events
 from ..take import Take
-from ._support import empty_answer
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
 # Used without validation, best first on the evaluation (single markers and body parts pooled).
@@ -164,72 +163,88 @@ def _marker_scores(errors: np.ndarray) -> np.ndarray:
     return np.array(scores)
 
 
-@register_method("auto")
-def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: int = TRIALS,
-              mode: str = "marker", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
-    """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
-    if mode not in MODES:
-        raise ValueError(f"unknown auto mode {mode!r}; known: {', '.join(MODES)}")
-    names = [n for n in (candidates or CANDIDATES) if n in METHODS and n != "auto"]
-    if not names:
-        raise CannotFill("auto: no candidate fill method is available")
-    labels = [take.labels[m] for m in event.markers]
+@dataclass
+class Validation:
+    """What the trials measured for one event."""
+
+    names: list[str]  # candidates
+    trials: list[Trial]
+    pattern: np.ndarray  # the hidden pattern of every trial (the event's, or a shortened block)
+    matched: bool  # True when the trials use the event's own pattern and length
+    ratio: float  # event length / trial length
+    errors: dict[str, np.ndarray]  # per candidate (trials, pattern frames, markers), see ``validate``
+    notes: list[str]
+
+    def scores(self, count: int | None = None) -> np.ndarray:
+        """(candidates, markers) expected error in mm at the event's length, from the first
+        ``count`` trials (all by default); inf without trials or where a candidate failed one."""
+        n_markers = self.pattern.shape[1]
+        if not self.trials:
+            return np.full((len(self.names), n_markers), np.inf)
+        growth = np.array([GROWTH.get(n, DEFAULT_GROWTH) for n in self.names])[:, None]
+        raw = np.array([_marker_scores(self.errors[n][:count]) for n in self.names])
+        return raw * self.ratio ** growth
+
+
+def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = TRIALS, prior=None,
+                  options: dict | None = None) -> Validation:
+    """Find trial windows for the event (shortening them when none fits) and fill them with every
+    candidate."""
+    options = options or {}
     pattern = _pattern(event)
     span = pattern.shape[0]
     notes: list[str] = []
     found = find_trials(take, event, span, trials)
-    ratio = 1.0  # event length / trial length
-    trial_pattern = pattern
+    trial_pattern, ratio = pattern, 1.0
     if not found:
         short = span // 2
         while not found and short >= max(2, int(round(MIN_TRIAL_SECONDS * take.rate))):
             found = find_trials(take, event, short, trials)
             if found:
-                trial_pattern = np.ones((short, len(labels)), dtype=bool)
+                trial_pattern = np.ones((short, pattern.shape[1]), dtype=bool)
                 ratio = span / short
                 notes.append(f"no {span / take.rate:.2f} s window for validation; trials of {short / take.rate:.2f} s")
             short //= 2
-    n_markers = len(labels)
+    errors: dict[str, np.ndarray] = {}
     if found:
         errors, failures = validate(take, event, names, found, trial_pattern, prior, options)
         notes += failures
-        growth = np.array([GROWTH.get(n, DEFAULT_GROWTH) for n in names])[:, None]
-        scores = np.array([_marker_scores(errors[n]) for n in names]) * ratio ** growth  # (candidates, markers)
     else:
         notes.append("no window for validation; fallback order " + " > ".join(n for n in FALLBACK if n in names))
-        scores = np.full((len(names), n_markers), np.inf)
+    return Validation(names, found, trial_pattern, trial_pattern is pattern, ratio, errors, notes)
+
+
+def rank(names: list[str], scores: np.ndarray, mode: str = "marker") -> list[list[int]]:
+    """Per marker, candidate indices best first (ties, e.g. all inf, in ``FALLBACK`` order)."""
     fallback_rank = {n: (FALLBACK.index(n) if n in FALLBACK else len(FALLBACK)) for n in names}
     if mode == "event":
-        event_score = np.array([np.mean(s) for s in scores])
-        scores = np.repeat(event_score[:, None], n_markers, axis=1)
-    # Per marker: candidates by validation error, ties (all inf) in fallback order.
-    ranking = [sorted(range(len(names)), key=lambda c: (scores[c, j], fallback_rank[names[c]]))
-               for j in range(n_markers)]
+        scores = np.repeat(scores.mean(axis=1, keepdims=True), scores.shape[1], axis=1)
+    return [sorted(range(len(names)), key=lambda c: (scores[c, j], fallback_rank[names[c]]))
+            for j in range(scores.shape[1])]
 
-    answers: dict[str, np.ndarray | None] = {}
 
-    def answer(name: str) -> np.ndarray | None:
-        if name not in answers:
-            answers[name], why = _run(name, take, event, prior, options)
-            if answers[name] is None and why:
-                notes.append(f"{name} on the event: {why}")
-        return answers[name]
+def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: list[list[int]], answer,
+            mode: str = "marker") -> tuple[np.ndarray, np.ndarray]:
+    """The event's positions (frames, markers, 3) from the candidates' answers (``answer(name)`` ->
+    array or None), and the candidate index that filled each sample (-1 where none did).
 
-    out = empty_answer(event)
-    confidence = np.zeros(pattern.shape)
+    Each marker takes its best candidate's values (``blend``: the 1 / error² weighted mean of all
+    validated candidates), then any samples still missing from the next candidates in its ranking.
+    """
+    n_markers = pattern.shape[1]
+    out = np.full(pattern.shape + (3,), np.nan)
     source = np.full(pattern.shape, -1)
     for j in range(n_markers):
         if mode == "blend" and np.isfinite(scores[:, j]).any():
             usable = [c for c in ranking[j] if np.isfinite(scores[c, j])]
-            weights = np.array([1.0 / max(scores[c, j], 1e-6) ** 2 for c in usable])
-            stack = [answer(names[c]) for c in usable]
-            keep = [(w, a[:, j]) for w, a in zip(weights, stack) if a is not None]
-            if keep:
-                values = np.stack([a for _, a in keep])
-                w = np.array([w for w, _ in keep])[:, None, None] * np.isfinite(values).all(axis=2, keepdims=True)
+            stack = [(1.0 / max(scores[c, j], 1e-6) ** 2, answer(names[c])) for c in usable]
+            stack = [(w, a[:, j]) for w, a in stack if a is not None]
+            if stack:
+                values = np.stack([a for _, a in stack])
+                w = np.array([w for w, _ in stack])[:, None] * np.isfinite(values).all(axis=2)
                 total = w.sum(axis=0)
-                blended = np.nansum(np.nan_to_num(values) * w, axis=0) / np.where(total > 0, total, 1.0)
-                rows_ok = (total[:, 0] > 0) & pattern[:, j]
+                blended = (np.nan_to_num(values) * w[:, :, None]).sum(axis=0) / np.where(total > 0, total, 1.0)[:, None]
+                rows_ok = (total > 0) & pattern[:, j]
                 out[rows_ok, j] = blended[rows_ok]
                 source[rows_ok, j] = usable[0]
         for c in ranking[j]:
@@ -242,12 +257,42 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
             ok = todo & np.isfinite(values[:, j]).all(axis=1)
             out[ok, j] = values[ok, j]
             source[ok, j] = c
+    return out, source
+
+
+@register_method("auto")
+def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: int = TRIALS,
+              mode: str = "marker", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
+    """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
+    if mode not in MODES:
+        raise ValueError(f"unknown auto mode {mode!r}; known: {', '.join(MODES)}")
+    names = [n for n in (candidates or CANDIDATES) if n in METHODS and n != "auto"]
+    if not names:
+        raise CannotFill("auto: no candidate fill method is available")
+    labels = [take.labels[m] for m in event.markers]
+    pattern = _pattern(event)
+    span, n_markers = pattern.shape
+    check = self_validate(take, event, names, trials, prior, options)
+    notes = check.notes
+    scores = check.scores()
+    ranking = rank(names, scores, mode)
+    answers: dict[str, np.ndarray | None] = {}
+
+    def answer(name: str) -> np.ndarray | None:
+        if name not in answers:
+            answers[name], why = _run(name, take, event, prior, options)
+            if answers[name] is None and why:
+                notes.append(f"{name} on the event: {why}")
+        return answers[name]
+
+    out, source = combine(pattern, names, scores, ranking, answer, mode)
+    confidence = np.zeros(pattern.shape)
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
-            if found and np.isfinite(scores[c, j]):
-                if trial_pattern is pattern:  # same positions in the gap: per-sample profile
-                    err = errors[names[c]][:, :, j]
+            if check.trials and np.isfinite(scores[c, j]):
+                if check.matched:  # same positions in the gap: the per-sample error profile
+                    err = check.errors[names[c]][:, :, j]
                     ok = np.isfinite(err)
                     count = ok.sum(axis=0)
                     profile = np.where(count > 0, np.where(ok, err, 0.0).sum(axis=0) / np.maximum(count, 1),
@@ -278,8 +323,8 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
                                for c, n in enumerate(names)},
         "auto_validation_mm_per_marker": {label: {n: (float(scores[c, j]) if np.isfinite(scores[c, j]) else None)
                                                   for c, n in enumerate(names)} for j, label in enumerate(labels)},
-        "auto_trials": len(found),
-        "auto_trial_seconds": (trial_pattern.shape[0] / take.rate) if found else 0.0,
+        "auto_trials": len(check.trials),
+        "auto_trial_seconds": (check.pattern.shape[0] / take.rate) if check.trials else 0.0,
         "auto_note": "; ".join(notes),
     }
     reasons = {}
