@@ -331,6 +331,26 @@ def _trial_frame(group: Group | None, name: str) -> int | None:
     return value
 
 
+def _analog_from_parameters(groups: dict[str, Group], rate: float, fallback: int) -> int:
+    """ANALOG:USED x samples per point frame (ANALOG:RATE / POINT:RATE), or ``fallback``."""
+    analog = groups.get("ANALOG")
+    if analog is None or "USED" not in analog.params:
+        return fallback
+    used = analog.params["USED"]
+    if used.type == CHAR or used.count < 1:
+        return fallback
+    channels = int(used.uints()[0])
+    if channels == 0:
+        return 0
+    arate = analog.params.get("RATE")
+    if arate is None or arate.type == CHAR or arate.count < 1:
+        return fallback
+    ratio = float(arate.floats()[0]) / rate
+    if not np.isfinite(ratio) or ratio < 0.5 or abs(ratio - round(ratio)) > 1e-3:
+        return fallback
+    return channels * int(round(ratio))
+
+
 def parse(path: str | os.PathLike) -> C3DFile:
     """Parse and validate a C3D file's header and parameters; the data block is decoded on demand."""
     path = os.fspath(path)
@@ -364,11 +384,6 @@ def parse(path: str | os.PathLike) -> C3DFile:
             return None
         return (param.floats() if kind == "f" else param.uints())[0]
 
-    n_points = hword(2)
-    used = pvalue("USED", "u")
-    if used is not None and int(used) != n_points:
-        raise _fail(path, f"header says {n_points} points, POINT:USED says {int(used)}")
-    analog_per_frame = hword(3)
     scale = float(np.frombuffer(header, "<f4", 1, 12)[0])
     pscale = pvalue("SCALE")
     if pscale is not None and np.isfinite(pscale) and pscale != 0:
@@ -393,13 +408,9 @@ def parse(path: str | os.PathLike) -> C3DFile:
     if param_start <= data_offset < param_start + 4:
         raise _fail(path, f"data block {data_start} overlaps the parameter section")
 
-    word = 4 if scale < 0 else 2
-    frame_bytes = (4 * n_points + analog_per_frame) * word
-    available = (size - data_offset) // frame_bytes if frame_bytes else 0
-
     # The true frame count: 16-bit header, POINT:FRAMES (int16 or float), POINT:LONG_FRAMES, or
     # TRIAL:ACTUAL_START/END_FIELD (32-bit). Longer claims win; a saturated 65535 with more data
-    # present means the writer could not say, so the data block's size decides.
+    # present means the writer could not say, so the data block's size decides (below).
     first, last = hword(4), hword(5)
     trial = groups.get("TRIAL")
     t_start, t_end = _trial_frame(trial, "ACTUAL_START_FIELD"), _trial_frame(trial, "ACTUAL_END_FIELD")
@@ -420,15 +431,40 @@ def parse(path: str | os.PathLike) -> C3DFile:
         raise _fail(path, f"no frame count (header frames {first}..{last}, no POINT:FRAMES)")
     long_claims = [c for c in candidates if c[0] > 65535]
     if long_claims:
-        n_frames, source = max(long_claims, key=lambda c: c[0])
+        claimed, source = max(long_claims, key=lambda c: c[0])
     else:  # ordinary files: POINT:FRAMES if present, else the header
-        n_frames, source = next((c for c in candidates if c[1] == "POINT:FRAMES"), candidates[-1])
-    if n_frames == 65535 and available > 65535:
-        n_frames, source = available, "data block size"
-    if frame_bytes == 0:
-        n_frames = n_frames if n_points == 0 and analog_per_frame == 0 else 0
-    elif n_frames > available:
-        raise _fail(path, f"data block holds {available} frames but {source} says {n_frames} (file truncated?)")
+        claimed, source = next((c for c in candidates if c[1] == "POINT:FRAMES"), candidates[-1])
+
+    # The frame layout (points, analog samples per frame): the header's words 2-3, or the
+    # parameters' POINT:USED and ANALOG:USED x ANALOG:RATE / POINT:RATE. When they disagree the
+    # data block decides: the one whose frames fit is used; if both fit, the file is ambiguous.
+    word = 4 if scale < 0 else 2
+    layouts = [(hword(2), hword(3), "header")]
+    used = pvalue("USED", "u")
+    param_layout = (int(used) if used is not None else hword(2), _analog_from_parameters(groups, rate, hword(3)))
+    if param_layout != layouts[0][:2]:
+        layouts.append(param_layout + ("parameters",))
+    fitting, problems = [], []
+    for n_points, analog_per_frame, origin in layouts:
+        frame_bytes = (4 * n_points + analog_per_frame) * word
+        available = (size - data_offset) // frame_bytes if frame_bytes else 0
+        n_frames, count_source = claimed, source
+        if n_frames == 65535 and available > 65535:
+            n_frames, count_source = available, "data block size"
+        if frame_bytes == 0:
+            n_frames = claimed
+        elif n_frames > available:
+            problems.append(f"data block holds {available} frames but {count_source} says {n_frames} "
+                            f"(file truncated?)")
+            continue
+        fitting.append((n_points, analog_per_frame, n_frames, count_source))
+    if not fitting:
+        raise _fail(path, problems[0])
+    if len(fitting) > 1:
+        (p1, a1, *_), (p2, a2, *_) = fitting
+        raise _fail(path, f"header says {p1} points and {a1} analog samples per frame, parameters say "
+                          f"{p2} and {a2}: cannot tell which is right")
+    n_points, analog_per_frame, n_frames, source = fitting[0]
     first_frame = first
     if t_start is not None and t_start > 0 and (first == 0 or t_start > 65535 or t_start == first):
         first_frame = t_start

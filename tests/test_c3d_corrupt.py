@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 import pytest
 
 from conftest import DATA, data_dir
@@ -21,11 +23,13 @@ def corpus(tmp_path_factory):
 def test_each_corrupt_file_in_a_child_process_ends_cleanly(corpus):
     """Every read runs in its own child process: it must exit normally (no signal), within the time
     limit, with either a loaded take or a clean C3DError (no other exception, no traceback)."""
-    results = run_corpus(corpus, OURS, timeout=20.0)
-    bad = [(p.name, kind, detail) for p, (kind, detail, _) in zip(corpus, results) if kind not in ("loaded", "refused")]
+    # the copies of the first source and the odd cases (the second source is read in-process below)
+    files = [p for p in corpus if not p.name.startswith(DATA.joinpath(DEFAULT_SOURCES[1]).stem)]
+    results = run_corpus(files, OURS, timeout=20.0)
+    bad = [(p.name, kind, detail) for p, (kind, detail, _) in zip(files, results) if kind not in ("loaded", "refused")]
     assert not bad
-    refused = [(p, detail) for p, (kind, detail, _) in zip(corpus, results) if kind == "refused"]
-    assert len(refused) > len(corpus) // 2  # most of these files are broken, and are said to be
+    refused = [(p, detail) for p, (kind, detail, _) in zip(files, results) if kind == "refused"]
+    assert len(refused) > len(files) // 2  # most of these files are broken, and are said to be
     for path, detail in refused:
         assert detail.startswith(str(path)) and "\n" not in detail
 
@@ -70,3 +74,14 @@ def test_child_classifier_sees_signals(tmp_path):
     assert classify(tmp_path / "x", crash, timeout=20.0)[0] == "crashed"
     assert classify(tmp_path / "x", "import time; time.sleep(5)", timeout=0.5)[0] == "hung"
     assert classify(tmp_path / "x", "raise ValueError('boom')", timeout=20.0)[0] == "error"
+
+
+@pytest.mark.parametrize("name", ["02_01_hit2.c3d", "02_01_hit3.c3d", "02_01_hit4.c3d", "02_01_hit5.c3d"])
+def test_corrupt_header_counts_recovered_from_parameters(corpus, name):
+    """A flipped point or analog count in the header: the parameters' layout is the one the data block
+    fits, so the file reads exactly as the original."""
+    path = next(p for p in corpus if p.name == name)
+    original = read_c3d(DATA / DEFAULT_SOURCES[0])
+    take = read_c3d(path)
+    assert take.labels == original.labels
+    np.testing.assert_array_equal(take.positions, original.positions)
