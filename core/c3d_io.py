@@ -187,6 +187,8 @@ def _check_take(take: Take, path: str) -> None:
         raise C3DError(f"{path}: {len(take.original_labels)} original labels for {take.n_markers} markers")
     if not (np.isfinite(take.rate) and take.rate > 0):
         raise C3DError(f"{path}: invalid frame rate {take.rate}")
+    if not 0 <= int(take.first_frame) < 2 ** 31:
+        raise C3DError(f"{path}: first frame {take.first_frame} cannot be stored")
     if take.n_markers > 65535:
         raise C3DError(f"{path}: {take.n_markers} markers do not fit a C3D header")
 

@@ -205,3 +205,21 @@ def test_rotation_data_block_survives(tmp_path):
     src, dst = ezc3d.c3d(str(path)), ezc3d.c3d(str(out))
     assert dst["data"]["rotations"].shape == src["data"]["rotations"].shape == (4, 4, 21, 340)
     np.testing.assert_array_equal(dst["data"]["rotations"], src["data"]["rotations"])
+
+
+def test_explicit_template_for_a_new_take(tmp_path):
+    path = data_dir("c3d41") / "01_01.c3d"
+    source = read_c3d(path)
+    fresh = Take(list(source.labels), source.positions.copy(), rate=source.rate, first_frame=source.first_frame,
+                 original_labels=list(source.original_labels))
+    assert fresh.source_path is None
+    out = tmp_path / "templated.c3d"
+    write_c3d(fresh, out, template=path)
+    src, dst = fmt.parse(path), fmt.parse(out)
+    assert list(dst.groups) == list(src.groups)
+    assert dst.param("SUBJECTS", "NAMES").strings() == src.param("SUBJECTS", "NAMES").strings()
+    _assert_same_take(source, read_c3d(out))
+    with pytest.raises(C3DError, match="first frame"):
+        bad = fresh.with_positions(fresh.positions)
+        bad.first_frame = -1
+        write_c3d(bad, tmp_path / "neg.c3d")
