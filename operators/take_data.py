@@ -123,9 +123,11 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
     root[FILLS] = {}
 
     frames = np.arange(take.n_frames, dtype=np.float32) + start
-    observed = ~take.missing
-    # (markers, 3, frames) float32 metres: each channel's values contiguous for the key buffers.
-    metres = np.ascontiguousarray((take.positions * factor).astype(np.float32).transpose(1, 2, 0))
+    # (markers, 3, frames) float32 metres, each channel contiguous for the key buffers: one pass,
+    # the product taken in float64 and rounded once to Blender's float32.
+    metres = np.empty((take.n_markers, 3, take.n_frames), dtype=np.float32)
+    np.multiply(take.positions.transpose(1, 2, 0), factor, out=metres, casting='unsafe')
+    observed = ~np.isnan(metres).any(axis=1)  # (markers, frames)
     for m, label in enumerate(take.labels):
         obj = bpy.data.objects.new(label, None)
         obj.empty_display_type = 'SPHERE'
@@ -133,7 +135,7 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
         obj[LABEL] = label
         collection.objects.link(obj)
         obj.parent = root
-        seen = observed[:, m]
+        seen = observed[m]
         curves = fcurves(obj, ensure=True)
         co = np.empty((int(seen.sum()), 2), dtype=np.float32)
         co[:, 0] = frames[seen]
