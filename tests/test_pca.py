@@ -132,3 +132,19 @@ def test_unknown_transform_is_an_error():
     positions[10:20, 0] = np.nan
     with pytest.raises(ValueError, match="transform"):
         fill(take.with_positions(positions), method="pca", transform="nope")
+
+
+def test_confidence_follows_the_border_error():
+    take = _low_rank_take(seed=8)
+    positions = take.positions.copy()
+    positions[300:360, 2] = np.nan
+    exact = fill(take.with_positions(positions), method="pca")
+    assert np.allclose(exact.confidence[300:360, 2], 1.0)
+    data = take.positions.copy()
+    data[:, 2, 0] += 40.0 * np.sin(2 * np.pi * 0.05 * np.arange(take.n_frames) / take.rate)
+    positions = data.copy()
+    positions[300:360, 2] = np.nan
+    rough = fill(take.with_positions(positions), method="pca")
+    border = rough.reports[0].info["pca_border_error_mm"]["M2"]
+    assert border > 10
+    np.testing.assert_allclose(rough.confidence[300:360, 2], np.exp(-1.5 * border / 20.0), rtol=1e-3)

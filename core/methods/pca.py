@@ -31,13 +31,18 @@ published. ``transform="published"`` gives the paper's T.
 The published code stops there, so its fill can jump where it meets the data. ``join`` ("tail"
 handling) reconstructs the observed samples bordering the gap as well and adds the reconstruction
 error found there, interpolated linearly across the gap (constant for an edge gap), so the fill
-joins the data continuously; measured on c3d41 at 30 Hz it lowers the error (see the report).
+joins the data continuously. Measured on c3d41 at 30 Hz (5 seeded placements per take, mean cm at
+0.5/1/2/4 s): single marker 0.52/0.53/1.44/2.07 with the join, 0.74/0.59/1.45/2.04 without; left arm
+7.3/10.2/22.9/26.9 with, 10.1/11.7/23.5/26.4 without.
+
+Confidence per sample: from the reconstruction's error on the bordering observed samples (below);
+``EventFill.info["pca_border_error_mm"]`` reports that error per marker.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..fill import EventFill, register_method
+from ..fill import EventFill, default_confidence, register_method
 from ..gaps import GapEvent
 from ..take import Take
 from ._support import empty_answer, statistic_frames
@@ -48,6 +53,11 @@ DISTAL_THRESHOLD = 0.5  # R2: drop gapped donors farther than this times the mea
 MIN_CUM_SV = 0.99
 MIN_TRAINING_FRAMES = 3
 TRANSFORMS = ("lstsq", "published")
+# Confidence: the reconstruction's error on the observed samples bordering the gap predicts its error
+# inside (c3d41 at 30 Hz, single markers: Spearman 0.61 over 120 gaps of 0.5-2 s; the error inside was
+# a median 1.2-1.7x the border error), so a sample's confidence is exp(-1.5 * border error / 20 mm).
+ERROR_PER_BORDER_ERROR = 1.5
+CONFIDENCE_SCALE_MM = 20.0
 
 
 def mean_distances(positions: np.ndarray, marker: int) -> np.ndarray:
@@ -161,6 +171,8 @@ def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_w
     visible = ~take.missing
     out = empty_answer(event)
     reasons: dict[int, str] = {}
+    border_error: dict[str, float] = {}
+    confidence = np.zeros(out.shape[:2])
     window = np.arange(event.start, event.stop)
     for column, marker in enumerate(event.markers):
         frames = window[~visible[window, marker]]  # this marker's missing frames in the event
@@ -188,10 +200,21 @@ def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_w
         rebuilt = reconstruct((data - moving)[training], (data - moving)[query_frames], weights, 0, min_cum_sv, transform)
         rebuilt += moving[query_frames, 0]
         values = rebuilt[:len(frames)]
-        if join and len(borders):
+        if len(borders):
             error = positions[borders, marker] - rebuilt[len(frames):]
+            # How well the PCA explains this marker next to the gap: a diagnostic in the report.
+            border_error[take.labels[marker]] = round(float(np.linalg.norm(error, axis=1).mean()), 3)
+            expected = ERROR_PER_BORDER_ERROR * np.linalg.norm(error, axis=1).mean()
+            confidence[frames - event.start, column] = np.exp(-expected / CONFIDENCE_SCALE_MM)
+        else:
+            for gap in event.gaps:
+                if gap.marker == marker:
+                    confidence[gap.start - event.start:gap.stop - event.start, column] = \
+                        default_confidence(gap.length, take.rate)
+        if join and len(borders):
             # Linear in time between the nearest border on each side (constant beyond the last one).
             correction = np.stack([np.interp(frames, borders, error[:, axis]) for axis in range(3)], axis=1)
             values = values + correction
         out[frames - event.start, column] = values
-    return EventFill(out, reasons=reasons, method="pca")
+    return EventFill(out, confidence=confidence, reasons=reasons, method="pca",
+                     info={"pca_border_error_mm": border_error})
