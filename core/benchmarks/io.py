@@ -66,7 +66,11 @@ def run(args) -> int:
             except ImportError:
                 return 0
             ez_median, _ = _median_time(lambda: ezc3d.c3d(path), min(args.runs, 3))
-            frames = ezc3d.c3d(path)["data"]["points"].shape[2]
-            print(f"ezc3d read median {ez_median:.3f} s of {min(args.runs, 3)} runs (for comparison; "
+            c = ezc3d.c3d(path)
+            frames = c["data"]["points"].shape[2]
+            print(f"ezc3d read  median {ez_median:.3f} s of {min(args.runs, 3)} runs (for comparison; "
                   f"{frames} frames)")
+            out = os.path.join(tmp, "ezc3d.c3d")
+            ez_write, _ = _median_time(lambda: c.write(out), min(args.runs, 3))
+            print(f"ezc3d write median {ez_write:.3f} s of {min(args.runs, 3)} runs (for comparison)")
     return 0
