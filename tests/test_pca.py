@@ -148,3 +148,12 @@ def test_confidence_follows_the_border_error():
     border = rough.reports[0].info["pca_border_error_mm"]["M2"]
     assert border > 10
     np.testing.assert_allclose(rough.confidence[300:360, 2], np.exp(-1.5 * border / 20.0), rtol=1e-3)
+
+
+def test_unlabelled_points_are_not_donors():
+    take = _low_rank_take(markers=3)
+    take.unlabelled = np.array([False, True, True])
+    positions = take.positions.copy()
+    positions[100:200, 0] = np.nan
+    result = fill(take.with_positions(positions), method="pca")
+    assert not result.filled.any() and "no other marker" in result.reports[0].reason

@@ -83,3 +83,15 @@ def test_kabsch_returns_proper_rotations_for_reflected_points():
     rotation, translation = kabsch(source, source @ r.T + [1, 2, 3])
     np.testing.assert_allclose(rotation, r, atol=1e-12)
     np.testing.assert_allclose(translation, [1, 2, 3], atol=1e-12)
+
+
+def test_unlabelled_points_are_never_donors():
+    take = _rigid_take()
+    take.unlabelled = np.array([False, True, False, False, False])
+    assert 1 not in rank_donors(take, 0)
+    positions = take.positions.copy()
+    positions[40:80, :2] = np.nan  # donors left: 2, 3, 4 (1 is missing anyway)
+    positions[40:80, 0] = np.nan
+    take.unlabelled = np.array([False, False, True, False, False])
+    result = fill(take.with_positions(positions), method="rigid")
+    assert not result.filled.any()  # 3 and 4 only: not enough once the unlabelled 2 is refused

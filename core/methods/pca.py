@@ -5,7 +5,7 @@ one gapped marker at a time, building on Federolf 2013, PLOS ONE 8(10) e78689):
 
 1. Subtract the mean trajectory of the donor markers from every marker (a frame moving with the
    subject).
-2. Donors: markers visible on every frame of the marker's gap. A donor that has gaps elsewhere in the
+2. Donors: labelled markers visible on every frame of the marker's gap. A donor that has gaps elsewhere in the
    take is dropped if it is distal (mean distance to the missing marker above ``distal_threshold``
    times the mean distance to all markers), as in R2, because it costs training frames.
 3. Training frames: frames where the marker and all donors are visible. Each coordinate is centred and
@@ -142,7 +142,8 @@ def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, targe
 def _donors(take: Take, visible: np.ndarray, marker: int, frames: np.ndarray, distal_threshold: float,
             distances: np.ndarray) -> np.ndarray:
     """Donor markers for ``marker`` over gap ``frames`` (R2 rule, see module docstring)."""
-    candidates = visible[frames].all(axis=0)
+    # Unlabelled points (``*12``) may be different markers over time: never donors.
+    candidates = visible[frames].all(axis=0) & ~np.asarray(take.unlabelled, dtype=bool)
     candidates[marker] = False
     finite = np.isfinite(distances)
     finite[marker] = False

@@ -1,6 +1,6 @@
 """``rigid``: rigid-body fill from at least three visible donor markers (Vicon rigid body, QTM relational fill).
 
-Donors: for CMU41 labels the markers sharing a segment with the missing one (``markerset.SEGMENTS``)
+Donors (labelled markers only): for CMU41 labels the markers sharing a segment with the missing one (``markerset.SEGMENTS``)
 come first; then, for any marker set, the markers whose distance to the missing marker varied least
 over the take (standard deviation of the distance up to ``max_std`` mm). The first ``donors`` of them
 (default 3) that are visible throughout the gap and not collinear are used; fewer than three and the
@@ -57,7 +57,8 @@ def rank_donors(take: Take, marker: int, max_std: float = MAX_STD) -> list[int]:
     std = distance_std(take.positions, marker)
     mates = segment_mates(take.labels[marker])
     order = sorted(range(take.n_markers), key=lambda j: (take.labels[j] not in mates, std[j]))
-    return [j for j in order if j != marker and np.isfinite(std[j])
+    # Unlabelled points (``*12``) may be different markers over time: never donors.
+    return [j for j in order if j != marker and np.isfinite(std[j]) and not take.unlabelled[j]
             and (take.labels[j] in mates or std[j] <= max_std)]
 
 
