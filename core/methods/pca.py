@@ -198,7 +198,8 @@ def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_w
         moving = positions[:, donors].mean(axis=1, keepdims=True)
         weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
         weights = np.concatenate([[mm_weight], weights])
-        rebuilt = reconstruct((data - moving)[training], (data - moving)[query_frames], weights, 0, min_cum_sv, transform)
+        local = data - moving
+        rebuilt = reconstruct(local[training], local[query_frames], weights, 0, min_cum_sv, transform)
         rebuilt += moving[query_frames, 0]
         values = rebuilt[:len(frames)]
         if len(borders):

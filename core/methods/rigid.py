@@ -1,16 +1,21 @@
-"""``rigid``: rigid-body fill from at least three visible donor markers (Vicon rigid body, QTM relational fill).
+"""``rigid``: rigid-body fill from at least three visible donor markers (Vicon rigid body, QTM relational).
 
-Donors (labelled markers only): for CMU41 labels the markers sharing a segment with the missing one (``markerset.SEGMENTS``)
-come first; then, for any marker set, the markers whose distance to the missing marker varied least
-over the take (standard deviation of the distance up to ``max_std`` mm). The first ``donors`` of them
-(default 3) that are visible throughout the gap and not collinear are used; fewer than three and the
-gap stays missing with a reason.
+Donors (labelled markers only): for CMU41 labels the markers sharing a segment with the missing one
+(``markerset.SEGMENTS``) come first; then, for any marker set, the markers whose distance to the
+missing marker varied least over the take (standard deviation of the distance up to ``max_std`` mm).
+The first ``donors`` of them (default 3) that are visible throughout the gap and not collinear are
+used; with fewer than three the gap stays missing with a reason.
 
 Reference frames: the nearest frame before and the nearest after the gap where the missing marker
-and its donors are all visible. For every gap frame a least-squares rigid transform (Kabsch, proper
-rotation only) maps the donors at a reference frame onto the donors at the gap frame and carries the
-missing marker along; the predictions from the two sides are blended linearly across the gap. Edge
-gaps use the one side there is, so rigid fills them too.
+and its donors are all visible (``references`` > 1 averages the predictions of that many frames per
+side). For every gap frame a least-squares rigid transform (Kabsch, proper rotation only) maps the
+donors at a reference frame onto the donors at the gap frame and carries the missing marker along;
+the predictions from the two sides are blended linearly across the gap. Edge gaps use the one side
+there is, so rigid fills them too.
+
+Defaults measured on c3d41 at 30 Hz (single-marker gaps, 5 seeded placements per take, mean cm at
+0.5/1/2/4 s): 3 donors 0.53/0.88/1.70/2.20, 4 donors 0.70/1.19/2.02/2.37 (the 4th is less rigid);
+references 1 as above, 3: 0.63/0.92/1.78/2.23, 6: 0.73/0.93/1.88/2.24 (skin motion outweighs noise).
 
 Confidence per sample: ``exp(-rms / 10 mm)`` of the donors' fit residual, so clusters that are not
 really rigid report lower confidence.
