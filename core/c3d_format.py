@@ -2,10 +2,16 @@
 
 Why not ezc3d for the bulk work: measured here with ezc3d 1.7.2, reading a 72,000-frame 41-marker
 take took 1.56 s and returned only 65,535 frames; writing it took 3.0 s and stored a stale frame
-range; and of 121 corrupted files one crashed the process and three hung. This module is pure
+range (its reader then saw 65,535); and on corrupted files it can crash or hang (below). This module is pure
 Python/numpy, so a malformed file can only raise: every offset and count is checked against the
 file size before it is used, loops are bounded by the bytes they walk, and nothing is allocated
 from an unchecked count. Failures raise ``C3DError("<file>: <problem>")``.
+
+Measured (``python -m core bench corrupt``: 138 inputs, truncations, byte flips and random bytes
+built from three real files, plus an empty file, a directory and a missing path): this reader crashed 0 and hung 0 times, against 3 crashes
+(SIGSEGV) and 4 hangs (> 10 s) of bare ezc3d on the same corpus. A child process would add
+0.3-0.4 s to every read (Python start + numpy import, measured) against ~1 ms in-process for a
+343-frame take, so reads run in-process: nothing here can crash the interpreter.
 
 Layout (C3D manual): 512-byte blocks. Block 1 is the header; the parameter section starts at the
 block named by header byte 0 (byte 1 is the key 0x50) and its 4-byte preamble gives the processor
@@ -147,10 +153,6 @@ class C3DFile:
         return self.scale < 0
 
     @property
-    def word_size(self) -> int:
-        return 4 if self.is_float else 2
-
-    @property
     def values_per_frame(self) -> int:
         return 4 * self.n_points + self.analog_per_frame
 
@@ -167,32 +169,25 @@ class C3DFile:
             values = _ints(self.buffer, self.data_offset, count, self.processor)
         return values.reshape(self.n_frames, self.values_per_frame)
 
-    def point_values(self) -> np.ndarray:
-        """(frames, points, 4): x, y, z as stored (scaled for integer files, in POINT:UNITS) and the
-        residual word (float64). Integer files are multiplied by POINT:SCALE here."""
-        count = self.n_frames * self.values_per_frame
+    def raw_points(self) -> np.ndarray:
+        """(frames, points, 4): x, y, z as stored (in POINT:UNITS) and the residual word, with as few
+        copies as possible: a float32 view of the file's bytes for Intel/MIPS float files; float64
+        for DEC and integer files (integer x, y, z multiplied by POINT:SCALE in double precision)."""
+        shape = (self.n_frames, self.n_points, 4)
         if self.n_points == 0:
-            return np.zeros((self.n_frames, 0, 4))
+            return np.zeros(shape)
         if self.is_float and self.processor != DEC:
             dtype = ">f4" if self.processor == MIPS else "<f4"
-            raw = np.frombuffer(self.buffer, dtype, count, self.data_offset).reshape(self.n_frames, self.values_per_frame)
-            values = raw[:, :4 * self.n_points].reshape(self.n_frames, self.n_points, 4).astype(np.float64)
-        else:
-            values = self.frame_values()[:, :4 * self.n_points].reshape(self.n_frames, self.n_points, 4).astype(np.float64)
-            if not self.is_float:
-                values[..., :3] *= self.scale
+            raw = np.frombuffer(self.buffer, dtype, self.n_frames * self.values_per_frame, self.data_offset)
+            return raw.reshape(self.n_frames, self.values_per_frame)[:, :4 * self.n_points].reshape(shape)
+        values = self.frame_values()[:, :4 * self.n_points].reshape(shape).astype(np.float64)
+        if not self.is_float:
+            values[..., :3] *= self.scale
         return values
 
-    def raw_points(self) -> np.ndarray:
-        """(frames, points, 4) like ``point_values``, without copies where possible: a float32 view
-        of the file's bytes for Intel/MIPS float files; float64 for DEC and integer files (where
-        int16 * scale is kept in double precision)."""
-        if self.n_points and self.is_float and self.processor != DEC:
-            dtype = ">f4" if self.processor == MIPS else "<f4"
-            raw = np.frombuffer(self.buffer, dtype, self.n_frames * self.values_per_frame, self.data_offset)
-            return raw.reshape(self.n_frames, self.values_per_frame)[:, :4 * self.n_points].reshape(
-                self.n_frames, self.n_points, 4)
-        return self.point_values()
+    def point_values(self) -> np.ndarray:
+        """``raw_points`` as a float64 array."""
+        return self.raw_points().astype(np.float64)
 
     def analog_values(self) -> np.ndarray:
         """(frames, analog_per_frame) raw analog samples as stored (float32 or int16)."""
