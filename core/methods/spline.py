@@ -11,7 +11,10 @@ Over long gaps a spline keeps extrapolating the border velocity and curvature an
 linear). So beyond ``damp_after`` the border velocities' deviation from the straight line decays
 inside the gap with time constant ``tau = damping / (T - damp_after)`` (T the gap's seconds): the
 fill leaves the data with the right velocity, then relaxes to the line between the borders.
-``damping=None`` gives the undamped spline.
+``damping=None`` gives the undamped spline. Measured on c3d41 at 30 Hz (single-marker gaps, 5 seeded
+placements per take, mean cm at 0.5/1/2/4 s): damped 5.75/11.37/20.10/34.27, undamped
+5.73/11.80/30.39/60.02, linear 8.89/14.09/21.48/34.62; left arm damped 8.17/16.43/24.29/44.54,
+undamped 8.19/17.58/36.54/78.74. (A global blend of spline and line by gap length was worse at 0.5-1 s.)
 """
 from __future__ import annotations
 
