@@ -8,7 +8,7 @@ import shutil
 import bpy
 import pytest
 
-from conftest import assert_error_report, data_file
+from .conftest import assert_error_report, data_file
 
 
 def _import_error(path):

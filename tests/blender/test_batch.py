@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from conftest import ROOT, data_file
+from .conftest import ROOT, data_file
 
 SCRIPT = ROOT / "scripts" / "batch_fill.py"
 

@@ -7,7 +7,7 @@ import bpy
 import numpy as np
 import pytest
 
-from conftest import assert_error_report, data_file
+from .conftest import assert_error_report, data_file
 
 
 def _snapshot(addon, root):

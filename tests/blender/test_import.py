@@ -5,7 +5,7 @@ import bpy
 import numpy as np
 import pytest
 
-from conftest import data_file
+from .conftest import data_file
 
 TAKES = [("real_gaps", "squat.c3d"), ("c3d41", "02_01.c3d"), ("c3d41", "HDM_dg_06-03_03_120.c3d")]
 

@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import bpy
 import pytest
 
-from conftest import data_file
-from layout_recorder import Layout
+from .conftest import data_file
+from .layout_recorder import Layout
 
 
 def draw(panel_cls, context=None):
