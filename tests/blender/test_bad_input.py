@@ -115,3 +115,17 @@ def test_selected_gap_scope_without_a_selection(scene):
     with pytest.raises(RuntimeError) as excinfo:
         bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', scope='SELECTED_GAP')
     assert_error_report(excinfo, "no gap selected")
+
+
+def test_prior_cache_location(addon, monkeypatch, tmp_path):
+    """Not running as an extension (tests, legacy add-on): the cache goes to Blender's user config
+    folder, never into the add-on folder; MOCAP_GAPFILL_PRIOR_DIR overrides it."""
+    prior = addon.operators.prior
+    monkeypatch.delenv("MOCAP_GAPFILL_PRIOR_DIR", raising=False)
+    monkeypatch.setenv("BLENDER_USER_CONFIG", str(tmp_path / "config"))
+    path = prior.cache_path()
+    assert path == str(tmp_path / "config" / "mocap_gapfill" / "prior" / "library.npz")
+    assert os.path.isdir(os.path.dirname(path))
+    assert not path.startswith(os.path.dirname(os.path.dirname(prior.__file__)))
+    monkeypatch.setenv("MOCAP_GAPFILL_PRIOR_DIR", str(tmp_path / "override"))
+    assert prior.cache_path() == str(tmp_path / "override" / "library.npz")
