@@ -79,7 +79,7 @@ def _thirty_hz(take):
 
 def test_pca_beats_linear_on_real_takes_for_half_second_single_marker_gaps(c3d41_dir):
     """Measured on the 9 c3d41 takes at 30 Hz, 3 seeded placements each: pca had the lower mean error on
-    every take, at most 0.2x linear's (pca 0.3-1.1 cm, linear 2.7-19 cm per take). Bound asserted:
+    every take, at most 0.27x linear's (pca 0.2-1.6 cm, linear 0.75-19 cm per take). Bound asserted:
     pca wins on at least 80 % of takes and its overall mean error is below a quarter of linear's."""
     from core.c3d_io import read_c3d
 
