@@ -72,6 +72,8 @@ def run(args) -> int:
     write_c3d(take.with_positions(result.positions), args.output, overwrite=args.overwrite, template=args.file)
     if args.report:
         payload = {"file": args.file, "output": args.output, "method": args.method, "max_gap": args.max_gap,
+                   "rate": take.rate, "first_frame": take.first_frame,
+                   "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
                    "gaps": report_rows(take, result)}
         with open(args.report, "w", encoding="utf-8") as handle:
             json.dump(payload, handle, indent=1, default=_jsonable)
