@@ -22,6 +22,7 @@ writes Intel floats.
 """
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -80,7 +81,7 @@ class Parameter:
 
     @property
     def count(self) -> int:
-        return int(np.prod(self.dims)) if self.dims else 1
+        return math.prod(self.dims)
 
     def ints(self) -> np.ndarray:
         if self.type == INT:
@@ -111,7 +112,7 @@ class Parameter:
         if not self.dims:
             return [self.data.decode("latin-1").strip(" \x00")]
         width = self.dims[0]
-        n = int(np.prod(self.dims[1:])) if len(self.dims) > 1 else 1
+        n = math.prod(self.dims[1:])
         if width == 0:
             return [""] * n
         return [self.data[i * width:(i + 1) * width].decode("latin-1").strip(" \x00") for i in range(n)]
@@ -279,7 +280,7 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
             if body + 2 + n_dims > end:
                 raise _fail(path, f"parameter {name!r} truncated")
             dims = tuple(int(d) for d in buf[body + 2:body + 2 + n_dims])
-            count = int(np.prod(dims)) if dims else 1
+            count = math.prod(dims)  # exact: a corrupt 255-dimension record must not wrap around
             data_pos = body + 2 + n_dims
             size = count * abs(ptype)
             if data_pos + size + 1 > end:

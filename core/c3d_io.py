@@ -114,9 +114,10 @@ def read_c3d(path: str | os.PathLike) -> Take:
         missing = (word < 0) | ((x == 0) & (y == 0) & (z == 0))
         missing |= ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(z))
     xyz = np.empty(raw.shape[:2] + (3,), dtype=np.float64)
-    xyz[...] = raw[..., :3]
-    if units != "mm":
-        xyz *= UNIT_SCALE[units]
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf bit patterns become missing below
+        xyz[...] = raw[..., :3]
+        if units != "mm":
+            xyz *= UNIT_SCALE[units]
     xyz[missing] = np.nan
     original = _point_labels(c3d)
     labels, unlabelled = clean_labels(original)

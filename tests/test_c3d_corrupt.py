@@ -85,3 +85,30 @@ def test_corrupt_header_counts_recovered_from_parameters(corpus, name):
     take = read_c3d(path)
     assert take.labels == original.labels
     np.testing.assert_array_equal(take.positions, original.positions)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_random_mutations_in_process(tmp_path):
+    """800 seeded mutations (1-5 random bytes in the header/parameter blocks, some truncated): each
+    either loads or raises C3DError; no other exception, no numpy warning."""
+    sources = [DATA / s for s in DEFAULT_SOURCES] + [data_dir("formats") / "btk" / "FunctionalWalk.c3d"]
+    blobs = [p.read_bytes() for p in sources]
+    target = tmp_path / "m.c3d"
+    outcomes = {"loaded": 0, "refused": 0}
+    for seed in range(800):
+        rng = np.random.default_rng(seed)
+        data = bytearray(blobs[seed % len(blobs)])
+        param_start = (data[0] - 1) * 512
+        span = min(len(data), param_start + data[param_start + 2] * 512 + 512)
+        for at in rng.integers(0, span, size=rng.integers(1, 6)):
+            data[at] = int(rng.integers(0, 256))
+        if rng.random() < 0.2:
+            data = data[:rng.integers(0, len(data))]
+        target.write_bytes(bytes(data))
+        try:
+            read_c3d(target)
+            outcomes["loaded"] += 1
+        except C3DError as error:
+            assert "\n" not in str(error) and "malformed C3D file (" not in str(error), str(error)
+            outcomes["refused"] += 1
+    assert outcomes["refused"] > 100 and outcomes["loaded"] > 100
