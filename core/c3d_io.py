@@ -237,6 +237,8 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
         with os.fdopen(handle, "wb") as stream:
             for part in blob:
                 stream.write(part)
+            stream.flush()
+            os.fsync(stream.fileno())  # the bytes are on disk before the name points at them (~30 ms)
         os.replace(temp, out)
     except OSError as error:
         try:
