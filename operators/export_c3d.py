@@ -10,6 +10,7 @@ from bpy_extras.io_utils import ExportHelper
 from ..core.c3d_io import write_c3d
 from ..core.errors import C3DError
 from . import take_data
+from .guard import guarded
 
 
 class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
@@ -30,6 +31,7 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
     def poll(cls, context):
         return take_data.active_root(context) is not None
 
+    @guarded
     def invoke(self, context, event):
         root = take_data.active_root(context)
         source = str(root.get("mocap_source", "")) if root is not None else ""
@@ -38,6 +40,7 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
             self.filepath = stem + "_filled.c3d"  # a new file by default, next to the source
         return super().invoke(context, event)
 
+    @guarded
     def execute(self, context):
         root = take_data.active_root(context)
         if root is None:

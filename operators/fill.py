@@ -19,6 +19,7 @@ from ..core.fill import METHODS, fill as core_fill
 from ..core.errors import C3DError, MarkerSetError
 from ..core.gaps import find_gaps
 from . import gap_list, prior as prior_ops, take_data
+from .guard import guarded
 
 # Menu order; a method appears only when core has registered it.
 METHOD_ORDER = (
@@ -183,6 +184,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
             self.report({'WARNING'}, f"... and {len(not_filled) - 10} more gaps not filled")
         return {'FINISHED'}
 
+    @guarded
     def execute(self, context):
         prepared = self._prepare(context)
         if prepared is None:
@@ -209,6 +211,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
                 wm.progress_end()
         return self._finish(context, root, take, gaps, job)
 
+    @guarded
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
@@ -228,6 +231,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
         context.workspace.status_text_set("Filling gaps... (Esc to stop)")
         return {'RUNNING_MODAL'}
 
+    @guarded
     def modal(self, context, event):
         job = self._job
         if event.type == 'ESC' and not job.cancelled:
@@ -290,6 +294,7 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
     def poll(cls, context):
         return take_data.active_root(context) is not None
 
+    @guarded
     def execute(self, context):
         root = take_data.active_root(context)
         try:

@@ -14,6 +14,7 @@ from bpy.props import IntProperty
 from ..core.gaps import find_gaps
 from ..core.markerset import body_part
 from . import take_data
+from .guard import guarded
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,7 @@ class MOCAP_GAPFILL_OT_refresh_gaps(bpy.types.Operator):
     def poll(cls, context):
         return take_data.active_root(context) is not None
 
+    @guarded
     def execute(self, context):
         try:
             root = take_data.active_root(context)
@@ -136,6 +138,7 @@ class MOCAP_GAPFILL_OT_select_gap(bpy.types.Operator):
     def poll(cls, context):
         return len(context.scene.mocap_gapfill.gaps) > 0
 
+    @guarded
     def execute(self, context):
         settings = context.scene.mocap_gapfill
         index = settings.gap_index if self.index < 0 else self.index

@@ -10,6 +10,7 @@ from bpy_extras.io_utils import ImportHelper
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
 from . import gap_list, take_data
+from .guard import guarded
 
 
 class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
@@ -49,6 +50,7 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         row.enabled = not self.use_file_frames
         row.prop(self, "start_frame")
 
+    @guarded
     def execute(self, context):
         path = self.filepath
         try:

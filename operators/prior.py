@@ -17,6 +17,7 @@ import bpy
 
 from ..core import prior as core_prior
 from ..core.errors import C3DError, MarkerSetError
+from .guard import guarded
 
 ADDON = __package__.rpartition(".")[0]  # "mocap_gapfill" or "bl_ext.<repo>.mocap_gapfill"
 CACHE_NAME = "library.npz"
@@ -127,12 +128,14 @@ class MOCAP_GAPFILL_OT_build_prior(bpy.types.Operator):
                               f"{prior.nbytes / 2 ** 20:.1f} MiB, in {self._seconds:.1f} s")
         return {'FINISHED'}
 
+    @guarded
     def execute(self, context):
         if not self._start(context):
             return {'CANCELLED'}
         self._run()
         return self._finish()
 
+    @guarded
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
@@ -168,6 +171,7 @@ class MOCAP_GAPFILL_OT_library_folder_add(bpy.types.Operator):
 
     directory: bpy.props.StringProperty(subtype='DIR_PATH')
 
+    @guarded
     def execute(self, context):
         prefs = preferences(context)
         if prefs is None:
@@ -177,6 +181,7 @@ class MOCAP_GAPFILL_OT_library_folder_add(bpy.types.Operator):
         item.path = self.directory
         return {'FINISHED'}
 
+    @guarded
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
@@ -191,6 +196,7 @@ class MOCAP_GAPFILL_OT_library_folder_remove(bpy.types.Operator):
 
     index: bpy.props.IntProperty(default=0)
 
+    @guarded
     def execute(self, context):
         prefs = preferences(context)
         if prefs is None or not 0 <= self.index < len(prefs.library_folders):

@@ -129,3 +129,16 @@ def test_prior_cache_location(addon, monkeypatch, tmp_path):
     assert not path.startswith(os.path.dirname(os.path.dirname(prior.__file__)))
     monkeypatch.setenv("MOCAP_GAPFILL_PRIOR_DIR", str(tmp_path / "override"))
     assert prior.cache_path() == str(tmp_path / "override" / "library.npz")
+
+
+def test_an_unexpected_error_is_one_report(scene, addon, monkeypatch):
+    """A bug inside an operator ends as a one-line error report, not a traceback in the UI."""
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("simulated bug")
+
+    monkeypatch.setattr(addon.operators.fill, "write_result", broken)
+    with pytest.raises(RuntimeError) as excinfo:
+        bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    assert_error_report(excinfo, "Fill Gaps failed: simulated bug")
