@@ -256,6 +256,7 @@ def write_result(root, take, gaps, result) -> int:
     records = take_data.fill_records(root)
     reports = {(r.marker, r.start, r.stop): r for r in result.reports}
     written = 0
+    objects = take_data.markers(root)
     by_marker: dict[int, list] = {}
     for gap in gaps:
         by_marker.setdefault(gap.marker, []).append(gap)
@@ -266,7 +267,7 @@ def write_result(root, take, gaps, result) -> int:
         add = result.filled[:, marker] & drop
         if not add.any():
             continue
-        written += take_data.rewrite(root, marker, drop, add, result.positions[:, marker])
+        written += take_data.rewrite(root, marker, drop, add, result.positions[:, marker], objects[marker])
     for gap in gaps:
         label = labels[gap.marker]
         report = reports.get((label, gap.start, gap.stop))
@@ -315,9 +316,10 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
             drop[gap.start:gap.stop] = True
             records.pop(take_data.gap_key(labels[gap.marker], gap.start, gap.stop), None)
         removed = 0
+        objects = take_data.markers(root)
         for marker, drop in by_marker.items():
             removed += int((generated[:, marker] & drop).sum())
-            take_data.rewrite(root, marker, drop)
+            take_data.rewrite(root, marker, drop, obj=objects[marker])
         root[take_data.FILLS] = records
         take_data.tag_update(root)
         gap_list.refresh(context.scene, root)

@@ -232,32 +232,41 @@ def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:
 # ---- writing fills back ----------------------------------------------------------------------------
 
 def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
-            values: np.ndarray | None = None) -> int:
+            values: np.ndarray | None = None, obj=None) -> int:
     """Delete the GENERATED keys of one marker on samples ``drop`` and add GENERATED keys.
 
     drop: (frames,) bool. add: (frames,) bool of samples to key with ``values`` (frames, 3) mm.
-    Observed (non-GENERATED) keys are never touched; the marker's display-size channel is
-    re-derived from its new keys. Returns the number of samples keyed.
+    Observed (non-GENERATED) keys are never touched, and no key is added on a frame where the
+    channel already has one. The marker's display-size channel is re-derived from its new keys.
+    Returns the number of samples keyed (x channel).
     """
-    obj = markers(root)[marker]
+    obj = obj if obj is not None else markers(root)[marker]
     start = frame_start(root)
     factor = unit(root)
     n_add = 0
+    present = None
     for axis in range(3):
         curve = find_fcurve(obj, "location", axis, ensure=True, group=obj.get(LABEL, ""))
         co, kind, interpolation = keys.read(curve)
         index, valid = _samples(root, co[:, 0])
         keep = ~((kind == FILL_KEY) & valid & drop[np.clip(index, 0, len(drop) - 1)])
-        co, kind, interpolation = co[keep], kind[keep], interpolation[keep]
-        if add is not None and add.any():
-            new = np.flatnonzero(add)
-            n_add = len(new)
-            new_co = np.column_stack((new + start, values[new, axis] * factor)).astype(np.float32)
-            co = np.concatenate((co, new_co))
-            kind = np.concatenate((kind, np.full(len(new), FILL_KEY, dtype=np.uint8)))
-            interpolation = np.concatenate((interpolation, np.full(len(new), keys.LINEAR, dtype=np.uint8)))
-            order = np.argsort(co[:, 0], kind="stable")
-            co, kind, interpolation = co[order], kind[order], interpolation[order]
+        if not keep.all():
+            co, kind, interpolation, index, valid = co[keep], kind[keep], interpolation[keep], index[keep], valid[keep]
+        if add is not None:
+            keyed = np.zeros(len(drop), dtype=bool)
+            keyed[index[valid]] = True
+            new = np.flatnonzero(add & ~keyed)
+            if axis == 0:
+                n_add = len(new)
+            if len(new):
+                new_co = np.empty((len(new), 2), dtype=np.float32)
+                new_co[:, 0] = new + start
+                new_co[:, 1] = values[new, axis] * factor
+                # Both runs are sorted: an O(n) merge instead of a sort.
+                at = np.searchsorted(co[:, 0], new_co[:, 0])
+                co = np.insert(co, at, new_co, axis=0)
+                kind = np.insert(kind, at, np.uint8(FILL_KEY))
+                interpolation = np.insert(interpolation, at, np.uint8(keys.LINEAR))
         keys.write(curve, co, kind, interpolation)
         if axis == 0:
             index, valid = _samples(root, co[:, 0])

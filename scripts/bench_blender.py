@@ -84,7 +84,9 @@ def main(argv: list[str]) -> int:
     from mocap_gapfill.core import fill, find_gaps, read_c3d
     from mocap_gapfill.operators import fill as fill_ops, gap_list, import_c3d, take_data
 
-    print(f"bpy {bpy.app.version_string}; source {args.source.name}; medians of {args.repeats} runs")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"bpy {bpy.app.version_string}; source {args.source.name}; medians of {args.repeats} runs; "
+          f"{os.cpu_count()} CPUs, load average {load:.1f} at start")
     folder = tempfile.mkdtemp(prefix="mocap_gapfill_bench_")
     path = tiled_file(args.source, folder)
 
@@ -137,6 +139,8 @@ def main(argv: list[str]) -> int:
     seconds = median_time(lambda: gap_list.refresh(bpy.context.scene, root), args.repeats)
     print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames): {seconds:.3f} s")
     clear()
+    if hasattr(os, "getloadavg"):
+        print(f"load average {os.getloadavg()[0]:.1f} at the end")
     return 0
 
 
