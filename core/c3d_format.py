@@ -327,6 +327,31 @@ def _trial_frame(group: Group | None, name: str) -> int | None:
     return value
 
 
+def _frames_in_data(buf: bytes, data_offset: int, data_end: int, frame_bytes: int) -> int:
+    """Frames held by a data block whose count no field could store. The last block is padded
+    with zeros by writers: all-zero frames that fit in that padding are not counted."""
+    available = (data_end - data_offset) // frame_bytes
+    blocks = -(-(data_end - data_offset) // BLOCK)
+    fewest = ((blocks - 1) * BLOCK) // frame_bytes + 1  # the fewest frames that need this many blocks
+    n = available
+    while n > fewest and not any(buf[data_offset + (n - 1) * frame_bytes:data_offset + n * frame_bytes]):
+        n -= 1
+    return n
+
+
+def other_data_blocks(groups: dict[str, Group], data_offset: int, size: int) -> list[tuple[int, str]]:
+    """(byte offset, group) of data blocks other groups keep after the point data (``ROTATION:DATA_START``)."""
+    blocks = []
+    for name, group in groups.items():
+        param = group.params.get("DATA_START")
+        if name == "POINT" or param is None or param.type != INT or param.count != 1:
+            continue
+        offset = (int(param.uints()[0]) - 1) * BLOCK
+        if data_offset < offset < size:
+            blocks.append((offset, name))
+    return sorted(blocks)
+
+
 def _analog_from_parameters(groups: dict[str, Group], rate: float, fallback: int) -> int:
     """ANALOG:USED x samples per point frame (ANALOG:RATE / POINT:RATE), or ``fallback``."""
     analog = groups.get("ANALOG")
@@ -440,13 +465,18 @@ def parse(path: str | os.PathLike) -> C3DFile:
     param_layout = (int(used) if used is not None else hword(2), _analog_from_parameters(groups, rate, hword(3)))
     if param_layout != layouts[0][:2]:
         layouts.append(param_layout + ("parameters",))
+    # A count of exactly 65535 from a 16-bit field may be saturated; LONG_FRAMES or TRIAL saying
+    # 65535 means it. The point data end where another group's data block (ROTATION...) starts.
+    trial_count = t_end - t_start + 1 if t_start is not None and t_end is not None and t_end >= t_start > 0 else None
+    saturated = claimed == 65535 and 65535 not in (trial_count, long_frames)
+    data_end = min([size] + [offset for offset, _ in other_data_blocks(groups, data_offset, size)])
     fitting, problems = [], []
     for n_points, analog_per_frame, origin in layouts:
         frame_bytes = (4 * n_points + analog_per_frame) * word
-        available = (size - data_offset) // frame_bytes if frame_bytes else 0
+        available = (data_end - data_offset) // frame_bytes if frame_bytes else 0
         n_frames, count_source = claimed, source
-        if n_frames == 65535 and available > 65535:
-            n_frames, count_source = available, "data block size"
+        if saturated and available > 65535:
+            n_frames, count_source = _frames_in_data(buf, data_offset, data_end, frame_bytes), "data block size"
         if frame_bytes == 0:
             n_frames = claimed
         elif n_frames > available:

@@ -17,8 +17,9 @@ Conventions (DESIGN §2):
   exact in float32 to within float32 rounding). Missing samples are written as x = y = z = 0 with
   residual word -1; observed samples keep the template's residual/camera word where the template
   observed them too, and get 0 (the usual "interpolated" residual) where the template had a gap.
-  More than 65,535 frames: POINT:FRAMES is stored as a float, POINT:LONG_FRAMES and
-  TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD carry the true range, the header says 65,535.
+  65,535 frames or more: POINT:FRAMES and the header saturate at 65,535 (ezc3d refuses the float
+  POINT:FRAMES that c3d.org allows), POINT:LONG_FRAMES and TRIAL:ACTUAL_START_FIELD /
+  ACTUAL_END_FIELD (32-bit, Vicon's convention) carry the true range.
 - The write goes to a temporary file in the target folder, then ``os.replace``; an existing file
   (the input included) is never replaced unless ``overwrite=True``.
 """
@@ -296,7 +297,7 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     # POINT:FRAMES is 16-bit (ezc3d refuses a float FRAMES, though c3d.org allows it): past 65535
     # it saturates and the true count goes in POINT:LONG_FRAMES (Vicon writes it always) and TRIAL.
     _set(point, fmt.int_param("FRAMES", [min(n, 65535)]))
-    if n > 65535 or "LONG_FRAMES" in point.params:
+    if n >= 65535 or "LONG_FRAMES" in point.params:
         _set(point, fmt.float_param("LONG_FRAMES", [n]))
     _set(point, fmt.float_param("SCALE", [scale]))
     _set(point, fmt.float_param("RATE", [take.rate]))
@@ -311,7 +312,7 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
         _chunked_char(point, "DESCRIPTIONS", [by_label.get(label, "") for label in take.original_labels])
     first = int(take.first_frame)
     trial = groups.get("TRIAL")
-    if trial is not None or n > 65535 or first > 65535:
+    if trial is not None or n >= 65535 or first > 65535:
         trial = _group(groups, "TRIAL")
         last = first + n - 1
         _set(trial, fmt.int_param("ACTUAL_START_FIELD", [first & 0xFFFF, first >> 16]))
@@ -350,21 +351,13 @@ def _extra_blocks(source: fmt.C3DFile, path: str, n: int) -> list[tuple[str, byt
 
     Each runs to the next such block or the end of the file; they hold per-frame data, so the
     take must keep the template's frame count."""
-    starts = []
-    for name, group in source.groups.items():
-        param = group.params.get("DATA_START")
-        if name == "POINT" or param is None or param.type != fmt.INT or param.count != 1:
-            continue
-        offset = (int(param.uints()[0]) - 1) * fmt.BLOCK
-        if source.data_offset < offset < len(source.buffer):
-            starts.append((offset, name))
+    starts = fmt.other_data_blocks(source.groups, source.data_offset, len(source.buffer))
     if not starts:
         return []
     if source.n_frames != n:
         names = ", ".join(name for _, name in starts)
         raise C3DError(f"{path}: the take has {n} frames but its template {source.path} has "
                        f"{source.n_frames}: its {names} data cannot be kept aligned")
-    starts.sort()
     ends = [offset for offset, _ in starts[1:]] + [len(source.buffer)]
     return [(name, bytes(source.buffer[offset:end])) for (offset, name), end in zip(starts, ends)]
 

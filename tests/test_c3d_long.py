@@ -166,3 +166,37 @@ def test_independent_reader_agrees_on_real_files(name):
     missing = (word[:take.n_frames] < 0) | (xyz == 0).all(axis=2)
     np.testing.assert_array_equal(missing, take.missing)
     np.testing.assert_allclose(xyz[~missing], take.positions[~missing], rtol=1e-12)
+
+
+def _one_marker(frames):
+    from core import Take
+    rng = np.random.default_rng(0)
+    positions = rng.uniform(100, 200, (frames, 1, 3))
+    return Take(["A"], positions, rate=120.0)
+
+
+def test_exactly_65535_frames_and_zero_padding(tmp_path):
+    """1 marker = 16 bytes a frame: the zero padding of the last block could pass for 31 frames."""
+    take = _one_marker(65535)
+    out = tmp_path / "max16.c3d"
+    write_c3d(take, out)
+    c3d = fmt.parse(out)
+    assert c3d.n_frames == 65535 and c3d.param("POINT", "LONG_FRAMES").floats()[0] == 65535
+
+    def strip_long_fields(groups):
+        del groups["POINT"].params["LONG_FRAMES"]
+        del groups["TRIAL"]
+
+    bare = tmp_path / "bare.c3d"
+    _rewrite_parameters(out, bare, strip_long_fields)
+    assert (bare.stat().st_size - fmt.parse(bare).data_offset) % 512 == 0  # padded to whole blocks
+    back = read_c3d(bare)
+    assert back.n_frames == 65535  # the padding is not read as frames
+    np.testing.assert_array_equal(back.positions, read_c3d(out).positions)
+    # more frames than 16 bits, with no field saying so: the data block's size says it
+    longer = _one_marker(65600)
+    out2 = tmp_path / "longer.c3d"
+    write_c3d(longer, out2)
+    bare2 = tmp_path / "bare2.c3d"
+    _rewrite_parameters(out2, bare2, strip_long_fields)
+    assert read_c3d(bare2).n_frames == 65600
