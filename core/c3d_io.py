@@ -275,10 +275,11 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     if (missing & ~(nan[0] & nan[1] & nan[2])).any():
         f, k = np.argwhere(missing & ~(nan[0] & nan[1] & nan[2]))[0]
         raise C3DError(f"{path}: sample {f} of {take.labels[k]} has some but not all coordinates missing")
-    with np.errstate(invalid="ignore", over="ignore"):
-        points[..., :3] = pos / factor if factor != 1.0 else pos
     xyz = points[..., :3]
-    if np.isinf(xyz[..., 0] + xyz[..., 1] + xyz[..., 2]).any():  # inf input, or too large for float32
+    with np.errstate(invalid="ignore", over="ignore"):
+        xyz[...] = pos / factor if factor != 1.0 else pos
+        too_big = np.isinf(xyz[..., 0] + xyz[..., 1] + xyz[..., 2]).any()
+    if too_big:  # inf input, or too large for float32
         raise C3DError(f"{path}: positions are infinite or too large for float32")
     xyz[missing] = 0.0
     words = points[..., 3]
