@@ -175,18 +175,23 @@ def key_masks(root) -> tuple[np.ndarray, np.ndarray]:
     """(keyed, generated): (frames, markers) bool from the x-location keys only (fast: the gap list)."""
     n = n_frames(root)
     objs = markers(root)
-    keyed = np.zeros((n, len(objs)), dtype=bool)
-    generated = np.zeros((n, len(objs)), dtype=bool)
+    start = np.float32(frame_start(root))
+    keyed = np.zeros((len(objs), n), dtype=bool)  # one contiguous row per marker, transposed at the end
+    generated = np.zeros((len(objs), n), dtype=bool)
     for m, obj in enumerate(objs):
         curve = find_fcurve(obj, "location", 0)
         if curve is None:
             continue
-        co = keys.read_co(curve)
-        index, valid = _samples(root, co[:, 0])
-        keyed[index[valid], m] = True
-        kind = keys.read_types(curve)
-        generated[index[valid & (kind == FILL_KEY)], m] = True
-    return keyed, generated
+        rel = keys.read_co(curve)[:, 0] - start
+        index = rel.astype(np.int64)
+        valid = (index == rel) & (index >= 0) & (index < n)
+        if valid.all():
+            keyed[m, index] = True
+            generated[m, index[keys.read_types(curve) == FILL_KEY]] = True
+        else:
+            keyed[m, index[valid]] = True
+            generated[m, index[valid & (keys.read_types(curve) == FILL_KEY)]] = True
+    return keyed.T, generated.T
 
 
 def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:

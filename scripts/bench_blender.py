@@ -10,7 +10,7 @@
    (``operators.fill.write_result``), for the gaps of one body part (left arm, 6 markers) and for gaps
    on all 41 markers: 1,000 gaps of 0.5 s either way, placed with a fixed seed, filled by ``linear``.
 3. gap list: ``operators.gap_list.refresh`` (keys -> masks -> ``core.gaps`` -> UIList rows) of that
-   take with 1,000 gaps.
+   take with 1,000 gaps (all 41 markers), and of a 1-minute take (7,200 frames) with 1,000 gaps.
 """
 from __future__ import annotations
 
@@ -63,13 +63,23 @@ def punch(take, markers: list[int], n_gaps: int, length: int, seed: int = 0):
     return take.with_positions(positions)
 
 
-def median_time(function, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        began = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - began)
-    return statistics.median(times)
+class Clock:
+    """Wall and CPU (this process) time; on a shared machine CPU time is the steadier figure."""
+
+    def __init__(self):
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+
+    def __enter__(self):
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall.append(time.perf_counter() - self._wall)
+        self.cpu.append(time.process_time() - self._cpu)
+
+    def __str__(self):
+        return f"{statistics.median(self.wall):.3f} s wall, {statistics.median(self.cpu):.3f} s CPU"
 
 
 def main(argv: list[str]) -> int:
@@ -91,34 +101,31 @@ def main(argv: list[str]) -> int:
     path = tiled_file(args.source, folder)
 
     # 1. import: time execute() alone (wrapping it) and the whole bpy.ops call.
-    inner: list[float] = []
+    inner, outer = Clock(), Clock()
     execute = import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute
 
     def timed_execute(self, context):
-        began = time.perf_counter()
-        try:
+        with inner:
             return execute(self, context)
-        finally:
-            inner.append(time.perf_counter() - began)
 
     import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute = timed_execute
-    outer = []
     try:
         for _ in range(args.repeats):
             clear()
-            began = time.perf_counter()
-            bpy.ops.mocap_gapfill.import_c3d(filepath=path)
-            outer.append(time.perf_counter() - began)
+            with outer:
+                bpy.ops.mocap_gapfill.import_c3d(filepath=path)
     finally:
         import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute = execute
     root = bpy.context.scene.mocap_gapfill.take
     n_keys = sum(len(c.keyframe_points) for o in take_data.markers(root)
                  for c in [take_data.find_fcurve(o, "location", a) for a in range(3)])
-    print(f"import {FRAMES} frames x 41 markers ({n_keys:,} location keys): operator work "
-          f"{statistics.median(inner):.2f} s, whole bpy.ops call {statistics.median(outer):.2f} s")
-    began = time.perf_counter()
-    read_c3d(path)
-    print(f"  of which reading the C3D file (core.read_c3d): {time.perf_counter() - began:.2f} s (one run)")
+    print(f"import {FRAMES} frames x 41 markers ({n_keys:,} location keys): operator work (execute) {inner}; "
+          f"whole bpy.ops call {outer}")
+    reading = Clock()
+    for _ in range(args.repeats):
+        with reading:
+            read_c3d(path)
+    print(f"  of which reading the C3D file (core.read_c3d): {reading}")
 
     # 2. write back a fill, 3. gap list: the tiled take with gaps, re-imported.
     take = read_c3d(path)
@@ -127,17 +134,27 @@ def main(argv: list[str]) -> int:
         gappy = punch(take, markers, 1000, 60)
         gaps = find_gaps(gappy.missing)
         result = fill(gappy, gaps, method="linear")
-        times = []
+        clock = Clock()
         for _ in range(args.repeats):
             clear()
             root = take_data.build(bpy.context, gappy, "bench")
-            began = time.perf_counter()
-            fill_ops.write_result(root, gappy, gaps, result)
-            times.append(time.perf_counter() - began)
-        print(f"write back a fill of {len(gaps)} gaps ({int(result.filled.sum()):,} samples, {name}): "
-              f"{statistics.median(times):.3f} s")
-    seconds = median_time(lambda: gap_list.refresh(bpy.context.scene, root), args.repeats)
-    print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames): {seconds:.3f} s")
+            with clock:
+                fill_ops.write_result(root, gappy, gaps, result)
+        print(f"write back a fill of {len(gaps)} gaps ({int(result.filled.sum()):,} samples, {name}): {clock}")
+    clock = Clock()
+    for _ in range(args.repeats):
+        with clock:
+            gap_list.refresh(bpy.context.scene, root)
+    print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames x 41 markers): {clock}")
+    # The same on a 1-minute take: the list's cost is mostly reading every key of every marker.
+    short = punch(take.with_positions(take.positions[:7200]), list(range(take.n_markers)), 1000, 3)
+    clear()
+    root = take_data.build(bpy.context, short, "bench")
+    clock = Clock()
+    for _ in range(args.repeats):
+        with clock:
+            gap_list.refresh(bpy.context.scene, root)
+    print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps (7200 frames x 41 markers): {clock}")
     clear()
     if hasattr(os, "getloadavg"):
         print(f"load average {os.getloadavg()[0]:.1f} at the end")
