@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -201,8 +202,11 @@ def _fail(path: str, problem: str) -> C3DError:
 
 def _read_bytes(path: str) -> bytes:
     try:
-        if os.path.isdir(path):
+        info = os.stat(path)
+        if stat.S_ISDIR(info.st_mode):
             raise _fail(path, "is a directory, not a C3D file")
+        if not stat.S_ISREG(info.st_mode):  # a pipe or device could block or never end
+            raise _fail(path, "is not a regular file")
         with open(path, "rb") as handle:
             return handle.read()
     except FileNotFoundError:

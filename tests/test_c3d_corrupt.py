@@ -112,3 +112,16 @@ def test_random_mutations_in_process(tmp_path):
             assert "\n" not in str(error) and "malformed C3D file (" not in str(error), str(error)
             outcomes["refused"] += 1
     assert outcomes["refused"] > 100 and outcomes["loaded"] > 100
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/zero"), reason="needs /dev/zero")
+def test_devices_and_pipes_are_refused_not_read(tmp_path):
+    """/dev/zero never ends and a FIFO blocks on open: both refused before reading."""
+    import os
+
+    with pytest.raises(C3DError, match="not a regular file"):
+        read_c3d("/dev/zero")
+    fifo = tmp_path / "pipe.c3d"
+    os.mkfifo(fifo)
+    with pytest.raises(C3DError, match="not a regular file"):
+        read_c3d(fifo)
