@@ -76,6 +76,15 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     assert 'platforms = ["linux-x64"]' in manifest
 
 
+def test_zip_passes_blenders_archive_validator(linux_zip):
+    tool = bx.blender_ext_script()
+    args = [sys.executable, str(tool), "validate", str(linux_zip)]
+    if (tags := bx.blender_tags_file(tool)) is not None:
+        args.append(f"--valid-tags={tags}")
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and "Success" in proc.stdout, proc.stdout + proc.stderr
+
+
 def test_installed_zip_imports_fills_and_exports_a_real_take(linux_zip, tmp_path):
     take = DATA / "real_gaps" / TAKE
     if not take.is_file():
