@@ -233,7 +233,10 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
     except (ValueError, TypeError, OverflowError) as error:
         raise C3DError(f"{path}: cannot write ({error})") from None
 
-    handle, temp = tempfile.mkstemp(prefix=f".{os.path.basename(out)}.", suffix=".tmp", dir=folder)
+    try:
+        handle, temp = tempfile.mkstemp(prefix=f".{os.path.basename(out)}.", suffix=".tmp", dir=folder)
+    except OSError as error:
+        raise C3DError(f"{path}: cannot write in {folder} ({error.strerror or error})") from None
     try:
         with os.fdopen(handle, "wb") as stream:
             for part in blob:
