@@ -49,6 +49,7 @@ class Problem:
     w_pose: float = 1.0
     w_motion: float = 1.0
     w_smooth: float = 1.0
+    pose_weight: np.ndarray | None = None  # (L, q) extra per-sample factor of the pose term
     anchors: np.ndarray | None = None
     bones: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
     lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -71,6 +72,12 @@ class Problem:
         inner[1:-1] = w[1:-1]
         return self.w_pose * w, self.w_motion * inner, self.w_smooth * inner
 
+    def pose_weights(self) -> np.ndarray:
+        """(L, q) weights of the pose term: W_t w_pose, times ``pose_weight`` if given."""
+        wp = self.w_pose * np.asarray(self.weight, dtype=np.float64)[:, None]
+        shape = self.unknown.shape
+        return np.broadcast_to(wp, shape) * (1.0 if self.pose_weight is None else self.pose_weight)
+
 
 def _masks(unknown: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     u = unknown
@@ -87,7 +94,8 @@ def energy(x: np.ndarray, problem: Problem, per_frame: bool = False):
     x: (L, q, 3) window trajectories (observed samples as in ``problem.known``).
     """
     p = problem
-    wp, wv, wa = p.term_weights()
+    _, wv, wa = p.term_weights()
+    wp = p.pose_weights()
     u = p.unknown
     m1, m2 = _masks(u)
     grad = np.zeros_like(x)
@@ -95,9 +103,9 @@ def energy(x: np.ndarray, problem: Problem, per_frame: bool = False):
 
     r = x - p.pose
     r = np.where(u[..., None], r, 0.0)
-    c = wp[:, None] * (r ** 2).sum(axis=2)
+    c = wp * (r ** 2).sum(axis=2)
     cost += c.sum(axis=1)
-    grad += 2.0 * wp[:, None, None] * r
+    grad += 2.0 * wp[..., None] * r
 
     d = np.zeros_like(x)
     d[1:-1] = 0.5 * (x[2:] - x[:-2]) - p.velocity[1:-1] * p.dt
@@ -138,13 +146,14 @@ def energy(x: np.ndarray, problem: Problem, per_frame: bool = False):
     return (value, grad, cost) if per_frame else (value, grad)
 
 
-def bands(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The symmetric pentadiagonal Hessian/2 of the quadratic terms over a full window column.
+def bands(problem: Problem, marker: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The symmetric pentadiagonal Hessian/2 of the quadratic terms over one marker's window column.
 
-    Returns diagonal, first and second super-diagonal (length L, trailing entries zero); the
-    same for every marker and coordinate, since the weights depend on the frame only.
+    Returns diagonal, first and second super-diagonal (length L, trailing entries zero); the same
+    for every coordinate, and for every marker unless ``pose_weight`` differs between markers.
     """
-    wp, wv, wa = problem.term_weights()
+    _, wv, wa = problem.term_weights()
+    wp = problem.pose_weights()[:, marker]
     n = len(wp)
     pad_v = np.concatenate([[0.0], wv, [0.0]])
     pad_a = np.concatenate([[0.0], wa, [0.0]])
@@ -159,10 +168,10 @@ def bands(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def rhs(problem: Problem) -> np.ndarray:
     """Right-hand side of the normal equations A x = b over full window columns, (L, q, 3)."""
     p = problem
-    wp, wv, wa = p.term_weights()
+    _, wv, wa = p.term_weights()
     g = wv[:, None, None] * p.velocity * p.dt
     h = wa[:, None, None] * p.acceleration * p.dt ** 2
-    b = wp[:, None, None] * p.pose
+    b = p.pose_weights()[..., None] * p.pose
     b[1:] += 0.5 * g[:-1]
     b[:-1] -= 0.5 * g[1:]
     b[1:] += h[:-1]

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .normalise import NormalisationSet, frame_transforms, normalise, normalisation_set
+from .normalise import NormalisationSet, frame_transforms, normalisation_set, normalise, rotate
 from .prior import Prior
 
 MAX_TREES = 4  # trees kept per prior; each holds a float64 copy of its features
@@ -30,30 +31,48 @@ class Index:
     nset: NormalisationSet
 
 
-def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000):
-    """Normalised feature vectors (frames, 3 * len(feature_cols)) and the body frames of ``positions``."""
+def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
+                velocities: Callable[[np.ndarray], np.ndarray] | None = None, velocity_weight: float = 0.0):
+    """Normalised feature vectors and the body frames of ``positions`` (frames, markers, 3).
+
+    Features: the normalised positions of ``feature_cols`` (mm), followed, when ``velocity_weight``
+    > 0, by their heading-rotated velocities times ``velocity_weight`` (seconds, so also mm);
+    ``velocities(frames)`` returns (len(frames), len(feature_cols), 3) velocities in mm/s.
+    """
     n = positions.shape[0]
-    out = np.empty((n, 3 * len(feature_cols)), dtype=np.float32)
+    width = 3 * len(feature_cols) * (2 if velocity_weight > 0 else 1)
+    out = np.empty((n, width), dtype=np.float32)
     centres = np.empty((n, 3))
     rotations = np.empty((n, 2))
     for a in range(0, n, chunk):  # chunks bound the float64 temporaries of a million-frame prior
         block = positions[a:a + chunk]
         c, r = frame_transforms(block, nset)
-        out[a:a + chunk] = normalise(block[:, feature_cols], c, r).reshape(len(block), -1)
+        f = normalise(block[:, feature_cols], c, r).reshape(len(block), -1)
+        if velocity_weight > 0:
+            v = rotate(velocities(np.arange(a, a + len(block))), r) * velocity_weight
+            f = np.concatenate([f, v.reshape(len(block), -1)], axis=1)
+        out[a:a + chunk] = f
         centres[a:a + chunk], rotations[a:a + chunk] = c, r
     return out, centres, rotations
 
 
-def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...]) -> Index:
-    """The (cached) search index of ``prior`` for feature markers ``features``, normalised from ``visible``."""
+def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], rate: float | None = None,
+              velocity_weight: float = 0.0) -> Index:
+    """The (cached) search index of ``prior`` for feature markers ``features``, normalised from ``visible``.
+
+    With ``velocity_weight`` > 0 the features include velocities at resolution ``rate`` (see
+    ``features_of``).
+    """
     nset = normalisation_set(prior.labels, visible)
-    key = ("index", tuple(features), nset)
+    key = ("index", tuple(features), nset, float(velocity_weight), float(rate or 0) if velocity_weight > 0 else 0.0)
     cache: OrderedDict = prior.cache.setdefault("trees", OrderedDict())
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
     cols = prior.indices(features)
-    data, centres, rotations = features_of(prior.positions, cols, nset)
+    velocities = (lambda frames: prior.motion(frames, cols, rate)[1]) if velocity_weight > 0 else None
+    data, centres, rotations = features_of(prior.positions, cols, nset, velocities=velocities,
+                                           velocity_weight=velocity_weight)
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here.
     tree = cKDTree(data, leafsize=16, balanced_tree=False, compact_nodes=False)
     index = Index(tree, centres, rotations, tuple(features), nset)

@@ -25,16 +25,20 @@ from .energy import Problem, band_matvec, bands, energy, rhs
 def solve_banded(problem: Problem) -> np.ndarray:
     """Exact minimiser of the quadratic energy: (L, q, 3), observed samples unchanged."""
     p = problem
-    diag, off1, off2 = bands(p)
     b = rhs(p)
     known0 = np.where(p.unknown[..., None], 0.0, p.known)
-    b = b - band_matvec(diag, off1, off2, known0)
     x = p.known.copy()
     groups: dict[bytes, list[int]] = {}
     for m in range(p.unknown.shape[1]):
         if p.unknown[:, m].any():
-            groups.setdefault(np.packbits(p.unknown[:, m]).tobytes(), []).append(m)
+            # Markers share a matrix when their unknown samples (and pose weights) are the same.
+            key = np.packbits(p.unknown[:, m]).tobytes()
+            if p.pose_weight is not None:
+                key += p.pose_weight[:, m].tobytes()
+            groups.setdefault(key, []).append(m)
     for markers in groups.values():
+        diag, off1, off2 = bands(p, markers[0])
+        b_group = b[:, markers] - band_matvec(diag, off1, off2, known0[:, markers])
         rows = np.nonzero(p.unknown[:, markers[0]])[0]
         n = len(rows)
         ab = np.zeros((3, n))
@@ -45,7 +49,7 @@ def solve_banded(problem: Problem) -> np.ndarray:
         if n > 2:
             step2 = rows[2:] - rows[:-2]
             ab[0, 2:] = np.where(step2 == 2, off2[rows[:-2]], 0.0)
-        sub = b[rows][:, markers].reshape(n, -1)
+        sub = b_group[rows].reshape(n, -1)
         sol = solveh_banded(ab, sub, lower=False, check_finite=False)
         x_rows = x[rows]
         x_rows[:, markers] = sol.reshape(n, len(markers), 3)
@@ -114,7 +118,8 @@ def coarsen(problem: Problem, stride: int, velocity: np.ndarray, acceleration: n
     s = slice(None, None, stride)
     return replace(problem, known=problem.known[s], unknown=problem.unknown[s], pose=problem.pose[s],
                    velocity=velocity[s], acceleration=acceleration[s], weight=problem.weight[s],
-                   dt=problem.dt * stride, anchors=None if problem.anchors is None else problem.anchors[s])
+                   dt=problem.dt * stride, anchors=None if problem.anchors is None else problem.anchors[s],
+                   pose_weight=None if problem.pose_weight is None else problem.pose_weight[s])
 
 
 def solve_gradient(problem: Problem, coarse_targets: Callable[[int], tuple[np.ndarray, np.ndarray]] | None = None,

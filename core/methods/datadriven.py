@@ -20,9 +20,14 @@ border samples, linearly across the gap); ``bones`` (segment distance terms, ite
 """
 from __future__ import annotations
 
+import inspect
+from dataclasses import dataclass
+from typing import Callable
+
 import numpy as np
 
 from ..fill import CannotFill, EventFill, register_method
+from ..gaps import GapEvent
 from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import (frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up,
                          vertical_axis)
@@ -76,11 +81,24 @@ def _rigid_anchors(prior_positions: np.ndarray, target: int, candidates: list[in
     return [candidates[i] for i in np.argsort(spread)[:n]]
 
 
-@register_method("datadriven")
-def fill_datadriven(take, event, prior: Prior | None = None, k: int = 16, solver: str = "banded",
-                    include_self: bool = True, self_margin: float = 0.25, align: str = "heading",
-                    kernel: bool = False, blend: bool = False, bones: float = 0.0, anchors: int = 4,
-                    levels: int = 3, workers: int = 1, **_ignored) -> EventFill:
+@dataclass
+class EventProblem:
+    """One event's energy with the context needed to solve it and map the result back."""
+
+    problem: Problem
+    coarse: Callable[[int], tuple[np.ndarray, np.ndarray]]  # stride -> velocity, acceleration targets
+    up: int  # vertical axis of the take
+    window_start: int  # take frame of the window's first sample
+    info: dict
+
+
+def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: int = 16,
+                  include_self: bool = True, self_margin: float = 0.05, align: str = "local",
+                  kernel: bool = True, blend: bool = False, bones: float = 0.0, anchors: int = 4,
+                  workers: int = 1, w_pose: float = 1.0, w_motion: float = 1.0, w_smooth: float = 5.0,
+                  feature_set: str = "visible", velocity_features: float = 0.0, spread: float | None = 80.0,
+                  library_penalty: float = 1.5) -> EventProblem:
+    """Search the neighbours of one gap event and set up its energy (see the module docstring)."""
     n_frames = take.n_frames
     w0, w1 = max(0, event.start - PAD), min(n_frames, event.stop + PAD)
     labels = list(take.labels)
@@ -98,7 +116,7 @@ def fill_datadriven(take, event, prior: Prior | None = None, k: int = 16, solver
     if not visible:
         raise CannotFill("no marker is visible throughout the gap to search the prior with")
     reliable = [v for v in visible if v in RELIABLE]
-    features = reliable if len(reliable) >= 3 else visible
+    features = reliable if (len(reliable) >= 3 and feature_set == "reliable") else visible
 
     sources: list[Prior] = []
     if library is not None and library.n_frames:
@@ -115,11 +133,16 @@ def fill_datadriven(take, event, prior: Prior | None = None, k: int = 16, solver
     centres, rotations = frame_transforms(window, nset)
     fcols = [labels.index(f) for f in features]
     qfeat = normalise(window[:, fcols], centres, rotations).reshape(L, -1)
+    if velocity_features > 0:
+        qvel = np.gradient(window[:, fcols], 1.0 / take.rate, axis=0) if L > 1 else np.zeros_like(window[:, fcols])
+        qfeat = np.concatenate([qfeat, (rotate(qvel, rotations) * velocity_features).reshape(L, -1)], axis=1)
 
     candidates = []  # (distances, frame indices, source) per source
     for src in sources:
-        index = get_index(src, tuple(features), tuple(visible))
+        index = get_index(src, tuple(features), tuple(visible), take.rate, velocity_features)
         dist, idx = query(index, qfeat, k, workers=workers)
+        if src is library:  # > 1 prefers the take's own frames (same actor and marker placement)
+            dist = dist * library_penalty
         candidates.append((dist, idx, src, index))
     all_dist = np.concatenate([c[0] for c in candidates], axis=1)
     order = np.argsort(all_dist, axis=1, kind="stable")[:, :k]
@@ -185,11 +208,15 @@ def fill_datadriven(take, event, prior: Prior | None = None, k: int = 16, solver
     total = weights.sum(axis=1)
     wn = weights / total[:, None]
 
-    def mean_targets(rate: float):
+    def mean_targets(rate: float, with_spread: bool = False):
         p, v, a = targets(rate)
-        return tuple(np.einsum("tk,tkmc->tmc", wn, q) for q in (p, v, a))
+        means = tuple(np.einsum("tk,tkmc->tmc", wn, q) for q in (p, v, a))
+        if with_spread:  # weighted variance of the neighbours' positions per frame and marker (mm²)
+            var = np.einsum("tk,tkm->tm", wn, ((p - means[0][:, None]) ** 2).sum(axis=3))
+            return means + (var,)
+        return means
 
-    pose, vel, acc = mean_targets(take.rate)
+    pose, vel, acc, var = mean_targets(take.rate, with_spread=True)
     known = window[:, markers]
     unknown = ~np.isfinite(known).all(axis=2)
     dt = 1.0 / take.rate
@@ -198,27 +225,41 @@ def fill_datadriven(take, event, prior: Prior | None = None, k: int = 16, solver
         pose, vel = _blend(known, unknown, pose, vel, dt)
 
     problem = Problem(known=np.where(unknown[..., None], np.nan, known), unknown=unknown, pose=pose,
-                      velocity=vel, acceleration=acc, weight=total, dt=dt)
+                      velocity=vel, acceleration=acc, weight=total, dt=dt,
+                      w_pose=w_pose, w_motion=w_motion, w_smooth=w_smooth,
+                      # Trust the pose targets where the neighbours agree: factor s² / (s² + variance).
+                      pose_weight=None if spread is None else spread ** 2 / (spread ** 2 + var))
     if bones > 0:
         _add_bones(problem, window, to_z_up(take.positions, up), labels, markers, visible, bones)
-    if solver == "banded" and bones <= 0:
-        x = solve_banded(problem)
-    elif solver in ("banded", "gradient"):
-        def coarse(stride: int):
-            _, v, a = mean_targets(take.rate / stride)
-            return v, a
 
-        x0 = solve_banded(problem) if solver == "banded" else None  # bones: refine the exact quadratic fill
-        x = solve_gradient(problem, coarse_targets=coarse if x0 is None else None, levels=levels, x0=x0)
-    else:
-        raise ValueError(f"unknown solver {solver!r}; known: banded, gradient")
+    def coarse(stride: int):
+        _, v, a = mean_targets(take.rate / stride)
+        return v, a
 
-    values = from_z_up(x, up)
-    start = event.start - w0
-    result = values[start:start + (event.stop - event.start)]
     info = {"k": int(kk), "prior_frames": int(sum(s.n_frames for s in sources)),
             "features": len(features), "mean_neighbour_distance_mm": float(dist.mean())}
-    return EventFill(positions=result, method="datadriven", info=info)
+    return EventProblem(problem, coarse, up, w0, info)
+
+
+@register_method("datadriven")
+def fill_datadriven(take: Take, event: GapEvent, prior: Prior | None = None, solver: str = "banded",
+                    levels: int = 3, **options) -> EventFill:
+    """Fill one event; ``options`` as ``event_problem``; solver "banded" (exact) or "gradient"."""
+    if solver not in ("banded", "gradient"):
+        raise ValueError(f"unknown solver {solver!r}; known: banded, gradient")
+    known_options = set(inspect.signature(event_problem).parameters) - {"take", "event", "prior"}
+    setup = event_problem(take, event, prior, **{k: v for k, v in options.items() if k in known_options})
+    problem = setup.problem
+    if solver == "banded" and problem.bone_weight <= 0:
+        x = solve_banded(problem)
+    elif solver == "banded":  # bone terms are not quadratic: refine the exact quadratic fill
+        x = solve_gradient(problem, x0=solve_banded(problem), levels=1)
+    else:
+        x = solve_gradient(problem, coarse_targets=setup.coarse, levels=levels)
+    values = from_z_up(x, setup.up)
+    start = event.start - setup.window_start
+    result = values[start:start + (event.stop - event.start)]
+    return EventFill(positions=result, method="datadriven", info=dict(setup.info, solver=solver))
 
 
 def _blend(known, unknown, pose, vel, dt):
