@@ -223,3 +223,28 @@ def test_explicit_template_for_a_new_take(tmp_path):
         bad = fresh.with_positions(fresh.positions)
         bad.first_frame = -1
         write_c3d(bad, tmp_path / "neg.c3d")
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(frames=st.integers(0, 40), markers=st.integers(0, 6), units=st.sampled_from(["mm", "cm", "m"]),
+       first=st.integers(0, 100_000), rate=st.sampled_from([24.0, 100.0, 120.0, 175.0, 1000.0]),
+       seed=st.integers(0, 2 ** 16))
+def test_synthetic_round_trip_property(tmp_path, frames, markers, units, first, rate, seed):
+    """Any take (empty, no markers, gaps anywhere, large first frames, any units) reads back as
+    written, to float32 precision."""
+    rng = np.random.default_rng(seed)
+    positions = rng.normal(0, 1000, (frames, markers, 3))
+    positions[rng.random((frames, markers)) < 0.3] = np.nan
+    take = Take([f"M{i}" for i in range(markers)], positions, rate=rate, first_frame=first, units=units)
+    out = tmp_path / f"p{seed}_{frames}_{markers}.c3d"
+    write_c3d(take, out, overwrite=True)
+    back = read_c3d(out)
+    assert back.n_frames == frames and back.labels == take.labels and back.first_frame == first
+    assert back.rate == pytest.approx(rate) and back.units == units
+    np.testing.assert_array_equal(back.missing, take.missing)
+    observed = ~take.missing
+    np.testing.assert_allclose(back.positions[observed], positions[observed], rtol=2e-7, atol=1e-9)
