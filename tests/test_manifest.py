@@ -71,7 +71,7 @@ def test_manifest_lists_one_wheel_per_package_python_and_platform():
     for path in wheels:
         assert path.startswith("./wheels/") and path.endswith(".whl")
         name, version, python, abi, _ = Path(path).name[:-4].split("-", 4)
-        assert pins[name] == version, f"{path} does not match requirements.txt ({name}=={pins[name]})"
+        assert pins[name] == version, f"{path} does not match requirements.txt ({name}=={pins[name]}): run `make extension`"
         assert python == abi
         key = (name, python, bx.wheel_platform(Path(path).name))
         assert key not in seen, f"{path} and {seen[key]} are for the same platform"
