@@ -100,7 +100,6 @@ def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
     monkeypatch.setitem(METHODS, "shift1", shifted_linear(1.0))
     monkeypatch.setitem(METHODS, "shift10", shifted_linear(10.0))
     truth = linear_noisy_case()
-    truth.positions[:, 0] -= np.random.default_rng(5).normal(0, 2.0, truth.positions[:, 0].shape) * 0  # keep
     exact = truth.with_positions(truth.positions.copy())
     exact.positions[:, 0] = np.array([100.0, -50.0, 900.0]) + np.array([400.0, 250.0, -30.0]) * (
         np.arange(600)[:, None] / RATE)  # exactly linear: the shifted fills err by exactly their shift
@@ -112,6 +111,10 @@ def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
     assert info["auto_choice"] == {"M0": "shift1"}
     assert info["auto_validation_mm"]["shift1"] == pytest.approx(1.0)
     assert info["auto_validation_mm"]["shift10"] == pytest.approx(10.0)
+    # Blend weights error ** -4: 1 : 1e-4, so the fill sits 1 + 9e-4 mm off the exact line.
+    assert info["auto_weights"]["M0"] == {"shift1": 1.0, "shift10": 0.0}  # rounded to 3 decimals
+    line = exact.positions[200:230, 0]
+    assert np.allclose(result.positions[200:230, 0] - line, [1 + 9 / (1 + 1e4), 0, 0], atol=1e-6)
     assert info["auto_trials"] == auto.TRIALS and info["auto_trial_seconds"] == pytest.approx(1.0)
     # Confidence derives from the validation error: exp(-1 mm / 20 mm) on every filled sample.
     assert np.allclose(result.confidence[200:230, 0], np.exp(-1.0 / auto.CONFIDENCE_SCALE_MM))

@@ -8,12 +8,15 @@ edge event the take is cropped so that the trial touches the same edge). Every r
 error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
 
 ``mode``:
-- ``"marker"`` (default): each marker of the event takes the candidate with the lowest validation
-  error for that marker (a candidate that left any of its trial samples unfilled ranks last);
-- ``"event"``: one candidate for the whole event, the lowest error over all its trial samples;
-- ``"blend"``: per marker, the candidates' fills averaged with weights 1 / error².
-Samples the chosen candidate cannot fill (CannotFill, edge gaps) go to the next candidate in that
-marker's ranking.
+- ``"blend"`` (default): per marker, the validated candidates' fills averaged with weights
+  error ** -4 (``BLEND_POWER``): the clearly best candidate dominates, close ones share;
+- ``"marker"``: each marker of the event takes the candidate with the lowest validation error for
+  that marker (a candidate that left any of its trial samples unfilled ranks last);
+- ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
+Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
+marker's ranking. Measured on c3d41 at 30 Hz (one seeded placement per take, scenario and length),
+the blend was better than picking one: geometric mean of auto / best single method over the
+28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` and ``event``.
 
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; when even
@@ -26,7 +29,8 @@ to the event's length as ``error * (event length / trial length) ** GROWTH[metho
 measured on the evaluation: interpolators degrade faster with length than model-based methods);
 without any trial, ``fill``'s default distance-to-border confidence is halved.
 
-Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> method), ``auto_validation_mm`` (method ->
+Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> methods holding its values, dominant
+first), ``auto_weights`` (marker -> blend weights), ``auto_validation_mm`` (method ->
 mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker``, ``auto_trials``,
 ``auto_trial_seconds`` and ``auto_note`` (fallbacks, candidate failures).
 """
@@ -52,7 +56,10 @@ CONFIDENCE_SCALE_MM = 20.0
 # shortened trials to the event's length, where interpolators fall behind the model-based methods.
 GROWTH = {"linear": 0.55, "spline": 0.75, "rigid": 0.45, "pca": 0.45, "datadriven": 0.15}
 DEFAULT_GROWTH = 0.5
-MODES = ("marker", "event", "blend")
+MODES = ("blend", "marker", "event")
+# blend weights error ** -BLEND_POWER: measured on c3d41 (30 Hz, seeded placements), power 4 beat 2
+# (ties too much weight to poor candidates) and 8 (close to picking one, which is noisier).
+BLEND_POWER = 4.0
 
 
 @dataclass(frozen=True)
@@ -224,20 +231,24 @@ def rank(names: list[str], scores: np.ndarray, mode: str = "marker") -> list[lis
 
 
 def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: list[list[int]], answer,
-            mode: str = "marker") -> tuple[np.ndarray, np.ndarray]:
+            mode: str = "blend", power: float = BLEND_POWER, top: int | None = None
+            ) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
     """The event's positions (frames, markers, 3) from the candidates' answers (``answer(name)`` ->
-    array or None), and the candidate index that filled each sample (-1 where none did).
+    array or None), the candidate index that filled each sample (-1 where none did; for a blend,
+    its best candidate) and per marker the blend weights {candidate: weight}.
 
-    Each marker takes its best candidate's values (``blend``: the 1 / error² weighted mean of all
-    validated candidates), then any samples still missing from the next candidates in its ranking.
+    Each marker takes its best candidate's values (``blend``: the mean of the ``top`` best validated
+    candidates weighted by error ** -power), then any samples still missing from the next candidates
+    in its ranking.
     """
     n_markers = pattern.shape[1]
     out = np.full(pattern.shape + (3,), np.nan)
     source = np.full(pattern.shape, -1)
+    weights: list[dict[int, float]] = [{} for _ in range(n_markers)]
     for j in range(n_markers):
         if mode == "blend" and np.isfinite(scores[:, j]).any():
-            usable = [c for c in ranking[j] if np.isfinite(scores[c, j])]
-            stack = [(1.0 / max(scores[c, j], 1e-6) ** 2, answer(names[c])) for c in usable]
+            usable = [c for c in ranking[j] if np.isfinite(scores[c, j])][:top]
+            stack = [(max(scores[c, j], 1e-6) ** -power, answer(names[c])) for c in usable]
             stack = [(w, a[:, j]) for w, a in stack if a is not None]
             if stack:
                 values = np.stack([a for _, a in stack])
@@ -247,6 +258,8 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
                 rows_ok = (total > 0) & pattern[:, j]
                 out[rows_ok, j] = blended[rows_ok]
                 source[rows_ok, j] = usable[0]
+                share = np.array([wt for wt, _ in stack])
+                weights[j] = {c: float(x) for c, x in zip(usable, share / share.sum())}
         for c in ranking[j]:
             todo = pattern[:, j] & np.isnan(out[:, j]).any(axis=1)
             if not todo.any():
@@ -257,12 +270,12 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
             ok = todo & np.isfinite(values[:, j]).all(axis=1)
             out[ok, j] = values[ok, j]
             source[ok, j] = c
-    return out, source
+    return out, source, weights
 
 
 @register_method("auto")
 def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: int = TRIALS,
-              mode: str = "marker", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
+              mode: str = "blend", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
     if mode not in MODES:
         raise ValueError(f"unknown auto mode {mode!r}; known: {', '.join(MODES)}")
@@ -285,7 +298,7 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
                 notes.append(f"{name} on the event: {why}")
         return answers[name]
 
-    out, source = combine(pattern, names, scores, ranking, answer, mode)
+    out, source, weights = combine(pattern, names, scores, ranking, answer, mode)
     confidence = np.zeros(pattern.shape)
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
@@ -307,18 +320,21 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
                     if gap.marker == event.markers[j]:
                         shape[gap.start - event.start:gap.stop - event.start] = 0.5 * default_confidence(gap.length, take.rate)
                 confidence[rows_c, j] = shape[rows_c]
+    # Per marker: the methods whose values it holds, the dominant one first (blend weight >= 10 %).
     choice = {}
     for j, label in enumerate(labels):
-        used = [names[c] for c in ranking[j] if np.any(source[:, j] == c)]
+        used = [names[c] for c in ranking[j] if np.any(source[:, j] == c)
+                and (not weights[j] or weights[j].get(c, 1.0) >= 0.1)]
+        used += [names[c] for c in sorted(weights[j], key=lambda c: -weights[j][c])
+                 if weights[j][c] >= 0.1 and names[c] not in used]
         choice[label] = "+".join(used) if used else None
-    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")},
-                          key=lambda m: names.index(m))
+    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
     method = "auto:" + ("+".join(used_methods) if used_methods else "none")
-    if mode == "blend":
-        method = "auto:blend"
     info = {
         "auto_mode": mode,
         "auto_choice": choice,
+        "auto_weights": {label: {names[c]: round(w, 3) for c, w in weights[j].items()}
+                         for j, label in enumerate(labels) if weights[j]},
         "auto_validation_mm": {n: (float(np.mean(scores[c])) if np.isfinite(scores[c]).all() else None)
                                for c, n in enumerate(names)},
         "auto_validation_mm_per_marker": {label: {n: (float(scores[c, j]) if np.isfinite(scores[c, j]) else None)
