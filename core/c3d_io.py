@@ -321,6 +321,13 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
         last = first + n - 1
         _set(trial, fmt.int_param("ACTUAL_START_FIELD", [first & 0xFFFF, first >> 16]))
         _set(trial, fmt.int_param("ACTUAL_END_FIELD", [last & 0xFFFF, last >> 16]))
+    analog_group = groups.get("ANALOG")
+    if analog_per_frame and analog_group is not None and "RATE" not in analog_group.params:
+        # without ANALOG:RATE other readers (ezc3d) misplace every frame after the first: add it
+        used = analog_group.params.get("USED")
+        channels = int(used.uints()[0]) if used is not None and used.type == fmt.INT and used.count else 0
+        if channels and analog_per_frame % channels == 0:
+            _set(analog_group, fmt.float_param("RATE", [take.rate * (analog_per_frame // channels)]))
     if source is None:
         analog_group = _group(groups, "ANALOG")
         _set(analog_group, fmt.int_param("USED", [0]))

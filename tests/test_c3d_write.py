@@ -195,6 +195,12 @@ def test_format_files_round_trip(path, tmp_path):
                              and src.param("ANALOG", "FORMAT").string().upper() == "UNSIGNED"):
         analog = analog.view(np.uint16)
     np.testing.assert_array_equal(dst.analog_values(), analog.astype(np.float32))
+    # another reader takes our copy, even of the files it refuses in their original form
+    c = ezc3d.c3d(str(out))
+    xyz = np.moveaxis(c["data"]["points"][:3], (0, 1, 2), (2, 1, 0))
+    np.testing.assert_array_equal(np.isnan(xyz).any(axis=2), take.missing)
+    factor = {"mm": 1.0, "cm": 10.0, "m": 1000.0}[take.units]
+    np.testing.assert_allclose(xyz[~take.missing] * factor, take.positions[~take.missing], rtol=1e-6)
 
 
 def test_rotation_data_block_survives(tmp_path):
