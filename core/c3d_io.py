@@ -12,7 +12,10 @@ Conventions (DESIGN §2):
   the take's units on write.
 - A sample is missing (NaN) when its residual word is negative or its x, y, z are all exactly zero.
 - Writing: the template (``template=`` or the take's ``source_path``) gives the header events and
-  every parameter group, and its analog samples are copied unchanged; the point data are replaced.
+  every parameter group, and its analog samples (and other data blocks such as ROTATION) are
+  copied unchanged; the point data are replaced. The parameters the writer sets: POINT:USED,
+  FRAMES, LONG_FRAMES, SCALE, RATE, DATA_START, UNITS and LABELS/DESCRIPTIONS (only where they
+  changed), TRIAL:ACTUAL_START/END_FIELD, and ANALOG:RATE when a template with analog data lacks it.
   The output is always Intel float32 (integer sources are promoted: their int16 * scale values are
   exact in float32 to within float32 rounding). Missing samples are written as x = y = z = 0 with
   residual word -1; observed samples keep the template's residual/camera word where the template
@@ -20,8 +23,13 @@ Conventions (DESIGN §2):
   65,535 frames or more: POINT:FRAMES and the header saturate at 65,535 (ezc3d refuses the float
   POINT:FRAMES that c3d.org allows), POINT:LONG_FRAMES and TRIAL:ACTUAL_START_FIELD /
   ACTUAL_END_FIELD (32-bit, Vicon's convention) carry the true range.
-- The write goes to a temporary file in the target folder, then ``os.replace``; an existing file
-  (the input included) is never replaced unless ``overwrite=True``.
+- The write goes to a temporary file in the target folder (fsynced), then ``os.replace``; an
+  existing file (the input included) is never replaced unless ``overwrite=True``.
+- A template with analog (or ROTATION) data and another frame count than the take is refused:
+  those samples could not stay aligned. An observed sample exactly at (0, 0, 0) reads back as
+  missing: that is the all-zero convention.
+- Reading and writing are pure numpy, in-process (``core.c3d_format`` says why, with the measured
+  figures); ezc3d is not needed at run time, only in the tests as an independent reader.
 """
 from __future__ import annotations
 
