@@ -55,8 +55,8 @@ def run(args) -> int:
         read_median, read_times = _median_time(lambda: read_c3d(path), args.runs)
         back = read_c3d(path)
         assert back.n_frames == long_take.n_frames
-        print(f"file: {size / 1e6:.1f} MB; machine load average {os.getloadavg()[0]:.1f} "
-              f"on {os.cpu_count()} cores (timings are wall clock)")
+        load = f"machine load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else "machine"
+        print(f"file: {size / 1e6:.1f} MB; {load} on {os.cpu_count()} cores (timings are wall clock)")
         print(f"read_c3d   median {read_median:.3f} s of {args.runs} runs  (target <= 1 s)  "
               f"[{', '.join(f'{t:.3f}' for t in read_times)}]")
         print(f"write_c3d  median {write_median:.3f} s of {args.runs} runs  (target <= 1 s)  "
