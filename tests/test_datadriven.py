@@ -83,3 +83,16 @@ def test_gradient_solver_gives_the_same_fill(take):
     assert gradient.reports[0].info["solver"] == "gradient"
     with pytest.raises(ValueError, match="unknown solver"):
         fill(punched, method="datadriven", solver="newton")
+
+
+def test_marker_with_nothing_to_learn_from_is_left_missing_and_the_rest_filled(take):
+    from core.take import Take
+
+    punched, cols = punch(take, ("LKNE",), 300, 60)
+    extra = np.full((take.n_frames, 1, 3), np.nan)
+    extra[295:305, 0] = punched.positions[295:305, cols[0]] + 50.0  # a point seen on 10 frames only
+    both = Take(punched.labels + ["X"], np.concatenate([punched.positions, extra], axis=1), take.rate)
+    result = fill(both, method="datadriven")
+    by_marker = {(r.marker, r.start): r for r in result.reports}
+    assert by_marker[("LKNE", 300)].filled
+    assert not by_marker[("X", 305)].filled and "no prior frames" in by_marker[("X", 305)].reason

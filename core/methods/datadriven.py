@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from ..fill import CannotFill, EventFill, register_method
-from ..gaps import GapEvent
+from ..gaps import GapEvent, group_events
 from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import (frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up,
                          vertical_axis)
@@ -38,6 +38,7 @@ from ..solvers import solve_banded, solve_gradient
 from ..take import Take
 
 PAD = 2  # observed samples each side of the event used by the finite differences
+MIN_OWN = 30  # observed frames a marker needs in the take to be learnt from its own frames
 
 
 def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
@@ -244,9 +245,38 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
 @register_method("datadriven")
 def fill_datadriven(take: Take, event: GapEvent, prior: Prior | None = None, solver: str = "banded",
                     levels: int = 3, **options) -> EventFill:
-    """Fill one event; ``options`` as ``event_problem``; solver "banded" (exact) or "gradient"."""
+    """Fill one event; ``options`` as ``event_problem``; solver "banded" (exact) or "gradient".
+
+    Markers with nothing to learn from (not in the library and observed on fewer than ``MIN_OWN``
+    frames of the take) are left missing with a reason; the others are filled as their own events.
+    """
     if solver not in ("banded", "gradient"):
         raise ValueError(f"unknown solver {solver!r}; known: banded, gradient")
+    in_library = set(prior.labels) if prior is not None and prior.n_frames else set()
+    observed = (~take.missing).sum(axis=0)
+    usable = [m for m in event.markers if take.labels[m] in in_library or observed[m] >= MIN_OWN]
+    if len(usable) == len(event.markers):
+        return _fill_event(take, event, prior, solver, levels, options)
+    if not usable:
+        raise CannotFill("no prior frames for these markers: give a prior database that has them")
+    markers = list(event.markers)
+    out = np.full((event.stop - event.start, len(markers), 3), np.nan)
+    reasons = {m: "no prior frames for this marker (not in the prior, hardly ever observed in the take)"
+               for m in markers if m not in usable}
+    info = {}
+    for sub in group_events([g for g in event.gaps if g.marker in usable]):
+        try:
+            part = _fill_event(take, sub, prior, solver, levels, options)
+        except CannotFill as error:
+            reasons.update({m: str(error) for m in sub.markers})
+            continue
+        cols = [markers.index(m) for m in sub.markers]
+        out[sub.start - event.start:sub.stop - event.start, cols] = part.positions
+        info = part.info
+    return EventFill(positions=out, method="datadriven", reasons=reasons, info=info)
+
+
+def _fill_event(take, event, prior, solver, levels, options) -> EventFill:
     known_options = set(inspect.signature(event_problem).parameters) - {"take", "event", "prior"}
     setup = event_problem(take, event, prior, **{k: v for k, v in options.items() if k in known_options})
     problem = setup.problem
