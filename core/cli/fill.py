@@ -31,6 +31,11 @@ def add_parser(subparsers) -> None:
                         help=f"fill method (default {DEFAULT_METHOD})")
     parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
                         help="leave gaps longer than this missing")
+    parser.add_argument("--prior", action="append", default=[], metavar="DIR_OR_CACHE",
+                        help="prior database for datadriven/auto: a folder of C3D files, a C3D file or a "
+                             "cache from 'prior build' (repeatable)")
+    parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
+                        help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
     parser.add_argument("--overwrite", action="store_true", help="allow replacing OUT (and the input itself)")
     parser.set_defaults(run=run)
@@ -39,6 +44,12 @@ def add_parser(subparsers) -> None:
 def fill_options(args) -> dict:
     """Keyword arguments for ``core.fill`` from the command line: the one place options are built."""
     options = {"method": args.method, "max_gap": args.max_gap}
+    if getattr(args, "prior", None):
+        from ..prior import prior_from_paths
+
+        options["prior"] = prior_from_paths(args.prior)
+    if getattr(args, "solver", None):
+        options["solver"] = args.solver
     return options
 
 
