@@ -95,4 +95,6 @@ def test_marker_with_nothing_to_learn_from_is_left_missing_and_the_rest_filled(t
     result = fill(both, method="datadriven")
     by_marker = {(r.marker, r.start): r for r in result.reports}
     assert by_marker[("LKNE", 300)].filled
-    assert not by_marker[("X", 305)].filled and "no prior frames" in by_marker[("X", 305)].reason
+    x_gaps = [r for r in result.reports if r.marker == "X"]
+    assert x_gaps and not any(r.filled for r in x_gaps)
+    assert all("no prior frames" in r.reason for r in x_gaps)
