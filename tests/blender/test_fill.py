@@ -246,3 +246,13 @@ def test_invoke_runs_straight_through_in_background(squat, addon):
     assert bpy.app.background
     assert bpy.ops.mocap_gapfill.fill_gaps('INVOKE_DEFAULT', method='LINEAR') == {'FINISHED'}
     assert any(i.status == 'FILLED' for i in bpy.context.scene.mocap_gapfill.gaps)
+
+
+def test_a_method_core_does_not_have_is_absent(squat, addon, monkeypatch):
+    methods = dict(addon.core.METHODS)
+    methods.pop("rigid", None)
+    monkeypatch.setattr(addon.operators.fill, "METHODS", methods)
+    ids = [item[0] for item in addon.operators.fill.method_items()]
+    assert 'RIGID' not in ids and 'LINEAR' in ids
+    with pytest.raises(TypeError):  # not in the enum: Blender refuses the value itself
+        bpy.ops.mocap_gapfill.fill_gaps(method='RIGID')
