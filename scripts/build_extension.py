@@ -1,4 +1,4 @@
-"""Build the Blender extension zips: download the scipy/ezc3d wheels, list them, pack per platform.
+"""Build the Blender extension zips: download the scipy wheels, list them, pack per platform.
 
     python scripts/build_extension.py                    # all platforms, Python 3.11 and 3.13 (make extension)
     python scripts/build_extension.py --platform linux-x64 --python 3.11 --dist out/ext
@@ -21,7 +21,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = "blender_manifest.toml"
-PACKAGES = ("scipy", "ezc3d")          # numpy is bundled with Blender: never packed
+# Wheels packed into the zip. numpy is bundled with Blender: never packed. ezc3d is not packed either:
+# core reads/writes C3D itself (core/c3d_format.py); ezc3d is only the tests' independent reader.
+PACKAGES = ("scipy",)
 PYTHONS = ("3.11", "3.13")             # Blender 4.2-5.0 use 3.11, Blender 5.1+ 3.13
 # Blender platform -> pip platform tags. pip expands a macOS tag to every older macOS version, but not
 # manylinux tags, so those are listed. Blender 4.2 itself needs glibc 2.28 and macOS 11.2.

@@ -62,15 +62,27 @@ def test_manifest_fields():
         assert pattern in m["build"]["paths_exclude_pattern"]
 
 
+def test_only_scipy_is_packed():
+    # core does its own C3D I/O: ezc3d stays pinned in requirements.txt (the tests' reference reader)
+    # but its native wheel must not go into the extension.
+    assert bx.PACKAGES == ("scipy",)
+    assert bx.pinned_versions(ROOT / "requirements.txt", ("scipy", "ezc3d"))["ezc3d"], "ezc3d pin for the tests"
+    assert list(bx.pinned_versions(ROOT / "requirements.txt")) == ["scipy"]
+    names = {Path(w).name.split("-")[0] for w in tomllib.loads(MANIFEST.read_text())["wheels"]}
+    assert names == {"scipy"}, f"packed wheels other than scipy: {sorted(names - {'scipy'})}"
+
+
 def test_manifest_lists_one_wheel_per_package_python_and_platform():
-    # What `make extension` downloads: the versions pinned in requirements.txt, for every combination.
+    # What `make extension` downloads: the scipy pinned in requirements.txt, for every Python and platform.
     wheels = tomllib.loads(MANIFEST.read_text())["wheels"]
     pins = bx.pinned_versions(ROOT / "requirements.txt")
     assert not any(name.startswith("numpy") for name in wheels), "numpy ships with Blender"
+    assert len(wheels) == len(bx.PYTHONS) * len(bx.PLATFORMS) == 8
     seen = {}
     for path in wheels:
         assert path.startswith("./wheels/") and path.endswith(".whl")
         name, version, python, abi, _ = Path(path).name[:-4].split("-", 4)
+        assert name in pins, f"{path}: {name} is not a packed package ({', '.join(bx.PACKAGES)})"
         assert pins[name] == version, f"{path} does not match requirements.txt ({name}=={pins[name]}): run `make extension`"
         assert python == abi
         key = (name, python, bx.wheel_platform(Path(path).name))
@@ -106,8 +118,14 @@ def test_with_wheels_rewrites_only_the_lists():
 
 def test_pinned_versions_requires_pins(tmp_path):
     req = tmp_path / "requirements.txt"
+    # The reader stays general: any package list, not just the packed scipy.
+    both = ("scipy", "ezc3d")
     req.write_text("# comment\nscipy==1.15.3\nezc3d>=1.7\n")
     with pytest.raises(bx.BuildError, match="ezc3d"):
-        bx.pinned_versions(req)
+        bx.pinned_versions(req, both)
+    assert bx.pinned_versions(req) == {"scipy": "1.15.3"}
     req.write_text("scipy==1.15.3  # pinned\nezc3d == 1.7.2\nnumpy==1.26.4\n")
-    assert bx.pinned_versions(req) == {"scipy": "1.15.3", "ezc3d": "1.7.2"}
+    assert bx.pinned_versions(req, both) == {"scipy": "1.15.3", "ezc3d": "1.7.2"}
+    req.write_text("ezc3d==1.7.2\n")
+    with pytest.raises(bx.BuildError, match="scipy"):
+        bx.pinned_versions(req)

@@ -4,7 +4,8 @@
 
 Installs the extension zip into the user resources, enables it, runs import -> fill -> export through
 bpy.ops and prints one line `RESULT {json}`. scipy and ezc3d are hidden from the test virtualenv so that
-only the copies unpacked from the zip's wheels can be imported: the test proves that the packed wheels work.
+only copies unpacked from the zip's wheels can be imported: the test proves that the packed scipy wheel
+works, and that the add-on needs no ezc3d (the zip carries none, and every attempt to import it is logged).
 """
 import importlib.machinery
 import json
@@ -16,11 +17,15 @@ VENV_SITE = {os.path.realpath(p) for p in sys.path if p.endswith("site-packages"
 
 
 class OnlyExtensionWheels:
-    """Finds scipy/ezc3d anywhere on sys.path except the virtualenv's site-packages."""
+    """Finds scipy/ezc3d anywhere on sys.path except the virtualenv's site-packages; logs each lookup."""
+
+    def __init__(self):
+        self.lookups = []
 
     def find_spec(self, name, path=None, target=None):
         if name not in HIDDEN:
             return None
+        self.lookups.append(name)
         dirs = [p for p in sys.path if os.path.realpath(p) not in VENV_SITE]
         spec = importlib.machinery.PathFinder.find_spec(name, dirs)
         if spec is None:
@@ -29,7 +34,8 @@ class OnlyExtensionWheels:
 
 
 def main(zip_path, take_path, out_path, method):
-    sys.meta_path.insert(0, OnlyExtensionWheels())
+    finder = OnlyExtensionWheels()
+    sys.meta_path.insert(0, finder)
     import bpy
     import addon_utils  # importable once bpy is
 
@@ -43,9 +49,16 @@ def main(zip_path, take_path, out_path, method):
     result["import"] = sorted(bpy.ops.mocap_gapfill.import_c3d(filepath=take_path))
     result["fill"] = sorted(bpy.ops.mocap_gapfill.fill_gaps(method=method, scope='ALL'))
     result["export"] = sorted(bpy.ops.mocap_gapfill.export_c3d(filepath=out_path))
-    import ezc3d
+    # Before anything here imports it: did Blender or the add-on ever try to import ezc3d?
+    result["ezc3d_lookups"] = finder.lookups.count("ezc3d")
+    result["ezc3d_in_sys_modules"] = "ezc3d" in sys.modules
     import scipy
-    result["scipy"], result["ezc3d"] = scipy.__file__, ezc3d.__file__
+    result["scipy"] = scipy.__file__
+    try:
+        import ezc3d
+        result["ezc3d"] = ezc3d.__file__
+    except ModuleNotFoundError:
+        result["ezc3d"] = None
     print("RESULT " + json.dumps(result), flush=True)
 
 

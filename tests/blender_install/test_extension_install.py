@@ -3,8 +3,10 @@
 Builds the zip with scripts/build_extension.py (only the linux wheels of the running Python, cached in
 wheels/), installs it with bpy.ops.extensions.package_install_files into a temporary
 BLENDER_USER_RESOURCES (a child process: the variable must be set before bpy is imported), enables it,
-and runs import -> fill -> export through bpy.ops on a real take with real gaps. The export is checked
-against the source file with ezc3d directly.
+and runs import -> fill -> export through bpy.ops on a real take with real gaps, with the virtualenv's
+scipy and ezc3d hidden: scipy must come from the zip's wheel, and ezc3d must be neither packed nor ever
+imported (core does its own C3D I/O). The export is checked against the source file with ezc3d directly,
+here in the test process, as an independent reader.
 """
 from __future__ import annotations
 
@@ -70,7 +72,7 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     assert not [n for n in names if n.startswith(".") or "/." in n or "__pycache__" in n or n.endswith(".pyc")]
     cp = "cp" + PYTHON.replace(".", "")
     wheels = sorted(n.split("/", 1)[1].split("-")[0] for n in names if n.startswith("wheels/"))
-    assert wheels == ["ezc3d", "scipy"]
+    assert wheels == ["scipy"]            # no ezc3d: core reads and writes C3D itself
     assert all(f"-{cp}-" in n and "linux" in n for n in names if n.startswith("wheels/"))
     manifest = zipfile.ZipFile(linux_zip).read("blender_manifest.toml").decode()
     assert 'platforms = ["linux-x64"]' in manifest
@@ -102,8 +104,11 @@ def test_installed_zip_imports_fills_and_exports_a_real_take(linux_zip, tmp_path
 
     assert result["install"] == ["FINISHED"] and result["enabled"] and result["loaded"], result
     assert Path(result["addon_file"]).is_relative_to(user / "extensions" / "user_default" / "mocap_gapfill")
-    for module in ("scipy", "ezc3d"):       # imported from the wheels the zip carried, not the venv
-        assert Path(result[module]).is_relative_to(user / "extensions" / ".local"), result[module]
+    # scipy was imported from the wheel the zip carried, not the venv.
+    assert Path(result["scipy"]).is_relative_to(user / "extensions" / ".local"), result["scipy"]
+    # ezc3d: never looked up by Blender or the add-on during the flow, and not importable at all there.
+    assert result["ezc3d_lookups"] == 0 and not result["ezc3d_in_sys_modules"], result
+    assert result["ezc3d"] is None, f"ezc3d importable inside the installed extension: {result['ezc3d']}"
     assert result["import"] == result["fill"] == result["export"] == ["FINISHED"], result
 
     labels, source = c3d_points(take)
