@@ -36,7 +36,7 @@ test-bpy53: venv
 	$(PY) scripts/blender_leg.py --name "bpy 5.3" --python-version 3.13 $(if $(PYTHON313),--python $(PYTHON313)) \
 		--optional --requirements requirements-bpy53.txt --venv .venv-bpy53 -- -q $(BLENDER_TESTS)
 
-# Per-platform extension zips in dist/ (downloads the scipy and ezc3d wheels into wheels/).
+# Per-platform extension zips in dist/ (downloads the scipy wheels into wheels/).
 extension: venv
 	$(PY) scripts/build_extension.py
 
