@@ -61,9 +61,16 @@ def write(curve, co: np.ndarray, kind: np.ndarray | int | None = None,
     if n == 0:
         return
     points.foreach_set("co", co.ravel())
-    points.foreach_set("interpolation", np.broadcast_to(np.asarray(interpolation, dtype=np.uint8), (n,)).copy())
+    points.foreach_set("interpolation", _per_key(interpolation, n))
     if kind is not None:
-        points.foreach_set("type", np.broadcast_to(np.asarray(kind, dtype=np.uint8), (n,)).copy())
+        points.foreach_set("type", _per_key(kind, n))
+
+
+def _per_key(value, n: int) -> np.ndarray:
+    """uint8 per key (Blender's char enums take the fast buffer path only as uint8)."""
+    if isinstance(value, np.ndarray) and value.shape == (n,) and value.dtype == np.uint8:
+        return value
+    return np.full(n, value, dtype=np.uint8) if np.ndim(value) == 0 else np.ascontiguousarray(value, dtype=np.uint8)
 
 
 def _clear(points) -> None:

@@ -267,11 +267,13 @@ def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
                 new_co = np.empty((len(new), 2), dtype=np.float32)
                 new_co[:, 0] = new + start
                 new_co[:, 1] = values[new, axis] * factor
-                # Both runs are sorted: an O(n) merge instead of a sort.
-                at = np.searchsorted(co[:, 0], new_co[:, 0])
-                co = np.insert(co, at, new_co, axis=0)
-                kind = np.insert(kind, at, np.uint8(FILL_KEY))
-                interpolation = np.insert(interpolation, at, np.uint8(keys.LINEAR))
+                # Both runs are sorted: merge them by placing the new keys at their sorted slots.
+                slots = np.searchsorted(co[:, 0], new_co[:, 0]) + np.arange(len(new))
+                is_new = np.zeros(len(co) + len(new), dtype=bool)
+                is_new[slots] = True
+                co = _merge(co, new_co, is_new)
+                kind = _merge(kind, np.uint8(FILL_KEY), is_new)
+                interpolation = _merge(interpolation, np.uint8(keys.LINEAR), is_new)
         keys.write(curve, co, kind, interpolation)
         if axis == 0:
             index, valid = _samples(root, co[:, 0])
@@ -279,6 +281,13 @@ def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
             present[index[valid]] = True
     _write_visibility(obj, present, start, float(root.get("mocap_marker_size", 0.02)))
     return n_add
+
+
+def _merge(old: np.ndarray, new, is_new: np.ndarray) -> np.ndarray:
+    out = np.empty((len(is_new),) + old.shape[1:], dtype=old.dtype)
+    out[~is_new] = old
+    out[is_new] = new
+    return out
 
 
 def refresh_visibility(root) -> None:
