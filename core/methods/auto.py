@@ -14,13 +14,16 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
   that marker (a candidate that left any of its trial samples unfilled ranks last);
 - ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
 Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
-marker's ranking. Measured on c3d41 at 30 Hz (one seeded placement per take, scenario and length),
-the blend was better than picking one: geometric mean of auto / best single method over the
-28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` and ``event``.
+marker's ranking. Measured on c3d41 at 30 Hz (one seeded placement per take, scenario and length,
+seed 0), the blend was better than picking one: geometric mean of auto / best single method over
+the 28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` and ``event``
+(seed 1: 1.06 against 1.11 and 1.05, before ``CALIBRATION``).
 
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; when even
 that fails the candidates are used in the fixed ``FALLBACK`` order.
+
+Validation errors are ranked after multiplying them by ``CALIBRATION`` (measured, see there).
 
 Confidence per filled sample is ``exp(-e / confidence_scale)`` with ``e`` the chosen candidate's
 validation error in mm at the same position of the gap (averaged over the trials), so 2 cm of
@@ -51,11 +54,18 @@ TRIALS = 3
 TRIAL_MARGIN_SECONDS = 0.25
 MIN_TRIAL_SECONDS = 0.25
 CONFIDENCE_SCALE_MM = 20.0
-# How each method's error grows with gap length, error ~ length**g: slopes of log mean error against
-# log length on the c3d41 evaluation at 30 Hz (pooled over scenarios). Used only to extrapolate
-# shortened trials to the event's length, where interpolators fall behind the model-based methods.
-GROWTH = {"linear": 0.55, "spline": 0.75, "rigid": 0.45, "pca": 0.45, "datadriven": 0.15}
+# How each method's error grows with gap length, error ~ length**g, used only to extrapolate
+# shortened trials to the event's length: medians of log(true error / trial error) / log(length
+# ratio) over the c3d41 events (30 Hz, two seeds) whose trials had to be shortened, clamped at 0.
+# Interpolators fall behind the model-based methods on long gaps.
+GROWTH = {"linear": 0.85, "spline": 1.3, "rigid": 0.7, "pca": 0.0, "datadriven": 0.0}
 DEFAULT_GROWTH = 0.5
+# Validation errors are multiplied by these before ranking. The data-driven fill is handicapped in
+# the trials (its own-take prior loses the frames around both the trial and the event), and on
+# c3d41 (30 Hz, one placement per take, scenario and length, seeds 0 and 1) auto then chose it too
+# rarely: 0.65 moved the geometric mean of auto / best single method over the 28 cells from 0.98 to
+# 0.95 (seed 0) and from 1.07 to 1.01 (seed 1). Re-measure when a candidate changes.
+CALIBRATION = {"datadriven": 0.65}
 MODES = ("blend", "marker", "event")
 # blend weights error ** -BLEND_POWER: measured on c3d41 (30 Hz, seeded placements), power 4 beat 2
 # (ties too much weight to poor candidates) and 8 (close to picking one, which is noisier).
@@ -189,8 +199,9 @@ class Validation:
         if not self.trials:
             return np.full((len(self.names), n_markers), np.inf)
         growth = np.array([GROWTH.get(n, DEFAULT_GROWTH) for n in self.names])[:, None]
+        calibration = np.array([CALIBRATION.get(n, 1.0) for n in self.names])[:, None]
         raw = np.array([_marker_scores(self.errors[n][:count]) for n in self.names])
-        return raw * self.ratio ** growth
+        return raw * self.ratio ** growth * calibration
 
 
 def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = TRIALS, prior=None,
