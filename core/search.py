@@ -29,6 +29,9 @@ class Index:
     rotations: np.ndarray  # (frames, 2) heading (cos, sin) of the prior frames
     features: tuple[str, ...]
     nset: NormalisationSet
+    basis: np.ndarray | None = None  # (dims, reduced) PCA projection of the tree, None = full features
+    mean: np.ndarray | None = None
+    data: np.ndarray | None = None  # full features (float32) for re-ranking when projected
 
 
 def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
@@ -57,14 +60,19 @@ def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chu
 
 
 def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], rate: float | None = None,
-              velocity_weight: float = 0.0) -> Index:
+              velocity_weight: float = 0.0, reduce: int | None = None, reduce_above: int = 50_000) -> Index:
     """The (cached) search index of ``prior`` for feature markers ``features``, normalised from ``visible``.
 
     With ``velocity_weight`` > 0 the features include velocities at resolution ``rate`` (see
-    ``features_of``).
+    ``features_of``). For priors of more than ``reduce_above`` frames and features of more than
+    ``reduce`` dimensions, the tree is built over the first ``reduce`` principal components (kd-trees
+    slow down to brute force in ~100 dimensions) and ``query`` re-ranks its candidates exactly.
     """
     nset = normalisation_set(prior.labels, visible)
-    key = ("index", tuple(features), nset, float(velocity_weight), float(rate or 0) if velocity_weight > 0 else 0.0)
+    project = reduce is not None and prior.n_frames > reduce_above and 3 * len(features) * (
+        2 if velocity_weight > 0 else 1) > reduce
+    key = ("index", tuple(features), nset, float(velocity_weight),
+           float(rate or 0) if velocity_weight > 0 else 0.0, reduce if project else None)
     cache: OrderedDict = prior.cache.setdefault("trees", OrderedDict())
     if key in cache:
         cache.move_to_end(key)
@@ -73,23 +81,84 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     velocities = (lambda frames: prior.motion(frames, cols, rate)[1]) if velocity_weight > 0 else None
     data, centres, rotations = features_of(prior.positions, cols, nset, velocities=velocities,
                                            velocity_weight=velocity_weight)
+    basis = mean = None
+    full = None
+    if project:
+        sample = data[:: max(1, len(data) // 20_000)].astype(np.float64)
+        mean = sample.mean(axis=0)
+        _, _, vt = np.linalg.svd(sample - mean, full_matrices=False)
+        basis = vt[:reduce].T
+        full = data
+        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here.
     tree = cKDTree(data, leafsize=16, balanced_tree=False, compact_nodes=False)
-    index = Index(tree, centres, rotations, tuple(features), nset)
+    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, full)
     cache[key] = index
     while len(cache) > MAX_TREES:
         cache.popitem(last=False)
     return index
 
 
-def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,
+          oversample: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """k nearest prior frames of query feature vectors: (distances, frame indices), each (queries, k).
 
     ``feature_points``: (queries, 3 * features) normalised like the index. k is clipped to the
-    prior's size.
+    prior's size. A projected index takes ``oversample * k`` candidates in the reduced space and
+    returns the k nearest of them by exact full-feature distance.
     """
+    points = np.asarray(feature_points, dtype=np.float64)
     k = int(min(k, index.tree.n))
-    dist, idx = index.tree.query(np.asarray(feature_points, dtype=np.float64), k=k, workers=workers)
-    if k == 1:
-        dist, idx = dist[:, None], idx[:, None]
+    if index.basis is None:
+        dist, idx = index.tree.query(points, k=k, workers=workers)
+        if k == 1:
+            dist, idx = dist[:, None], idx[:, None]
+        return dist, idx
+    wide = int(min(oversample * k, index.tree.n))
+    _, cand = index.tree.query((points - index.mean) @ index.basis, k=wide, workers=workers)
+    cand = cand.reshape(len(points), wide)
+    exact = np.sqrt(((index.data[cand].astype(np.float64) - points[:, None, :]) ** 2).sum(axis=2))
+    order = np.argsort(exact, axis=1)[:, :k]
+    return np.take_along_axis(exact, order, axis=1), np.take_along_axis(cand, order, axis=1)
+
+
+def query_window(index: Index, feature_points: np.ndarray, k: int, clips: np.ndarray, stride: int = 1,
+                 workers: int = 1, oversample: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """k nearest prior frames for consecutive query frames, searching only every ``stride``-th one.
+
+    Frames in between take as candidates the continuations of the neighbours of the searched frames
+    on both sides (prior frame j + offset, inside j's clip) and keep the k nearest of them by exact
+    feature distance. ``stride`` 1 is the plain per-frame search.
+    """
+    n = len(feature_points)
+    if stride <= 1 or n <= 2:
+        return query(index, feature_points, k, workers, oversample)
+    searched = np.unique(np.concatenate([np.arange(0, n, stride), [n - 1]]))
+    _, idx_s = query(index, feature_points[searched], k, workers, oversample)
+    kk = idx_s.shape[1]
+    t = np.arange(n)
+    right = np.searchsorted(searched, t)  # first searched frame >= t
+    left = np.where(searched[np.minimum(right, len(searched) - 1)] == t, right, right - 1)
+    cand = np.concatenate([idx_s[left] + (t - searched[left])[:, None],
+                           idx_s[right] - (searched[right] - t)[:, None]], axis=1)
+    origin = np.concatenate([idx_s[left], idx_s[right]], axis=1)
+    clip = np.searchsorted(clips, origin, side="right") - 1
+    cand = np.clip(cand, clips[clip], clips[clip + 1] - 1)
+    data = index.data if index.data is not None else index.tree.data
+    exact = np.sqrt(((np.asarray(data[cand.ravel()], dtype=np.float64).reshape(n, 2 * kk, -1)
+                      - feature_points[:, None, :]) ** 2).sum(axis=2))
+    # The same prior frame reached from both sides counts once.
+    order = np.argsort(cand, axis=1, kind="stable")
+    sorted_cand = np.take_along_axis(cand, order, axis=1)
+    dup = np.zeros_like(sorted_cand, dtype=bool)
+    dup[:, 1:] = sorted_cand[:, 1:] == sorted_cand[:, :-1]
+    exact_sorted = np.where(dup, np.inf, np.take_along_axis(exact, order, axis=1))
+    best = np.argsort(exact_sorted, axis=1, kind="stable")[:, :kk]
+    dist = np.take_along_axis(exact_sorted, best, axis=1)
+    idx = np.take_along_axis(sorted_cand, best, axis=1)
+    # Rows with fewer than k distinct candidates repeat their nearest one.
+    bad = ~np.isfinite(dist)
+    if bad.any():
+        dist = np.where(bad, dist[:, :1], dist)
+        idx = np.where(bad, idx[:, :1], idx)
     return dist, idx

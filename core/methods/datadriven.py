@@ -32,7 +32,7 @@ from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import (frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up,
                          vertical_axis)
 from ..prior import Prior, build_prior
-from ..search import get_index, query
+from ..search import get_index, query_window
 from ..energy import Problem
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
@@ -57,25 +57,64 @@ def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | 
     return prior if prior.n_frames else None
 
 
-def _kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None):
+def _kabsch(src: np.ndarray, dst: np.ndarray):
     """Batched rigid fits: rotation R (n, 3, 3) and translation t (n, 3) with R src + t ≈ dst.
 
-    src, dst: (n, m, 3).
+    src, dst: (n, m, 3). The rotation is the orthogonal polar factor of the cross-covariance,
+    found by Newton iterations X <- (X + X^-T) / 2 (vectorised 3x3 algebra, much faster than
+    batched SVDs); fits whose polar factor is a reflection fall back to the SVD solution.
     """
     cs = src.mean(axis=1, keepdims=True)
     cd = dst.mean(axis=1, keepdims=True)
-    h = np.einsum("nmi,nmj->nij", src - cs, dst - cd)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
-    u[:, :, 2] *= d[:, None]
-    r = np.einsum("nij,njk->nik", u, vt).transpose(0, 2, 1)
-    t = cd[:, 0] - np.einsum("nij,nj->ni", r, cs[:, 0])
-    return r, t
+    h = np.einsum("nmi,nmj->nij", dst - cd, src - cs)  # R maximises tr(R^T h)
+    x = h / np.maximum(np.linalg.norm(h, axis=(1, 2)), 1e-12)[:, None, None]
+    for _ in range(30):
+        inv_t = _inverse_transpose(x)
+        new = 0.5 * (x + inv_t)
+        if np.abs(new - x).max() < 1e-10:
+            x = new
+            break
+        x = new
+    bad = ~(np.linalg.det(x) > 0) | ~np.isfinite(x).all(axis=(1, 2))
+    if bad.any():
+        u, _, vt = np.linalg.svd(h[bad])
+        d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
+        u[:, :, 2] *= d[:, None]
+        x[bad] = np.einsum("nij,njk->nik", u, vt)
+    t = cd[:, 0] - np.einsum("nij,nj->ni", x, cs[:, 0])
+    return x, t
 
 
-def _rigid_anchors(prior_positions: np.ndarray, target: int, candidates: list[int], n: int) -> list[int]:
-    """The ``n`` candidate markers whose distance to ``target`` varies least over the given frames."""
-    step = max(1, len(prior_positions) // 5000)
+def _inverse_transpose(m: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) inverse transposes by cofactors."""
+    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    cof = np.empty_like(m)
+    cof[:, 0, 0] = m11 * m22 - m12 * m21
+    cof[:, 0, 1] = m12 * m20 - m10 * m22
+    cof[:, 0, 2] = m10 * m21 - m11 * m20
+    cof[:, 1, 0] = m02 * m21 - m01 * m22
+    cof[:, 1, 1] = m00 * m22 - m02 * m20
+    cof[:, 1, 2] = m01 * m20 - m00 * m21
+    cof[:, 2, 0] = m01 * m12 - m02 * m11
+    cof[:, 2, 1] = m02 * m10 - m00 * m12
+    cof[:, 2, 2] = m00 * m11 - m01 * m10
+    det = m00 * cof[:, 0, 0] + m01 * cof[:, 0, 1] + m02 * cof[:, 0, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return cof / det[:, None, None]
+
+
+def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> list[int]:
+    """The ``n`` candidate markers whose distance to ``target`` varies least over the prior's frames."""
+    key = ("anchors", target, tuple(candidates), n)
+    if key not in prior.cache:
+        prior.cache[key] = _find_anchors(prior.positions, target, candidates, n)
+    return prior.cache[key]
+
+
+def _find_anchors(prior_positions: np.ndarray, target: int, candidates: list[int], n: int) -> list[int]:
+    step = max(1, len(prior_positions) // 1000)
     sample = prior_positions[::step].astype(np.float64)
     dist = np.linalg.norm(sample[:, candidates] - sample[:, [target]], axis=2)
     spread = dist.std(axis=0) + 0.02 * dist.mean(axis=0)  # prefer near markers when equally rigid
@@ -98,7 +137,8 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
                   kernel: bool = True, blend: bool = False, bones: float = 0.0, anchors: int = 4,
                   workers: int = 1, w_pose: float = 1.0, w_motion: float = 1.0, w_smooth: float = 5.0,
                   feature_set: str = "visible", velocity_features: float = 0.0, spread: float | None = 80.0,
-                  library_penalty: float = 1.5) -> EventProblem:
+                  library_penalty: float = 1.5, reduce: int | None = 12, oversample: int = 4,
+                  search_rate: float | None = 30.0) -> EventProblem:
     """Search the neighbours of one gap event and set up its energy (see the module docstring)."""
     n_frames = take.n_frames
     w0, w1 = max(0, event.start - PAD), min(n_frames, event.stop + PAD)
@@ -140,8 +180,9 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
 
     candidates = []  # (distances, frame indices, source) per source
     for src in sources:
-        index = get_index(src, tuple(features), tuple(visible), take.rate, velocity_features)
-        dist, idx = query(index, qfeat, k, workers=workers)
+        index = get_index(src, tuple(features), tuple(visible), take.rate, velocity_features, reduce=reduce)
+        stride = 1 if search_rate is None else max(1, int(round(take.rate / search_rate)))
+        dist, idx = query_window(index, qfeat, k, src.clips, stride, workers=workers, oversample=oversample)
         if src is library:  # > 1 prefers the take's own frames (same actor and marker placement)
             dist = dist * library_penalty
         candidates.append((dist, idx, src, index))
@@ -180,10 +221,12 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
                     v = np.einsum("nij,nmj->nmi", r, v)
                     a = np.einsum("nij,nmj->nmi", r, a)
                 elif align == "local":
-                    for j, m in enumerate(markers):
-                        src_m = src.labels.index(labels[m])
-                        anchor = local_anchor[(id(src), j)]
-                        r, t = _kabsch(vis_src[:, anchor], vis_query[:, anchor])
+                    fits = {}  # one rigid fit per distinct anchor set
+                    for j in range(len(markers)):
+                        anchor = tuple(local_anchor[(id(src), j)])
+                        if anchor not in fits:
+                            fits[anchor] = _kabsch(vis_src[:, list(anchor)], vis_query[:, list(anchor)])
+                        r, t = fits[anchor]
                         p[:, j] = np.einsum("nij,nj->ni", r, p[:, j]) + t
                         v[:, j] = np.einsum("nij,nj->ni", r, v[:, j])
                         a[:, j] = np.einsum("nij,nj->ni", r, a[:, j])
@@ -195,10 +238,11 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
 
     local_anchor = {}
     if align == "local":
+        # Per source: the visible markers most rigidly linked to each event marker in its frames.
         for _, _, src, _ in candidates:
             src_vis = src.indices(visible)
             for j, m in enumerate(markers):
-                chosen = _rigid_anchors(src.positions, src.labels.index(labels[m]), src_vis, max(3, anchors))
+                chosen = _rigid_anchors(src, src.labels.index(labels[m]), src_vis, max(3, anchors))
                 local_anchor[(id(src), j)] = [src_vis.index(c) for c in chosen]
 
     if kernel:
