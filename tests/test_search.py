@@ -50,3 +50,27 @@ def test_velocity_features_extend_the_feature_vector():
     plain = get_index(prior, visible[:4], visible)
     with_v = get_index(prior, visible[:4], visible, rate=120.0, velocity_weight=0.1)
     assert plain.tree.m == 12 and with_v.tree.m == 24
+
+
+def test_projected_index_and_strided_search_find_exact_frames():
+    from core.search import query_window
+
+    rng = np.random.default_rng(0)
+    takes = []
+    for s in range(3):  # random-walk motions: no two frames alike
+        t = synthetic_take(n=400, seed=s)
+        t.positions += np.cumsum(rng.normal(0, 2, t.positions.shape), axis=0)
+        takes.append(t)
+    prior = build_prior(takes)
+    visible = tuple(CMU41)
+    features = tuple(n for n in visible if n in RELIABLE)
+    index = get_index(prior, features, visible, reduce=8, reduce_above=100)
+    assert index.basis is not None and index.tree.m == 8
+    frames = np.arange(410, 450)
+    q = _features(prior.positions[frames].astype(np.float64), list(CMU41), features, visible)
+    dist, idx = query(index, q, k=4)
+    assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
+    dist, idx = query_window(index, q, 4, prior.clips, stride=4)
+    assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
+    assert np.all(np.diff(dist, axis=1) >= 0)
+    assert all(len(set(row)) == 4 for row in idx)  # no frame counted twice
