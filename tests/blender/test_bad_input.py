@@ -94,6 +94,7 @@ def test_deleted_marker_object(scene, addon, tmp_path):
     with pytest.raises(RuntimeError) as excinfo:
         bpy.ops.mocap_gapfill.export_c3d(filepath=str(tmp_path / "never_written.c3d"))
     assert_error_report(excinfo, "deleted")
+    assert not (tmp_path / "never_written.c3d").exists()
 
 
 def test_export_without_its_source_file(scene, addon, tmp_path):
