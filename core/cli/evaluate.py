@@ -6,11 +6,12 @@ import sys
 import time
 from pathlib import Path
 
-QUICK_TAKES = 3
+QUICK_TAKES = 2
 QUICK_PLACEMENTS = 1
-# Placements per (take, scenario, length) cell by default: the whole grid for all six methods runs
-# in about 10 minutes on a 2-core machine (measured; see the README).
-PLACEMENTS = 3
+# Placements per take, scenario and length by default. Measured on the 2-core development machine
+# (shared, load 2-7): the whole grid for all six methods takes 267 s with one placement, so two
+# keep it within about 10 minutes; auto costs about 4x the other methods together (3 trials + fill).
+PLACEMENTS = 2
 
 
 def _list(text: str) -> list[str]:

@@ -56,15 +56,17 @@ MIN_TRIAL_SECONDS = 0.25
 CONFIDENCE_SCALE_MM = 20.0
 # How each method's error grows with gap length, error ~ length**g, used only to extrapolate
 # shortened trials to the event's length: medians of log(true error / trial error) / log(length
-# ratio) over the c3d41 events (30 Hz, two seeds) whose trials had to be shortened, clamped at 0.
-# Interpolators fall behind the model-based methods on long gaps.
-GROWTH = {"linear": 0.85, "spline": 1.3, "rigid": 0.7, "pca": 0.0, "datadriven": 0.0}
+# ratio) over the c3d41 events (30 Hz, two seeds) whose trials had to be shortened. Interpolators
+# fall behind the model-based methods on long gaps; the data-driven fill does relatively better on
+# the event than in short trials squeezed into the rest of a short take (hence its negative rate).
+GROWTH = {"linear": 0.85, "spline": 1.3, "rigid": 0.7, "pca": 0.0, "datadriven": -0.2}
 DEFAULT_GROWTH = 0.5
 # Validation errors are multiplied by these before ranking. The data-driven fill is handicapped in
 # the trials (its own-take prior loses the frames around both the trial and the event), and on
 # c3d41 (30 Hz, one placement per take, scenario and length, seeds 0 and 1) auto then chose it too
-# rarely: 0.65 moved the geometric mean of auto / best single method over the 28 cells from 0.98 to
-# 0.95 (seed 0) and from 1.07 to 1.01 (seed 1). Re-measure when a candidate changes.
+# rarely: 0.65 (with GROWTH) moved the geometric mean of auto / best single method over the 28
+# cells from 0.98 to 0.94 (seed 0) and from 1.07 to 1.00 (seed 1); cells worse than 1.05 x best
+# from 8 to 2 and from 13 to 8. Re-measure when a candidate changes.
 CALIBRATION = {"datadriven": 0.65}
 MODES = ("blend", "marker", "event")
 # blend weights error ** -BLEND_POWER: measured on c3d41 (30 Hz, seeded placements), power 4 beat 2
