@@ -3,7 +3,7 @@ from __future__ import annotations
 
 
 def add_parser(subparsers) -> None:
-    parser = subparsers.add_parser("info", help="markers, frames, rate, units, missing %")
+    parser = subparsers.add_parser("info", help="markers, frames, rate, units, missing %%")
     parser.add_argument("file")
     parser.set_defaults(run=run)
 
