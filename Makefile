@@ -19,7 +19,8 @@ demo: venv
 
 # The whole suite on bpy 5.0.1, then the Blender tests on the other supported Blender versions.
 test: venv
-	$(PY) -m pytest -q tests
+	@mkdir -p out
+	$(PY) -m pytest -q tests; status=$$?; echo $$status > out/pytest-status; exit $$status
 	$(MAKE) --no-print-directory test-blender-legs
 
 # Blender tests on bpy 4.2 LTS (Python 3.11) and bpy 5.3 (Python 3.13; skipped with a message where
