@@ -48,8 +48,10 @@ from ..gaps import GapEvent, find_gaps, group_events
 from ..take import Take
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
-# Used without validation, best first on the evaluation (single markers and body parts pooled).
-FALLBACK = ("pca", "datadriven", "rigid", "spline", "linear")
+# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz: mean
+# error over its 28 cells datadriven 8.9, pca 13.8, spline 20.5, linear 22.6 cm; rigid (7.5 cm
+# over the samples it fills, but it leaves most body-part samples unfilled) before the interpolators.
+FALLBACK = ("datadriven", "pca", "rigid", "spline", "linear")
 TRIALS = 3
 TRIAL_MARGIN_SECONDS = 0.25
 MIN_TRIAL_SECONDS = 0.25
