@@ -11,6 +11,7 @@ samples left unfilled) and observed samples a method changed (must be 0).
 from __future__ import annotations
 
 import time
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -168,8 +169,9 @@ def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_N
                     margin_seconds: float = MARGIN_SECONDS) -> tuple[list[Placement], list[str]]:
     """Seeded placements for every take, scenario and length, and a message per skipped combination.
 
-    Each (take, scenario, length) draws from its own generator seeded by (seed, take, scenario,
-    length), so a cell's placements do not depend on which other scenarios or lengths are run.
+    Each (take, scenario, length) draws from its own generator seeded by (seed, take name,
+    scenario, length), so a cell's placements do not depend on which other takes, scenarios or
+    lengths are run.
     """
     placements, skipped = [], []
     missed: dict[tuple[int, float], list[str]] = {}
@@ -181,7 +183,8 @@ def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_N
             for length in lengths:
                 n = int(round(length * take.rate))
                 margin = int(np.ceil(margin_seconds * take.rate))
-                key = [seed, t, SCENARIO_NAMES.index(scenario), int(round(length * 1000))]
+                key = [seed, zlib.crc32(take_name(take, t).encode()), SCENARIO_NAMES.index(scenario),
+                       int(round(length * 1000))]
                 rng = np.random.default_rng(key)
                 found = []
                 if scenario == "single":

@@ -243,3 +243,11 @@ def test_cli_unknown_method_is_a_one_line_error(c3d41_dir, tmp_path, capsys):
                  "--json", str(tmp_path / "x.json")])
     assert code == 2
     assert "unknown fill method(s) nosuch" in capsys.readouterr().err
+
+
+def test_placements_do_not_depend_on_the_other_takes():
+    a, b = wavy_take(name="a", seed=1), wavy_take(name="b", seed=2)
+    both, _ = ev.make_placements([a, b], scenarios=["single", "left_leg"], per_take=3, seed=7)
+    alone, _ = ev.make_placements([b], scenarios=["single", "left_leg"], per_take=3, seed=7)
+    strip = lambda ps: [(p.scenario, p.length, p.start, p.markers) for p in ps]  # noqa: E731
+    assert strip(p for p in both if p.take == 1) == strip(alone)
