@@ -23,7 +23,8 @@ When no window fits the event's pattern, the trials use a uniform block of the e
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; when even
 that fails the candidates are used in the fixed ``FALLBACK`` order.
 
-Validation errors are ranked after multiplying them by ``CALIBRATION`` (measured, see there).
+Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a measured
+preference, see there); diagnostics and confidence use the errors as measured.
 
 Confidence per filled sample is ``exp(-e / confidence_scale)`` with ``e`` the chosen candidate's
 validation error in mm at the same position of the gap (averaged over the trials), so 2 cm of
@@ -63,10 +64,10 @@ CONFIDENCE_SCALE_MM = 20.0
 # the event than in short trials squeezed into the rest of a short take (hence its negative rate).
 GROWTH = {"linear": 0.85, "spline": 1.3, "rigid": 0.7, "pca": 0.0, "datadriven": -0.2}
 DEFAULT_GROWTH = 0.5
-# Validation errors are multiplied by these before ranking. The data-driven fill is handicapped in
-# the trials (its own-take prior loses the frames around both the trial and the event), and on
-# c3d41 (30 Hz, one placement per take, scenario and length, seeds 0 and 1) auto then chose it too
-# rarely: 0.65 (with GROWTH) moved the geometric mean of auto / best single method over the 28
+# Ranking and blend weights use validation errors multiplied by these: a measured prior preference.
+# With three short trials the errors are noisy, and on c3d41 (30 Hz, one placement per take,
+# scenario and length, seeds 0 and 1) auto chose the data-driven fill, the best single method for
+# body parts, too rarely: 0.65 (with GROWTH) moved the geometric mean of auto / best single method over the 28
 # cells from 0.98 to 0.94 (seed 0) and from 1.07 to 1.00 (seed 1); cells worse than 1.05 x best
 # from 8 to 2 and from 13 to 8. Re-measure when a candidate changes.
 CALIBRATION = {"datadriven": 0.65}
@@ -196,14 +197,15 @@ class Validation:
     errors: dict[str, np.ndarray]  # per candidate (trials, pattern frames, markers), see ``validate``
     notes: list[str]
 
-    def scores(self, count: int | None = None) -> np.ndarray:
-        """(candidates, markers) expected error in mm at the event's length, from the first
-        ``count`` trials (all by default); inf without trials or where a candidate failed one."""
+    def scores(self, count: int | None = None, calibrated: bool = True) -> np.ndarray:
+        """(candidates, markers) error in mm extrapolated to the event's length, from the first
+        ``count`` trials (all by default), times ``CALIBRATION`` unless ``calibrated`` is False;
+        inf without trials or where a candidate failed one."""
         n_markers = self.pattern.shape[1]
         if not self.trials:
             return np.full((len(self.names), n_markers), np.inf)
         growth = np.array([GROWTH.get(n, DEFAULT_GROWTH) for n in self.names])[:, None]
-        calibration = np.array([CALIBRATION.get(n, 1.0) for n in self.names])[:, None]
+        calibration = np.array([CALIBRATION.get(n, 1.0) if calibrated else 1.0 for n in self.names])[:, None]
         raw = np.array([_marker_scores(self.errors[n][:count]) for n in self.names])
         return raw * self.ratio ** growth * calibration
 
@@ -303,6 +305,7 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
     check = self_validate(take, event, names, trials, prior, options)
     notes = check.notes
     scores = check.scores()
+    measured = check.scores(calibrated=False)  # for confidence and diagnostics
     ranking = rank(names, scores, mode)
     answers: dict[str, np.ndarray | None] = {}
 
@@ -318,15 +321,15 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
-            if check.trials and np.isfinite(scores[c, j]):
+            if check.trials and np.isfinite(measured[c, j]):
                 if check.matched:  # same positions in the gap: the per-sample error profile
                     err = check.errors[names[c]][:, :, j]
                     ok = np.isfinite(err)
                     count = ok.sum(axis=0)
                     profile = np.where(count > 0, np.where(ok, err, 0.0).sum(axis=0) / np.maximum(count, 1),
-                                       scores[c, j])
+                                       measured[c, j])
                 else:
-                    profile = np.full(span, scores[c, j])
+                    profile = np.full(span, measured[c, j])
                 confidence[rows_c, j] = np.exp(-profile[rows_c] / confidence_scale)
             else:
                 # No validation of this candidate here: fill's default shape, halved.
@@ -350,9 +353,9 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
         "auto_choice": choice,
         "auto_weights": {label: {names[c]: round(w, 3) for c, w in weights[j].items()}
                          for j, label in enumerate(labels) if weights[j]},
-        "auto_validation_mm": {n: (float(np.mean(scores[c])) if np.isfinite(scores[c]).all() else None)
+        "auto_validation_mm": {n: (float(np.mean(measured[c])) if np.isfinite(measured[c]).all() else None)
                                for c, n in enumerate(names)},
-        "auto_validation_mm_per_marker": {label: {n: (float(scores[c, j]) if np.isfinite(scores[c, j]) else None)
+        "auto_validation_mm_per_marker": {label: {n: (float(measured[c, j]) if np.isfinite(measured[c, j]) else None)
                                                   for c, n in enumerate(names)} for j, label in enumerate(labels)},
         "auto_trials": len(check.trials),
         "auto_trial_seconds": (check.pattern.shape[0] / take.rate) if check.trials else 0.0,
