@@ -150,14 +150,17 @@ def _take_block(take: Take, labels: Sequence[str], name: str, min_clip: int, up:
     if missing:
         raise MarkerSetError(f"{name}: marker set does not fit the prior: no {', '.join(missing)}")
     cols = take.indices(labels)
-    points = take.positions[:, cols]
-    axis = vertical_axis(points, labels) if up is None else up
+    # A view when the take's markers are already in prior order (the common case): no copy.
+    points = take.positions if cols == list(range(take.n_markers)) else take.positions[:, cols]
+    axis = vertical_axis(points[::8], labels) if up is None else up  # every 8th frame is plenty
     points = to_z_up(points, axis)
-    complete = np.isfinite(points).all(axis=(1, 2))
+    n = points.shape[0]
+    complete = np.isfinite(points.reshape(n, -1).sum(axis=1))  # a sum is NaN if any sample is
     runs = _complete_runs(complete, min_clip)
-    if runs:
-        keep = np.concatenate([np.arange(a, b) for a, b in runs])
-        block = points[keep].astype(np.float32)
+    if len(runs) == 1 and runs[0] == (0, n):
+        block = points.astype(np.float32)
+    elif runs:
+        block = np.concatenate([points[a:b] for a, b in runs]).astype(np.float32)
     else:
         block = np.zeros((0, len(labels), 3), np.float32)
     lengths = [b - a for a, b in runs]

@@ -138,7 +138,7 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
                   workers: int = 1, w_pose: float = 1.0, w_motion: float = 1.0, w_smooth: float = 5.0,
                   feature_set: str = "visible", velocity_features: float = 0.0, spread: float | None = 80.0,
                   library_penalty: float = 1.5, reduce: int | None = 12, oversample: int = 4,
-                  search_rate: float | None = 30.0) -> EventProblem:
+                  search_rate: float | None = 30.0, reduce_above: int = 50_000) -> EventProblem:
     """Search the neighbours of one gap event and set up its energy (see the module docstring)."""
     n_frames = take.n_frames
     w0, w1 = max(0, event.start - PAD), min(n_frames, event.stop + PAD)
@@ -180,7 +180,8 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
 
     candidates = []  # (distances, frame indices, source) per source
     for src in sources:
-        index = get_index(src, tuple(features), tuple(visible), take.rate, velocity_features, reduce=reduce)
+        index = get_index(src, tuple(features), tuple(visible), take.rate, velocity_features, reduce=reduce,
+                          reduce_above=reduce_above)
         stride = 1 if search_rate is None else max(1, int(round(take.rate / search_rate)))
         dist, idx = query_window(index, qfeat, k, src.clips, stride, workers=workers, oversample=oversample)
         if src is library:  # > 1 prefers the take's own frames (same actor and marker placement)
