@@ -125,3 +125,17 @@ def test_update_reads_only_new_and_changed_files(small_folder, tmp_path, c3d41_d
 def test_real_files_with_another_marker_set_are_refused(real_gaps_dir, c3d41_dir):
     with pytest.raises(MarkerSetError, match="squat.c3d"):
         prior_from_paths([c3d41_dir / "02_01.c3d", real_gaps_dir / "squat.c3d"], labels=CMU41)
+
+
+def test_prior_command_builds_updates_and_describes(small_folder, tmp_path, capsys):
+    from core.__main__ import main
+
+    cache = tmp_path / "lib.npz"
+    assert main(["prior", "build", str(small_folder), "-o", str(cache)]) == 0
+    out = capsys.readouterr().out
+    assert "545 in 2 clips" in out and "sources: 2" in out
+    assert main(["prior", "info", str(cache)]) == 0
+    assert "02_01.c3d: 343 of 343 frames complete" in capsys.readouterr().out
+    assert main(["prior", "info", str(tmp_path / "missing.npz")]) == 2
+    assert "not a prior cache" in capsys.readouterr().err
+    assert main(["prior", "build", str(small_folder), "-o", str(tmp_path / "lib.bin")]) == 2
