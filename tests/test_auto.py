@@ -231,3 +231,8 @@ def test_unknown_mode_is_refused():
     take, gaps = punch(linear_noisy_case(), 0, 300, 330)
     with pytest.raises(ValueError, match="unknown auto mode"):
         fill(take, gaps=gaps, method="auto", mode="nosuch")
+
+
+def test_pooled_scores_use_the_event_mean_unless_a_candidate_failed_a_marker():
+    scores = np.array([[1.0, 3.0], [2.0, np.inf]])
+    assert np.array_equal(auto.pooled(scores), [[2.0, 2.0], [2.0, np.inf]])

@@ -9,9 +9,10 @@ from pathlib import Path
 QUICK_TAKES = 2
 QUICK_PLACEMENTS = 1
 # Placements per take, scenario and length by default. Measured on the 2-core development machine
-# (shared, load 2-7): the whole grid for all six methods takes 267 s with one placement, so two
-# keep it within about 10 minutes; auto costs about 4x the other methods together (3 trials + fill).
-PLACEMENTS = 2
+# (shared with other jobs): the whole grid for all six methods took 267 s with one placement and
+# 244 s with two (load 2-4), so three stay well within 15 minutes; auto costs about 4x the other
+# methods together (3 trials + the fill).
+PLACEMENTS = 3
 
 
 def _list(text: str) -> list[str]:

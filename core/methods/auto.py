@@ -9,7 +9,9 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
 
 ``mode``:
 - ``"blend"`` (default): per marker, the validated candidates' fills averaged with weights
-  error ** -4 (``BLEND_POWER``): the clearly best candidate dominates, close ones share;
+  error ** -4 (``BLEND_POWER``): the clearly best candidate dominates, close ones share. The error
+  of a candidate is its mean over all the event's markers (per-marker errors from three short
+  trials are noisy), or the marker's own where the candidate failed another marker;
 - ``"marker"``: each marker of the event takes the candidate with the lowest validation error for
   that marker (a candidate that left any of its trial samples unfilled ranks last);
 - ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
@@ -238,6 +240,16 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
     return Validation(names, found, trial_pattern, trial_pattern is pattern, ratio, errors, notes)
 
 
+def pooled(scores: np.ndarray) -> np.ndarray:
+    """Each candidate's mean error over the event's markers, kept per marker where it is infinite.
+
+    Measured on c3d41 (30 Hz, seeds 0 and 1, blend): geometric mean of auto / best single method
+    0.946 -> 0.941 and 1.003 -> 0.991, cells worse than 1.05 x best 2 -> 2 and 8 -> 4.
+    """
+    mean = np.repeat(scores.mean(axis=1, keepdims=True), scores.shape[1], axis=1)
+    return np.where(np.isfinite(mean), mean, scores)
+
+
 def rank(names: list[str], scores: np.ndarray, mode: str = "marker") -> list[list[int]]:
     """Per marker, candidate indices best first (ties, e.g. all inf, in ``FALLBACK`` order)."""
     fallback_rank = {n: (FALLBACK.index(n) if n in FALLBACK else len(FALLBACK)) for n in names}
@@ -306,6 +318,8 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
     notes = check.notes
     scores = check.scores()
     measured = check.scores(calibrated=False)  # for confidence and diagnostics
+    if mode == "blend":
+        scores = pooled(scores)
     ranking = rank(names, scores, mode)
     answers: dict[str, np.ndarray | None] = {}
 
