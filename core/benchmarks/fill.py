@@ -23,6 +23,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sizes", default="10000,100000,1000000", help="prior sizes of the scaling table")
     parser.add_argument("--lengths", default="1,2,4", help="gap lengths (s) of the scaling table")
     parser.add_argument("--take", default="135_02.c3d", help="take that gets the gaps")
+    parser.add_argument("--workers", type=int, default=1, help="threads of the kd-tree queries (default 1)")
 
 
 def augment(takes, frames: int, seed: int = 0):
@@ -85,6 +86,7 @@ def run(args) -> int:
     others = [t for f, t in zip(files, takes) if f != args.take]  # the gapped take is not in the prior
     arm = SCENARIOS["left_arm"]
     rate = target.rate
+    print(f"kd-tree query threads: {args.workers}")
     print(f"takes: {len(takes)} ({sum(t.n_frames for t in takes)} frames at {rate:g} Hz); gaps in {args.take}")
 
     began = time.perf_counter()
@@ -111,9 +113,9 @@ def run(args) -> int:
     start = target.n_frames // 2
     gapped = _gap_take(target, arm, start, length)
     began = time.perf_counter()
-    fill(gapped, method="datadriven", prior=big)
+    fill(gapped, method="datadriven", prior=big, workers=args.workers)
     cold = time.perf_counter() - began
-    warm = _median(lambda: fill(gapped, method="datadriven", prior=big), args.repeats)
+    warm = _median(lambda: fill(gapped, method="datadriven", prior=big, workers=args.workers), args.repeats)
     print(f"fill 4 s left-arm gap at {rate:g} Hz, prior {big.n_frames} frames: cold {cold:.2f} s "
           f"(builds the kd-tree), cached trees {warm:.3f} s = {1000 * warm / 4:.0f} ms per gap-second (median)")
 
@@ -146,9 +148,9 @@ def run(args) -> int:
         for seconds in lengths:
             punched = _gap_take(target, arm, start, int(round(seconds * rate)))
             began = time.perf_counter()
-            fill(punched, method="datadriven", prior=prior)
+            fill(punched, method="datadriven", prior=prior, workers=args.workers)
             cold = time.perf_counter() - began
-            warm = _median(lambda: fill(punched, method="datadriven", prior=prior), args.repeats)
+            warm = _median(lambda: fill(punched, method="datadriven", prior=prior, workers=args.workers), args.repeats)
             cells.append(f"{warm:.3f} ({cold:.2f})")
         print(f"| {prior.n_frames} | " + " | ".join(cells) + " |")
     print("\n(the paper's anchor: about 10 s of compute per 1 s of gap)")

@@ -11,12 +11,19 @@ For one gap event:
 4. the energy (``core.energy``) is minimised with the observed border samples fixed, exactly by the
    banded solver (default) or by the paper's multi-resolution gradient descent.
 
-Options beyond the paper (off unless measured to help; see the evaluation in the closing notes):
-``align`` "heading" (the paper: body-frame translation + heading) | "kabsch" (rigid fit of each
-neighbour to the query's visible markers) | "local" (per event marker, rigid fit on the visible
-markers most rigidly linked to it, which carries the inter-marker correlation PCA exploits);
-``kernel`` (Gaussian distance weights); ``blend`` (shift the targets so they meet the observed
-border samples, linearly across the gap); ``bones`` (segment distance terms, iterative solver).
+Beyond the paper (each kept because the leave-one-take-out evaluation at 30 Hz measured a gain;
+the paper's behaviour is ``align="heading", kernel=False, w_smooth=1, spread=None,
+library_penalty=1``):
+``align`` "local" (default: per event marker, a rigid Kabsch fit of each neighbour to the query on
+the ``anchors`` visible markers most rigidly linked to that marker, which carries the inter-marker
+correlation PCA exploits; "kabsch": one fit on all visible markers; "heading": the paper's body
+frame); ``kernel`` Gaussian distance weights; ``spread`` scales the pose term per sample by
+s² / (s² + neighbour variance), trusting the pose prior where the neighbours agree; ``w_smooth``
+5 (acceleration prior weight); ``library_penalty`` > 1 prefers the take's own frames. Measured and
+left off: ``velocity_features`` (velocities in the search), ``blend`` (border offset correction);
+``bones`` (segment distance terms through the iterative solver) helps single markers a little at
+~30x the time. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space with
+exact re-ranking, at ``search_rate`` Hz with neighbour continuation in between.
 """
 from __future__ import annotations
 
@@ -136,7 +143,7 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
                   include_self: bool = True, self_margin: float = 0.05, align: str = "local",
                   kernel: bool = True, blend: bool = False, bones: float = 0.0, anchors: int = 4,
                   workers: int = 1, w_pose: float = 1.0, w_motion: float = 1.0, w_smooth: float = 5.0,
-                  feature_set: str = "visible", velocity_features: float = 0.0, spread: float | None = 80.0,
+                  feature_set: str = "reliable", velocity_features: float = 0.0, spread: float | None = 80.0,
                   library_penalty: float = 1.5, reduce: int | None = 12, oversample: int = 4,
                   search_rate: float | None = 30.0, reduce_above: int = 50_000) -> EventProblem:
     """Search the neighbours of one gap event and set up its energy (see the module docstring)."""
