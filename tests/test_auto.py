@@ -209,6 +209,8 @@ def test_long_event_falls_back_to_shorter_trials():
     info = result.reports[0].info
     assert info["auto_trials"] >= 1 and info["auto_trial_seconds"] < 3.0
     assert "no 3.00 s window for validation" in info["auto_note"]
+    assert "shortened trials only rule out candidates" in info["auto_note"]
+    assert info["auto_choice"] == {"M0": "spline"}  # both filled their trials: FALLBACK order
     assert result.reports[0].filled
 
 

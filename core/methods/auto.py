@@ -22,8 +22,10 @@ the 28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` an
 (seed 1: 1.06 against 1.11 and 1.05, before ``CALIBRATION``).
 
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
-half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; when even
-that fails the candidates are used in the fixed ``FALLBACK`` order.
+half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; such
+shortened trials only rule out candidates that fail them, and the others are used in the fixed
+``FALLBACK`` order (measured better than extrapolating, see ``by_fallback``); when even that fails
+the candidates are used in ``FALLBACK`` order.
 
 Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a measured
 preference, see there); diagnostics and confidence use the errors as measured.
@@ -250,6 +252,19 @@ def pooled(scores: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(mean), mean, scores)
 
 
+def by_fallback(names: list[str], scores: np.ndarray) -> np.ndarray:
+    """Scores that rank the candidates which filled their trials in ``FALLBACK`` order (each one
+    100x the previous, so a blend is in effect a pick), keeping inf for those that failed.
+
+    Used when the trials had to be shortened: extrapolated from short trials the ranking was worse
+    than the fixed order on c3d41 (body-part events in short takes: auto 1.2-3.4x the data-driven
+    error), and on seeds 0 / 1 this rule moved the geometric mean of auto / best single method
+    0.941 -> 0.941 and 0.991 -> 0.987 (cells over 1.05 x best 2 -> 2, 4 -> 3).
+    """
+    order = np.array([FALLBACK.index(n) if n in FALLBACK else len(FALLBACK) for n in names], dtype=float)
+    return np.where(np.isfinite(scores), 100.0 ** order[:, None], np.inf)
+
+
 def rank(names: list[str], scores: np.ndarray, mode: str = "marker") -> list[list[int]]:
     """Per marker, candidate indices best first (ties, e.g. all inf, in ``FALLBACK`` order)."""
     fallback_rank = {n: (FALLBACK.index(n) if n in FALLBACK else len(FALLBACK)) for n in names}
@@ -320,6 +335,9 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
     measured = check.scores(calibrated=False)  # for confidence and diagnostics
     if mode == "blend":
         scores = pooled(scores)
+    if check.trials and not check.matched:
+        scores = by_fallback(names, scores)
+        notes.append("shortened trials only rule out candidates; the others in fallback order")
     ranking = rank(names, scores, mode)
     answers: dict[str, np.ndarray | None] = {}
 
