@@ -165,10 +165,11 @@ def main(argv: list[str] | None = None) -> int:
         chosen: dict[str, int] = {}
         for report in result.reports:
             if report.filled:
-                name = report.info.get("auto_choice", {}).get(report.marker) or report.method
+                # The dominant method of the marker's blend (auto_choice lists it first).
+                name = (report.info.get("auto_choice", {}).get(report.marker) or report.method).split("+")[0]
                 chosen[name] = chosen.get(name, 0) + 1
         print(f"== 3. {real_path.name} filled with auto: {filled} of {len(result.reports)} gaps in {seconds:.1f} s; "
-              "method per gap: " + ", ".join(f"{k} {v}" for k, v in sorted(chosen.items(), key=lambda kv: -kv[1])))
+              "dominant method per gap: " + ", ".join(f"{k} {v}" for k, v in sorted(chosen.items(), key=lambda kv: -kv[1])))
         reasons: dict[str, int] = {}
         for report in result.unfilled:
             reasons[report.reason] = reasons.get(report.reason, 0) + 1
