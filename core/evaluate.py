@@ -4,7 +4,8 @@ Takes are read from a folder, restricted to the CMU41 markers and resampled (30 
 the paper). For every scenario (one marker, or a body part) and gap length, seeded placements with at
 least ``MARGIN_SECONDS`` of observed data of the removed markers on each side are punched into each
 take and filled by every method. Methods that use a prior get the other takes (leave-one-take-out),
-built once per tested take. Metrics pool every removed sample of a (method, scenario, length) cell:
+built once per tested take; the data-driven method adds the tested take's own complete frames
+(outside the gap) itself, by default. Metrics pool every removed sample of a (method, scenario, length) cell:
 mean and 95th percentile of the Euclidean error in cm, fill time per second of gap, failures (removed
 samples left unfilled) and observed samples a method changed (must be 0).
 """

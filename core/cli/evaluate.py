@@ -27,7 +27,8 @@ def add_parser(subparsers) -> None:
         description="DESIGN §6: takes restricted to the CMU41 markers and resampled to --rate (120 -> 30 Hz "
                     "keeps every 4th sample; non-integer ratios interpolate linearly); each scenario's markers "
                     f"removed for each gap length at seeded placements with >= {MARGIN_SECONDS:g} s of data each "
-                    "side; methods using a prior (datadriven, auto) get every other take (leave-one-take-out). "
+                    "side; methods using a prior (datadriven, auto) get every other take (leave-one-take-out; "
+                    "datadriven adds the tested take's own complete frames). "
                     "Cells: mean error in cm over removed samples, p95 in brackets.")
     parser.add_argument("--data", default=DEFAULT_FOLDER, help=f"folder of C3D takes (default {DEFAULT_FOLDER})")
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE,
