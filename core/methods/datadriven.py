@@ -75,14 +75,15 @@ def _kabsch(src: np.ndarray, dst: np.ndarray):
     cd = dst.mean(axis=1, keepdims=True)
     h = np.einsum("nmi,nmj->nij", dst - cd, src - cs)  # R maximises tr(R^T h)
     x = h / np.maximum(np.linalg.norm(h, axis=(1, 2)), 1e-12)[:, None, None]
-    for _ in range(30):
-        inv_t = _inverse_transpose(x)
-        new = 0.5 * (x + inv_t)
-        if np.abs(new - x).max() < 1e-10:
+    with np.errstate(all="ignore"):  # degenerate fits (coincident anchors) go to the SVD fallback
+        for _ in range(30):
+            new = 0.5 * (x + _inverse_transpose(x))
+            done = np.nanmax(np.abs(new - x)) < 1e-10 if np.isfinite(new).any() else True
             x = new
-            break
-        x = new
-    bad = ~(np.linalg.det(x) > 0) | ~np.isfinite(x).all(axis=(1, 2))
+            if done:
+                break
+        bad = ~np.isfinite(x).all(axis=(1, 2))
+        bad[~bad] = ~(np.linalg.det(x[~bad]) > 0)
     if bad.any():
         u, _, vt = np.linalg.svd(h[bad])
         d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
