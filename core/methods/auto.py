@@ -24,8 +24,8 @@ the 28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` an
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; such
 shortened trials only rule out candidates that fail them, and the others are used in the fixed
-``FALLBACK`` order (measured better than extrapolating, see ``by_fallback``); when even that fails
-the candidates are used in ``FALLBACK`` order.
+fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker: measured better than
+extrapolating, see ``by_fallback``); when even that fails the candidates are used in that order.
 
 Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a measured
 preference, see there); diagnostics and confidence use the errors as measured.
@@ -53,10 +53,13 @@ from ..gaps import GapEvent, find_gaps, group_events
 from ..take import Take
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
-# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz: mean
-# error over its 28 cells datadriven 8.9, pca 13.8, spline 20.5, linear 22.6 cm; rigid (7.5 cm
-# over the samples it fills, but it leaves most body-part samples unfilled) before the interpolators.
+# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz. Events
+# of several markers: mean error over its 28 cells datadriven 8.9, pca 13.8, spline 20.5, linear
+# 22.6 cm; rigid (7.5 cm over the samples it fills, but it leaves most body-part samples unfilled)
+# before the interpolators. One marker (the ``single`` row, 0.5/1/2/4 s): rigid 0.69/0.98/1.28/1.19,
+# pca 0.63/0.99/1.48/2.14, datadriven 1.22/1.41/1.80/2.00 cm.
 FALLBACK = ("datadriven", "pca", "rigid", "spline", "linear")
+FALLBACK_SINGLE = ("rigid", "pca", "datadriven", "spline", "linear")
 TRIALS = 3
 TRIAL_MARGIN_SECONDS = 0.25
 MIN_TRIAL_SECONDS = 0.25
@@ -238,7 +241,8 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
         errors, failures = validate(take, event, names, found, trial_pattern, prior, options)
         notes += failures
     else:
-        notes.append("no window for validation; fallback order " + " > ".join(n for n in FALLBACK if n in names))
+        notes.append("no window for validation; fallback order "
+                     + " > ".join(n for n in fallback_order(event) if n in names))
     return Validation(names, found, trial_pattern, trial_pattern is pattern, ratio, errors, notes)
 
 
@@ -252,7 +256,12 @@ def pooled(scores: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(mean), mean, scores)
 
 
-def by_fallback(names: list[str], scores: np.ndarray) -> np.ndarray:
+def fallback_order(event: GapEvent) -> tuple[str, ...]:
+    """``FALLBACK_SINGLE`` for a one-marker event, else ``FALLBACK``."""
+    return FALLBACK_SINGLE if len(event.markers) == 1 else FALLBACK
+
+
+def by_fallback(names: list[str], scores: np.ndarray, order: tuple[str, ...] = FALLBACK) -> np.ndarray:
     """Scores that rank the candidates which filled their trials in ``FALLBACK`` order (each one
     100x the previous, so a blend is in effect a pick), keeping inf for those that failed.
 
@@ -261,13 +270,14 @@ def by_fallback(names: list[str], scores: np.ndarray) -> np.ndarray:
     error), and on seeds 0 / 1 this rule moved the geometric mean of auto / best single method
     0.941 -> 0.941 and 0.991 -> 0.987 (cells over 1.05 x best 2 -> 2, 4 -> 3).
     """
-    order = np.array([FALLBACK.index(n) if n in FALLBACK else len(FALLBACK) for n in names], dtype=float)
-    return np.where(np.isfinite(scores), 100.0 ** order[:, None], np.inf)
+    place = np.array([order.index(n) if n in order else len(order) for n in names], dtype=float)
+    return np.where(np.isfinite(scores), 100.0 ** place[:, None], np.inf)
 
 
-def rank(names: list[str], scores: np.ndarray, mode: str = "marker") -> list[list[int]]:
-    """Per marker, candidate indices best first (ties, e.g. all inf, in ``FALLBACK`` order)."""
-    fallback_rank = {n: (FALLBACK.index(n) if n in FALLBACK else len(FALLBACK)) for n in names}
+def rank(names: list[str], scores: np.ndarray, mode: str = "marker",
+         order: tuple[str, ...] = FALLBACK) -> list[list[int]]:
+    """Per marker, candidate indices best first (ties, e.g. all inf, in ``order``)."""
+    fallback_rank = {n: (order.index(n) if n in order else len(order)) for n in names}
     if mode == "event":
         scores = np.repeat(scores.mean(axis=1, keepdims=True), scores.shape[1], axis=1)
     return [sorted(range(len(names)), key=lambda c: (scores[c, j], fallback_rank[names[c]]))
@@ -336,9 +346,9 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
     if mode == "blend":
         scores = pooled(scores)
     if check.trials and not check.matched:
-        scores = by_fallback(names, scores)
+        scores = by_fallback(names, scores, fallback_order(event))
         notes.append("shortened trials only rule out candidates; the others in fallback order")
-    ranking = rank(names, scores, mode)
+    ranking = rank(names, scores, mode, fallback_order(event))
     answers: dict[str, np.ndarray | None] = {}
 
     def answer(name: str) -> np.ndarray | None:
