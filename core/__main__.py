@@ -19,6 +19,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return int(args.run(args) or 0)
+    except BrokenPipeError:  # output piped into `head` and closed early: not an error
+        sys.stderr.close()
+        return 0
     except (C3DError, MarkerSetError, OSError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
