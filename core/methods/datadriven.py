@@ -19,7 +19,7 @@ the ``anchors`` visible markers most rigidly linked to that marker, which carrie
 correlation PCA exploits; "kabsch": one fit on all visible markers; "heading": the paper's body
 frame); ``kernel`` Gaussian distance weights; ``spread`` scales the pose term per sample by
 s² / (s² + neighbour variance), trusting the pose prior where the neighbours agree; ``w_smooth``
-5 (acceleration prior weight); ``library_penalty`` > 1 prefers the take's own frames. Measured and
+(acceleration prior weight) 5 for several markers, 1 for one; ``library_penalty`` > 1 prefers the take's own frames. Measured and
 left off: ``velocity_features`` (velocities in the search), ``blend`` (border offset correction);
 ``bones`` (segment distance terms through the iterative solver) helps single markers a little at
 ~30x the time. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space with
@@ -143,7 +143,7 @@ class EventProblem:
 def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: int = 16,
                   include_self: bool = True, self_margin: float = 0.05, align: str = "local",
                   kernel: bool = True, blend: bool = False, bones: float = 0.0, anchors: int = 4,
-                  workers: int = 1, w_pose: float = 1.0, w_motion: float = 1.0, w_smooth: float = 5.0,
+                  workers: int = 1, w_pose: float = 1.0, w_motion: float = 1.0, w_smooth: float | None = None,
                   feature_set: str = "reliable", velocity_features: float = 0.0, spread: float | None = 80.0,
                   library_penalty: float = 1.5, reduce: int | None = 12, oversample: int = 4,
                   search_rate: float | None = 30.0, reduce_above: int = 50_000) -> EventProblem:
@@ -278,6 +278,8 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None, k: in
     if blend:
         pose, vel = _blend(known, unknown, pose, vel, dt)
 
+    if w_smooth is None:  # measured: 1 is best for one missing marker, 5 for body parts
+        w_smooth = 1.0 if len(markers) == 1 else 5.0
     problem = Problem(known=np.where(unknown[..., None], np.nan, known), unknown=unknown, pose=pose,
                       velocity=vel, acceleration=acc, weight=total, dt=dt,
                       w_pose=w_pose, w_motion=w_motion, w_smooth=w_smooth,
