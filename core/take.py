@@ -75,3 +75,25 @@ class Take:
             unlabelled=self.unlabelled.copy(),
             source_path=self.source_path,
         )
+
+
+def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float) -> np.ndarray:
+    """``positions`` read back from float32 keys (key / key_scale), with exact ``reference`` values
+    wherever the key is still the one ``reference`` gave (``float32(reference * key_scale)``).
+
+    Blender stores keys in float32 and in other units than the file, so key / key_scale is only
+    within an ulp of the file's value (measured on real_gaps/squat.c3d at 1 mm -> 0.001 m: 5.0 % of
+    the observed samples off by up to 6.1e-5 mm even with the division in float64). Samples whose key
+    was not edited get the file's value back bit-identically; edited keys, fills and missing samples
+    keep ``positions``.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    if reference.shape != positions.shape:
+        raise ValueError(f"reference shape {reference.shape} differs from positions {positions.shape}")
+    with np.errstate(invalid="ignore", over="ignore"):
+        keys = (positions * key_scale).astype(np.float32)
+        same = ((reference * key_scale).astype(np.float32) == keys).all(axis=-1)  # NaN never matches
+    out = positions.copy()
+    out[same] = reference[same]
+    return out

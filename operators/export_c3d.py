@@ -7,8 +7,9 @@ import bpy
 from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..core.c3d_io import write_c3d
+from ..core.c3d_io import read_c3d, write_c3d
 from ..core.errors import C3DError
+from ..core.take import restore_exact
 from . import take_data
 from .guard import guarded
 
@@ -62,6 +63,10 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
                                    "or enable Allow Overwriting the Source File")
             return {'CANCELLED'}
         try:
+            if source:  # unedited observed keys get the file's exact values back (keys are float32)
+                original = read_c3d(source)
+                if original.labels == take.labels and original.n_frames == take.n_frames:
+                    take.positions = restore_exact(take.positions, original.positions, take_data.unit(root))
             # ExportHelper already asked before replacing another existing file.
             write_c3d(take, path, overwrite=True)
         except (C3DError, OSError, ValueError) as error:

@@ -216,7 +216,7 @@ def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:
             gen = kind == FILL_KEY
             use = valid if include_generated else valid & ~gen
             column = np.full(n, np.nan)
-            column[index[use]] = co[use, 1] / factor
+            column[index[use]] = co[use, 1].astype(np.float64) / factor  # float64: float32 / factor loses an ulp
             positions[:, m, axis] = column
             if axis == 0:
                 generated[index[valid & gen], m] = True

@@ -142,13 +142,32 @@ def test_export_keeps_observed_samples_and_writes_fills(squat, addon, tmp_path):
     b = written["data"]["points"][:3, :a.shape[1]]
     observed = ~take.missing.T  # (markers, frames) in the file's label order == take order
     for axis in range(3):
-        # Float32 keys: observed samples within 1e-3 mm of the file.
-        np.testing.assert_allclose(b[axis][observed], a[axis][observed], atol=1e-3)
+        # Unedited observed samples are written back bit-identically (not just within float32 keys).
+        np.testing.assert_array_equal(b[axis][observed], a[axis][observed])
     filled, _ = addon.operators.take_data.read(root)
     still_missing = filled.missing.T
     assert still_missing.any()  # the edge gap
     assert np.isnan(b[0][still_missing]).all() or (b[:, still_missing] == 0).all()
     assert np.isfinite(b[0][take.missing.T & ~still_missing]).all()
+
+
+def test_export_keeps_an_edited_observed_key(squat, addon, tmp_path):
+    path, root = squat
+    take = addon.core.read_c3d(str(path))
+    marker = next(m for m in range(take.n_markers) if not take.missing[:, m].all())
+    frame = int(np.flatnonzero(~take.missing[:, marker])[0])
+    obj = addon.operators.take_data.markers(root)[marker]
+    curve = addon.operators.anim_compat.find_fcurve(obj, "location", 0)
+    first = addon.operators.take_data.frame_start(root)
+    point = next(p for p in curve.keyframe_points if int(p.co[0]) == first + frame)
+    point.co[1] += 0.01  # the animator moved this key by 1 cm
+    out = tmp_path / "edited.c3d"
+    assert bpy.ops.mocap_gapfill.export_c3d(filepath=str(out)) == {'FINISHED'}
+    written = addon.core.read_c3d(str(out))
+    assert written.positions[frame, marker, 0] == pytest.approx(take.positions[frame, marker, 0] + 10.0, abs=1e-3)
+    others = ~take.missing
+    others[frame, marker] = False
+    np.testing.assert_array_equal(written.positions[others], take.positions[others])
 
 
 def test_export_never_replaces_the_source_by_default(squat, addon, tmp_path):
