@@ -96,3 +96,26 @@ def test_default_method_is_auto():
     args = parser.parse_args(["fill", "a.c3d", "-o", "b.c3d"])
     options = cli.fill_options(args)
     assert args.method == "auto" and options["method"] == "auto" and options["max_gap"] is None
+
+
+def test_report_never_replaces_the_input_or_the_output(tmp_path, capsys):
+    source = _need(CMU)
+    copy = tmp_path / "in.c3d"
+    copy.write_bytes(source.read_bytes())
+    before = copy.read_bytes()
+    out = tmp_path / "out.c3d"
+    assert main(["fill", str(copy), "-o", str(out), "--method", "linear", "--report", str(copy)]) != 0
+    assert "report" in capsys.readouterr().err
+    assert copy.read_bytes() == before and not out.exists()
+    assert main(["fill", str(copy), "-o", str(out), "--method", "linear", "--report", str(out)]) != 0
+    assert not out.exists()
+
+
+def test_report_in_a_missing_folder_fails_before_writing_the_output(tmp_path, capsys):
+    source = _need(CMU)
+    out = tmp_path / "out.c3d"
+    assert main(["fill", str(source), "-o", str(out), "--method", "linear",
+                 "--report", str(tmp_path / "nowhere" / "r.json")]) != 0
+    err = capsys.readouterr().err
+    assert "r.json" in err and err.count("\n") == 1
+    assert not out.exists()

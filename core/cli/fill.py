@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import tempfile
 
 DEFAULT_METHOD = "auto"
 
@@ -78,6 +79,13 @@ def run(args) -> int:
         raise ValueError(f"--max-gap must be positive, got {args.max_gap:g}")
     if _same_path(args.file, args.output) and not args.overwrite:
         raise ValueError(f"{args.output}: is the input file; choose another output or pass --overwrite")
+    if args.report:  # checked before any work: a report must never replace the input or the output
+        for other, what in ((args.file, "input"), (args.output, "output")):
+            if _same_path(args.report, other):
+                raise ValueError(f"{args.report}: the report would replace the {what} file; choose another name")
+        folder = os.path.dirname(os.path.abspath(args.report))
+        if not os.path.isdir(folder):
+            raise ValueError(f"{args.report}: folder {folder} does not exist")
     take = read_c3d(args.file)
     result = fill(take, **fill_options(args))
     write_c3d(take.with_positions(result.positions), args.output, overwrite=args.overwrite, template=args.file)
@@ -86,13 +94,26 @@ def run(args) -> int:
                    "rate": take.rate, "first_frame": take.first_frame,
                    "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
                    "gaps": report_rows(take, result)}
-        with open(args.report, "w", encoding="utf-8") as handle:
-            json.dump(payload, handle, indent=1, default=_jsonable)
+        _write_atomic(args.report, json.dumps(payload, indent=1, default=_jsonable))
     unfilled = len(result.unfilled)
     print(f"{args.output}: filled {result.n_filled_gaps} of {len(result.reports)} gaps "
           f"({int(result.filled.sum())} samples) with {args.method}"
           + (f"; {unfilled} left missing (see --report)" if unfilled else ""), file=sys.stderr)
     return 0
+
+
+def _write_atomic(path: str, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``."""
+    handle, temp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp",
+                                    dir=os.path.dirname(os.path.abspath(path)))
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        os.replace(temp, path)
+    except BaseException:
+        if os.path.exists(temp):
+            os.unlink(temp)
+        raise
 
 
 def _jsonable(value):
