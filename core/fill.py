@@ -137,7 +137,7 @@ def fill(
         if progress is not None and not cancelled and progress(done, len(events)) is False:
             cancelled = True
         if cancelled:
-            reports.extend(_reports(take, event, method, 0.0, None, {}, "cancelled"))
+            reports.extend(_reports(take, event, method, 0.0, None, filled, missing, "cancelled"))
             continue
         began = time.perf_counter()
         try:
@@ -147,15 +147,17 @@ def fill(
             answer, reason = None, str(error)
         seconds = time.perf_counter() - began
         if answer is not None:
-            _apply(take, event, answer, positions, filled, confidence)
-        reports.extend(_reports(take, event, method, seconds, answer, filled | ~missing, reason))
+            _apply(take, event, answer, missing, positions, filled, confidence)
+        reports.extend(_reports(take, event, method, seconds, answer, filled, missing, reason))
     if progress is not None and not cancelled:
         progress(len(events), len(events))
     reports.sort(key=lambda r: (take.labels.index(r.marker), r.start))
     return FillResult(positions, filled, confidence, reports)
 
 
-def _apply(take: Take, event: GapEvent, answer: EventFill, positions, filled, confidence) -> None:
+def _apply(take: Take, event: GapEvent, answer: EventFill, missing, positions, filled, confidence) -> None:
+    """Copy the answer into the event's missing samples. ``missing`` is the take's mask, computed once
+    per ``fill`` call: recomputing it per event made long takes with many gaps quadratic."""
     window = slice(event.start, event.stop)
     markers = list(event.markers)
     values = np.asarray(answer.positions, dtype=np.float64)
@@ -167,7 +169,7 @@ def _apply(take: Take, event: GapEvent, answer: EventFill, positions, filled, co
         gap_mask[gap.start - event.start:gap.stop - event.start, markers.index(gap.marker)] = True
     # Only samples that are really missing: a caller's gap list covering observed samples must not
     # let a method overwrite them.
-    usable = gap_mask & np.isfinite(values).all(axis=2) & take.missing[window][:, markers]
+    usable = gap_mask & np.isfinite(values).all(axis=2) & missing[window][:, markers]
     if answer.confidence is not None:
         conf = np.clip(np.asarray(answer.confidence, dtype=np.float64), 0.0, 1.0)
     else:
@@ -186,11 +188,13 @@ def _apply(take: Take, event: GapEvent, answer: EventFill, positions, filled, co
     confidence[window, markers] = conf_window
 
 
-def _reports(take, event, method, seconds, answer, done_mask, reason) -> list[GapReport]:
-    """done_mask: filled or observed (a gap given over observed samples is done when its missing ones are)."""
+def _reports(take, event, method, seconds, answer, filled, missing, reason) -> list[GapReport]:
+    """A gap is done when each of its samples is filled or observed (a gap given over observed samples
+    is done when its missing ones are)."""
     reports = []
     for gap in event.gaps:
-        done = answer is not None and bool(done_mask[gap.start:gap.stop, gap.marker].all())
+        rows = slice(gap.start, gap.stop)
+        done = answer is not None and bool((filled[rows, gap.marker] | ~missing[rows, gap.marker]).all())
         why = reason
         if answer is not None and not done:
             why = answer.reasons.get(gap.marker, "method returned no value for some samples")

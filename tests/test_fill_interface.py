@@ -120,3 +120,24 @@ def test_gaps_over_observed_samples_never_overwrite_them():
     result = fill(take.with_positions(positions), gaps=[gap], method="linear")
     assert np.array_equal(result.positions[[10, 11, 15, 16, 17, 18, 19], 0], positions[[10, 11, 15, 16, 17, 18, 19], 0])
     assert result.filled[:, 0].sum() == 3 and result.reports[0].filled
+
+
+def test_the_missing_mask_is_computed_once_not_per_event(monkeypatch):
+    # A 10-minute take with 2000 gaps took 67 s to fill linearly when every event recomputed the
+    # whole take's (frames, markers) mask; the work per event must not grow with the take.
+    take = _take(frames=400, markers=3)
+    positions = take.positions.copy()
+    for start in range(5, 390, 10):
+        positions[start:start + 3, start % 3] = np.nan
+    take = take.with_positions(positions)
+    calls = []
+    original = Take.missing
+
+    def counting(self):
+        calls.append(1)
+        return original.fget(self)
+
+    monkeypatch.setattr(Take, "missing", property(counting))
+    result = fill(take, method="linear")
+    assert result.n_filled_gaps == len(result.reports) > 30
+    assert len(calls) <= 2
