@@ -74,3 +74,21 @@ def test_spline_edge_gap_reason():
     positions[50:, 1] = np.nan
     result = fill(_take(positions, 30.0), method="spline")
     assert not result.reports[0].filled and "edge gap" in result.reports[0].reason
+
+
+def test_work_per_gap_does_not_grow_with_the_take(monkeypatch):
+    # Every event used to compute the whole take's missing mask: a 72,000-frame take with 1,983
+    # gaps took 69 s. The spline reads only the samples near each gap.
+    from core.take import Take
+
+    t = np.arange(400) / 100.0
+    positions = np.stack([t, t ** 2, np.sin(t)], axis=1)[:, None, :] + np.zeros((1, 2, 3))
+    for start in range(10, 380, 12):
+        positions[start:start + 4, start % 2] = np.nan
+    take = Take(["A", "B"], positions, 100.0)
+    calls = []
+    original = Take.missing
+    monkeypatch.setattr(Take, "missing", property(lambda self: calls.append(1) or original.fget(self)))
+    result = fill(take, method="spline")
+    assert result.n_filled_gaps == len(result.reports) > 30
+    assert len(calls) <= 2

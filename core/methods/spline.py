@@ -65,14 +65,16 @@ def fill_spline(take: Take, event: GapEvent, prior=None, window: int = WINDOW, s
     span_samples = max(window, int(round(span * take.rate)))
     out = empty_answer(event)
     reasons: dict[int, str] = {}
-    visible_all = ~take.missing
     for column, gap in event_gaps(event):
         if gap.is_edge:
             reasons[gap.marker] = EDGE_REASON.format(method="spline interpolation")
             continue
-        visible = visible_all[:, gap.marker]
-        known = np.concatenate([observed_before(visible, gap.start, window, span_samples),
-                                observed_after(visible, gap.stop, window, span_samples)])
+        # Visibility of this marker near the gap only: the whole take's mask per event made long
+        # takes with many gaps quadratic.
+        lo, hi = max(0, gap.start - span_samples), min(take.n_frames, gap.stop + span_samples)
+        visible = ~np.isnan(take.positions[lo:hi, gap.marker]).any(axis=1)
+        known = lo + np.concatenate([observed_before(visible, gap.start - lo, window, span_samples),
+                                     observed_after(visible, gap.stop - lo, window, span_samples)])
         # Times in seconds from the last observed sample before the gap.
         times = (known - (gap.start - 1)) / take.rate
         duration = (gap.length + 1) / take.rate
