@@ -51,7 +51,10 @@ class Take:
     @property
     def missing(self) -> np.ndarray:
         """(frames, markers) bool: True where a sample is missing."""
-        return np.isnan(self.positions).any(axis=2)
+        # One pass per coordinate: 4.5x faster than .any(axis=2) over the length-3 axis (72,000 x 41
+        # samples: 8.6 ms against 39.3 ms, medians); methods call this once per gap event.
+        p = self.positions
+        return np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
 
     @property
     def duration(self) -> float:

@@ -1,4 +1,4 @@
-"""restore_exact: keys read back from float32 Blender units give the file's exact values again."""
+"""Take helpers: restore_exact (keys read back from float32 Blender units give the file's exact values) and the missing mask."""
 import numpy as np
 import pytest
 
@@ -31,3 +31,16 @@ def test_edited_and_filled_samples_keep_their_key_values():
 def test_shape_mismatch_is_refused():
     with pytest.raises(ValueError):
         restore_exact(np.zeros((2, 1, 3)), np.zeros((3, 1, 3)), 0.001)
+
+
+def test_missing_is_any_nan_coordinate():
+    from core.take import Take
+
+    positions = np.ones((4, 2, 3))
+    positions[0, 0, 0] = np.nan
+    positions[1, 1, 2] = np.nan
+    positions[2, 0] = np.nan
+    positions[3, 1, 1] = np.inf  # infinite is not missing
+    take = Take(["A", "B"], positions, 10.0)
+    np.testing.assert_array_equal(take.missing, np.isnan(positions).any(axis=2))
+    assert take.missing.tolist() == [[True, False], [False, True], [True, False], [False, False]]
