@@ -95,7 +95,8 @@ def main(argv: list[str]) -> int:
     if outputs == inputs:
         print("error: the output folder must differ from the input folder (inputs are never replaced)", file=sys.stderr)
         return 2
-    files = c3d_files(inputs)
+    # An output folder inside the input folder holds earlier runs' results: never inputs.
+    files = [f for f in c3d_files(inputs) if outputs not in f.parents]
     if not files:
         print(f"error: {args.input}: no C3D files", file=sys.stderr)
         return 2

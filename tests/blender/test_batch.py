@@ -46,3 +46,16 @@ def test_batch_refuses_writing_into_its_input(tmp_path):
     proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(inputs)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "must differ" in proc.stderr
+
+
+def test_batch_output_inside_the_input_is_not_read_back(tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    os.symlink(data_file("c3d41", "02_01.c3d"), inputs / "walk.c3d")
+    out = inputs / "filled"
+    for _ in range(2):  # the second run must not take the first run's output for an input
+        proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(out), "--method", "linear"],
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert [line.split(":")[0] for line in proc.stdout.splitlines() if line.startswith("[")] == ["[1/1] walk.c3d"]
+    assert not (out / "filled").exists()
