@@ -155,7 +155,7 @@ def _take_block(take: Take, labels: Sequence[str], name: str, min_clip: int, up:
     axis = vertical_axis(points[::8], labels) if up is None else up  # every 8th frame is plenty
     points = to_z_up(points, axis)
     n = points.shape[0]
-    complete = np.isfinite(points.reshape(n, -1).sum(axis=1))  # a sum is NaN if any sample is
+    complete = np.isfinite(points.reshape(n, 3 * len(labels)).sum(axis=1))  # NaN if any sample is (n may be 0)
     runs = _complete_runs(complete, min_clip)
     if len(runs) == 1 and runs[0] == (0, n):
         block = points.astype(np.float32)

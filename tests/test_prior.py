@@ -139,3 +139,12 @@ def test_prior_command_builds_updates_and_describes(small_folder, tmp_path, caps
     assert main(["prior", "info", str(tmp_path / "missing.npz")]) == 2
     assert "not a prior cache" in capsys.readouterr().err
     assert main(["prior", "build", str(small_folder), "-o", str(tmp_path / "lib.bin")]) == 2
+
+
+def test_a_take_without_frames_contributes_nothing():
+    # A 0-frame take (a valid C3D file) made build_prior fail with a reshape error, which ended
+    # 'prior build' and 'evaluate' on any folder holding such a file.
+    empty = Take(list(CMU41), np.zeros((0, len(CMU41), 3)), 120.0)
+    prior = build_prior([synthetic_take(seed=1), empty])
+    assert prior.n_frames == 120 and prior.sources[1]["kept"] == 0
+    assert build_prior([empty]).n_frames == 0
