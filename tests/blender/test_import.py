@@ -1,6 +1,8 @@
 """Import real takes: keys on exactly the observed samples, positions in metres, scene set, gaps as core."""
 from __future__ import annotations
 
+import os
+
 import bpy
 import numpy as np
 import pytest
@@ -48,7 +50,7 @@ def test_scene_rate_and_range_follow_the_take(scene, addon):
     assert scene.frame_start == take.first_frame
     assert scene.frame_end == take.first_frame + take.n_frames - 1
     assert root["mocap_rate"] == take.rate and root["mocap_units"] == take.units
-    assert root["mocap_source"] == str(path.resolve())
+    assert os.path.samefile(root["mocap_source"], path)  # the source file, however the path is spelled
     assert list(root["mocap_labels"]) == take.labels
 
 
