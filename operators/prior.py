@@ -68,16 +68,19 @@ def cache_summary(path: str | None = None) -> str:
 
 
 def prior_for_fill(context, take, source: str, method: str):
-    """The prior to pass to ``core.fill``: None for "this take" (methods then use the take's own
-    complete frames) or the library cache merged with this take's complete frames."""
+    """The prior to pass to ``core.fill``: None for "this take" or the library cache; either way the
+    data-driven method adds the take's own complete frames outside its gap events."""
     if method not in PRIOR_METHODS or source != 'LIBRARY':
         return None
     path = cache_path()
     if not os.path.isfile(path):
         raise ValueError("no library prior built yet (Preferences > Build / Update Prior)")
     library = core_prior.load_prior(path)
-    own = core_prior.build_prior([take], labels=library.labels)  # MarkerSetError: another marker set
-    return core_prior.merge_priors([library, own], library.labels)
+    lacking = [label for label in library.labels if label not in take.labels]
+    if lacking:
+        raise MarkerSetError(f"{take.source_path or 'this take'}: marker set does not fit the library prior: "
+                             f"no {', '.join(lacking[:8])}{' ...' if len(lacking) > 8 else ''}")
+    return library  # the data-driven method adds this take's own complete frames (with a margin) itself
 
 
 class MOCAP_GAPFILL_OT_build_prior(bpy.types.Operator):
