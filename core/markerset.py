@@ -74,7 +74,3 @@ def mirror_label(label: str) -> str:
             return other
     return label
 
-
-def is_cmu41(labels) -> bool:
-    """True when every CMU41 marker is among the labels."""
-    return set(CMU41) <= set(labels)
