@@ -203,7 +203,8 @@ def _check_take(take: Take, path: str) -> None:
         raise C3DError(f"{path}: {take.n_markers} markers do not fit a C3D header")
 
 
-def _same_file(a: str, b: str | None) -> bool:
+def same_file(a: str, b: str | None) -> bool:
+    """True when a and b name the same file (by inode where both exist, else by absolute path)."""
     if not b:
         return False
     try:
@@ -221,7 +222,7 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
     if os.path.isdir(out):
         raise C3DError(f"{path}: is a directory")
     if os.path.exists(out) and not overwrite:
-        what = "is the take's source file" if _same_file(out, take.source_path) else "exists"
+        what = "is the take's source file" if same_file(out, take.source_path) else "exists"
         raise C3DError(f"{path}: {what}; not replaced (pass overwrite=True to replace it)")
     folder = os.path.dirname(out)
     if not os.path.isdir(folder):

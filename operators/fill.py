@@ -184,15 +184,22 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
             self.report({'WARNING'}, f"... and {len(not_filled) - 10} more gaps not filled")
         return {'FINISHED'}
 
-    @guarded
-    def execute(self, context):
+    def _new_job(self, context):
+        """(root, take, gaps, job) ready to run, or None when there is nothing to fill (reported)."""
         prepared = self._prepare(context)
         if prepared is None:
-            return {'CANCELLED'}
+            return None
         root, take, gaps, prior = prepared
         if not gaps:
+            return None
+        return root, take, gaps, FillJob(take, gaps, self.method.lower(), prior, self.max_gap or None)
+
+    @guarded
+    def execute(self, context):
+        started = self._new_job(context)
+        if started is None:
             return {'CANCELLED'}
-        job = FillJob(take, gaps, self.method.lower(), prior, self.max_gap or None)
+        root, take, gaps, job = started
         wm = context.window_manager
         interactive = not bpy.app.background and context.window is not None
         if interactive:
@@ -215,14 +222,11 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
-        prepared = self._prepare(context)
-        if prepared is None:
+        started = self._new_job(context)
+        if started is None:
             return {'CANCELLED'}
-        root, take, gaps, prior = prepared
-        if not gaps:
-            return {'CANCELLED'}
+        root, take, gaps, self._job = started
         self._state = (root, take, gaps)
-        self._job = FillJob(take, gaps, self.method.lower(), prior, self.max_gap or None)
         wm = context.window_manager
         wm.progress_begin(0, 100)
         self._timer = wm.event_timer_add(0.1, window=context.window)

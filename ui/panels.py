@@ -75,6 +75,14 @@ class MocapPanel:
     bl_category = "Mocap"
 
 
+class TakePanel(MocapPanel):
+    """A Mocap panel shown only when there is an active take."""
+
+    @classmethod
+    def poll(cls, context):
+        return take_data.active_root(context) is not None
+
+
 class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
     bl_label = "Take"
 
@@ -100,12 +108,8 @@ class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
         row.operator("mocap_gapfill.export_c3d", text="Export", icon='EXPORT')
 
 
-class MOCAP_GAPFILL_PT_gaps(MocapPanel, bpy.types.Panel):
+class MOCAP_GAPFILL_PT_gaps(TakePanel, bpy.types.Panel):
     bl_label = "Gaps"
-
-    @classmethod
-    def poll(cls, context):
-        return take_data.active_root(context) is not None
 
     def draw(self, context):
         layout = self.layout
@@ -131,12 +135,8 @@ class MOCAP_GAPFILL_PT_gaps(MocapPanel, bpy.types.Panel):
             col.label(text=f"Status: {status_text(item)}")
 
 
-class MOCAP_GAPFILL_PT_fill(MocapPanel, bpy.types.Panel):
+class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
     bl_label = "Fill"
-
-    @classmethod
-    def poll(cls, context):
-        return take_data.active_root(context) is not None
 
     def draw(self, context):
         layout = self.layout

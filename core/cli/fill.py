@@ -61,15 +61,8 @@ def report_rows(take, result) -> list[dict]:
     } for r in result.reports]
 
 
-def _same_path(a: str, b: str) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
-
-
 def run(args) -> int:
-    from ..c3d_io import read_c3d, write_c3d
+    from ..c3d_io import read_c3d, same_file, write_c3d
     from ..fill import fill
 
     if args.method is None:
@@ -77,11 +70,11 @@ def run(args) -> int:
                          f"choose one of {', '.join(_method_names())}")
     if args.max_gap is not None and args.max_gap <= 0:
         raise ValueError(f"--max-gap must be positive, got {args.max_gap:g}")
-    if _same_path(args.file, args.output) and not args.overwrite:
+    if same_file(args.file, args.output) and not args.overwrite:
         raise ValueError(f"{args.output}: is the input file; choose another output or pass --overwrite")
     if args.report:  # checked before any work: a report must never replace the input or the output
         for other, what in ((args.file, "input"), (args.output, "output")):
-            if _same_path(args.report, other):
+            if same_file(args.report, other):
                 raise ValueError(f"{args.report}: the report would replace the {what} file; choose another name")
         folder = os.path.dirname(os.path.abspath(args.report))
         if not os.path.isdir(folder):
