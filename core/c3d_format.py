@@ -258,7 +258,7 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
         raw_name = bytes(buf[pos + 2:name_end])
         if not all(32 <= b < 127 for b in raw_name):
             raise _fail(path, f"unreadable parameter name at byte {pos} (corrupt parameter section)")
-        name = raw_name.decode("ascii").strip().upper()
+        name = raw_name.decode("ascii").strip()  # case kept for write-back; keys are upper case
         offset_pos = name_end
         next_offset = int(_ints(buf, offset_pos, 1, processor)[0])
         body = offset_pos + 2
@@ -310,12 +310,12 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
         raise _fail(path, "parameter section does not end")
     groups: dict[str, Group] = {}
     for group in groups_by_id.values():
-        groups.setdefault(group.name, group)
+        groups.setdefault(group.name.upper(), group)
     for group_id, param in pending:
         group = groups_by_id.get(group_id)
         if group is None:
             raise _fail(path, f"parameter {param.name!r} belongs to a missing group {group_id}")
-        group.params.setdefault(param.name, param)
+        group.params.setdefault(param.name.upper(), param)
     return groups
 
 

@@ -148,11 +148,11 @@ def read_c3d(path: str | os.PathLike) -> Take:
 
 def _set(group: fmt.Group, param: fmt.Parameter) -> None:
     """Replace or add a parameter, keeping an existing one's description and lock."""
-    old = group.params.get(param.name)
+    old = group.params.get(param.name.upper())
     if old is not None:
         param.description = old.description or param.description
         param.locked = old.locked
-    group.params[param.name] = param
+    group.params[param.name.upper()] = param
 
 
 def _copy_groups(groups: dict[str, fmt.Group]) -> dict[str, fmt.Group]:
@@ -175,7 +175,7 @@ def _chunked_char(group: fmt.Group, base: str, values: list[str]) -> None:
     for k, chunk in enumerate(chunks, start=1):
         param = fmt.char_param(base if k == 1 else f"{base}{k}", chunk)
         param.dims = (param.dims[0], len(chunk))  # always a matrix: one string per point
-        group.params[param.name] = param
+        group.params[param.name.upper()] = param
 
 
 def _template_strings(c3d: fmt.C3DFile | None, base: str) -> list[str]:

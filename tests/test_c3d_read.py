@@ -10,7 +10,7 @@ from core import C3DError, read_c3d
 
 ezc3d = pytest.importorskip("ezc3d")
 
-REAL = data_files("c3d41") + data_files("real_gaps")
+REAL = data_files("c3d41") + data_files("real_gaps") + data_files("gait_pig") + data_files("other_sets")
 FORMATS = data_files("formats")
 # Files where ezc3d 1.7.2 is the one that is wrong or refuses (checked by hand):
 #  - MIPS/SGI byte order: ezc3d raises "MIPS processor type not supported";
@@ -51,13 +51,22 @@ def _compare_with_ezc3d(path):
 @pytest.mark.parametrize("path", REAL, ids=lambda p: p.name)
 def test_real_files_match_ezc3d(path):
     take = _compare_with_ezc3d(path)
-    assert take.units == "mm" and take.rate in (120.0, 175.0)
+    assert take.units in ("mm", "cm", "m") and take.rate > 0
     assert take.source_path and take.source_path.endswith(path.name)
 
 
 def test_real_data_present():
-    data_dir("c3d41")
-    assert len(data_files("c3d41")) == 9 and len(data_files("real_gaps")) == 3
+    """Properties, not counts (the data grows): each folder holds takes, every c3d41 take has the 41
+    markers of the paper's set, and every real_gaps take has gaps."""
+    from core.markerset import CMU41
+
+    for folder in ("c3d41", "real_gaps"):
+        data_dir(folder)
+        assert data_files(folder), f"no C3D files in ../shared/data/{folder}"
+    for path in data_files("c3d41"):
+        assert set(CMU41) <= set(read_c3d(path).labels), path.name
+    for path in data_files("real_gaps"):
+        assert read_c3d(path).missing.any(), path.name
 
 
 @pytest.mark.parametrize("path", [p for p in FORMATS if p.name not in EZC3D_DIFFERS], ids=lambda p: p.name)

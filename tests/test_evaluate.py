@@ -232,7 +232,8 @@ def test_cli_writes_json_and_prints_the_table(c3d41_dir, tmp_path, capsys):
     assert "| single | linear |" in text and "| single | spline |" in text and "every 4th sample" in text
     results = json.loads(out.read_text())
     assert results["config"]["methods"] == ["linear", "spline"]
-    assert sum(t["tested"] for t in results["takes"]) == 2 and len(results["takes"]) == 9
+    assert sum(t["tested"] for t in results["takes"]) == 2
+    assert len(results["takes"]) == len(list(c3d41_dir.glob("*.c3d")))
     assert (tmp_path / "eval.md").read_text().startswith("Evaluation")
 
 
