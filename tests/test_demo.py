@@ -17,12 +17,37 @@ def load_demo():
     return module
 
 
-def test_without_data_it_says_how_to_point_at_a_folder(tmp_path, capsys):
-    code = load_demo().main(["--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out")])
+def test_without_data_it_runs_on_the_sample_take(tmp_path, capsys):
+    """A clone without ../shared: part 2 runs on samples/, every method fills the punched arm."""
+    from core import read_c3d
+
+    demo = load_demo()
+    out = tmp_path / "out"
+    assert demo.main(["--data", str(tmp_path / "nowhere"), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "using the sample take samples/" in captured.out and "Traceback" not in captured.err
+    for method in ("linear", "spline", "rigid", "pca", "datadriven", "auto"):
+        assert f"\n{method:<12}" in captured.out
+    source = read_c3d(demo.SAMPLE)
+    filled = read_c3d(out / f"{demo.SAMPLE.stem}_{demo.KNOWN_PART}_auto.c3d")
+    assert filled.n_frames == source.n_frames and not filled.missing.any()
+    assert (out / "demo_fill.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_without_data_or_sample_it_says_how_to_point_at_a_folder(tmp_path, capsys, monkeypatch):
+    demo = load_demo()
+    monkeypatch.setattr(demo, "SAMPLE", tmp_path / "no_sample.c3d")
+    code = demo.main(["--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out")])
     assert code == 2
     err = capsys.readouterr().err
     assert "make demo DATA=/path/to/folder" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_sample_take_is_small_and_licensed():
+    sample = ROOT / "samples" / "cmu_dribble_shoot_basketball.c3d"
+    assert sample.stat().st_size <= 300_000
+    assert "mocap.cs.cmu.edu" in (ROOT / "samples" / "README.md").read_text()
 
 
 @pytest.mark.slow
