@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .arrays import window_starts
 from .errors import C3DError, MarkerSetError
 from .fill import METHODS, fill
 from .gaps import Gap, find_gaps
@@ -146,13 +147,7 @@ class Placement:
 
 def valid_starts(observed: np.ndarray, n_samples: int, margin: int) -> np.ndarray:
     """Starts ``a`` such that ``observed`` (frames,) is True on [a - margin, a + n_samples + margin)."""
-    frames = observed.shape[0]
-    span = n_samples + 2 * margin
-    if span > frames:
-        return np.zeros(0, dtype=int)
-    counts = np.concatenate([[0], np.cumsum(observed.astype(int))])
-    full = (counts[span:] - counts[:-span]) == span  # window [b, b + span) all observed
-    return np.nonzero(full)[0] + margin
+    return window_starts(observed, n_samples + 2 * margin) + margin
 
 
 def spread_choice(starts: np.ndarray, count: int, rng: np.random.Generator) -> list[int]:

@@ -1,25 +1,36 @@
 """One interface for every fill method: ``fill(take, gaps, method, prior, **options) -> FillResult``.
 
-A method is a function registered by name that fills one gap event::
+A method is a function registered by name, with a frozen dataclass of its options, that fills one
+gap event::
 
-    @register_method("linear")
-    def fill_linear(take, event, prior=None, **options) -> EventFill: ...
+    @dataclass(frozen=True)
+    class SplineOptions:
+        window: int = 3
+
+    @register_method("spline", SplineOptions)
+    def fill_spline(take, event, prior, options: SplineOptions) -> EventFill: ...
 
 It receives the original take (NaN in every gap, never earlier fills, so results do not depend on
 the order of events) and returns values for the event window ``[event.start, event.stop)`` and the
 event's markers. Samples it cannot fill stay NaN and carry a reason. ``fill`` copies values only into
 missing samples, so observed samples are bit-identical to the input whatever a method returns.
+An option no method of the call knows is an error, raised before any work.
 """
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable
 
 import numpy as np
 
+from .confidence import default_confidence, event_confidence
 from .gaps import Gap, GapEvent, find_gaps, group_events
 from .take import Take
+
+__all__ = ["CannotFill", "EventFill", "FillResult", "GapReport", "METHODS", "Method", "default_confidence",
+           "fill", "register_method"]
 
 
 class CannotFill(Exception):
@@ -44,16 +55,67 @@ class EventFill:
     info: dict = field(default_factory=dict)
 
 
-class FillMethod(Protocol):
-    def __call__(self, take: Take, event: GapEvent, prior=None, **options) -> EventFill: ...
+@dataclass(frozen=True)
+class Method:
+    """A registered fill method.
+
+    function: ``function(take, event, prior, options)`` -> EventFill, with ``options`` an instance of
+        ``options`` (a frozen dataclass); without an options class, ``function(take, event, prior)``.
+    delegates: the method runs other methods (``auto``): it also accepts their options and hands
+        each of them the ones it knows (``for_method``), in ``options.passed``.
+    """
+
+    name: str
+    function: Callable[..., EventFill]
+    options: type | None = None
+    delegates: bool = False
+
+    def own_options(self) -> frozenset[str]:
+        return frozenset(f.name for f in fields(self.options) if f.name != "passed") if self.options else frozenset()
+
+    def known_options(self) -> frozenset[str]:
+        """Option names this method accepts (for ``auto``, also those of every other method)."""
+        names = self.own_options()
+        if self.delegates:
+            names |= {n for m in METHODS.values() if not m.delegates for n in m.own_options()}
+        return names
+
+    def parse(self, options: dict) -> Any:
+        """The options instance for a dict of keyword options; ValueError naming any unknown one."""
+        unknown = sorted(set(options) - self.known_options())
+        if unknown:
+            known = ", ".join(sorted(self.known_options())) or "none"
+            raise ValueError(f"unknown option(s) {', '.join(map(repr, unknown))} for fill method "
+                             f"{self.name!r}; known: {known}")
+        if self.options is None:
+            return None
+        own = {k: v for k, v in options.items() if k in self.own_options()}
+        if self.delegates:
+            return self.options(**own, passed={k: v for k, v in options.items() if k not in own})
+        return self.options(**own)
+
+    def run(self, take: Take, event: GapEvent, prior, parsed) -> EventFill:
+        if self.options is None:
+            return self.function(take, event, prior)
+        return self.function(take, event, prior, parsed)
+
+    def __call__(self, take: Take, event: GapEvent, prior=None, **options) -> EventFill:
+        return self.run(take, event, prior, self.parse(options))
 
 
-METHODS: dict[str, FillMethod] = {}
+def for_method(name: str, options: dict) -> dict:
+    """The subset of ``options`` that method ``name`` accepts."""
+    known = METHODS[name].known_options()
+    return {k: v for k, v in options.items() if k in known}
 
 
-def register_method(name: str) -> Callable[[FillMethod], FillMethod]:
-    def decorate(function: FillMethod) -> FillMethod:
-        METHODS[name] = function
+METHODS: dict[str, Method] = {}
+
+
+def register_method(name: str, options: type | None = None, delegates: bool = False) -> Callable:
+    """Decorator registering ``function`` as fill method ``name`` with its options dataclass."""
+    def decorate(function: Callable[..., EventFill]) -> Callable[..., EventFill]:
+        METHODS[name] = Method(name, function, options, delegates)
         return function
 
     return decorate
@@ -89,17 +151,6 @@ class FillResult:
         return [r for r in self.reports if not r.filled]
 
 
-def default_confidence(length: int, rate: float) -> np.ndarray:
-    """Confidence that falls from 1 at the gap's borders towards 0 deep inside long gaps.
-
-    A fill is most trustworthy next to observed data; half-way through a gap of 2 s it is
-    exp(-1) ~ 0.37. Methods with a better estimate (``auto``'s validation error) return their own.
-    """
-    t = np.arange(length)
-    distance = np.minimum(t + 1, length - t) / rate  # seconds to the nearest observed sample
-    return np.exp(-distance)
-
-
 def fill(
     take: Take,
     gaps: list[Gap] | None = None,
@@ -117,7 +168,10 @@ def fill(
     """
     if method not in METHODS:
         raise ValueError(f"unknown fill method {method!r}; known: {', '.join(sorted(METHODS))}")
-    fill_event = METHODS[method]
+    if max_gap is not None and not (max_gap > 0 and math.isfinite(max_gap)):
+        raise ValueError(f"max gap must be a positive number of seconds, got {max_gap!r}")
+    spec = METHODS[method]
+    parsed = spec.parse(options)
     missing = take.missing
     if gaps is None:
         gaps = find_gaps(missing)
@@ -141,7 +195,7 @@ def fill(
             continue
         began = time.perf_counter()
         try:
-            answer = fill_event(take, event, prior=prior, **options)
+            answer = spec.run(take, event, prior, parsed)
             reason = ""
         except CannotFill as error:
             answer, reason = None, str(error)
@@ -164,19 +218,14 @@ def _apply(take: Take, event: GapEvent, answer: EventFill, missing, positions, f
     expected = (event.stop - event.start, len(markers), 3)
     if values.shape != expected:
         raise ValueError(f"method returned shape {values.shape} for an event of shape {expected}")
-    gap_mask = np.zeros(expected[:2], dtype=bool)
-    for gap in event.gaps:
-        gap_mask[gap.start - event.start:gap.stop - event.start, markers.index(gap.marker)] = True
+    gap_mask = event.mask()
     # Only samples that are really missing: a caller's gap list covering observed samples must not
     # let a method overwrite them.
     usable = gap_mask & np.isfinite(values).all(axis=2) & missing[window][:, markers]
     if answer.confidence is not None:
         conf = np.clip(np.asarray(answer.confidence, dtype=np.float64), 0.0, 1.0)
     else:
-        conf = np.zeros(expected[:2])
-        for gap in event.gaps:
-            column = markers.index(gap.marker)
-            conf[gap.start - event.start:gap.stop - event.start, column] = default_confidence(gap.length, take.rate)
+        conf = event_confidence(event, take.rate)
     target = positions[window][:, markers]
     target[usable] = values[usable]
     positions[window, markers] = target

@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .arrays import column_runs
+
 
 @dataclass(frozen=True)
 class Gap:
@@ -13,7 +15,7 @@ class Gap:
     marker: int
     start: int
     stop: int
-    n_frames: int  # frames of the take, to tell edge gaps
+    take_frames: int  # length of the whole take in frames, to tell edge gaps
 
     @property
     def length(self) -> int:
@@ -25,7 +27,7 @@ class Gap:
 
     @property
     def at_end(self) -> bool:
-        return self.stop == self.n_frames
+        return self.stop == self.take_frames
 
     @property
     def is_edge(self) -> bool:
@@ -51,17 +53,20 @@ class GapEvent:
     def markers(self) -> tuple[int, ...]:
         return tuple(sorted({g.marker for g in self.gaps}))
 
+    def mask(self) -> np.ndarray:
+        """(event frames, event markers) bool: True at the event's missing samples."""
+        mask = np.zeros((self.stop - self.start, len(self.markers)), dtype=bool)
+        column = {m: c for c, m in enumerate(self.markers)}
+        for gap in self.gaps:
+            mask[gap.start - self.start:gap.stop - self.start, column[gap.marker]] = True
+        return mask
+
 
 def find_gaps(missing: np.ndarray) -> list[Gap]:
     """Every gap in a (frames, markers) missing mask, ordered by marker then start."""
     missing = np.asarray(missing, dtype=bool)
-    frames, markers = missing.shape
-    padded = np.zeros((markers, frames + 2), dtype=np.int8)
-    padded[:, 1:-1] = missing.T
-    edges = np.diff(padded, axis=1)
-    marker_idx, starts = np.nonzero(edges == 1)
-    _, stops = np.nonzero(edges == -1)
-    return [Gap(int(m), int(a), int(b), frames) for m, a, b in zip(marker_idx, starts, stops)]
+    marker_idx, starts, stops = column_runs(missing)
+    return [Gap(int(m), int(a), int(b), missing.shape[0]) for m, a, b in zip(marker_idx, starts, stops)]
 
 
 def group_events(gaps: list[Gap]) -> list[GapEvent]:

@@ -9,12 +9,10 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .normalise import NormalisationSet, frame_transforms, normalisation_set, normalise, rotate
+from .normalise import NormalisationSet, frame_transforms, normalisation_set, normalise
 from .prior import Prior
 
 MAX_TREES = 4  # trees kept per prior; each holds a float64 copy of its features
@@ -34,53 +32,37 @@ class Index:
     data: np.ndarray | None = None  # full features (float32) for re-ranking when projected
 
 
-def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
-                velocities: Callable[[np.ndarray], np.ndarray] | None = None, velocity_weight: float = 0.0):
-    """Normalised feature vectors and the body frames of ``positions`` (frames, markers, 3).
-
-    Features: the normalised positions of ``feature_cols`` (mm), followed, when ``velocity_weight``
-    > 0, by their heading-rotated velocities times ``velocity_weight`` (seconds, so also mm);
-    ``velocities(frames)`` returns (len(frames), len(feature_cols), 3) velocities in mm/s.
-    """
+def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000):
+    """Normalised feature vectors (float32, the normalised positions of ``feature_cols`` in mm,
+    flattened) and the body frames of ``positions`` (frames, markers, 3)."""
     n = positions.shape[0]
-    width = 3 * len(feature_cols) * (2 if velocity_weight > 0 else 1)
-    out = np.empty((n, width), dtype=np.float32)
+    out = np.empty((n, 3 * len(feature_cols)), dtype=np.float32)
     centres = np.empty((n, 3))
     rotations = np.empty((n, 2))
     for a in range(0, n, chunk):  # chunks bound the float64 temporaries of a million-frame prior
         block = positions[a:a + chunk]
         c, r = frame_transforms(block, nset)
-        f = normalise(block[:, feature_cols], c, r).reshape(len(block), -1)
-        if velocity_weight > 0:
-            v = rotate(velocities(np.arange(a, a + len(block))), r) * velocity_weight
-            f = np.concatenate([f, v.reshape(len(block), -1)], axis=1)
-        out[a:a + chunk] = f
+        out[a:a + chunk] = normalise(block[:, feature_cols], c, r).reshape(len(block), -1)
         centres[a:a + chunk], rotations[a:a + chunk] = c, r
     return out, centres, rotations
 
 
-def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], rate: float | None = None,
-              velocity_weight: float = 0.0, reduce: int | None = None, reduce_above: int = 50_000) -> Index:
+def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], reduce: int | None = None,
+              reduce_above: int = 50_000) -> Index:
     """The (cached) search index of ``prior`` for feature markers ``features``, normalised from ``visible``.
 
-    With ``velocity_weight`` > 0 the features include velocities at resolution ``rate`` (see
-    ``features_of``). For priors of more than ``reduce_above`` frames and features of more than
-    ``reduce`` dimensions, the tree is built over the first ``reduce`` principal components (kd-trees
-    slow down to brute force in ~100 dimensions) and ``query`` re-ranks its candidates exactly.
+    For priors of more than ``reduce_above`` frames and features of more than ``reduce`` dimensions,
+    the tree is built over the first ``reduce`` principal components (kd-trees slow down to brute
+    force in ~100 dimensions) and ``query`` re-ranks its candidates exactly.
     """
     nset = normalisation_set(prior.labels, visible)
-    project = reduce is not None and prior.n_frames > reduce_above and 3 * len(features) * (
-        2 if velocity_weight > 0 else 1) > reduce
-    key = ("index", tuple(features), nset, float(velocity_weight),
-           float(rate or 0) if velocity_weight > 0 else 0.0, reduce if project else None)
+    project = reduce is not None and prior.n_frames > reduce_above and 3 * len(features) > reduce
+    key = ("index", tuple(features), nset, reduce if project else None)
     cache: OrderedDict = prior.cache.setdefault("trees", OrderedDict())
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
-    cols = prior.indices(features)
-    velocities = (lambda frames: prior.motion(frames, cols, rate)[1]) if velocity_weight > 0 else None
-    data, centres, rotations = features_of(prior.positions, cols, nset, velocities=velocities,
-                                           velocity_weight=velocity_weight)
+    data, centres, rotations = features_of(prior.positions, prior.indices(features), nset)
     basis = mean = None
     full = None
     if project:

@@ -14,11 +14,12 @@ so that it reaches the banded solver's minimum. It also handles the non-quadrati
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 from scipy.linalg import solveh_banded
 
+from .arrays import dilate
 from .energy import Problem, band_matvec, bands, energy, rhs
 
 
@@ -69,7 +70,7 @@ def _descend(x: np.ndarray, problem: Problem, energy_fn, tol: float, max_iter: i
             # Scheduling: the highest-cost frames and their neighbours (reached by the derivatives).
             threshold = np.quantile(cost[unknown_frames], 1.0 - schedule)
             chosen = (cost >= threshold) & unknown_frames
-            chosen = np.convolve(chosen, np.ones(5), mode="same") > 0
+            chosen = dilate(chosen, 2)
             direction = np.where(chosen[:, None, None], direction, 0.0)
         slope = float((grad * direction).sum())
         if slope >= 0 or not np.isfinite(slope) or slope == 0.0:
@@ -152,14 +153,3 @@ def solve_gradient(problem: Problem, coarse_targets: Callable[[int], tuple[np.nd
     else:
         start = problem.start()
     return _descend(start, problem, energy_fn, tol, max_iter, schedule, history)
-
-
-def solve(problem: Problem, solver: str = "banded", **options) -> np.ndarray:
-    if solver == "banded":
-        return solve_banded(problem)
-    if solver == "gradient":
-        return solve_gradient(problem, **options)
-    raise ValueError(f"unknown solver {solver!r}; known: banded, gradient")
-
-
-SOLVERS: Sequence[str] = ("banded", "gradient")

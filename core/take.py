@@ -48,13 +48,25 @@ class Take:
     def n_markers(self) -> int:
         return self.positions.shape[1]
 
+    def __setattr__(self, name, value) -> None:
+        if name == "positions":  # a new positions array invalidates the cached missing mask
+            self.__dict__.pop("_missing", None)
+        super().__setattr__(name, value)
+
     @property
     def missing(self) -> np.ndarray:
-        """(frames, markers) bool: True where a sample is missing."""
-        # One pass per coordinate: 4.5x faster than .any(axis=2) over the length-3 axis (72,000 x 41
-        # samples: 8.6 ms against 39.3 ms, medians); methods call this once per gap event.
-        p = self.positions
-        return np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
+        """(frames, markers) bool, read-only: True where a sample is missing.
+
+        Computed once per take (methods ask for it once per gap event) and recomputed when
+        ``positions`` is replaced; positions changed in place are not seen: use ``with_positions``.
+        """
+        cached = self.__dict__.get("_missing")
+        if cached is None:
+            p = self.positions  # one pass per coordinate: several times faster than .any(axis=2)
+            cached = np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
+            cached.flags.writeable = False
+            self.__dict__["_missing"] = cached
+        return cached
 
     @property
     def duration(self) -> float:

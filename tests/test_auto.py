@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.fill import METHODS, CannotFill, EventFill, fill
+from core.fill import METHODS, CannotFill, EventFill, Method, fill
 from core.gaps import Gap, GapEvent, find_gaps
 from core.methods import auto
 from core.methods._support import empty_answer, event_gaps, rows
@@ -97,8 +97,8 @@ def classic(*names):
 
 
 def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
-    monkeypatch.setitem(METHODS, "shift1", shifted_linear(1.0))
-    monkeypatch.setitem(METHODS, "shift10", shifted_linear(10.0))
+    monkeypatch.setitem(METHODS, "shift1", Method("shift1", shifted_linear(1.0)))
+    monkeypatch.setitem(METHODS, "shift10", Method("shift10", shifted_linear(10.0)))
     truth = linear_noisy_case()
     exact = truth.with_positions(truth.positions.copy())
     exact.positions[:, 0] = np.array([100.0, -50.0, 900.0]) + np.array([400.0, 250.0, -30.0]) * (
@@ -178,7 +178,7 @@ def test_find_trials_are_nearby_disjoint_and_observed():
 
 
 def test_failing_candidate_is_reported_and_skipped(monkeypatch):
-    monkeypatch.setitem(METHODS, "refuses", refuses)
+    monkeypatch.setitem(METHODS, "refuses", Method("refuses", refuses))
     truth = linear_noisy_case()
     punched, gaps = punch(truth, 0, 300, 330)
     result = fill(punched, gaps=gaps, method="auto", candidates=("refuses", "linear"))

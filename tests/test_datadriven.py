@@ -98,19 +98,3 @@ def test_marker_with_nothing_to_learn_from_is_left_missing_and_the_rest_filled(t
     x_gaps = [r for r in result.reports if r.marker == "X"]
     assert x_gaps and not any(r.filled for r in x_gaps)
     assert all("no prior frames" in r.reason for r in x_gaps)
-
-
-def test_polar_kabsch_matches_the_svd_solution():
-    from core.methods.datadriven import _kabsch
-
-    rng = np.random.default_rng(0)
-    src, dst = rng.normal(0, 100, (200, 4, 3)), rng.normal(0, 100, (200, 4, 3))
-    src[3] = 0.0  # degenerate fit: must stay finite
-    r, t = _kabsch(src, dst)
-    cs, cd = src.mean(1, keepdims=True), dst.mean(1, keepdims=True)
-    u, _, vt = np.linalg.svd(np.einsum("nmi,nmj->nij", src - cs, dst - cd))
-    u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]
-    want = (u @ vt).transpose(0, 2, 1)
-    ok = np.arange(200) != 3
-    assert np.allclose(r[ok], want[ok], atol=1e-9) and np.isfinite(r).all() and np.isfinite(t).all()
-    assert np.allclose(np.linalg.det(r), 1.0)

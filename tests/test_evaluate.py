@@ -8,7 +8,7 @@ import pytest
 
 from conftest import data_dir
 from core import evaluate as ev
-from core.fill import METHODS, EventFill
+from core.fill import METHODS, EventFill, Method
 from core.markerset import CMU41, SCENARIOS
 from core.methods._support import empty_answer, event_gaps, rows
 from core.take import Take
@@ -54,8 +54,8 @@ def half_filler(take, event, prior=None, **options):
 
 @pytest.fixture
 def fake_methods(monkeypatch):
-    monkeypatch.setitem(METHODS, "offset5", offset_linear)
-    monkeypatch.setitem(METHODS, "half", half_filler)
+    monkeypatch.setitem(METHODS, "offset5", Method("offset5", offset_linear))
+    monkeypatch.setitem(METHODS, "half", Method("half", half_filler))
 
 
 def test_resample_integer_ratio_keeps_every_kth_sample():
@@ -168,7 +168,7 @@ def test_leave_one_out_prior_never_contains_the_tested_take(monkeypatch):
         seen.append((take.source_path, prior))
         return offset_linear(take, event)
 
-    monkeypatch.setitem(METHODS, "spy", spy)
+    monkeypatch.setitem(METHODS, "spy", Method("spy", spy))
     built = []
 
     def fake_build(others):
@@ -199,7 +199,7 @@ def test_leave_one_out_with_the_real_prior_builder(monkeypatch):
         seen.append((take.source_path, [s["path"] for s in prior.sources], prior.n_frames))
         return offset_linear(take, event)
 
-    monkeypatch.setitem(METHODS, "spy", spy)
+    monkeypatch.setitem(METHODS, "spy", Method("spy", spy))
     ev.evaluate(takes, ["spy"], scenarios=["left_arm"], lengths=[1.0], per_take=1,
                 build_prior=prior_module.build_prior, prior_methods={"spy"})
     assert len(seen) == 3

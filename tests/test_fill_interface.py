@@ -101,13 +101,28 @@ def test_progress_can_cancel():
     assert result.reports[1].reason == "cancelled"
 
 
-@pytest.mark.parametrize("method", ["linear", "spline", "rigid", "pca"])
-def test_unknown_options_do_not_crash(method):
+@pytest.mark.parametrize("method", ["linear", "spline", "rigid", "pca", "datadriven", "auto"])
+def test_unknown_options_are_rejected_before_any_work(method):
     positions = _take(markers=5).positions.copy()
     positions[10:20, 0] = np.nan
-    result = fill(_take(markers=5).with_positions(positions), method=method, some_future_option=3)
-    assert result.reports[0].filled, result.reports[0].reason
-    np.testing.assert_allclose(result.positions[10:20, 0], _take(markers=5).positions[10:20, 0], atol=1e-6)
+    with pytest.raises(ValueError, match="unknown option.*'some_future_option'.*" + method):
+        fill(_take(markers=5).with_positions(positions), method=method, some_future_option=3)
+
+
+def test_options_of_another_method_are_rejected_but_auto_passes_them_on():
+    positions = _take(markers=5).positions.copy()
+    positions[10:20, 0] = np.nan
+    take = _take(markers=5).with_positions(positions)
+    with pytest.raises(ValueError, match="'damping'"):
+        fill(take, method="pca", damping=None)
+    result = fill(take, method="auto", candidates=("spline",), damping=None, window=2)
+    assert result.reports[0].filled
+
+
+def test_max_gap_must_be_a_positive_number():
+    for bad in (float("nan"), 0.0, -1.0, float("inf")):
+        with pytest.raises(ValueError, match="max gap"):
+            fill(_take(), method="linear", max_gap=bad)
 
 
 def test_gaps_over_observed_samples_never_overwrite_them():
@@ -116,7 +131,7 @@ def test_gaps_over_observed_samples_never_overwrite_them():
     take = _take()
     positions = take.positions.copy()
     positions[12:15, 0] = np.nan
-    gap = Gap(0, 10, 20, take.n_frames)  # claims more than is missing
+    gap = Gap(0, 10, 20, take_frames=take.n_frames)  # claims more than is missing
     result = fill(take.with_positions(positions), gaps=[gap], method="linear")
     assert np.array_equal(result.positions[[10, 11, 15, 16, 17, 18, 19], 0], positions[[10, 11, 15, 16, 17, 18, 19], 0])
     assert result.filled[:, 0].sum() == 3 and result.reports[0].filled

@@ -100,7 +100,7 @@ def test_pca_beats_linear_on_real_takes_for_half_second_single_marker_gaps(c3d41
                 continue
             positions = take.positions.copy()
             positions[start:start + length, marker] = np.nan
-            gap = [Gap(marker, start, start + length, take.n_frames)]
+            gap = [Gap(marker, start, start + length, take_frames=take.n_frames)]
             for method in errors:
                 got = fill(take.with_positions(positions), gaps=gap, method=method).positions
                 errors[method].append(np.linalg.norm(got[start:start + length, marker] - truth, axis=1).mean())

@@ -4,7 +4,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from core.fill import fill
-from core.methods._support import kabsch
 from core.methods.rigid import choose_donors, rank_donors
 from core.gaps import Gap
 from core.take import Take
@@ -63,7 +62,7 @@ def test_unknown_marker_set_donors_by_distance_variance():
     ranked = rank_donors(take, 0)
     assert set(ranked[:4]) == {1, 2, 3, 4}
     assert not set(ranked) & {5, 6, 7}  # wobbly markers exceed the distance-std limit
-    assert choose_donors(take, Gap(0, 10, 20, take.n_frames), 3) == ranked[:3]
+    assert choose_donors(take, Gap(0, 10, 20, take_frames=take.n_frames), 3) == ranked[:3]
 
 
 def test_cmu41_segment_mates_come_first():
@@ -71,18 +70,6 @@ def test_cmu41_segment_mates_come_first():
     take = _rigid_take(frames=80, extra_wobbly=1, labels=labels)
     ranked = rank_donors(take, 0)  # LKNE: mates LSHN and LANK (shank), then the rigid rest
     assert {take.labels[j] for j in ranked[:2]} == {"LSHN", "LANK"}
-
-
-def test_kabsch_returns_proper_rotations_for_reflected_points():
-    rng = np.random.default_rng(0)
-    source = rng.normal(size=(6, 3))
-    target = source * [1, 1, -1]  # a mirror image: the best proper rotation is not a reflection
-    rotation, _ = kabsch(source, target)
-    assert np.isclose(np.linalg.det(rotation), 1.0)
-    r = Rotation.random(random_state=1).as_matrix()
-    rotation, translation = kabsch(source, source @ r.T + [1, 2, 3])
-    np.testing.assert_allclose(rotation, r, atol=1e-12)
-    np.testing.assert_allclose(translation, [1, 2, 3], atol=1e-12)
 
 
 def test_unlabelled_points_are_never_donors():

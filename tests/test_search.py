@@ -44,14 +44,6 @@ def test_trees_are_cached_per_subset():
     assert len(prior.cache["trees"]) == MAX_TREES
 
 
-def test_velocity_features_extend_the_feature_vector():
-    prior = build_prior([synthetic_take(n=200, seed=1)])
-    visible = tuple(CMU41)
-    plain = get_index(prior, visible[:4], visible)
-    with_v = get_index(prior, visible[:4], visible, rate=120.0, velocity_weight=0.1)
-    assert plain.tree.m == 12 and with_v.tree.m == 24
-
-
 def test_projected_index_and_strided_search_find_exact_frames():
     from core.search import query_window
 

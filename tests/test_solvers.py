@@ -30,7 +30,7 @@ def test_gradient_descent_reaches_the_banded_energy_synthetic():
 
 
 def _real_problem(take, marker_names, start, length, **options):
-    from core.methods.datadriven import event_problem
+    from core.methods.datadriven import DataDrivenOptions, event_problem
 
     positions = take.positions.copy()
     cols = take.indices(marker_names)
@@ -39,7 +39,7 @@ def _real_problem(take, marker_names, start, length, **options):
     mask = np.zeros(punched.missing.shape, bool)
     mask[start:start + length, cols] = True
     event = group_events(find_gaps(mask))[0]
-    return event_problem(punched, event, None, **options)
+    return event_problem(punched, event, None, DataDrivenOptions(**options))
 
 
 @pytest.mark.parametrize("markers,length", [(("LUPA", "LELB", "LFRM", "LWRA", "LWRB", "LFIN"), 60),

@@ -44,11 +44,13 @@ mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..fill import METHODS, CannotFill, EventFill, default_confidence, register_method
+from ..arrays import window_starts
+from ..confidence import event_confidence
+from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import GapEvent, find_gaps, group_events
 from ..take import Take
 
@@ -93,23 +95,6 @@ class Trial:
     hi: int
 
 
-def _pattern(event: GapEvent) -> np.ndarray:
-    """(event frames, event markers) bool: the event's missing samples."""
-    mask = np.zeros((event.stop - event.start, len(event.markers)), dtype=bool)
-    column = {m: c for c, m in enumerate(event.markers)}
-    for gap in event.gaps:
-        mask[gap.start - event.start:gap.stop - event.start, column[gap.marker]] = True
-    return mask
-
-
-def _all_observed_windows(observed: np.ndarray, width: int) -> np.ndarray:
-    """Starts b with observed[b:b + width] all True."""
-    if width > observed.size or width <= 0:
-        return np.zeros(0, dtype=int)
-    counts = np.concatenate([[0], np.cumsum(observed, dtype=np.int64)])
-    return np.flatnonzero(counts[width:] - counts[:-width] == width)
-
-
 def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
                 margin: int | None = None) -> list[Trial]:
     """Up to ``count`` non-overlapping windows of ``span`` samples, closest to the event first, where
@@ -124,7 +109,7 @@ def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
     before = 0 if at_start else margin
     after = 0 if at_end else margin
     observed = ~take.missing[:, list(event.markers)].any(axis=1)
-    starts = _all_observed_windows(observed, before + span + after) + before
+    starts = window_starts(observed, before + span + after) + before
     if at_start:  # the crop starts at the trial; keep the real event out of it
         starts = starts[starts >= event.stop]
     if at_end:
@@ -144,7 +129,7 @@ def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
 def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[np.ndarray | None, str]:
     """A candidate's positions for the event window (NaN where unfilled), or None and why."""
     try:
-        answer = METHODS[name](take, event, prior=prior, **options)
+        answer = METHODS[name](take, event, prior=prior, **for_method(name, options))
     except CannotFill as error:
         return None, str(error)
     except Exception as error:  # a candidate's failure must not stop auto; it is reported
@@ -222,7 +207,7 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
     """Find trial windows for the event (shortening them when none fits) and fill them with every
     candidate."""
     options = options or {}
-    pattern = _pattern(event)
+    pattern = event.mask()
     span = pattern.shape[0]
     notes: list[str] = []
     found = find_trials(take, event, span, trials)
@@ -327,17 +312,32 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
     return out, source, weights
 
 
-@register_method("auto")
-def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: int = TRIALS,
-              mode: str = "blend", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
+@dataclass(frozen=True)
+class AutoOptions:
+    """candidates: method names (default ``CANDIDATES``); trials: validation windows; mode: one of
+    ``MODES``; confidence_scale: mm of validation error at which confidence is exp(-1); passed: the
+    candidates' own options, each handed the ones it accepts."""
+
+    candidates: tuple[str, ...] | None = None
+    trials: int = TRIALS
+    mode: str = "blend"
+    confidence_scale: float = CONFIDENCE_SCALE_MM
+    passed: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"unknown auto mode {self.mode!r}; known: {', '.join(MODES)}")
+
+
+@register_method("auto", AutoOptions, delegates=True)
+def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
-    if mode not in MODES:
-        raise ValueError(f"unknown auto mode {mode!r}; known: {', '.join(MODES)}")
-    names = [n for n in (candidates or CANDIDATES) if n in METHODS and n != "auto"]
+    mode, trials, options, confidence_scale = opts.mode, opts.trials, opts.passed, opts.confidence_scale
+    names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
     labels = [take.labels[m] for m in event.markers]
-    pattern = _pattern(event)
+    pattern = event.mask()
     span, n_markers = pattern.shape
     check = self_validate(take, event, names, trials, prior, options)
     notes = check.notes
@@ -360,6 +360,7 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
 
     out, source, weights = combine(pattern, names, scores, ranking, answer, mode)
     confidence = np.zeros(pattern.shape)
+    unvalidated = 0.5 * event_confidence(event, take.rate)  # fill's default shape, halved
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
@@ -373,13 +374,8 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
                 else:
                     profile = np.full(span, measured[c, j])
                 confidence[rows_c, j] = np.exp(-profile[rows_c] / confidence_scale)
-            else:
-                # No validation of this candidate here: fill's default shape, halved.
-                shape = np.zeros(span)
-                for gap in event.gaps:
-                    if gap.marker == event.markers[j]:
-                        shape[gap.start - event.start:gap.stop - event.start] = 0.5 * default_confidence(gap.length, take.rate)
-                confidence[rows_c, j] = shape[rows_c]
+            else:  # no validation of this candidate here
+                confidence[rows_c, j] = unvalidated[rows_c, j]
     # Per marker: the methods whose values it holds, the dominant one first (blend weight >= 10 %).
     choice = {}
     for j, label in enumerate(labels):

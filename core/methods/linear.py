@@ -10,7 +10,7 @@ from ._support import EDGE_REASON, empty_answer, event_gaps, rows
 
 
 @register_method("linear")
-def fill_linear(take: Take, event: GapEvent, prior=None, **options) -> EventFill:
+def fill_linear(take: Take, event: GapEvent, prior=None) -> EventFill:
     """Interpolate each gap from the observed samples just before and just after it.
 
     Edge gaps (no sample on one side) are left missing with a reason.

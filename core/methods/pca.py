@@ -40,12 +40,16 @@ Confidence per sample: from the reconstruction's error on the bordering observed
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..fill import EventFill, default_confidence, register_method
+from ..arrays import distance_statistics
+from ..confidence import event_confidence
+from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..take import Take
-from ._support import empty_answer, statistic_frames
+from ._support import empty_answer
 
 SIGMA = 200.0  # mm, the paper's weight scale
 MM_WEIGHT = 0.02  # weight of the missing marker's own columns
@@ -62,12 +66,8 @@ CONFIDENCE_SCALE_MM = 20.0
 
 def mean_distances(positions: np.ndarray, marker: int) -> np.ndarray:
     """Mean distance (mm) over frames from ``marker`` to every marker, NaN where never both visible."""
-    positions = positions[statistic_frames(len(positions))]
-    d = np.sqrt(np.square(positions - positions[:, marker:marker + 1]).sum(axis=2))
-    seen = np.isfinite(d)
-    count = seen.sum(axis=0)
-    total = np.where(seen, d, 0.0).sum(axis=0)
-    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    mean, _, count = distance_statistics(positions, marker)
+    return np.where(count > 0, mean, np.nan)
 
 
 def principal_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,17 +163,35 @@ def _donors(take: Take, visible: np.ndarray, marker: int, frames: np.ndarray, di
     return np.flatnonzero(keep)
 
 
-@register_method("pca")
-def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_weight: float = MM_WEIGHT,
-             distal_threshold: float = DISTAL_THRESHOLD, min_cum_sv: float = MIN_CUM_SV, join: bool = True,
-             transform: str = "lstsq", **options) -> EventFill:
+@dataclass(frozen=True)
+class PcaOptions:
+    """The published parameters (module docstring), ``join`` the continuous join to the data and
+    ``transform`` "lstsq" or "published"."""
+
+    sigma: float = SIGMA
+    mm_weight: float = MM_WEIGHT
+    distal_threshold: float = DISTAL_THRESHOLD
+    min_cum_sv: float = MIN_CUM_SV
+    join: bool = True
+    transform: str = "lstsq"
+
+    def __post_init__(self) -> None:
+        if self.transform not in TRANSFORMS:
+            raise ValueError(f"pca transform must be one of {', '.join(TRANSFORMS)}, got {self.transform!r}")
+
+
+@register_method("pca", PcaOptions)
+def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFill:
     """Fill each marker of the event from the other markers by the take's own PCA (see module docstring)."""
+    sigma, mm_weight, distal_threshold = options.sigma, options.mm_weight, options.distal_threshold
+    min_cum_sv, join, transform = options.min_cum_sv, options.join, options.transform
     positions = take.positions
     visible = ~take.missing
     out = empty_answer(event)
     reasons: dict[int, str] = {}
     border_error: dict[str, float] = {}
     confidence = np.zeros(out.shape[:2])
+    fallback_confidence = event_confidence(event, take.rate)
     window = np.arange(event.start, event.stop)
     for column, marker in enumerate(event.markers):
         frames = window[~visible[window, marker]]  # this marker's missing frames in the event
@@ -209,10 +227,7 @@ def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_w
             expected = ERROR_PER_BORDER_ERROR * np.linalg.norm(error, axis=1).mean()
             confidence[frames - event.start, column] = np.exp(-expected / CONFIDENCE_SCALE_MM)
         else:
-            for gap in event.gaps:
-                if gap.marker == marker:
-                    confidence[gap.start - event.start:gap.stop - event.start, column] = \
-                        default_confidence(gap.length, take.rate)
+            confidence[:, column] = fallback_confidence[:, column]
         if join and len(borders):
             # Linear in time between the nearest border on each side (constant beyond the last one).
             correction = np.stack([np.interp(frames, borders, error[:, axis]) for axis in range(3)], axis=1)

@@ -22,13 +22,16 @@ really rigid report lower confidence.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from ..arrays import distance_statistics, kabsch
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..markerset import SEGMENTS
 from ..take import Take
-from ._support import empty_answer, event_gaps, kabsch, rows, statistic_frames
+from ._support import empty_answer, event_gaps, rows
 
 DONORS = 3
 MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
@@ -44,14 +47,7 @@ def segment_mates(label: str) -> set[str]:
 
 def distance_std(positions: np.ndarray, marker: int) -> np.ndarray:
     """Std (mm) over frames of the distance from ``marker`` to every marker; inf if seen together < 3 times."""
-    positions = positions[statistic_frames(len(positions))]
-    d = np.sqrt((np.square(positions - positions[:, marker:marker + 1])).sum(axis=2))
-    seen = np.isfinite(d)
-    count = seen.sum(axis=0)
-    d0 = np.where(seen, d, 0.0)
-    mean = d0.sum(axis=0) / np.maximum(count, 1)
-    var = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
-    std = np.sqrt(var)
+    _, std, count = distance_statistics(positions, marker)
     std[count < 3] = np.inf
     std[marker] = np.inf
     return std
@@ -112,10 +108,20 @@ def _carry(take: Take, marker: int, donors: list[int], references: np.ndarray, f
     return np.mean(values, axis=0), np.mean(residuals, axis=0)
 
 
-@register_method("rigid")
-def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, max_std: float = MAX_STD,
-               references: int = REFERENCES, **options) -> EventFill:
+@dataclass(frozen=True)
+class RigidOptions:
+    """donors: markers per fit (at least 3); max_std: mm, distance std above which a marker is no
+    donor (segment mates excepted); references: reference frames per side."""
+
+    donors: int = DONORS
+    max_std: float = MAX_STD
+    references: int = REFERENCES
+
+
+@register_method("rigid", RigidOptions)
+def fill_rigid(take: Take, event: GapEvent, prior, options: RigidOptions) -> EventFill:
     """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
+    donors, max_std, references = options.donors, options.max_std, options.references
     out = empty_answer(event)
     confidence = np.zeros(out.shape[:2])
     reasons: dict[int, str] = {}

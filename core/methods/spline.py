@@ -18,6 +18,8 @@ undamped 8.19/17.58/36.54/78.74. (A global blend of spline and line by gap lengt
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 
@@ -57,12 +59,23 @@ def damped_hermite(p0, p1, v0, v1, t: np.ndarray, duration: float, tau: float | 
     return p0 + chord * t[:, None] + (v0 - chord) * g0[:, None] + (v1 - chord) * g1[:, None]
 
 
-@register_method("spline")
-def fill_spline(take: Take, event: GapEvent, prior=None, window: int = WINDOW, span: float = SPAN,
-                damp_after: float = DAMP_AFTER, damping: float | None = DAMPING, **options) -> EventFill:
+@dataclass(frozen=True)
+class SplineOptions:
+    """window: observed samples each side; span: seconds the window may reach; damp_after: gaps up to
+    this many seconds get the plain cubic; damping: s², None for the undamped spline."""
+
+    window: int = WINDOW
+    span: float = SPAN
+    damp_after: float = DAMP_AFTER
+    damping: float | None = DAMPING
+
+
+@register_method("spline", SplineOptions)
+def fill_spline(take: Take, event: GapEvent, prior, options: SplineOptions) -> EventFill:
     """Fill each interior gap with a windowed cubic spline, relaxing to a line over long gaps."""
-    window = max(1, int(window))
-    span_samples = max(window, int(round(span * take.rate)))
+    window = max(1, int(options.window))
+    damping, damp_after = options.damping, options.damp_after
+    span_samples = max(window, int(round(options.span * take.rate)))
     out = empty_answer(event)
     reasons: dict[int, str] = {}
     for column, gap in event_gaps(event):

@@ -1,0 +1,61 @@
+"""Shared array helpers: runs, windows, dilation, distance statistics, Kabsch."""
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from core.arrays import column_runs, dilate, distance_statistics, kabsch, runs, window_starts
+
+
+def test_runs_and_column_runs():
+    mask = np.array([1, 1, 0, 1, 0, 0, 1], bool)
+    starts, stops = runs(mask)
+    assert starts.tolist() == [0, 3, 6] and stops.tolist() == [2, 4, 7]
+    cols, starts, stops = column_runs(np.stack([mask, ~mask], axis=1))
+    assert cols.tolist() == [0, 0, 0, 1, 1] and starts.tolist() == [0, 3, 6, 2, 4] and stops.tolist() == [2, 4, 7, 3, 6]
+
+
+def test_window_starts():
+    ok = np.array([1, 1, 1, 0, 1, 1], bool)
+    assert window_starts(ok, 2).tolist() == [0, 1, 4]
+    assert window_starts(ok, 3).tolist() == [0]
+    assert window_starts(ok, 7).size == 0 and window_starts(ok, 0).size == 0
+
+
+def test_dilate_matches_a_convolution_and_handles_short_masks():
+    rng = np.random.default_rng(0)
+    mask = rng.random(200) < 0.05
+    want = np.convolve(mask.astype(int), np.ones(7, int), mode="same") > 0
+    assert np.array_equal(dilate(mask, 3), want)
+    assert dilate(np.array([False, True, False]), 5).tolist() == [True, True, True]
+
+
+def test_distance_statistics_over_frames_seen_together():
+    positions = np.zeros((4, 2, 3))
+    positions[:, 1, 0] = [10.0, 12.0, np.nan, 14.0]
+    mean, std, count = distance_statistics(positions, 0)
+    assert count.tolist() == [4, 3] and np.isclose(mean[1], 12.0) and np.isclose(std[1], np.sqrt(8 / 3))
+
+
+def test_kabsch_returns_proper_rotations_for_reflected_points():
+    rng = np.random.default_rng(0)
+    source = rng.normal(size=(6, 3))
+    target = source * [1, 1, -1]  # a mirror image: the best proper rotation is not a reflection
+    rotation, _ = kabsch(source, target)
+    assert np.isclose(np.linalg.det(rotation), 1.0)
+    r = Rotation.random(random_state=1).as_matrix()
+    rotation, translation = kabsch(source, source @ r.T + [1, 2, 3])
+    np.testing.assert_allclose(rotation, r, atol=1e-12)
+    np.testing.assert_allclose(translation, [1, 2, 3], atol=1e-12)
+
+
+def test_polar_kabsch_matches_the_svd_solution():
+    rng = np.random.default_rng(0)
+    src, dst = rng.normal(0, 100, (200, 4, 3)), rng.normal(0, 100, (200, 4, 3))
+    src[3] = 0.0  # degenerate fit: must stay finite
+    r, t = kabsch(src, dst)
+    cs, cd = src.mean(1, keepdims=True), dst.mean(1, keepdims=True)
+    u, _, vt = np.linalg.svd(np.einsum("nmi,nmj->nij", src - cs, dst - cd))
+    u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]
+    want = (u @ vt).transpose(0, 2, 1)
+    ok = np.arange(200) != 3
+    assert np.allclose(r[ok], want[ok], atol=1e-9) and np.isfinite(r).all() and np.isfinite(t).all()
+    assert np.allclose(np.linalg.det(r), 1.0)
