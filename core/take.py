@@ -97,9 +97,7 @@ def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float
     wherever the key is still the one ``reference`` gave (``float32(reference * key_scale)``).
 
     Blender stores keys in float32 and in other units than the file, so key / key_scale is only
-    within an ulp of the file's value (measured on real_gaps/squat.c3d at 1 mm -> 0.001 m: 5.0 % of
-    the observed samples off by up to 6.1e-5 mm even with the division in float64). Samples whose key
-    was not edited get the file's value back bit-identically; edited keys, fills and missing samples
+    within an ulp of the file's value (docs/measurements.md). Samples whose key was not edited get the file's value back bit-identically; edited keys, fills and missing samples
     keep ``positions``.
     """
     positions = np.asarray(positions, dtype=np.float64)

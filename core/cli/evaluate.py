@@ -8,10 +8,8 @@ from pathlib import Path
 
 QUICK_TAKES = 2
 QUICK_PLACEMENTS = 1
-# Placements per take, scenario and length by default. Measured on the 2-core development machine
-# (shared with other jobs): the whole grid for all six methods took 267 s with one placement and
-# 244 s with two (load 2-4), 302-347 s with three (load 1-4), well within 15 minutes; auto costs
-# about 4x the other methods together (3 trials + the fill). --quick: 22-24 s.
+# Placements per take, scenario and length by default: the whole grid stays well within 15 minutes
+# on a 2-core machine (docs/measurements.md).
 PLACEMENTS = 3
 
 

@@ -16,26 +16,23 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
   that marker (a candidate that left any of its trial samples unfilled ranks last);
 - ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
 Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
-marker's ranking. Measured on c3d41 at 30 Hz (one seeded placement per take, scenario and length,
-seed 0), the blend was better than picking one: geometric mean of auto / best single method over
-the 28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` and ``event``
-(seed 1: 1.06 against 1.11 and 1.05, before ``CALIBRATION``).
+marker's ranking.
 
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; such
 shortened trials only rule out candidates that fail them, and the others are used in the fixed
-fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker: measured better than
-extrapolating, see ``by_fallback``); when even that fails the candidates are used in that order.
+fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker); when even that fails the
+candidates are used in that order.
 
-Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a measured
-preference, see there); diagnostics and confidence use the errors as measured.
+Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a prior
+preference); diagnostics and confidence use the errors as measured. The measurements behind
+``FALLBACK``, ``GROWTH``, ``CALIBRATION``, ``BLEND_POWER``, the blend and the pooling:
+docs/measurements.md.
 
 Confidence per filled sample is ``exp(-e / confidence_scale)`` with ``e`` the chosen candidate's
 validation error in mm at the same position of the gap (averaged over the trials), so 2 cm of
 expected error gives 0.37 with the default 20 mm scale. Errors of shortened trials are extrapolated
-to the event's length as ``error * (event length / trial length) ** GROWTH[method]`` (growth rates
-measured on the evaluation: interpolators degrade faster with length than model-based methods);
-without any trial, ``fill``'s default distance-to-border confidence is halved.
+to the event's length as ``error * (event length / trial length) ** GROWTH[method]``; without any trial, ``fill``'s default distance-to-border confidence is halved.
 
 Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> methods holding its values, dominant
 first), ``auto_weights`` (marker -> blend weights), ``auto_validation_mm`` (method ->
@@ -55,11 +52,7 @@ from ..gaps import GapEvent, find_gaps, group_events
 from ..take import Take
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
-# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz. Events
-# of several markers: mean error over its 28 cells datadriven 8.9, pca 13.8, spline 20.5, linear
-# 22.6 cm; rigid (7.5 cm over the samples it fills, but it leaves most body-part samples unfilled)
-# before the interpolators. One marker (the ``single`` row, 0.5/1/2/4 s): rigid 0.69/0.98/1.28/1.19,
-# pca 0.63/0.99/1.48/2.14, datadriven 1.22/1.41/1.80/2.00 cm.
+# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
 FALLBACK = ("datadriven", "pca", "rigid", "spline", "linear")
 FALLBACK_SINGLE = ("rigid", "pca", "datadriven", "spline", "linear")
 TRIALS = 3
@@ -67,22 +60,14 @@ TRIAL_MARGIN_SECONDS = 0.25
 MIN_TRIAL_SECONDS = 0.25
 CONFIDENCE_SCALE_MM = 20.0
 # How each method's error grows with gap length, error ~ length**g, used only to extrapolate
-# shortened trials to the event's length: medians of log(true error / trial error) / log(length
-# ratio) over the c3d41 events (30 Hz, two seeds) whose trials had to be shortened. Interpolators
-# fall behind the model-based methods on long gaps; the data-driven fill does relatively better on
-# the event than in short trials squeezed into the rest of a short take (hence its negative rate).
+# shortened trials to the event's length.
 GROWTH = {"linear": 0.85, "spline": 1.3, "rigid": 0.7, "pca": 0.0, "datadriven": -0.2}
 DEFAULT_GROWTH = 0.5
-# Ranking and blend weights use validation errors multiplied by these: a measured prior preference.
-# With three short trials the errors are noisy, and on c3d41 (30 Hz, one placement per take,
-# scenario and length, seeds 0 and 1) auto chose the data-driven fill, the best single method for
-# body parts, too rarely: 0.65 (with GROWTH) moved the geometric mean of auto / best single method over the 28
-# cells from 0.98 to 0.94 (seed 0) and from 1.07 to 1.00 (seed 1); cells worse than 1.05 x best
-# from 8 to 2 and from 13 to 8. Re-measure when a candidate changes.
+# Ranking and blend weights use validation errors multiplied by these: a prior preference (three
+# short trials give noisy errors). Re-measure when a candidate changes.
 CALIBRATION = {"datadriven": 0.65}
 MODES = ("blend", "marker", "event")
-# blend weights error ** -BLEND_POWER: measured on c3d41 (30 Hz, seeded placements), power 4 beat 2
-# (ties too much weight to poor candidates) and 8 (close to picking one, which is noisier).
+# blend weights error ** -BLEND_POWER: the clearly best candidate dominates, close ones share.
 BLEND_POWER = 4.0
 
 
@@ -232,11 +217,8 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
 
 
 def pooled(scores: np.ndarray) -> np.ndarray:
-    """Each candidate's mean error over the event's markers, kept per marker where it is infinite.
-
-    Measured on c3d41 (30 Hz, seeds 0 and 1, blend): geometric mean of auto / best single method
-    0.946 -> 0.941 and 1.003 -> 0.991, cells worse than 1.05 x best 2 -> 2 and 8 -> 4.
-    """
+    """Each candidate's mean error over the event's markers, kept per marker where it is infinite
+    (per-marker errors from a few short trials are noisy)."""
     mean = np.repeat(scores.mean(axis=1, keepdims=True), scores.shape[1], axis=1)
     return np.where(np.isfinite(mean), mean, scores)
 
@@ -250,10 +232,8 @@ def by_fallback(names: list[str], scores: np.ndarray, order: tuple[str, ...] = F
     """Scores that rank the candidates which filled their trials in ``FALLBACK`` order (each one
     100x the previous, so a blend is in effect a pick), keeping inf for those that failed.
 
-    Used when the trials had to be shortened: extrapolated from short trials the ranking was worse
-    than the fixed order on c3d41 (body-part events in short takes: auto 1.2-3.4x the data-driven
-    error), and on seeds 0 / 1 this rule moved the geometric mean of auto / best single method
-    0.941 -> 0.941 and 0.991 -> 0.987 (cells over 1.05 x best 2 -> 2, 4 -> 3).
+    Used when the trials had to be shortened: a ranking extrapolated from short trials is less
+    reliable than the fixed order.
     """
     place = np.array([order.index(n) if n in order else len(order) for n in names], dtype=float)
     return np.where(np.isfinite(scores), 100.0 ** place[:, None], np.inf)

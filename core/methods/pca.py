@@ -23,20 +23,18 @@ The transformation T: the published code uses ``T = V^T V0``, which is right onl
 V0 ~ V (hence the small weight on the missing marker) and which changes with the PCs' arbitrary
 signs (their SVD's conventions; this code keeps an SVD for it). The default ``transform="lstsq"``
 takes T as the least-squares map from zeroed-basis scores to full-basis scores on the training
-frames, ``argmin ||N0 V0 T - N V||``: exact for low-rank motion and sign-independent. Measured on the
-c3d41 takes at 30 Hz (5 seeded placements per take, mean cm at 0.5/1/2/4 s): single marker the same
-for both (0.52/0.53/1.44/2.06), left arm 7.3/10.2/22.9/26.9 with lstsq against 9.8/13.1/24.3/32.2
-published. ``transform="published"`` gives the paper's T.
+frames, ``argmin ||N0 V0 T - N V||``: exact for low-rank motion and sign-independent.
+``transform="published"`` gives the paper's T.
 
 The published code stops there, so its fill can jump where it meets the data. ``join`` ("tail"
 handling) reconstructs the observed samples bordering the gap as well and adds the reconstruction
 error found there, interpolated linearly across the gap (constant for an edge gap), so the fill
-joins the data continuously. Measured on c3d41 at 30 Hz (5 seeded placements per take, mean cm at
-0.5/1/2/4 s): single marker 0.52/0.53/1.44/2.07 with the join, 0.74/0.59/1.45/2.04 without; left arm
-7.3/10.2/22.9/26.9 with, 10.1/11.7/23.5/26.4 without.
+joins the data continuously.
 
-Confidence per sample: from the reconstruction's error on the bordering observed samples (below);
-``EventFill.info["pca_border_error_mm"]`` reports that error per marker.
+Confidence per sample: ``exp(-1.5 * border error / 20 mm)`` from the reconstruction's error on the
+bordering observed samples, which predicts the error inside; ``EventFill.info["pca_border_error_mm"]``
+reports that error per marker. Measurements behind the transform, the join and the confidence:
+docs/measurements.md.
 """
 from __future__ import annotations
 
@@ -57,9 +55,7 @@ DISTAL_THRESHOLD = 0.5  # R2: drop gapped donors farther than this times the mea
 MIN_CUM_SV = 0.99
 MIN_TRAINING_FRAMES = 3
 TRANSFORMS = ("lstsq", "published")
-# Confidence: the reconstruction's error on the observed samples bordering the gap predicts its error
-# inside (c3d41 at 30 Hz, single markers: Spearman 0.61 over 120 gaps of 0.5-2 s; the error inside was
-# a median 1.2-1.7x the border error), so a sample's confidence is exp(-1.5 * border error / 20 mm).
+# Confidence: exp(-ERROR_PER_BORDER_ERROR * border error / CONFIDENCE_SCALE_MM).
 ERROR_PER_BORDER_ERROR = 1.5
 CONFIDENCE_SCALE_MM = 20.0
 

@@ -13,9 +13,9 @@ donors at a reference frame onto the donors at the gap frame and carries the mis
 the predictions from the two sides are blended linearly across the gap. Edge gaps use the one side
 there is, so rigid fills them too.
 
-Defaults measured on c3d41 at 30 Hz (single-marker gaps, 5 seeded placements per take, mean cm at
-0.5/1/2/4 s): 3 donors 0.53/0.88/1.70/2.20, 4 donors 0.70/1.19/2.02/2.37 (the 4th is less rigid);
-references 1 as above, 3: 0.63/0.92/1.78/2.23, 6: 0.73/0.93/1.88/2.24 (skin motion outweighs noise).
+The defaults (3 donors, 1 reference per side) were the most accurate measured
+(docs/measurements.md): a 4th donor is less rigid, and skin motion outweighs the noise that more
+references would average.
 
 Confidence per sample: ``exp(-rms / 10 mm)`` of the donors' fit residual, so clusters that are not
 really rigid report lower confidence.

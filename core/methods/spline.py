@@ -6,15 +6,11 @@ cubic Hermite curve through the two border samples with that spline's velocities
 to ``damp_after`` seconds this *is* a cubic spline fill (a cubic is reproduced exactly). With less
 data near the gap it falls back gracefully: three samples give a parabola, two a straight line.
 
-Over long gaps a spline keeps extrapolating the border velocity and curvature and goes wild
-(the naive version measured 30 / 60 cm mean error at 2 / 4 s on the c3d41 takes at 30 Hz, worse than
-linear). So beyond ``damp_after`` the border velocities' deviation from the straight line decays
+Over long gaps a spline keeps extrapolating the border velocity and curvature and goes wild (worse
+than linear, docs/measurements.md). So beyond ``damp_after`` the border velocities' deviation from the straight line decays
 inside the gap with time constant ``tau = damping / (T - damp_after)`` (T the gap's seconds): the
 fill leaves the data with the right velocity, then relaxes to the line between the borders.
-``damping=None`` gives the undamped spline. Measured on c3d41 at 30 Hz (single-marker gaps, 5 seeded
-placements per take, mean cm at 0.5/1/2/4 s): damped 5.75/11.37/20.10/34.27, undamped
-5.73/11.80/30.39/60.02, linear 8.89/14.09/21.48/34.62; left arm damped 8.17/16.43/24.29/44.54,
-undamped 8.19/17.58/36.54/78.74. (A global blend of spline and line by gap length was worse at 0.5-1 s.)
+``damping=None`` gives the undamped spline.
 """
 from __future__ import annotations
 
@@ -31,7 +27,7 @@ from ._support import EDGE_REASON, empty_answer, event_gaps, observed_after, obs
 WINDOW = 3  # observed samples each side
 SPAN = 1.0  # seconds: never reach further than this for window samples
 DAMP_AFTER = 0.5  # seconds: gaps up to this long get the plain cubic
-DAMPING = 0.15  # s^2: tau = DAMPING / (T - DAMP_AFTER); tuned on c3d41 at 30 Hz (see module docstring)
+DAMPING = 0.15  # s^2: tau = DAMPING / (T - DAMP_AFTER); tuned on c3d41 at 30 Hz (docs/measurements.md)
 
 
 def border_velocities(times: np.ndarray, values: np.ndarray, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
