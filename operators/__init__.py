@@ -1,12 +1,12 @@
-"""Operators: thin translation between Blender data and ``core`` (no numerics here)."""
+"""Operators: thin translation between Blender data (``scene``) and ``core`` (no numerics here)."""
 import bpy
 
-from . import export_c3d, fill, gap_list, import_c3d, prior
+from . import export_c3d, fill, gaps, import_c3d, prior
 
 classes = (
     *import_c3d.classes,
     *export_c3d.classes,
-    *gap_list.classes,
+    *gaps.classes,
     *fill.classes,
     *prior.classes,
 )

@@ -10,8 +10,8 @@ from bpy_extras.io_utils import ExportHelper
 from ..core.c3d_io import read_c3d, write_c3d
 from ..core.errors import C3DError
 from ..core.take import restore_exact
-from . import take_data
-from .guard import guarded
+from ..scene import take_data
+from .guard import guarded, no_take_poll, one_line
 
 
 class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
@@ -28,9 +28,7 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
         description="Let the export replace the C3D file the take was imported from",
     )
 
-    @classmethod
-    def poll(cls, context):
-        return take_data.active_root(context) is not None
+    poll = classmethod(no_take_poll)
 
     @guarded
     def invoke(self, context, event):
@@ -70,7 +68,7 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
             # ExportHelper already asked before replacing another existing file.
             write_c3d(take, path, overwrite=True)
         except (C3DError, OSError, ValueError) as error:
-            self.report({'ERROR'}, str(error).splitlines()[0])
+            self.report({'ERROR'}, one_line(error, path))
             return {'CANCELLED'}
         missing = int(take.missing.sum())
         self.report({'INFO'}, f"Exported {os.path.basename(path)}: {take.n_markers} markers, {take.n_frames} frames, "

@@ -1,169 +1,102 @@
 """Fill gaps and remove fills. The operator reads the take from the keys, calls ``core.fill`` once and
 writes the filled samples back as GENERATED keys; removing those keys brings the gaps back exactly.
 
-Interactively (``invoke``) the fill runs in a worker thread (``core`` is pure numpy, it touches no
-Blender data) while a modal timer shows progress and Esc stops it: ``core.fill``'s progress callback
-returns False and the remaining gap events are left unfilled ("cancelled"). Keys are written on the
-main thread when the worker has finished. ``execute`` (scripts, background mode) runs straight through.
+The fill is a ``long_job.Job``: interactively it runs in a worker thread (Esc stops it: ``core.fill``'s
+progress callback returns False and the remaining gap events are left unfilled, "cancelled"); keys are
+written on the main thread when it has finished. Options not given to the operator come from the
+scene's Fill settings (the panel), so the panel's button passes none.
 """
 from __future__ import annotations
-
-import threading
-import time
 
 import bpy
 import numpy as np
 from bpy.props import EnumProperty, FloatProperty
 
-from ..core.fill import METHODS, fill as core_fill
 from ..core.errors import C3DError, MarkerSetError
+from ..core.fill import METHODS, fill as core_fill
 from ..core.gaps import find_gaps
-from . import gap_list, prior as prior_ops, take_data
-from .guard import guarded
+from ..scene import gap_list, options, take_data
+from . import prior as prior_ops
+from .guard import guarded, no_take_poll, one_line
+from .long_job import Job, LongJobMixin
 
-# Menu order; a method appears only when core has registered it.
-METHOD_ORDER = (
-    ("auto", "Auto", "Per gap event, the method expected to be best (validated on nearby data)"),
-    ("datadriven", "Data-driven", "Prior database of poses, k nearest neighbours, energy minimisation"),
-    ("rigid", "Rigid Body", "Rigid-body fit of visible markers of the same segment"),
-    ("pca", "PCA", "Marker inter-correlation (PCA) within the take"),
-    ("spline", "Spline", "Spline through the valid data either side"),
-    ("linear", "Linear", "Straight line across the gap"),
-)
-_items_cache: list = []
-
-SCOPES = (
-    ('ALL', "All Gaps", "Every gap of the take"),
-    ('SELECTED_GAP', "Selected Gap", "The gap selected in the gap list"),
-    ('SELECTED_MARKERS', "Selected Markers", "Every gap of the selected markers"),
-)
-PRIOR_SOURCES = (
-    ('TAKE', "This Take", "The take's own complete frames are the prior (no library needed)"),
-    ('LIBRARY', "Library + This Take", "The prior library cache (Preferences) plus this take's complete frames"),
-)
+SETTINGS = ("method", "scope", "max_gap", "prior_source")  # operator options the scene settings supply
 
 
-def method_items(self=None, context=None):
-    """Enum items for the methods core has registered (Blender needs the list kept alive)."""
-    items = [(name.upper(), label, text, index)
-             for index, (name, label, text) in enumerate(METHOD_ORDER) if name in METHODS]
-    _items_cache[:] = items or [('NONE', "None", "No fill method is available", 99)]
-    return _items_cache
+def fill_job(take, gaps, method: str, prior, max_gap: float | None) -> Job:
+    """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled."""
+    def work(progress):
+        return core_fill(take, gaps, method=method, prior=prior, max_gap=max_gap, progress=progress)
+
+    return Job(work, name="mocap_gapfill fill")
 
 
-def scope_gaps(context, root, gaps, scope: str, labels: list[str]):
-    """The gaps of ``gaps`` that ``scope`` selects, or a string saying why there are none."""
-    if scope == 'ALL':
-        return list(gaps)
-    if scope == 'SELECTED_GAP':
-        settings = context.scene.mocap_gapfill
-        if not 0 <= settings.gap_index < len(settings.gaps):
-            return "no gap selected in the gap list"
-        item = settings.gaps[settings.gap_index]
-        chosen = [g for g in gaps if labels[g.marker] == item.marker and g.start == item.start and g.stop == item.stop]
-        return chosen or "the selected gap is no longer in the take (refresh the gap list)"
-    selected = {obj.get(take_data.LABEL) for obj in context.selected_objects if take_data.root_of(obj) == root}
-    selected.discard(None)
-    if not selected:
-        return "no markers of the take are selected"
-    return [g for g in gaps if labels[g.marker] in selected]
+def take_settings(operator, context, names) -> None:
+    """Give ``operator`` the scene's Fill settings for the options the caller did not set."""
+    settings = context.scene.mocap_gapfill
+    for name in names:
+        if not operator.properties.is_property_set(name):
+            setattr(operator, name, getattr(settings, name))
 
 
-class FillJob:
-    """One ``core.fill`` call that can run in a thread and be cancelled between gap events."""
-
-    def __init__(self, take, gaps, method, prior, max_gap):
-        self.args = (take, gaps, method, prior, max_gap)
-        self.done = 0
-        self.total = max(1, len(gaps))
-        self.cancelled = False
-        self.result = None
-        self.error: Exception | None = None
-        self.seconds = 0.0
-        self._thread: threading.Thread | None = None
-
-    def progress(self, done: int, total: int) -> bool:
-        self.done, self.total = done, max(1, total)
-        return not self.cancelled
-
-    def run(self) -> None:
-        take, gaps, method, prior, max_gap = self.args
-        began = time.perf_counter()
-        try:
-            self.result = core_fill(take, gaps, method=method, prior=prior, max_gap=max_gap,
-                                         progress=self.progress)
-        except Exception as error:  # reported by the operator, never raised into Blender's UI
-            self.error = error
-        self.seconds = time.perf_counter() - began
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self.run, name="mocap_gapfill fill", daemon=True)
-        self._thread.start()
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-
-class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
+class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
     """Fill the take's gaps; the filled samples become GENERATED keys"""
 
     bl_idname = "mocap_gapfill.fill_gaps"
     bl_label = "Fill Gaps"
     bl_options = {'REGISTER', 'UNDO'}
 
-    method: EnumProperty(name="Method", items=method_items, description="Fill method")
-    scope: EnumProperty(name="Scope", items=SCOPES, default='ALL', description="Which gaps to fill")
+    # SKIP_SAVE: an option not given comes from the scene settings, not from the last call.
+    method: EnumProperty(name="Method", items=options.METHOD_ITEMS, description="Fill method",
+                         options={'SKIP_SAVE'})
+    scope: EnumProperty(name="Scope", items=options.SCOPES, default='ALL', description="Which gaps to fill",
+                        options={'SKIP_SAVE'})
     max_gap: FloatProperty(name="Max Gap", default=0.0, min=0.0, soft_max=10.0, unit='TIME_ABSOLUTE',
-                           description="Leave gaps longer than this many seconds unfilled (0: no limit)")
-    prior_source: EnumProperty(name="Prior", items=PRIOR_SOURCES, default='TAKE',
-                               description="Poses the data-driven method searches")
+                           description="Leave gaps longer than this many seconds unfilled (0: no limit)",
+                           options={'SKIP_SAVE'})
+    prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE',
+                               description="Poses the data-driven method searches", options={'SKIP_SAVE'})
 
-    _job: FillJob | None = None
-    _timer = None
+    job_status = "Filling gaps... (Esc to stop)"
 
-    @classmethod
-    def poll(cls, context):
-        return take_data.active_root(context) is not None
+    poll = classmethod(no_take_poll)
 
-    # -- the three steps: prepare (main thread), core.fill (any thread), write back (main thread) --
+    def _gaps(self, context, root, take, generated):
+        """The gaps in scope that still have an unkeyed sample (a fully filled gap is kept), or why none."""
+        unfilled = take.missing & ~generated  # no key at all
+        candidates = [g for g in find_gaps(take.missing) if unfilled[g.start:g.stop, g.marker].any()]
+        return gap_list.scope_gaps(context, root, candidates, self.scope, take.labels)
 
-    def _prepare(self, context):
+    def job_start(self, context):
+        take_settings(self, context, SETTINGS)
         root = take_data.active_root(context)
-        if root is None:
-            self.report({'ERROR'}, "no take: import a C3D file first")
-            return None
         method = self.method.lower()
-        if method not in METHODS:
-            self.report({'ERROR'}, f"fill method {self.method!r} is not available")
+        if root is None or method not in METHODS:
+            self.report({'ERROR'}, "no take: import a C3D file first" if root is None
+                        else f"fill method {self.method!r} is not available")
             return None
         try:
             take, generated = take_data.read(root, include_generated=False)
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
             return None
-        unfilled = take.missing & ~generated  # no key at all
-        # Gaps of the observed take that still have an unkeyed sample; a fully filled gap is kept.
-        candidates = [g for g in find_gaps(take.missing) if unfilled[g.start:g.stop, g.marker].any()]
-        gaps = scope_gaps(context, root, candidates, self.scope, take.labels)
-        if isinstance(gaps, str):
-            self.report({'ERROR'}, gaps)
+        gaps = self._gaps(context, root, take, generated)
+        if isinstance(gaps, str) or not gaps:
+            self.report({'ERROR'} if gaps else {'INFO'}, gaps or "no unfilled gaps in scope")
             return None
-        if not gaps:
-            self.report({'INFO'}, "no unfilled gaps in scope")
-            return root, take, [], None
         try:
             prior = prior_ops.prior_for_fill(context, take, self.prior_source, method)
         except (C3DError, MarkerSetError, OSError, ValueError) as error:
-            self.report({'ERROR'}, f"prior: {error}")
+            self.report({'ERROR'}, f"prior: {one_line(error)}")
             return None
-        return root, take, gaps, prior
+        self._state = (root, take, gaps)
+        return fill_job(take, gaps, method, prior, self.max_gap or None)
 
-    def _finish(self, context, root, take, gaps, job: FillJob):
+    def job_finish(self, context, job: Job):
+        root, take, gaps = self._state
         if job.error is not None:
-            error = job.error
-            kind = "marker set" if isinstance(error, MarkerSetError) else "fill failed"
-            self.report({'ERROR'}, f"{kind}: {str(error).splitlines()[0] if str(error) else type(error).__name__}")
+            kind = "marker set" if isinstance(job.error, MarkerSetError) else "fill failed"
+            self.report({'ERROR'}, f"{kind}: {one_line(job.error)}")
             return {'CANCELLED'}
         result = job.result
         written = write_result(root, take, gaps, result)
@@ -177,81 +110,16 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator):
         root["mocap_last_fill"] = {"gaps": len(result.reports), "filled": len(filled), "samples": written,
                                    "seconds": job.seconds, "not_filled": len(not_filled)}
         self.report({'WARNING'} if not_filled else {'INFO'}, summary)
-        for report in not_filled[:10]:
-            self.report({'WARNING'}, f"{report.marker} frames {take_data.frame_start(root) + report.start}-"
-                                     f"{take_data.frame_start(root) + report.stop - 1}: {report.reason}")
-        if len(not_filled) > 10:
-            self.report({'WARNING'}, f"... and {len(not_filled) - 10} more gaps not filled")
+        self._report_unfilled(root, not_filled)
         return {'FINISHED'}
 
-    def _new_job(self, context):
-        """(root, take, gaps, job) ready to run, or None when there is nothing to fill (reported)."""
-        prepared = self._prepare(context)
-        if prepared is None:
-            return None
-        root, take, gaps, prior = prepared
-        if not gaps:
-            return None
-        return root, take, gaps, FillJob(take, gaps, self.method.lower(), prior, self.max_gap or None)
-
-    @guarded
-    def execute(self, context):
-        started = self._new_job(context)
-        if started is None:
-            return {'CANCELLED'}
-        root, take, gaps, job = started
-        wm = context.window_manager
-        interactive = not bpy.app.background and context.window is not None
-        if interactive:
-            wm.progress_begin(0, 100)
-            job_progress = job.progress
-
-            def progress(done, total):
-                wm.progress_update(int(100 * done / max(1, total)))
-                return job_progress(done, total)
-
-            job.progress = progress
-        try:
-            job.run()
-        finally:
-            if interactive:
-                wm.progress_end()
-        return self._finish(context, root, take, gaps, job)
-
-    @guarded
-    def invoke(self, context, event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        started = self._new_job(context)
-        if started is None:
-            return {'CANCELLED'}
-        root, take, gaps, self._job = started
-        self._state = (root, take, gaps)
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.modal_handler_add(self)
-        self._job.start()
-        context.workspace.status_text_set("Filling gaps... (Esc to stop)")
-        return {'RUNNING_MODAL'}
-
-    @guarded
-    def modal(self, context, event):
-        job = self._job
-        if event.type == 'ESC' and not job.cancelled:
-            job.cancelled = True  # core.fill stops before its next gap event
-            self.report({'INFO'}, "stopping the fill...")
-        if event.type != 'TIMER':
-            return {'RUNNING_MODAL'} if job.running else {'PASS_THROUGH'}
-        context.window_manager.progress_update(int(100 * job.done / job.total))
-        if job.running:
-            return {'RUNNING_MODAL'}
-        wm = context.window_manager
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        context.workspace.status_text_set(None)
-        root, take, gaps = self._state
-        return self._finish(context, root, take, gaps, job)
+    def _report_unfilled(self, root, not_filled, most: int = 10) -> None:
+        first = take_data.frame_start(root)
+        for report in not_filled[:most]:
+            self.report({'WARNING'}, f"{report.marker} frames {first + report.start}-"
+                                     f"{first + report.stop - 1}: {report.reason}")
+        if len(not_filled) > most:
+            self.report({'WARNING'}, f"... and {len(not_filled) - most} more gaps not filled")
 
 
 def write_result(root, take, gaps, result) -> int:
@@ -261,13 +129,7 @@ def write_result(root, take, gaps, result) -> int:
     reports = {(r.marker, r.start, r.stop): r for r in result.reports}
     written = 0
     objects = take_data.markers(root)
-    by_marker: dict[int, list] = {}
-    for gap in gaps:
-        by_marker.setdefault(gap.marker, []).append(gap)
-    for marker, marker_gaps in by_marker.items():
-        drop = np.zeros(take.n_frames, dtype=bool)
-        for gap in marker_gaps:
-            drop[gap.start:gap.stop] = True
+    for marker, drop in gap_list.gap_masks(gaps, take.n_frames).items():
         add = result.filled[:, marker] & drop
         if not add.any():
             continue
@@ -293,14 +155,21 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
     bl_label = "Remove Fill"
     bl_options = {'REGISTER', 'UNDO'}
 
-    scope: EnumProperty(name="Scope", items=SCOPES, default='ALL', description="Which gaps to unfill")
+    scope: EnumProperty(name="Scope", items=options.SCOPES, default='ALL', description="Which gaps to unfill",
+                        options={'SKIP_SAVE'})
 
     @classmethod
     def poll(cls, context):
-        return take_data.active_root(context) is not None
+        if not no_take_poll(cls, context):
+            return False
+        if not take_data.has_fills(take_data.active_root(context)):
+            cls.poll_message_set("Nothing is filled in this take")
+            return False
+        return True
 
     @guarded
     def execute(self, context):
+        take_settings(self, context, ("scope",))
         root = take_data.active_root(context)
         try:
             gaps, keyed, generated = gap_list.observed_gaps(root)
@@ -309,19 +178,16 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         gaps = [g for g in gaps if generated[g.start:g.stop, g.marker].any()]
-        chosen = scope_gaps(context, root, gaps, self.scope, labels)
+        chosen = gap_list.scope_gaps(context, root, gaps, self.scope, labels)
         if isinstance(chosen, str):
             self.report({'ERROR'}, chosen)
             return {'CANCELLED'}
         records = take_data.fill_records(root)
-        by_marker: dict[int, np.ndarray] = {}
         for gap in chosen:
-            drop = by_marker.setdefault(gap.marker, np.zeros(len(keyed), dtype=bool))
-            drop[gap.start:gap.stop] = True
             records.pop(take_data.gap_key(labels[gap.marker], gap.start, gap.stop), None)
         removed = 0
         objects = take_data.markers(root)
-        for marker, drop in by_marker.items():
+        for marker, drop in gap_list.gap_masks(chosen, len(keyed)).items():
             removed += int((generated[:, marker] & drop).sum())
             take_data.rewrite(root, marker, drop, obj=objects[marker])
         root[take_data.FILLS] = records

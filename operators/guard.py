@@ -1,4 +1,5 @@
-"""Operators never let an exception reach the user: a one-line error report instead.
+"""What every operator shares: no exception reaches the user (a one-line error report instead), the
+first line of an error's message, and the poll of the operators that need a take.
 
 Expected problems (bad files, marker sets) are reported by the operators themselves; this catches the
 unexpected rest, prints the traceback to the console for a bug report and cancels the operator.
@@ -6,12 +7,19 @@ unexpected rest, prints the traceback to the console for a bug report and cancel
 from __future__ import annotations
 
 import functools
+import os
 import traceback
 
+from ..scene import take_data
 
-def one_line(error: BaseException) -> str:
-    text = str(error).strip()
-    return text.splitlines()[0] if text else type(error).__name__
+
+def one_line(error: BaseException, path: str | None = None) -> str:
+    """The first line of ``error``'s message (its type name when the message is empty), naming the
+    file ``path`` when the message does not already."""
+    lines = str(error).strip().splitlines()
+    text = lines[0] if lines else type(error).__name__
+    name = os.path.basename(path) if path else ""
+    return f"{name}: {text}" if name and name not in text else text
 
 
 def guarded(method):
@@ -38,3 +46,10 @@ def guarded(method):
             except Exception as error:
                 return fail(self, error)
     return wrapper
+
+
+def no_take_poll(cls, context) -> bool:
+    if take_data.active_root(context) is not None:
+        return True
+    cls.poll_message_set("No take: import a C3D file or select an object of a take")
+    return False

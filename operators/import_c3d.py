@@ -9,8 +9,8 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
-from . import gap_list, take_data
-from .guard import guarded
+from ..scene import gap_list, take_data
+from .guard import guarded, one_line
 
 
 class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
@@ -39,6 +39,13 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
     marker_size: FloatProperty(name="Marker Size", default=0.02, min=0.0, subtype='DISTANCE',
                                description="Display size of the marker empties")
 
+    @classmethod
+    def poll(cls, context):
+        if context.mode == 'OBJECT':
+            return True
+        cls.poll_message_set("Switch to Object Mode to import a take")
+        return False
+
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
@@ -56,7 +63,7 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         try:
             take = read_c3d(path)
         except (C3DError, MarkerSetError, OSError, ValueError) as error:
-            self.report({'ERROR'}, _one_line(error, path))
+            self.report({'ERROR'}, one_line(error, path))
             return {'CANCELLED'}
         if take.n_markers == 0 or take.n_frames == 0:
             self.report({'ERROR'}, f"{os.path.basename(path)}: no marker data to import")
@@ -89,12 +96,6 @@ def set_scene_from_take(scene, root) -> None:
     scene.frame_start = first
     scene.frame_end = first + take_data.n_frames(root) - 1
     scene.frame_current = first
-
-
-def _one_line(error: Exception, path: str) -> str:
-    text = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    name = os.path.basename(path)
-    return text if name and name in text else f"{name}: {text}"
 
 
 classes = (MOCAP_GAPFILL_OT_import_c3d,)

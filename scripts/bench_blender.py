@@ -9,7 +9,7 @@
 2. write back: the GENERATED keys of a fill written into the keys of that take
    (``operators.fill.write_result``), for the gaps of one body part (left arm, 6 markers) and for gaps
    on all 41 markers: 1,000 gaps of 0.5 s either way, placed with a fixed seed, filled by ``linear``.
-3. gap list: ``operators.gap_list.refresh`` (keys -> masks -> ``core.gaps`` -> UIList rows) of that
+3. gap list: ``scene.gap_list.refresh`` (keys -> masks -> ``core.gaps`` -> UIList rows) of that
    take with 1,000 gaps (all 41 markers), and of a 1-minute take (7,200 frames) with 1,000 gaps.
 """
 from __future__ import annotations
@@ -92,7 +92,8 @@ def main(argv: list[str]) -> int:
         return 2
     ensure_addon()
     from mocap_gapfill.core import fill, find_gaps, read_c3d
-    from mocap_gapfill.operators import fill as fill_ops, gap_list, import_c3d, take_data
+    from mocap_gapfill.operators import fill as fill_ops, import_c3d
+    from mocap_gapfill.scene import gap_list, take_data
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bpy {bpy.app.version_string}; source {args.source.name}; medians of {args.repeats} runs; "

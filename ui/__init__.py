@@ -1,4 +1,5 @@
 """UI: properties, panels, the gap list and preferences (drawing and settings only)."""
+from ..scene import library
 from . import panels, preferences, properties
 
 
@@ -6,6 +7,7 @@ def register() -> None:
     preferences.register()
     properties.register()
     panels.register()
+    library.refresh_summary()  # drawing never reads the disk: the cache's summary is kept
 
 
 def unregister() -> None:

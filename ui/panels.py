@@ -6,7 +6,7 @@ import os
 import bpy
 from bpy.props import EnumProperty
 
-from ..operators import prior, take_data
+from ..scene import library, take_data
 
 PARTS = (
     ('ALL', "All Body Parts", ""),
@@ -148,17 +148,11 @@ class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
         col.prop(settings, "max_gap")
         col.prop(settings, "prior_source", expand=True)
         if settings.prior_source == 'LIBRARY':
-            layout.label(text=prior.cache_summary(), icon='ASSET_MANAGER')
+            layout.label(text=library.summary(), icon='ASSET_MANAGER')
         row = layout.row(align=True)
         row.scale_y = 1.4
-        op = row.operator("mocap_gapfill.fill_gaps", icon='MOD_SMOOTH')
-        op.method = settings.method
-        op.scope = settings.scope
-        op.max_gap = settings.max_gap
-        op.prior_source = settings.prior_source
-        row = layout.row(align=True)
-        op = row.operator("mocap_gapfill.remove_fill", icon='TRASH')
-        op.scope = settings.scope
+        row.operator("mocap_gapfill.fill_gaps", icon='MOD_SMOOTH')  # it reads the settings above
+        layout.row(align=True).operator("mocap_gapfill.remove_fill", icon='TRASH')
 
 
 def menu_import(self, context):

@@ -4,7 +4,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import CollectionProperty, StringProperty
 
-from ..operators import prior
+from ..scene import library
 
 
 class MOCAP_GAPFILL_PG_folder(bpy.types.PropertyGroup):
@@ -12,7 +12,7 @@ class MOCAP_GAPFILL_PG_folder(bpy.types.PropertyGroup):
 
 
 class MOCAP_GAPFILL_AP_preferences(bpy.types.AddonPreferences):
-    bl_idname = prior.ADDON
+    bl_idname = library.ADDON
 
     library_folders: CollectionProperty(type=MOCAP_GAPFILL_PG_folder)
 
@@ -28,10 +28,10 @@ class MOCAP_GAPFILL_AP_preferences(bpy.types.AddonPreferences):
         row = box.row()
         row.enabled = len(self.library_folders) > 0
         row.operator("mocap_gapfill.build_prior", icon='FILE_REFRESH')
-        box.label(text=prior.cache_summary())
+        box.label(text=library.summary())
         col = box.column(align=True)
         col.enabled = False
-        col.label(text=f"Cache: {prior.cache_path()}")
+        col.label(text=f"Cache: {library.cache_path(create=False)}")
 
 
 classes = (MOCAP_GAPFILL_PG_folder, MOCAP_GAPFILL_AP_preferences)

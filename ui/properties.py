@@ -5,7 +5,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
-from ..operators import fill, gap_list, take_data
+from ..scene import gap_list, options, take_data
 
 STATUS = (
     ('UNFILLED', "Unfilled", "No key on these samples"),
@@ -40,10 +40,6 @@ def _gap_index_update(self, context):
         gap_list.select_gap(context, self.gap_index)
 
 
-def _method_items(self, context):
-    return fill.method_items(self, context)
-
-
 class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     take: PointerProperty(name="Take", type=bpy.types.Object, poll=_take_poll,
                           description="Root empty of the take the panel shows")
@@ -55,12 +51,12 @@ class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
                                    description="Samples without a key (filled samples count as present)")
     observed_missing_percent: FloatProperty(name="Missing in the File", subtype='PERCENTAGE', precision=1,
                                             description="Samples without an observed key")
-    # The Fill box; the Fill button passes these to mocap_gapfill.fill_gaps.
-    method: EnumProperty(name="Method", items=_method_items, description="Fill method")
-    scope: EnumProperty(name="Scope", items=fill.SCOPES, default='ALL')
+    # The Fill box; mocap_gapfill.fill_gaps and remove_fill read them for the options they are not given.
+    method: EnumProperty(name="Method", items=options.METHOD_ITEMS, description="Fill method")
+    scope: EnumProperty(name="Scope", items=options.SCOPES, default='ALL')
     max_gap: FloatProperty(name="Max Gap", default=0.0, min=0.0, soft_max=10.0, unit='TIME_ABSOLUTE',
                            description="Leave gaps longer than this many seconds unfilled (0: no limit)")
-    prior_source: EnumProperty(name="Prior", items=fill.PRIOR_SOURCES, default='TAKE')
+    prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE')
 
 
 classes = (MOCAP_GAPFILL_PG_gap, MOCAP_GAPFILL_PG_settings)

@@ -57,7 +57,7 @@ def test_unknown_marker_set_for_the_prior(scene, addon, prior_dir, tmp_path):
     prefs.library_folders.clear()
     prefs.library_folders.add().path = str(library)
     assert bpy.ops.mocap_gapfill.build_prior() == {'FINISHED'}
-    summary = addon.operators.prior.cache_summary()
+    summary = addon.scene.library.summary()  # kept after the build: panels draw it without reading the disk
     assert "2 takes" in summary and "41 markers" in summary, summary
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
     root = scene.mocap_gapfill.take
@@ -66,7 +66,7 @@ def test_unknown_marker_set_for_the_prior(scene, addon, prior_dir, tmp_path):
         bpy.ops.mocap_gapfill.fill_gaps(method=method, prior_source='LIBRARY')
     assert_error_report(excinfo, "marker set")
     assert all(g.status == 'UNFILLED' for g in scene.mocap_gapfill.gaps)
-    assert addon.operators.take_data.key_masks(root)[1].sum() == 0
+    assert addon.scene.take_data.key_masks(root)[1].sum() == 0
 
 
 def test_library_prior_not_built(scene, addon, prior_dir):
@@ -86,7 +86,7 @@ def test_build_prior_without_folders(scene, addon, prior_dir):
 def test_deleted_marker_object(scene, addon, tmp_path):
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
     root = scene.mocap_gapfill.take
-    bpy.data.objects.remove(addon.operators.take_data.markers(root)[3])
+    bpy.data.objects.remove(addon.scene.take_data.markers(root)[3])
     bpy.context.view_layer.objects.active = root
     with pytest.raises(RuntimeError) as excinfo:
         bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
@@ -121,7 +121,7 @@ def test_selected_gap_scope_without_a_selection(scene):
 def test_prior_cache_location(addon, monkeypatch, tmp_path):
     """Not running as an extension (tests, legacy add-on): the cache goes to Blender's user config
     folder, never into the add-on folder; MOCAP_GAPFILL_PRIOR_DIR overrides it."""
-    prior = addon.operators.prior
+    prior = addon.scene.library
     monkeypatch.delenv("MOCAP_GAPFILL_PRIOR_DIR", raising=False)
     monkeypatch.setenv("BLENDER_USER_CONFIG", str(tmp_path / "config"))
     path = prior.cache_path()

@@ -12,12 +12,11 @@ from .conftest import assert_error_report, data_file
 
 def _snapshot(addon, root):
     """Every key of every marker: {(label, axis): (co, type)}."""
-    ops = addon.operators
     out = {}
-    for obj in ops.take_data.markers(root):
+    for obj in addon.scene.take_data.markers(root):
         for axis in range(3):
-            co, kind, interpolation = ops.keys.read(ops.anim_compat.find_fcurve(obj, "location", axis))
-            out[obj[ops.take_data.LABEL], axis] = (co.copy(), kind.copy(), interpolation.copy())
+            co, kind, interpolation = addon.scene.keys.read(addon.scene.anim_compat.find_fcurve(obj, "location", axis))
+            out[obj[addon.scene.take_data.LABEL], axis] = (co.copy(), kind.copy(), interpolation.copy())
     return out
 
 
@@ -29,28 +28,30 @@ def squat(scene, addon):
 
 
 def test_method_menu_lists_only_registered_methods(addon):
-    ids = [item[0] for item in addon.operators.fill.method_items()]
+    options = addon.scene.options
+    ids = [item[0] for item in options.METHOD_ITEMS]
     registered = set(addon.core.METHODS)
-    assert ids == [name.upper() for name, _, _ in addon.operators.fill.METHOD_ORDER if name in registered]
+    assert ids == [name.upper() for name, _, _ in options.METHOD_ORDER if name in registered]
+    enum = bpy.ops.mocap_gapfill.fill_gaps.get_rna_type().properties["method"].enum_items
+    assert [item.identifier for item in enum] == ids  # a static enum: the same items every time
     assert 'LINEAR' in ids and 'SPLINE' in ids
 
 
 def test_fill_keys_exactly_the_filled_samples(squat, addon):
     path, root = squat
-    ops = addon.operators
     before = _snapshot(addon, root)
-    take, _ = ops.take_data.read(root)
+    take, _ = addon.scene.take_data.read(root)
     assert bpy.ops.mocap_gapfill.fill_gaps(method='SPLINE') == {'FINISHED'}
     expected = addon.core.fill(take, method="spline")
-    after_take, generated = ops.take_data.read(root)
+    after_take, generated = addon.scene.take_data.read(root)
     np.testing.assert_array_equal(generated, expected.filled)
     # Filled values as GENERATED keys (float32 metres), observed keys bit-identical.
     np.testing.assert_allclose(after_take.positions[expected.filled], expected.positions[expected.filled], atol=1e-3)
-    fill_type = ops.anim_compat.FILL_KEY
-    for obj in ops.take_data.markers(root):
-        label = obj[ops.take_data.LABEL]
+    fill_type = addon.scene.anim_compat.FILL_KEY
+    for obj in addon.scene.take_data.markers(root):
+        label = obj[addon.scene.take_data.LABEL]
         for axis in range(3):
-            co, kind, _ = ops.keys.read(ops.anim_compat.find_fcurve(obj, "location", axis))
+            co, kind, _ = addon.scene.keys.read(addon.scene.anim_compat.find_fcurve(obj, "location", axis))
             old_co, old_kind, _ = before[label, axis]
             assert np.all(np.diff(co[:, 0]) > 0), "keys must stay sorted"
             keep = kind != fill_type
@@ -70,7 +71,7 @@ def test_filled_marker_is_visible_in_the_gap(squat, addon):
     _, root = squat
     scene = bpy.context.scene
     item = next(i for i in scene.mocap_gapfill.gaps if not i.edge and i.stop - i.start > 2)
-    obj = addon.operators.take_data.markers(root)[item.marker_index]
+    obj = addon.scene.take_data.markers(root)[item.marker_index]
     scene.frame_set(item.frame_start + 1)
     assert obj.empty_display_size <= 1e-4
     bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
@@ -91,7 +92,7 @@ def test_remove_fill_restores_the_exact_keys(squat, addon):
         for a, b in zip(after[key], before[key]):
             np.testing.assert_array_equal(a, b)
     assert [(i.marker, i.start, i.stop, i.status) for i in bpy.context.scene.mocap_gapfill.gaps] == gaps_before
-    assert addon.operators.take_data.fill_records(root) == {}
+    assert addon.scene.take_data.fill_records(root) == {}
 
 
 def test_selected_gap_and_selected_markers_scopes(squat, addon):
@@ -144,7 +145,7 @@ def test_export_keeps_observed_samples_and_writes_fills(squat, addon, tmp_path):
     for axis in range(3):
         # Unedited observed samples are written back bit-identically (not just within float32 keys).
         np.testing.assert_array_equal(b[axis][observed], a[axis][observed])
-    filled, _ = addon.operators.take_data.read(root)
+    filled, _ = addon.scene.take_data.read(root)
     still_missing = filled.missing.T
     assert still_missing.any()  # the edge gap
     assert np.isnan(b[0][still_missing]).all() or (b[:, still_missing] == 0).all()
@@ -156,9 +157,9 @@ def test_export_keeps_an_edited_observed_key(squat, addon, tmp_path):
     take = addon.core.read_c3d(str(path))
     marker = next(m for m in range(take.n_markers) if not take.missing[:, m].all())
     frame = int(np.flatnonzero(~take.missing[:, marker])[0])
-    obj = addon.operators.take_data.markers(root)[marker]
-    curve = addon.operators.anim_compat.find_fcurve(obj, "location", 0)
-    first = addon.operators.take_data.frame_start(root)
+    obj = addon.scene.take_data.markers(root)[marker]
+    curve = addon.scene.anim_compat.find_fcurve(obj, "location", 0)
+    first = addon.scene.take_data.frame_start(root)
     point = next(p for p in curve.keyframe_points if int(p.co[0]) == first + frame)
     point.co[1] += 0.01  # the animator moved this key by 1 cm
     out = tmp_path / "edited.c3d"
@@ -180,17 +181,16 @@ def test_export_never_replaces_the_source_by_default(squat, addon, tmp_path):
 def test_fill_runs_in_a_job_that_can_be_cancelled(squat, addon):
     """The interactive fill's worker: Esc sets ``cancelled``; core stops before the next gap event."""
     _, root = squat
-    ops = addon.operators
-    take, _ = ops.take_data.read(root, include_generated=False)
+    take, _ = addon.scene.take_data.read(root, include_generated=False)
     gaps = addon.core.find_gaps(take.missing)
-    job = ops.fill.FillJob(take, gaps, "linear", None, None)
+    job = addon.operators.fill.fill_job(take, gaps, "linear", None, None)
     calls = []
 
     def progress(done, total):
         calls.append(done)
         if done == 3:
             job.cancelled = True
-        return ops.fill.FillJob.progress(job, done, total)
+        return type(job).progress(job, done, total)
 
     job.progress = progress
     job.start()
@@ -213,13 +213,12 @@ def test_fill_and_remove_are_undoable_operators(addon):
 def test_refresh_after_editing_keys_by_hand(squat, addon):
     """Deleting observed keys by hand makes a new gap; Refresh lists it and shows the marker missing."""
     _, root = squat
-    ops = addon.operators
-    obj = ops.take_data.markers(root)[0]
+    obj = addon.scene.take_data.markers(root)[0]
     settings = bpy.context.scene.mocap_gapfill
     before = {(i.marker, i.start, i.stop) for i in settings.gaps}
     frames = [root["mocap_frame_start"] + k for k in range(1000, 1010)]
     for axis in range(3):
-        curve = ops.anim_compat.find_fcurve(obj, "location", axis)
+        curve = addon.scene.anim_compat.find_fcurve(obj, "location", axis)
         for frame in frames:
             point = next(p for p in curve.keyframe_points if p.co[0] == frame)
             curve.keyframe_points.remove(point)
@@ -254,7 +253,7 @@ def test_data_driven_fill_with_the_library_prior(scene, addon, prior_dir, tmp_pa
     assert bpy.ops.mocap_gapfill.fill_gaps(method=method, prior_source='LIBRARY') == {'FINISHED'}
     item = next(i for i in scene.mocap_gapfill.gaps if i.marker == "LELB" and i.start == 100)
     assert item.status == 'FILLED'
-    filled, generated = addon.operators.take_data.read(scene.mocap_gapfill.take)
+    filled, generated = addon.scene.take_data.read(scene.mocap_gapfill.take)
     assert generated[100:160, elbow].all()
     error_cm = np.linalg.norm(filled.positions[100:160, elbow] - take.positions[100:160, elbow], axis=1).mean() / 10
     assert error_cm < 10.0, f"fill error {error_cm:.1f} cm"
@@ -270,8 +269,8 @@ def test_invoke_runs_straight_through_in_background(squat, addon):
 def test_a_method_core_does_not_have_is_absent(squat, addon, monkeypatch):
     methods = dict(addon.core.METHODS)
     methods.pop("rigid", None)
-    monkeypatch.setattr(addon.operators.fill, "METHODS", methods)
-    ids = [item[0] for item in addon.operators.fill.method_items()]
+    ids = [item[0] for item in addon.scene.options.method_items(methods)]
     assert 'RIGID' not in ids and 'LINEAR' in ids
+    assert [item[0] for item in addon.scene.options.method_items({})] == ['NONE']
     with pytest.raises(TypeError):  # not in the enum: Blender refuses the value itself
-        bpy.ops.mocap_gapfill.fill_gaps(method='RIGID')
+        bpy.ops.mocap_gapfill.fill_gaps(method='NOPE')

@@ -22,7 +22,7 @@ def test_keys_are_the_observed_samples_in_metres(scene, addon, folder, name):
     path = data_file(folder, name)
     take = addon.core.read_c3d(str(path))
     root = _import(path)
-    td = addon.operators.take_data
+    td = addon.scene.take_data
     assert td.labels(root) == take.labels
     objects = td.markers(root)
     assert [o.name for o in objects] == take.labels or len({o.name for o in objects}) == len(objects)
@@ -31,15 +31,15 @@ def test_keys_are_the_observed_samples_in_metres(scene, addon, folder, name):
     for m, obj in enumerate(objects):
         assert obj.parent == root and obj.users_collection[0] == root.users_collection[0]
         for axis in range(3):
-            curve = addon.operators.anim_compat.find_fcurve(obj, "location", axis)
-            co = addon.operators.keys.read_co(curve)
+            curve = addon.scene.anim_compat.find_fcurve(obj, "location", axis)
+            co = addon.scene.keys.read_co(curve)
             assert len(co) == observed[:, m].sum(), f"{take.labels[m]}: keys != observed samples"
             np.testing.assert_array_equal(co[:, 0], frames[observed[:, m]])
             # Blender stores key values as float32: metres to ~1e-7 relative.
             np.testing.assert_allclose(co[:, 1], take.positions[observed[:, m], m, axis] / 1000.0, rtol=1e-6, atol=1e-7)
             interpolation = np.empty(len(co), np.uint8)
             curve.keyframe_points.foreach_get("interpolation", interpolation)
-            assert (interpolation == addon.operators.anim_compat.LINEAR).all()
+            assert (interpolation == addon.scene.anim_compat.LINEAR).all()
 
 
 def test_scene_rate_and_range_follow_the_take(scene, addon):
@@ -60,13 +60,13 @@ def test_options_scale_start_frame_and_keep_scene(scene, addon):
     scene.render.fps = 24
     root = _import(path, scale=2.0, use_file_frames=False, start_frame=101, set_scene=False)
     assert scene.render.fps == 24 and scene.frame_start == 1
-    obj = addon.operators.take_data.markers(root)[0]
-    co = addon.operators.keys.read_co(addon.operators.anim_compat.find_fcurve(obj, "location", 2))
+    obj = addon.scene.take_data.markers(root)[0]
+    co = addon.scene.keys.read_co(addon.scene.anim_compat.find_fcurve(obj, "location", 2))
     first = np.flatnonzero(~take.missing[:, 0])[0]
     assert co[0, 0] == 101 + first
     assert co[0, 1] == pytest.approx(take.positions[first, 0, 2] * 0.002, rel=1e-6)
     # The take read back from the keys is the file, whatever the scale and start frame.
-    back, generated = addon.operators.take_data.read(root)
+    back, generated = addon.scene.take_data.read(root)
     assert not generated.any()
     np.testing.assert_array_equal(np.isnan(back.positions), np.isnan(take.positions))
     np.testing.assert_allclose(back.positions, take.positions, atol=1e-3, equal_nan=True)
@@ -91,7 +91,7 @@ def test_missing_samples_show_the_marker_as_missing(scene, addon):
     path = data_file("real_gaps", "squat.c3d")
     root = _import(path)
     item = scene.mocap_gapfill.gaps[0]
-    obj = addon.operators.take_data.markers(root)[item.marker_index]
+    obj = addon.scene.take_data.markers(root)[item.marker_index]
     size = root["mocap_marker_size"]
     inside = (item.frame_start + item.frame_end) // 2
     scene.frame_set(inside)
@@ -106,7 +106,7 @@ def test_selecting_a_gap_selects_the_marker_and_moves_the_playhead(scene, addon)
     index = len(settings.gaps) // 2
     settings.gap_index = index
     item = settings.gaps[index]
-    obj = addon.operators.take_data.markers(root)[item.marker_index]
+    obj = addon.scene.take_data.markers(root)[item.marker_index]
     assert scene.frame_current == item.frame_start
     assert bpy.context.view_layer.objects.active == obj and obj.select_get()
     assert [o for o in bpy.context.selected_objects] == [obj]

@@ -57,11 +57,45 @@ def test_with_gaps(squat, addon):
     assert layout.lists() == [("MOCAP_GAPFILL_UL_gaps", "gaps", "gap_index")]
     layout = draw(fill_panel)
     assert {"method", "scope", "max_gap", "prior_source"} <= set(layout.props())
-    settings.method, settings.scope, settings.max_gap = 'LINEAR', 'SELECTED_MARKERS', 0.5
     button = draw(fill_panel).operators()["mocap_gapfill.fill_gaps"]
-    assert (button.method, button.scope, button.max_gap, button.prior_source) == ('LINEAR', 'SELECTED_MARKERS', 0.5, 'TAKE')
+    assert button.props == {}  # the operator reads the scene settings itself
     settings.prior_source = 'LIBRARY'
     assert any("library prior" in label for label in draw(fill_panel).labels())
+
+
+def test_the_fill_button_uses_the_scene_settings(squat, addon):
+    settings = bpy.context.scene.mocap_gapfill
+    settings.method, settings.max_gap = 'LINEAR', 0.05
+    assert bpy.ops.mocap_gapfill.fill_gaps() == {'FINISHED'}
+    filled = [g for g in settings.gaps if g.status == 'FILLED']
+    assert filled and {g.method for g in filled} == {"linear"}
+    assert all(g.seconds <= 0.05 + 1e-9 for g in filled)
+    assert any(g.seconds > 0.05 and g.status == 'UNFILLED' for g in settings.gaps)
+    assert bpy.ops.mocap_gapfill.remove_fill() == {'FINISHED'}  # scope from the settings too: ALL
+    assert all(g.status == 'UNFILLED' for g in settings.gaps)
+
+
+def test_drawing_never_touches_the_disk(squat, addon, monkeypatch):
+    """The prior cache's summary is kept (register, after a build): draw reads no file, makes no folder."""
+    import os
+
+    settings = bpy.context.scene.mocap_gapfill
+    settings.prior_source = 'LIBRARY'
+    prefs = bpy.context.preferences.addons[addon.__name__].preferences
+
+    def no_disk(*args, **kwargs):
+        raise AssertionError("disk access while drawing")
+
+    for name in ("isfile", "exists", "getsize", "isdir"):
+        monkeypatch.setattr(os.path, name, no_disk)
+    monkeypatch.setattr(os, "makedirs", no_disk)
+    monkeypatch.setattr(os, "stat", no_disk)
+    monkeypatch.setattr(addon.core.prior, "read_manifest", no_disk)
+    for panel in panels(addon):
+        draw(panel)
+    layout = Layout()
+    type(prefs).draw(SimpleNamespace(layout=layout, library_folders=prefs.library_folders), bpy.context)
+    assert any("library prior" in label for label in layout.labels())
 
 
 def test_after_a_fill(squat, addon):
@@ -112,6 +146,7 @@ def test_preferences(scene, addon, prior_dir):
     prefs = bpy.context.preferences.addons[addon.__name__].preferences
     prefs.library_folders.clear()
     layout = Layout()
+    addon.scene.library.refresh_summary()  # what register does (prior_dir moved the cache)
     type(prefs).draw(SimpleNamespace(layout=layout, library_folders=prefs.library_folders), bpy.context)
     assert "mocap_gapfill.library_folder_add" in layout.operators()
     assert "no library prior built" in layout.labels()

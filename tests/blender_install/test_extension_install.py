@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import zipfile
@@ -65,10 +66,14 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     assert linux_zip.name == "mocap_gapfill-0.1.0-linux_x64.zip"
     names = zipfile.ZipFile(linux_zip).namelist()
     for required in ("blender_manifest.toml", "__init__.py", "core/__init__.py", "core/c3d_io.py",
-                     "operators/__init__.py", "ui/__init__.py"):
+                     "operators/__init__.py", "scene/__init__.py", "ui/__init__.py"):
         assert required in names
+    assert "LICENSE" in names and "GNU GENERAL PUBLIC LICENSE" in zipfile.ZipFile(linux_zip).read("LICENSE").decode()
     top = {n.split("/")[0] for n in names}
     assert not top & {"tests", "scripts", "dist", "out", "Makefile", "pytest.ini", "requirements.txt"}
+    # Only what runs in Blender: core's command line, benchmarks and evaluation stay out.
+    assert not [n for n in names if n.startswith(("core/cli/", "core/benchmarks/"))
+                or n in ("core/evaluate.py", "core/__main__.py")]
     assert not [n for n in names if n.startswith(".") or "/." in n or "__pycache__" in n or n.endswith(".pyc")]
     cp = "cp" + PYTHON.replace(".", "")
     wheels = sorted(n.split("/", 1)[1].split("-")[0] for n in names if n.startswith("wheels/"))
@@ -76,6 +81,7 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     assert all(f"-{cp}-" in n and "linux" in n for n in names if n.startswith("wheels/"))
     manifest = zipfile.ZipFile(linux_zip).read("blender_manifest.toml").decode()
     assert 'platforms = ["linux-x64"]' in manifest
+    assert re.search(r'^maintainer = ".+ <[^@ ]+@[^@ ]+>"$', manifest, re.M), "the maintainer has a contact"
 
 
 def test_zip_passes_blenders_archive_validator(linux_zip):

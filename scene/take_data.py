@@ -315,3 +315,9 @@ def gap_key(label: str, start: int, stop: int) -> str:
 def fill_records(root) -> dict:
     records = root.get(FILLS)
     return records.to_dict() if records is not None and hasattr(records, "to_dict") else {}
+
+
+def has_fills(root) -> bool:
+    """Whether a fill of this take is recorded (cheap: for polls)."""
+    records = root.get(FILLS) if root is not None else None
+    return records is not None and len(records) > 0

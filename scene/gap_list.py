@@ -8,13 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import bpy
-from bpy.props import IntProperty
+import numpy as np
 
 from ..core.gaps import find_gaps
 from ..core.markerset import body_part
 from . import take_data
-from .guard import guarded
 
 
 @dataclass(frozen=True)
@@ -101,52 +99,28 @@ def select_gap(context, index: int) -> None:
     context.scene.frame_set(item.frame_start)
 
 
-class MOCAP_GAPFILL_OT_refresh_gaps(bpy.types.Operator):
-    """Rebuild the gap list from the keys of the take (after editing keys by hand)"""
-
-    bl_idname = "mocap_gapfill.refresh_gaps"
-    bl_label = "Refresh Gaps"
-    bl_options = {'REGISTER'}
-
-    @classmethod
-    def poll(cls, context):
-        return take_data.active_root(context) is not None
-
-    @guarded
-    def execute(self, context):
-        try:
-            root = take_data.active_root(context)
-            take_data.refresh_visibility(root)  # keys edited by hand: re-derive the missing display
-            summary = refresh(context.scene, root)
-        except take_data.SceneTakeError as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"{summary.n_gaps} gaps, {summary.n_filled} filled")
-        return {'FINISHED'}
-
-
-class MOCAP_GAPFILL_OT_select_gap(bpy.types.Operator):
-    """Select a gap's marker and move the playhead to the gap"""
-
-    bl_idname = "mocap_gapfill.select_gap"
-    bl_label = "Go to Gap"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    index: IntProperty(name="Index", default=-1, description="Row of the gap list (-1: the active row)")
-
-    @classmethod
-    def poll(cls, context):
-        return len(context.scene.mocap_gapfill.gaps) > 0
-
-    @guarded
-    def execute(self, context):
+def scope_gaps(context, root, gaps, scope: str, labels: list[str]):
+    """The gaps of ``gaps`` that ``scope`` selects, or a string saying why there are none."""
+    if scope == 'ALL':
+        return list(gaps)
+    if scope == 'SELECTED_GAP':
         settings = context.scene.mocap_gapfill
-        index = settings.gap_index if self.index < 0 else self.index
-        if not 0 <= index < len(settings.gaps):
-            self.report({'ERROR'}, "no gap selected")
-            return {'CANCELLED'}
-        select_gap(context, index)
-        return {'FINISHED'}
+        if not 0 <= settings.gap_index < len(settings.gaps):
+            return "no gap selected in the gap list"
+        item = settings.gaps[settings.gap_index]
+        chosen = [g for g in gaps if labels[g.marker] == item.marker and g.start == item.start and g.stop == item.stop]
+        return chosen or "the selected gap is no longer in the take (refresh the gap list)"
+    selected = {obj.get(take_data.LABEL) for obj in context.selected_objects if take_data.root_of(obj) == root}
+    selected.discard(None)
+    if not selected:
+        return "no markers of the take are selected"
+    return [g for g in gaps if labels[g.marker] in selected]
 
 
-classes = (MOCAP_GAPFILL_OT_refresh_gaps, MOCAP_GAPFILL_OT_select_gap)
+def gap_masks(gaps, n_frames: int) -> dict[int, np.ndarray]:
+    """Per marker index, a (frames,) bool mask of the samples its gaps in ``gaps`` cover."""
+    masks: dict[int, np.ndarray] = {}
+    for gap in gaps:
+        mask = masks.setdefault(gap.marker, np.zeros(n_frames, dtype=bool))
+        mask[gap.start:gap.stop] = True
+    return masks

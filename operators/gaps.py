@@ -1,0 +1,61 @@
+"""The gap list's operators: rebuild it from the keys, go to a gap."""
+from __future__ import annotations
+
+import bpy
+from bpy.props import IntProperty
+
+from ..scene import gap_list, take_data
+from .guard import guarded, no_take_poll
+
+
+class MOCAP_GAPFILL_OT_refresh_gaps(bpy.types.Operator):
+    """Rebuild the gap list from the keys of the take (after editing keys by hand)"""
+
+    bl_idname = "mocap_gapfill.refresh_gaps"
+    bl_label = "Refresh Gaps"
+    bl_options = {'REGISTER'}
+
+    poll = classmethod(no_take_poll)
+
+    @guarded
+    def execute(self, context):
+        try:
+            root = take_data.active_root(context)
+            take_data.refresh_visibility(root)  # keys edited by hand: re-derive the missing display
+            summary = gap_list.refresh(context.scene, root)
+        except take_data.SceneTakeError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"{summary.n_gaps} gaps, {summary.n_filled} filled")
+        return {'FINISHED'}
+
+
+class MOCAP_GAPFILL_OT_select_gap(bpy.types.Operator):
+    """Select a gap's marker and move the playhead to the gap"""
+
+    bl_idname = "mocap_gapfill.select_gap"
+    bl_label = "Go to Gap"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    index: IntProperty(name="Index", default=-1, options={'HIDDEN', 'SKIP_SAVE'},
+                       description="Row of the gap list (-1: the active row)")
+
+    @classmethod
+    def poll(cls, context):
+        if len(context.scene.mocap_gapfill.gaps) > 0:
+            return True
+        cls.poll_message_set("The gap list is empty")
+        return False
+
+    @guarded
+    def execute(self, context):
+        settings = context.scene.mocap_gapfill
+        index = settings.gap_index if self.index < 0 else self.index
+        if not 0 <= index < len(settings.gaps):
+            self.report({'ERROR'}, "no gap selected")
+            return {'CANCELLED'}
+        gap_list.select_gap(context, index)
+        return {'FINISHED'}
+
+
+classes = (MOCAP_GAPFILL_OT_refresh_gaps, MOCAP_GAPFILL_OT_select_gap)
