@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+from numpy.lib import format as npformat
 
 from .errors import MarkerSetError
 from .markerset import CMU41
@@ -254,46 +257,166 @@ def _atomic_savez(path: Path, **arrays) -> None:
     os.close(fd)
     try:
         np.savez(tmp, **arrays)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a cache is shared like any output
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def save_prior(prior: Prior, path: str | os.PathLike) -> None:
     """Write ``prior`` to a ``.npz`` cache (atomically), manifest embedded as JSON."""
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{path}: is not a regular file; the cache is not written there")
     manifest = {"version": CACHE_VERSION, "saved": time.time(), "levels": prior.levels,
                 "labels": list(prior.labels), "sources": prior.sources}
     _atomic_savez(path, positions=prior.positions, clips=prior.clips, rates=prior.rates,
                   manifest=np.array(json.dumps(manifest)))
 
 
-def read_manifest(path: str | os.PathLike) -> dict:
-    """The JSON manifest of a cache (without loading its arrays)."""
+# A cache is untrusted input: it is opened only when it is a regular file (a FIFO would block),
+# each member's .npy header is checked against its size before any array is allocated, nothing is
+# unpickled, and the arrays and the manifest are checked for the invariants ``Prior`` relies on.
+MAX_LEVELS = 12  # r_max / 2^11: far below any capture rate; larger values are corruption
+_MEMBERS = {"positions": "f", "clips": "iu", "rates": "f", "manifest": "U"}
+
+
+class _Refused(Exception):
+    """A cache that is not valid; the message says why (without the file name)."""
+
+
+def _open_regular(path: str | os.PathLike):
+    """The file opened for reading, refusing anything but a regular file (without blocking on a FIFO)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            return json.loads(str(data["manifest"]))
-    except (OSError, KeyError, ValueError) as error:
-        raise ValueError(f"{path}: not a prior cache ({error})") from None
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as error:
+        raise _Refused(error.strerror or str(error)) from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise _Refused("not a regular file")
+    if hasattr(os, "set_blocking"):
+        os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+def _read_member(archive: zipfile.ZipFile, name: str) -> np.ndarray:
+    """One ``.npy`` member, its header checked against the member's size before reading."""
+    try:
+        info = archive.getinfo(name + ".npy")
+    except KeyError:
+        raise _Refused(f"no {name} array") from None
+    with archive.open(info) as stream:
+        version = npformat.read_magic(stream)
+        readers = {(1, 0): npformat.read_array_header_1_0, (2, 0): npformat.read_array_header_2_0}
+        if version not in readers:
+            raise _Refused(f"{name}: unsupported .npy version {version}")
+        shape, fortran, dtype = readers[version](stream, max_header_size=10_000)
+        if dtype.hasobject or dtype.kind not in _MEMBERS[name] or fortran:
+            raise _Refused(f"{name}: unexpected array type {dtype.str}")
+        count = int(np.prod(shape, dtype=object))
+        header = stream.tell()
+        if count * dtype.itemsize != info.file_size - header:
+            raise _Refused(f"{name}: shape {shape} does not match its {info.file_size - header} bytes")
+        data = stream.read(count * dtype.itemsize)
+    if len(data) != count * dtype.itemsize:
+        raise _Refused(f"{name}: truncated")
+    return np.frombuffer(data, dtype=dtype).reshape(shape).copy()  # copy: writeable, owned
+
+
+def _read_cache(path: str | os.PathLike, names=tuple(_MEMBERS)) -> dict[str, np.ndarray]:
+    with _open_regular(path) as stream:
+        try:
+            with zipfile.ZipFile(stream) as archive:
+                return {name: _read_member(archive, name) for name in names}
+        except _Refused:
+            raise
+        except Exception as error:  # hostile bytes raise many kinds (BadZipFile, zlib, EOF, struct, ...)
+            raise _Refused(f"unreadable ({type(error).__name__}: {error})") from None
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_manifest(array: np.ndarray) -> dict:
+    if array.shape != ():
+        raise _Refused("manifest is not one string")
+    try:
+        manifest = json.loads(str(array))
+    except ValueError as error:
+        raise _Refused(f"manifest is not JSON ({error})") from None
+    if not isinstance(manifest, dict):
+        raise _Refused(f"manifest is a {type(manifest).__name__}, not an object")
+    if manifest.get("version") != CACHE_VERSION:
+        raise _Refused(f"cache version {manifest.get('version')!r}, expected {CACHE_VERSION}")
+    labels = manifest.get("labels")
+    if (not isinstance(labels, list) or not labels or not all(isinstance(n, str) and n for n in labels)
+            or len(set(labels)) != len(labels)):
+        raise _Refused("manifest has no list of distinct marker labels")
+    levels = manifest.get("levels", DEFAULT_LEVELS)
+    if not _is_int(levels) or not 1 <= levels <= MAX_LEVELS:
+        raise _Refused(f"levels {levels!r} is not an integer in 1..{MAX_LEVELS}")
+    sources = manifest.get("sources")
+    if not isinstance(sources, list) or not all(isinstance(s, dict) for s in sources):
+        raise _Refused("manifest has no list of sources")
+    for s in sources:
+        clips, path = s.get("clips"), s.get("path")
+        if not (isinstance(clips, list) and len(clips) == 2 and all(_is_int(c) for c in clips)):
+            raise _Refused("a source has no clip range")
+        if path is not None and not isinstance(path, str):
+            raise _Refused("a source path is not a string")
+    return manifest
+
+
+def _check_arrays(arrays: dict, manifest: dict) -> None:
+    positions, clips, rates = arrays["positions"], arrays["clips"], arrays["rates"]
+    n_labels = len(manifest["labels"])
+    if positions.ndim != 3 or positions.shape[1:] != (n_labels, 3):
+        raise _Refused(f"positions of shape {positions.shape} for {n_labels} labels")
+    if clips.ndim != 1 or len(clips) < 1 or clips[0] != 0 or clips[-1] != positions.shape[0]:
+        raise _Refused(f"clip offsets do not span the {positions.shape[0]} frames")
+    if np.any(np.diff(clips.astype(np.int64)) <= 0):
+        raise _Refused("clip offsets are not increasing")
+    if rates.shape != (len(clips) - 1,):
+        raise _Refused(f"{rates.shape[0] if rates.ndim == 1 else rates.shape} rates for {len(clips) - 1} clips")
+    if not np.all(np.isfinite(rates) & (rates > 0)):
+        raise _Refused("a clip rate is not a positive number")
+    if not np.isfinite(positions).all():
+        raise _Refused("positions hold NaN or infinity (prior frames are complete)")
+    edge = 0
+    for s in manifest["sources"]:
+        first, stop = s["clips"]
+        if not edge <= first <= stop <= len(rates):
+            raise _Refused(f"source clip range {s['clips']} is outside the {len(rates)} clips or overlaps")
+        edge = stop
+
+
+def read_manifest(path: str | os.PathLike) -> dict:
+    """The JSON manifest of a cache (without loading its arrays); ValueError naming the file if invalid."""
+    try:
+        return _check_manifest(_read_cache(path, ("manifest",))["manifest"])
+    except _Refused as why:
+        raise ValueError(f"{path}: not a prior cache ({why})") from None
 
 
 def load_prior(path: str | os.PathLike) -> Prior:
-    """Read a cache written by ``save_prior``."""
+    """Read a cache written by ``save_prior``; ValueError with one line naming the file if it is invalid."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            manifest = json.loads(str(data["manifest"]))
-            if manifest.get("version") != CACHE_VERSION:
-                raise ValueError(f"cache version {manifest.get('version')}, expected {CACHE_VERSION}")
-            positions = data["positions"]
-            clips = data["clips"].astype(np.int64)
-            rates = data["rates"].astype(np.float64)
-    except (OSError, KeyError, ValueError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path}: not a prior cache ({error})") from None
-    labels = tuple(manifest["labels"])
-    if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3) or clips[-1] != positions.shape[0]:
-        raise ValueError(f"{path}: prior cache is inconsistent (positions {positions.shape}, {len(labels)} labels)")
-    return Prior(labels, positions, clips, rates, manifest["sources"], int(manifest.get("levels", DEFAULT_LEVELS)))
+        arrays = _read_cache(path)
+        manifest = _check_manifest(arrays["manifest"])
+        _check_arrays(arrays, manifest)
+    except _Refused as why:
+        raise ValueError(f"{path}: not a prior cache ({why})") from None
+    return Prior(tuple(manifest["labels"]), arrays["positions"].astype(np.float32, copy=False),
+                 arrays["clips"].astype(np.int64), arrays["rates"].astype(np.float64),
+                 manifest["sources"], int(manifest["levels"] if "levels" in manifest else DEFAULT_LEVELS))
 
 
 def _source_block(prior: Prior, source: dict) -> Prior:
