@@ -491,6 +491,22 @@ def prior_from_paths(paths: Iterable[str | os.PathLike], labels: Sequence[str] |
     return merge_priors(parts, labels)
 
 
+def marker_set_mismatch(prior: Prior, labels: Sequence[str], unlabelled: Sequence[bool] | None = None) -> str | None:
+    """Why ``prior`` is of another marker set than a take with ``labels`` (None when it fits).
+
+    It fits when one set holds the other: the take has every prior marker (extra points such as a
+    relabelled ``RBAC-1`` or unlabelled ``*0`` do not matter), or the prior has every labelled
+    marker of the take. A partial overlap (``squat.c3d``'s 26 of the 41 CMU names) is another set.
+    """
+    flags = list(unlabelled) if unlabelled is not None else [False] * len(labels)
+    markers = {n for n, u in zip(labels, flags) if not u}
+    in_take = [n for n in prior.labels if n in markers]
+    if len(in_take) == len(prior.labels) or markers <= set(prior.labels):
+        return None
+    return (f"the prior is of another marker set (the take has {len(in_take)} of its {len(prior.labels)} "
+            f"markers and {len(markers - set(prior.labels))} that it lacks)")
+
+
 def describe(prior: Prior) -> str:
     """A short human-readable summary (``python -m core prior info``)."""
     seconds = float(np.sum(np.diff(prior.clips) / prior.rates)) if prior.n_clips else 0.0

@@ -7,7 +7,9 @@ per-gap results as JSON.
 from __future__ import annotations
 
 import json
+import math
 import os
+import stat
 import sys
 import tempfile
 
@@ -38,7 +40,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
-    parser.add_argument("--overwrite", action="store_true", help="allow replacing OUT (and the input itself)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="allow replacing an existing OUT or report (and the input itself)")
     parser.set_defaults(run=run)
 
 
@@ -54,6 +57,63 @@ def fill_options(args) -> dict:
     return options
 
 
+def check_max_gap(value: float | None) -> None:
+    """``--max-gap`` must be a positive, finite number of seconds (NaN compared false to everything
+    and so meant "no limit"; leave the option out for that)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ValueError(f"--max-gap must be a positive finite number of seconds, got {value:g}")
+
+
+def check_destination(path: str, overwrite: bool, what: str) -> None:
+    """Refuse, before any work, a destination that cannot or must not be written.
+
+    Only regular files are ever replaced (never a device, FIFO or folder, even with ``--overwrite``),
+    an existing file only with ``--overwrite``, and the folder must exist and be writable.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as error:
+        raise ValueError(f"{path}: cannot use as the {what} ({error.strerror or error})") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        raise ValueError(f"{path}: the {what} is not a regular file; not replaced")
+    if mode is not None and not overwrite:
+        raise ValueError(f"{path}: the {what} exists; not replaced (pass --overwrite to replace it)")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"{path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{path}: cannot write in folder {folder}")
+
+
+def check_paths(source: str, output: str, report: str | None, overwrite: bool) -> None:
+    """Every destination of a fill checked before any work (see ``check_destination``)."""
+    from ..c3d_io import same_file
+
+    if same_file(source, output):
+        if not overwrite:
+            raise ValueError(f"{output}: is the input file; choose another output or pass --overwrite")
+    else:
+        check_destination(output, overwrite, "output")
+    if report:  # a report must never replace the input or the output
+        for other, what in ((source, "input"), (output, "output")):
+            if same_file(report, other):
+                raise ValueError(f"{report}: the report would replace the {what} file; choose another name")
+        check_destination(report, overwrite, "report")
+
+
+def usable_prior(prior, take, name: str) -> tuple[object, str]:
+    """``(prior, "")`` when it fits the take's marker set, else ``(None, note)``: a prior of another
+    marker set is skipped, since it fills worse than the take's own frames."""
+    from ..prior import marker_set_mismatch
+
+    if prior is None:
+        return None, ""
+    why = marker_set_mismatch(prior, take.labels, take.unlabelled)
+    return (prior, "") if why is None else (None, f"{name}: {why}; filled without it")
+
+
 def report_rows(take, result) -> list[dict]:
     return [{
         "marker": r.marker, "start": r.start, "stop": r.stop, "method": r.method, "filled": r.filled,
@@ -61,38 +121,54 @@ def report_rows(take, result) -> list[dict]:
     } for r in result.reports]
 
 
-def run(args) -> int:
-    from ..c3d_io import read_c3d, same_file, write_c3d
+def fill_file(source: str, output: str, *, method: str, prior=None, max_gap: float | None = None,
+              overwrite: bool = False, options: dict | None = None) -> dict:
+    """Read ``source``, fill it, write ``output`` (atomically); the report payload (``notes`` included).
+
+    ``prior`` is used only when it fits the take's marker set (``usable_prior``).
+    """
+    from ..c3d_io import read_c3d, write_c3d
     from ..fill import fill
 
+    take = read_c3d(source)
+    prior, note = usable_prior(prior, take, source)
+    result = fill(take, method=method, prior=prior, max_gap=max_gap, **(options or {}))
+    write_c3d(take.with_positions(result.positions), output, overwrite=overwrite, template=source)
+    return {"file": source, "output": output, "method": method, "max_gap": max_gap,
+            "rate": take.rate, "first_frame": take.first_frame, "prior_used": prior is not None,
+            "notes": [note] if note else [],
+            "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
+            "gaps": report_rows(take, result),
+            "summary": {"gaps": len(result.reports), "filled_gaps": result.n_filled_gaps,
+                        "filled_samples": int(result.filled.sum())}}
+
+
+def run(args) -> int:
     if args.method is None:
         raise ValueError(f"no method given and the default {DEFAULT_METHOD!r} is not available; "
                          f"choose one of {', '.join(_method_names())}")
-    if args.max_gap is not None and args.max_gap <= 0:
-        raise ValueError(f"--max-gap must be positive, got {args.max_gap:g}")
-    if same_file(args.file, args.output) and not args.overwrite:
-        raise ValueError(f"{args.output}: is the input file; choose another output or pass --overwrite")
-    if args.report:  # checked before any work: a report must never replace the input or the output
-        for other, what in ((args.file, "input"), (args.output, "output")):
-            if same_file(args.report, other):
-                raise ValueError(f"{args.report}: the report would replace the {what} file; choose another name")
-        folder = os.path.dirname(os.path.abspath(args.report))
-        if not os.path.isdir(folder):
-            raise ValueError(f"{args.report}: folder {folder} does not exist")
-    take = read_c3d(args.file)
-    result = fill(take, **fill_options(args))
-    write_c3d(take.with_positions(result.positions), args.output, overwrite=args.overwrite, template=args.file)
+    check_max_gap(args.max_gap)
+    check_paths(args.file, args.output, args.report, args.overwrite)
+    options = fill_options(args)
+    method, prior, max_gap = options.pop("method"), options.pop("prior", None), options.pop("max_gap")
+    payload = fill_file(args.file, args.output, method=method, prior=prior, max_gap=max_gap,
+                        overwrite=args.overwrite, options=options)
+    for note in payload["notes"]:
+        print(f"note: {note}", file=sys.stderr)
     if args.report:
-        payload = {"file": args.file, "output": args.output, "method": args.method, "max_gap": args.max_gap,
-                   "rate": take.rate, "first_frame": take.first_frame,
-                   "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
-                   "gaps": report_rows(take, result)}
-        _write_atomic(args.report, json.dumps(payload, indent=1, default=_jsonable))
-    unfilled = len(result.unfilled)
-    print(f"{args.output}: filled {result.n_filled_gaps} of {len(result.reports)} gaps "
-          f"({int(result.filled.sum())} samples) with {args.method}"
+        write_report(args.report, payload, overwrite=args.overwrite)
+    summary = payload["summary"]
+    unfilled = summary["gaps"] - summary["filled_gaps"]
+    print(f"{args.output}: filled {summary['filled_gaps']} of {summary['gaps']} gaps "
+          f"({summary['filled_samples']} samples) with {args.method}"
           + (f"; {unfilled} left missing (see --report)" if unfilled else ""), file=sys.stderr)
     return 0
+
+
+def write_report(path: str, payload: dict, overwrite: bool = False) -> None:
+    """The report as JSON, atomically, with the umask's mode; only ever over a regular file."""
+    check_destination(path, overwrite, "report")  # again: the fill may have taken minutes
+    _write_atomic(path, json.dumps(payload, indent=1, default=_jsonable))
 
 
 def _write_atomic(path: str, text: str) -> None:
@@ -102,6 +178,9 @@ def _write_atomic(path: str, text: str) -> None:
     try:
         with os.fdopen(handle, "w", encoding="utf-8") as stream:
             stream.write(text)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(temp, 0o666 & ~mask)  # mkstemp makes 0600
         os.replace(temp, path)
     except BaseException:
         if os.path.exists(temp):
