@@ -20,7 +20,7 @@ import time
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.lib import format as npformat
@@ -148,7 +148,28 @@ def _complete_runs(complete: np.ndarray, min_length: int) -> list[tuple[int, int
     return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= min_length]
 
 
-def _take_block(take: Take, labels: Sequence[str], name: str, min_clip: int, up: int | None):
+@dataclass(frozen=True, eq=False)
+class SourcePart:
+    """One take's share of a prior: its complete frames in the prior's marker order (``source_part``).
+
+    block: (kept, markers, 3) float32, Z-up; runs: clip lengths (sum = kept); rate: Hz;
+    info: the manifest's source entry without its clip range (path, size, mtime, frames, kept, up).
+    """
+
+    block: np.ndarray
+    runs: tuple[int, ...]
+    rate: float
+    info: dict
+
+
+def source_part(take: Take, labels: Sequence[str], index: int = 0, min_clip: int = 3,
+                up: int | None = None) -> SourcePart:
+    """The complete frames of one take (``index`` names a take without a file in errors).
+
+    The per-file work of a build (after reading): independent of every other take, so a cluster can
+    do it per file (``core.batch``) and ``assemble_prior`` gives the same prior as ``build_prior``.
+    """
+    name = _source_label(take, index)
     missing = [n for n in labels if n not in take.labels]
     if missing:
         raise MarkerSetError(f"{name}: marker set does not fit the prior: no {', '.join(missing)}")
@@ -166,8 +187,9 @@ def _take_block(take: Take, labels: Sequence[str], name: str, min_clip: int, up:
         block = np.concatenate([points[a:b] for a, b in runs]).astype(np.float32)
     else:
         block = np.zeros((0, len(labels), 3), np.float32)
-    lengths = [b - a for a, b in runs]
-    return block, lengths, axis
+    info = _stat(take.source_path)
+    info.update(frames=int(take.n_frames), kept=int(block.shape[0]), up=int(axis))
+    return SourcePart(block, tuple(b - a for a, b in runs), float(take.rate), info)
 
 
 def _stat(path: str | None) -> dict:
@@ -175,6 +197,22 @@ def _stat(path: str | None) -> dict:
         st = os.stat(path)
         return {"path": os.path.abspath(path), "size": int(st.st_size), "mtime": float(st.st_mtime)}
     return {"path": os.path.abspath(path) if path else None, "size": None, "mtime": None}
+
+
+def assemble_prior(labels: Sequence[str], parts: Sequence[SourcePart], levels: int = DEFAULT_LEVELS) -> Prior:
+    """One prior of the parts, in their order."""
+    blocks, lengths, rates, sources = [], [], [], []
+    for part in parts:
+        info = dict(part.info)
+        info = {"path": info.pop("path"), "size": info.pop("size"), "mtime": info.pop("mtime"),
+                "clips": [len(lengths), len(lengths) + len(part.runs)], **info}
+        sources.append(info)
+        blocks.append(part.block)
+        lengths.extend(part.runs)
+        rates.extend([part.rate] * len(part.runs))
+    positions = np.concatenate(blocks) if blocks else np.zeros((0, len(labels), 3), np.float32)
+    clips = np.concatenate([[0], np.cumsum(lengths, dtype=np.int64)]).astype(np.int64)
+    return Prior(tuple(labels), positions, clips, np.asarray(rates, dtype=np.float64), sources, levels)
 
 
 def build_prior(takes: Sequence[Take], labels: Sequence[str] | None = None, levels: int = DEFAULT_LEVELS,
@@ -188,19 +226,7 @@ def build_prior(takes: Sequence[Take], labels: Sequence[str] | None = None, leve
     """
     takes = list(takes)
     labels = tuple(labels) if labels is not None else default_labels(takes)
-    blocks, lengths, rates, sources = [], [], [], []
-    for i, take in enumerate(takes):
-        block, runs, axis = _take_block(take, labels, _source_label(take, i), min_clip, up)
-        info = _stat(take.source_path)
-        info.update(clips=[len(lengths), len(lengths) + len(runs)], frames=int(take.n_frames),
-                    kept=int(block.shape[0]), up=int(axis))
-        sources.append(info)
-        blocks.append(block)
-        lengths.extend(runs)
-        rates.extend([float(take.rate)] * len(runs))
-    positions = np.concatenate(blocks) if blocks else np.zeros((0, len(labels), 3), np.float32)
-    clips = np.concatenate([[0], np.cumsum(lengths, dtype=np.int64)]).astype(np.int64)
-    return Prior(labels, positions, clips, np.asarray(rates, dtype=np.float64), sources, levels)
+    return assemble_prior(labels, [source_part(t, labels, i, min_clip, up) for i, t in enumerate(takes)], levels)
 
 
 def merge_priors(priors: Sequence[Prior], labels: Sequence[str] | None = None) -> Prior:
@@ -437,14 +463,23 @@ def _unchanged(source: dict) -> bool:
     return st.st_size == source.get("size") and st.st_mtime == source.get("mtime")
 
 
+def read_parts(files: Sequence[str], labels: Sequence[str] | None) -> tuple[tuple[str, ...], list[SourcePart]]:
+    """Read ``files`` one after another: the prior's labels (``default_labels`` when None) and parts."""
+    takes = [_read(Path(f)) for f in files]
+    labels = tuple(labels) if labels is not None else default_labels(takes)
+    return labels, [source_part(t, labels, i) for i, t in enumerate(takes)]
+
+
 def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
                  labels: Sequence[str] | None = None, keep_others: bool = True,
-                 levels: int = DEFAULT_LEVELS) -> Prior:
+                 levels: int = DEFAULT_LEVELS, reader: Callable = read_parts) -> Prior:
     """Bring the cache up to date with the C3D files under ``paths`` and save it.
 
     Sources already in the cache whose size and mtime are unchanged are reused without reading the
     file; new and changed files are read. Cached sources outside ``paths`` are kept while their
     files exist unchanged (``keep_others``), so ``update_prior([new_folder], cache)`` adds a folder.
+    reader: ``reader(files, labels) -> (labels, parts)`` as ``read_parts`` (``core.batch`` reads on a
+        cluster); the prior is the same whichever reads.
     """
     cache = Path(cache)
     files = [str(p) for p in c3d_files(paths)]
@@ -459,12 +494,10 @@ def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
             if path and _unchanged(source) and (keep_others or path in files):
                 reuse[path] = _source_block(old, source)
     to_read = [f for f in files if f not in reuse]
-    takes = [_read(Path(f)) for f in to_read]
-    if labels is None:
-        labels = default_labels(takes)
+    labels, new_parts = reader(to_read, labels)
     parts = list(reuse.values())
-    if takes:
-        parts.append(build_prior(takes, labels, levels=levels))
+    if new_parts:
+        parts.append(assemble_prior(labels, new_parts, levels))
     prior = merge_priors(parts, labels) if parts else build_prior([], labels, levels=levels)
     prior.levels = levels
     save_prior(prior, cache)
