@@ -6,7 +6,7 @@ import importlib
 import sys
 
 # Each module defines add_parser(subparsers); the parser's ``run`` default does the work.
-COMMANDS = ("info", "gaps", "fill", "prior", "bench", "evaluate")
+COMMANDS = ("info", "gaps", "fill", "batch", "prior", "bench", "evaluate")
 
 
 def main(argv: list[str] | None = None) -> int:

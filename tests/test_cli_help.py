@@ -6,7 +6,7 @@ import pytest
 
 from conftest import ROOT
 
-COMMANDS = [[], ["info"], ["gaps"], ["fill"], ["prior"], ["prior", "build"], ["prior", "info"],
+COMMANDS = [[], ["info"], ["gaps"], ["fill"], ["batch"], ["prior"], ["prior", "build"], ["prior", "info"],
             ["evaluate"], ["bench"], ["bench", "io"], ["bench", "fill"], ["bench", "corrupt"]]
 
 
