@@ -1,15 +1,27 @@
-"""``python -m core <command>``: run from the checkout root. Errors end in one line, never a traceback."""
+"""``python -m core <command>``: run from the checkout root. Errors end in one line, never a traceback.
+
+Python warnings (numpy's RuntimeWarnings from degenerate numerics, library deprecations) are not
+shown: a user sees the command's own lines only. Pass ``-W`` (or set ``PYTHONWARNINGS``) to see them.
+"""
 from __future__ import annotations
 
 import argparse
 import importlib
 import sys
+import warnings
 
 # Each module defines add_parser(subparsers); the parser's ``run`` default does the work.
 COMMANDS = ("info", "gaps", "fill", "batch", "prior", "bench", "evaluate")
 
 
 def main(argv: list[str] | None = None) -> int:
+    with warnings.catch_warnings():
+        if not sys.warnoptions:  # -W / PYTHONWARNINGS given: the developer wants to see them
+            warnings.simplefilter("ignore")
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = argparse.ArgumentParser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
@@ -23,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except (C3DError, MarkerSetError, OSError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print("error: " + " ".join(str(error).split()), file=sys.stderr)  # one line, whatever the message
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
