@@ -39,7 +39,8 @@ class Job:
 def plan_jobs(in_dir: str | os.PathLike, out_dir: str | os.PathLike,
               report_dir: str | os.PathLike | None = None) -> list[Job]:
     """The C3D files under ``in_dir`` (recursively), each with the same relative path under ``out_dir``;
-    reports are ``<relative path>.json`` under ``report_dir`` (default ``out_dir``). Files already under
+    reports are ``<relative path>.json`` (``a/b.c3d.json``: never two files' reports on one name) under
+    ``report_dir`` (default ``out_dir``). Files already under
     ``out_dir`` or ``report_dir`` (folders inside ``in_dir``) are not inputs."""
     in_dir, out_dir = Path(in_dir).resolve(), Path(out_dir).resolve()
     report_dir = Path(report_dir).resolve() if report_dir is not None else out_dir
@@ -52,7 +53,7 @@ def plan_jobs(in_dir: str | os.PathLike, out_dir: str | os.PathLike,
         if out_dir in source.parents or report_dir in source.parents:
             continue
         relative = source.relative_to(in_dir)
-        jobs.append(Job(str(source), str(out_dir / relative), str((report_dir / relative).with_suffix(".json")),
+        jobs.append(Job(str(source), str(out_dir / relative), str(report_dir / f"{relative}.json"),
                         relative.as_posix()))
     return jobs
 

@@ -52,7 +52,7 @@ def test_batch_equals_serial_fill_reports_a_corrupt_file_and_resumes(in_dir, tmp
     assert "1 failed" in run.stdout and "3 filled" in run.stdout
     error_lines = [line for line in run.stdout.splitlines() if line.strip().startswith("error:")]
     assert len(error_lines) == 1 and "broken.c3d" in error_lines[0]
-    assert "broken.c3d" in json.loads((out / "sub" / "broken.json").read_text())["error"]
+    assert "broken.c3d" in json.loads((out / "sub" / "broken.c3d.json").read_text())["error"]
     assert not (out / "sub" / "broken.c3d").exists()
 
     for relative in ("a.c3d", "b.c3d", "sub/c.c3d"):
@@ -61,7 +61,7 @@ def test_batch_equals_serial_fill_reports_a_corrupt_file_and_resumes(in_dir, tmp
         assert (out / relative).read_bytes() == serial.read_bytes(), relative  # the whole file, so positions too
         a, b = read_c3d(out / relative), read_c3d(serial)
         assert np.array_equal(a.positions, b.positions, equal_nan=True)
-        report = json.loads((out / relative).with_suffix(".json").read_text())
+        report = json.loads((out / f"{relative}.json").read_text())
         assert report["batch"]["status"] == "filled" and report["gaps"]
 
     again = _cli("batch", str(in_dir), str(out), "--workers", "2", "--method", "spline")

@@ -7,7 +7,7 @@ import pytest
 from conftest import ROOT
 
 COMMANDS = [[], ["info"], ["gaps"], ["fill"], ["batch"], ["prior"], ["prior", "build"], ["prior", "info"],
-            ["evaluate"], ["bench"], ["bench", "io"], ["bench", "fill"], ["bench", "corrupt"]]
+            ["evaluate"], ["bench"], ["bench", "io"], ["bench", "fill"], ["bench", "corrupt"], ["bench", "batch"]]
 
 
 @pytest.mark.parametrize("command", COMMANDS, ids=lambda c: " ".join(c) or "top")

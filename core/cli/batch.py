@@ -1,6 +1,6 @@
 """``batch IN_DIR OUT_DIR``: fill every C3D file under IN_DIR on a Dask cluster (``core.batch``).
 
-Each file ``IN_DIR/a/b.c3d`` is written to ``OUT_DIR/a/b.c3d`` with its report ``a/b.json`` (under
+Each file ``IN_DIR/a/b.c3d`` is written to ``OUT_DIR/a/b.c3d`` with its report ``a/b.c3d.json`` (under
 ``--report-dir``, default OUT_DIR). The log names the cluster and its workers; a progress line per
 file (files done, gaps filled, ETA); a summary table at the end. Exit 1 when any file failed.
 """
