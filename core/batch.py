@@ -127,8 +127,12 @@ def fill_task(job: Job, method: str, prior=None, max_gap: float | None = None) -
 def start_client(workers: int | None = None, scheduler: str | None = None):
     """A Dask client: to the scheduler at ``scheduler``, else to a new LocalCluster of ``workers``
     single-threaded worker processes. Returns (client, cluster or None, a line naming both)."""
-    import dask
-    from distributed import Client, LocalCluster
+    try:
+        import dask
+        from distributed import Client, LocalCluster
+    except ImportError as error:
+        raise ValueError(f"the cluster needs Dask ({error}); install it with "
+                         "'pip install -r requirements.txt' (dask and distributed 2026.8.0)") from None
 
     if scheduler:
         client = Client(scheduler, timeout="10s")

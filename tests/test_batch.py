@@ -140,3 +140,13 @@ def test_is_complete_needs_a_filled_report_matching_output_and_input(tmp_path):
     assert not is_complete(job)
     report.write_text("[1, 2")
     assert not is_complete(job)
+
+
+def test_without_dask_the_batch_refuses_with_one_line(in_dir, tmp_path):
+    code = ("import sys; sys.modules['dask'] = sys.modules['distributed'] = None\n"
+            "from core.__main__ import main\n"
+            f"sys.exit(main(['batch', {str(in_dir)!r}, {str(tmp_path / 'out')!r}, '--method', 'linear']))")
+    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.strip().splitlines()[-1].startswith("error: the cluster needs Dask")
+    assert "Traceback" not in run.stderr
