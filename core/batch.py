@@ -141,7 +141,9 @@ def start_client(workers: int | None = None, scheduler: str | None = None):
         n = workers or os.cpu_count() or 1
         # Saturation 1: a worker holds only the task it runs, so a dying worker loses one task (the
         # retry count is exact) and no task waits behind a long one while another worker is idle.
-        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        # No statistical profiler thread in the workers: it samples every task's stack under the GIL.
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
+                              "distributed.worker.profile.enabled": False}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    silence_logs=logging.ERROR)
         client = Client(cluster)

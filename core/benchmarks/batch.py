@@ -53,11 +53,12 @@ def _timed(fn) -> tuple[float, object]:
     return time.perf_counter() - began, value
 
 
-def _fill_runs(tmp: Path, jobs_for, client, args) -> tuple[list[float], list[float], float]:
-    """Wall times of serial and distributed batches, and the summed task time of a distributed run."""
+def _fill_runs(tmp: Path, jobs_for, client, args) -> tuple[list[float], list[float], list[float]]:
+    """Wall times of serial and distributed batches, and the per-task overhead of each distributed run:
+    (workers x wall - time inside the tasks) / files."""
     from ..batch import run_batch, run_serial
 
-    serial, distributed, task_seconds = [], [], 0.0
+    serial, distributed, overhead = [], [], []
     for r in range(args.runs):
         seconds, rows = _timed(lambda: run_serial(jobs_for(tmp / f"serial{r}"), method=args.method))
         assert all(row["status"] == "filled" for row in rows), [row for row in rows if row["status"] != "filled"][:1]
@@ -65,8 +66,8 @@ def _fill_runs(tmp: Path, jobs_for, client, args) -> tuple[list[float], list[flo
         seconds, rows = _timed(lambda: run_batch(client, jobs_for(tmp / f"dask{r}"), method=args.method))
         assert all(row["status"] == "filled" for row in rows)
         distributed.append(seconds)
-        task_seconds = sum(row["seconds"] for row in rows)
-    return serial, distributed, task_seconds
+        overhead.append((args.workers * seconds - sum(row["seconds"] for row in rows)) / len(rows))
+    return serial, distributed, overhead
 
 
 def _prior_runs(tmp: Path, files: list[Path], client, runs: int) -> tuple[list[float], list[float]]:
@@ -123,7 +124,7 @@ def run(args) -> int:
         try:
             print(description)
             print(f"cluster start-up {started:.2f} s (once, not in the times below)")
-            serial, distributed, task_seconds = _fill_runs(tmp, lambda out: plan_jobs(tmp / "in", out), client, args)
+            serial, distributed, overhead = _fill_runs(tmp, lambda out: plan_jobs(tmp / "in", out), client, args)
             p_serial, p_distributed = _prior_runs(tmp, files, client, args.runs)
             process, inproc = _process_per_file(tmp, files[0], args.method, args.runs)
         finally:
@@ -134,9 +135,9 @@ def run(args) -> int:
     print(f"machine: {os.cpu_count()} cores, {load} at the end (wall-clock times)")
     print(_line("batch fill serial", serial))
     print(_line(f"batch fill {args.workers} workers", distributed))
-    print(f"  speed-up {statistics.median(serial) / wall:.2f}x; per-task overhead "
-          f"{(args.workers * wall - task_seconds) / len(files) * 1000:.0f} ms "
-          f"(({args.workers} x wall - {task_seconds:.1f} s in tasks) / {len(files)} files)")
+    print(f"  speed-up {statistics.median(serial) / wall:.2f}x; per-task overhead median "
+          f"{statistics.median(overhead) * 1000:.0f} ms [{', '.join(f'{o * 1000:.0f}' for o in overhead)}] "
+          f"(({args.workers} x wall - time in the tasks) / {len(files)} files)")
     print(_line("prior build serial", p_serial))
     print(_line(f"prior build {args.workers} workers", p_distributed))
     print(f"  speed-up {statistics.median(p_serial) / statistics.median(p_distributed):.2f}x")
