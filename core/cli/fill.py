@@ -2,7 +2,9 @@
 
 Reads with ``read_c3d``, calls ``core.fill`` once, writes with ``write_c3d`` (the input is the template,
 so parameters, analogs and events are kept; observed samples are unchanged). ``--report`` writes the
-per-gap results as JSON.
+per-gap results as JSON. Every destination is checked before any work (``check_paths``); a prior of
+another marker set is skipped with a note (``usable_prior``). ``fill_file`` is the per-file step that
+``core.batch`` runs on a cluster, so a batch output equals this command's output.
 """
 from __future__ import annotations
 
