@@ -123,29 +123,50 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
 
 
 def write_result(root, take, gaps, result) -> int:
-    """Write ``result``'s filled samples as GENERATED keys, replacing earlier fills of those gaps."""
-    labels = take.labels
-    records = take_data.fill_records(root)
-    reports = {(r.marker, r.start, r.stop): r for r in result.reports}
-    written = 0
+    """Write ``result``'s filled samples as GENERATED keys, replacing earlier fills of those gaps.
+
+    The fill records are stored first; should writing the keys fail, the GENERATED keys of these
+    gaps are removed again, so no half-written fill stays behind.
+    """
+    records = fill_records_after(take_data.fill_records(root), take, gaps, result)
+    root[take_data.FILLS] = records
     objects = take_data.markers(root)
-    for marker, drop in gap_list.gap_masks(gaps, take.n_frames).items():
-        add = result.filled[:, marker] & drop
-        if not add.any():
-            continue
-        written += take_data.rewrite(root, marker, drop, add, result.positions[:, marker], objects[marker])
+    written = 0
+    touched = []
+    try:
+        for marker, drop in gap_list.gap_masks(gaps, take.n_frames).items():
+            add = result.filled[:, marker] & drop
+            if not add.any():
+                continue
+            touched.append((marker, drop))
+            written += take_data.rewrite(root, marker, drop, add, result.positions[:, marker], objects[marker])
+    except Exception:
+        for marker, drop in touched:
+            take_data.rewrite(root, marker, drop, obj=objects[marker])
+        root[take_data.FILLS] = {k: v for k, v in records.items() if k not in _gap_keys(gaps)}
+        raise
+    finally:
+        take_data.tag_update(root)
+    return written
+
+
+def _gap_keys(gaps) -> set[str]:
+    return {take_data.gap_key(g.marker, g.start, g.stop) for g in gaps}
+
+
+def fill_records_after(records: dict, take, gaps, result) -> dict:
+    """``records`` with those of ``gaps`` replaced by ``result``'s: method and mean confidence of a
+    filled gap, nothing for a gap left unfilled."""
+    reports = {(r.marker, r.start, r.stop): r for r in result.reports}
     for gap in gaps:
-        label = labels[gap.marker]
-        report = reports.get((label, gap.start, gap.stop))
-        key = take_data.gap_key(label, gap.start, gap.stop)
+        report = reports.get((take.labels[gap.marker], gap.start, gap.stop))
+        key = take_data.gap_key(gap.marker, gap.start, gap.stop)
         if report is not None and report.filled:
             confidence = float(np.mean(result.confidence[gap.start:gap.stop, gap.marker]))
             records[key] = {"method": report.method, "confidence": confidence}
         else:
             records.pop(key, None)
-    root[take_data.FILLS] = records
-    take_data.tag_update(root)
-    return written
+    return records
 
 
 class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
@@ -184,7 +205,7 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
             return {'CANCELLED'}
         records = take_data.fill_records(root)
         for gap in chosen:
-            records.pop(take_data.gap_key(labels[gap.marker], gap.start, gap.stop), None)
+            records.pop(take_data.gap_key(gap.marker, gap.start, gap.stop), None)
         removed = 0
         objects = take_data.markers(root)
         for marker, drop in gap_list.gap_masks(chosen, len(keyed)).items():

@@ -9,7 +9,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
-from ..scene import gap_list, take_data
+from ..scene import gap_list, take_data, transaction
 from .guard import guarded, one_line
 
 
@@ -35,7 +35,7 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         name="Use File Frame Numbers", default=True,
         description="Key sample i on the file's frame number; off: start at Start Frame",
     )
-    start_frame: IntProperty(name="Start Frame", default=1, description="Frame of the first sample")
+    start_frame: IntProperty(name="Start Frame", default=1, min=0, description="Frame of the first sample")
     marker_size: FloatProperty(name="Marker Size", default=0.02, min=0.0, subtype='DISTANCE',
                                description="Display size of the marker empties")
 
@@ -65,25 +65,46 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         except (C3DError, MarkerSetError, OSError, ValueError) as error:
             self.report({'ERROR'}, one_line(error, path))
             return {'CANCELLED'}
-        if take.n_markers == 0 or take.n_frames == 0:
-            self.report({'ERROR'}, f"{os.path.basename(path)}: no marker data to import")
+        start = take.first_frame if self.use_file_frames else self.start_frame
+        problem = take_problem(take, start, self.set_scene)
+        if problem:
+            self.report({'ERROR'}, f"{os.path.basename(path)}: {problem}")
             return {'CANCELLED'}
         name = os.path.splitext(os.path.basename(path))[0]
-        start = None if self.use_file_frames else self.start_frame
-        root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
-        if self.set_scene:
-            set_scene_from_take(context.scene, root)
-        settings = context.scene.mocap_gapfill
-        settings.take = root
-        for obj in context.view_layer.objects:
-            obj.select_set(False)
-        if context.view_layer.objects.get(root.name) is not None:
-            context.view_layer.objects.active = root
-            root.select_set(True)
-        summary = gap_list.refresh(context.scene, root)
+        with transaction.unchanged_on_error(context):  # a failure part-way leaves nothing behind
+            root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
+            if self.set_scene:
+                set_scene_from_take(context.scene, root)
+            select_only(context, root)
+            context.scene.mocap_gapfill.take = root
+            summary = gap_list.refresh(context.scene, root)
         self.report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at "
                               f"{take.rate:g} Hz, {summary.n_gaps} gaps ({summary.missing_percent:.1f} % missing)")
         return {'FINISHED'}
+
+
+def take_problem(take, start: int, set_scene: bool) -> str | None:
+    """Why ``take`` cannot become keys from frame ``start`` (and the scene's range), or None."""
+    if take.n_markers == 0 or take.n_frames == 0:
+        return "no marker data to import"
+    scene = bpy.types.Scene.bl_rna.properties
+    lowest, highest = scene["frame_start"].hard_min, scene["frame_end"].hard_max
+    last = start + take.n_frames - 1
+    if start < lowest or last > highest:
+        return (f"frames {start}-{last} are outside Blender's frame range ({lowest}-{highest}); "
+                "untick Use File Frame Numbers and choose a Start Frame")
+    if set_scene and not 0 < take.rate <= bpy.types.RenderSettings.bl_rna.properties["fps"].hard_max:
+        return f"rate {take.rate:g} Hz cannot be a scene frame rate; untick Set Scene Frame Rate and Range"
+    return None
+
+
+def select_only(context, obj) -> None:
+    view_layer = context.view_layer
+    for other in view_layer.objects:
+        other.select_set(False)
+    if view_layer.objects.get(obj.name) is not None:
+        view_layer.objects.active = obj
+        obj.select_set(True)
 
 
 def set_scene_from_take(scene, root) -> None:

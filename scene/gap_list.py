@@ -58,7 +58,7 @@ def refresh(scene, root) -> Summary:
             item.edge = gap.is_edge
             span = generated[gap.start:gap.stop, gap.marker]
             if span.all():
-                record = records.get(take_data.gap_key(label, gap.start, gap.stop), {})
+                record = records.get(take_data.gap_key(gap.marker, gap.start, gap.stop), {})
                 item.status = 'FILLED'
                 item.method = str(record.get("method", "?"))
                 item.confidence = float(record.get("confidence", 0.0))
@@ -108,7 +108,8 @@ def scope_gaps(context, root, gaps, scope: str, labels: list[str]):
         if not 0 <= settings.gap_index < len(settings.gaps):
             return "no gap selected in the gap list"
         item = settings.gaps[settings.gap_index]
-        chosen = [g for g in gaps if labels[g.marker] == item.marker and g.start == item.start and g.stop == item.stop]
+        # By index: a StringProperty stops at a NUL, a label need not.
+        chosen = [g for g in gaps if (g.marker, g.start, g.stop) == (item.marker_index, item.start, item.stop)]
         return chosen or "the selected gap is no longer in the take (refresh the gap list)"
     selected = {obj.get(take_data.LABEL) for obj in context.selected_objects if take_data.root_of(obj) == root}
     selected.discard(None)

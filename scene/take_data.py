@@ -21,7 +21,7 @@ from .anim_compat import CONSTANT, FILL_KEY, fcurves, find_fcurve, new_fcurve
 
 ROOT_FLAG = "mocap_gapfill_take"
 LABEL = "mocap_label"
-FILLS = "mocap_fills"  # root property: per filled gap "label|start|stop" -> {method, confidence}
+FILLS = "mocap_fills"  # root property: per filled gap "marker index|start|stop" -> {method, confidence}
 MM = 0.001  # metres per millimetre
 # The smallest display size Blender allows (0.1 mm): a missing marker shrinks to an invisible point.
 HIDDEN_SIZE = bpy.types.Object.bl_rna.properties["empty_display_size"].hard_min
@@ -308,8 +308,10 @@ def tag_update(root) -> None:
         obj.update_tag(refresh={'OBJECT', 'TIME'})
 
 
-def gap_key(label: str, start: int, stop: int) -> str:
-    return f"{label}|{start}|{stop}"
+def gap_key(marker: int, start: int, stop: int) -> str:
+    """The fill record's key of a gap: by marker index, since a label can exceed the 63 bytes of an
+    IDProperty name or hold a NUL."""
+    return f"{marker}|{start}|{stop}"
 
 
 def fill_records(root) -> dict:
