@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 from ..core.take import Take
-from . import keys
+from . import key_cache, keys
 from .anim_compat import CONSTANT, FILL_KEY, fcurves, find_fcurve, new_fcurve
 
 ROOT_FLAG = "mocap_gapfill_take"
@@ -128,6 +128,7 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
     metres = np.empty((take.n_markers, 3, take.n_frames), dtype=np.float32)
     np.multiply(take.positions.transpose(1, 2, 0), factor, out=metres, casting='unsafe')
     observed = ~np.isnan(metres).any(axis=1)  # (markers, frames)
+    masks = key_cache.get(root.session_uid, start, take.n_markers, take.n_frames)
     for m, label in enumerate(take.labels):
         obj = bpy.data.objects.new(label, None)
         obj.empty_display_type = 'SPHERE'
@@ -141,7 +142,10 @@ def build(context, take: Take, name: str, scale: float = 1.0, start: int | None 
         co[:, 0] = frames[seen]
         for axis in range(3):
             co[:, 1] = metres[m, axis, seen]
-            keys.write(new_fcurve(curves, "location", axis, label), co)
+            curve = new_fcurve(curves, "location", axis, label)
+            keys.write(curve, co)
+            if axis == 0:
+                key_cache.store_row(masks, m, curve, seen, np.zeros_like(seen))
         if seen.any():
             obj.location = metres[m, :, np.argmax(seen)]
         _write_visibility(obj, seen, start, marker_size, curves)
@@ -171,27 +175,37 @@ def _samples(root, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return index, valid
 
 
-def key_masks(root) -> tuple[np.ndarray, np.ndarray]:
-    """(keyed, generated): (frames, markers) bool from the x-location keys only (fast: the gap list)."""
-    n = n_frames(root)
+def key_masks(root, fresh: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(keyed, generated): (frames, markers) bool from the x-location keys only (the gap list).
+
+    Rows are kept between calls (``key_cache``) and read again only for markers whose x curve
+    changed its key count or identity; ``fresh`` reads every row (after editing keys by hand).
+    The arrays are read-only views.
+    """
     objs = markers(root)
-    start = np.float32(frame_start(root))
-    keyed = np.zeros((len(objs), n), dtype=bool)  # one contiguous row per marker, transposed at the end
-    generated = np.zeros((len(objs), n), dtype=bool)
+    masks = key_cache.get(root.session_uid, frame_start(root), len(objs), n_frames(root))
     for m, obj in enumerate(objs):
         curve = find_fcurve(obj, "location", 0)
-        if curve is None:
-            continue
-        rel = keys.read_co(curve)[:, 0] - start
-        index = rel.astype(np.int64)
-        valid = (index == rel) & (index >= 0) & (index < n)
-        if valid.all():
-            keyed[m, index] = True
-            generated[m, index[keys.read_types(curve) == FILL_KEY]] = True
-        else:
-            keyed[m, index[valid]] = True
-            generated[m, index[valid & (keys.read_types(curve) == FILL_KEY)]] = True
-    return keyed.T, generated.T
+        if fresh or masks.stamps[m] != key_cache.stamp(curve):
+            key_cache.store_row(masks, m, curve, *_row(root, curve))
+    keyed, generated = masks.keyed.T.view(), masks.generated.T.view()
+    keyed.flags.writeable = generated.flags.writeable = False
+    return keyed, generated
+
+
+def _row(root, curve, co: np.ndarray | None = None, kind: np.ndarray | None = None):
+    """(keyed, generated) (frames,) masks of one curve's keys."""
+    n = n_frames(root)
+    keyed = np.zeros(n, dtype=bool)
+    generated = np.zeros(n, dtype=bool)
+    if curve is None:
+        return keyed, generated
+    co = keys.read_co(curve) if co is None else co
+    index, valid = _samples(root, co[:, 0])
+    kind = keys.read_types(curve) if kind is None else kind
+    keyed[index[valid]] = True
+    generated[index[valid & (kind == FILL_KEY)]] = True
+    return keyed, generated
 
 
 def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:
@@ -242,49 +256,58 @@ def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,
 
     drop: (frames,) bool. add: (frames,) bool of samples to key with ``values`` (frames, 3) mm.
     Observed (non-GENERATED) keys are never touched, and no key is added on a frame where the
-    channel already has one. The marker's display-size channel is re-derived from its new keys.
-    Returns the number of samples keyed (x channel).
+    channel already has one. The marker's display-size channel is re-derived from its new keys and
+    its row of the kept key masks is updated. Returns the number of samples keyed (x channel).
     """
     obj = obj if obj is not None else markers(root)[marker]
     start = frame_start(root)
-    factor = unit(root)
     n_add = 0
-    present = None
     for axis in range(3):
         curve = find_fcurve(obj, "location", axis, ensure=True, group=obj.get(LABEL, ""))
         co, kind, interpolation = keys.read(curve)
-        index, valid = _samples(root, co[:, 0])
-        keep = ~((kind == FILL_KEY) & valid & drop[np.clip(index, 0, len(drop) - 1)])
-        if not keep.all():
-            co, kind, interpolation, index, valid = co[keep], kind[keep], interpolation[keep], index[keep], valid[keep]
-        if add is not None:
-            keyed = np.zeros(len(drop), dtype=bool)
-            keyed[index[valid]] = True
-            new = np.flatnonzero(add & ~keyed)
-            if axis == 0:
-                n_add = len(new)
-            if len(new):
-                new_co = np.empty((len(new), 2), dtype=np.float32)
-                new_co[:, 0] = new + start
-                new_co[:, 1] = values[new, axis] * factor
-                # Both runs are sorted: merge them by placing the new keys at their sorted slots.
-                slots = np.searchsorted(co[:, 0], new_co[:, 0]) + np.arange(len(new))
-                is_new = np.zeros(len(co) + len(new), dtype=bool)
-                is_new[slots] = True
-                co = _merge(co, new_co, is_new)
-                kind = _merge(kind, np.uint8(FILL_KEY), is_new)
-                interpolation = _merge(interpolation, np.uint8(keys.LINEAR), is_new)
+        axis_values = None if add is None else values[:, axis] * unit(root)
+        co, kind, interpolation, n_new = _merge_keys(root, co, kind, interpolation, drop, add, axis_values)
         keys.write(curve, co, kind, interpolation)
         if axis == 0:
-            index, valid = _samples(root, co[:, 0])
-            present = np.zeros(len(drop), dtype=bool)
-            present[index[valid]] = True
+            n_add = n_new
+            present, generated = _row(root, curve, co, kind)
+            masks = key_cache.get(root.session_uid, start, len(root["mocap_labels"]), n_frames(root))
+            key_cache.store_row(masks, marker, curve, present, generated)
     _write_visibility(obj, present, start, float(root.get("mocap_marker_size", 0.02)))
     return n_add
 
 
+def _merge_keys(root, co, kind, interpolation, drop, add, values):
+    """One curve's keys (co, type, interpolation) without its GENERATED keys on ``drop`` samples and
+    with new GENERATED linear keys (``values``, Blender units) on ``add`` samples that have no key."""
+    index, valid = _samples(root, co[:, 0])
+    packed = co.view(np.uint64).ravel()  # one 8-byte item per key: 1-D indexing is ~20x faster
+    remove = (kind == FILL_KEY) & valid & drop[np.clip(index, 0, len(drop) - 1)]
+    if remove.any():
+        keep = ~remove
+        packed, kind, interpolation, index, valid = (packed[keep], kind[keep], interpolation[keep],
+                                                     index[keep], valid[keep])
+    new = np.zeros(0, dtype=np.int64)
+    if add is not None:
+        keyed = np.zeros(len(drop), dtype=bool)
+        keyed[index[valid]] = True
+        new = np.flatnonzero(add & ~keyed)
+    if not len(new):
+        return packed.view(np.float32).reshape(-1, 2), kind, interpolation, 0
+    new_co = np.empty((len(new), 2), dtype=np.float32)
+    new_co[:, 0] = new + frame_start(root)
+    new_co[:, 1] = values[new]
+    # Both runs are sorted: the new keys go to their sorted slots among the old ones.
+    old_frames = packed.view(np.float32).reshape(-1, 2)[:, 0]
+    is_new = np.zeros(len(packed) + len(new), dtype=bool)
+    is_new[np.searchsorted(old_frames, new_co[:, 0]) + np.arange(len(new))] = True
+    merged = _merge(packed, new_co.view(np.uint64).ravel(), is_new)
+    return (merged.view(np.float32).reshape(-1, 2), _merge(kind, np.uint8(FILL_KEY), is_new),
+            _merge(interpolation, np.uint8(keys.LINEAR), is_new), len(new))
+
+
 def _merge(old: np.ndarray, new, is_new: np.ndarray) -> np.ndarray:
-    out = np.empty((len(is_new),) + old.shape[1:], dtype=old.dtype)
+    out = np.empty(len(is_new), dtype=old.dtype)
     out[~is_new] = old
     out[is_new] = new
     return out
@@ -292,7 +315,7 @@ def _merge(old: np.ndarray, new, is_new: np.ndarray) -> np.ndarray:
 
 def refresh_visibility(root) -> None:
     """Re-derive every marker's display-size channel from its keys (after editing keys by hand)."""
-    keyed, _ = key_masks(root)
+    keyed, _ = key_masks(root, fresh=True)
     size = float(root.get("mocap_marker_size", 0.02))
     for m, obj in enumerate(markers(root)):
         _write_visibility(obj, keyed[:, m], frame_start(root), size)
