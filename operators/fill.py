@@ -58,6 +58,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
                                description="Poses the data-driven method searches", options={'SKIP_SAVE'})
 
     job_status = "Filling gaps... (Esc to stop)"
+    job_steps = "gap events"
 
     poll = classmethod(no_take_poll)
 

@@ -60,6 +60,28 @@ class Job:
         return self._thread is not None and self._thread.is_alive()
 
 
+class ConsoleProgress:
+    """Wraps a job's progress callback: in background mode a line every ``interval`` seconds with
+    the steps done, the time so far and an estimate of the rest (nothing for a short job)."""
+
+    def __init__(self, report, label: str, steps: str, interval: float, clock=time.perf_counter):
+        self.report, self.label, self.steps, self.interval, self.clock = report, label, steps, interval, clock
+        self.began = self.clock()
+        self.last = self.began
+
+    def __call__(self, done: int, total: int) -> bool:
+        now = self.clock()
+        if now - self.last >= self.interval and 0 < done < total:
+            self.last = now
+            print(self.line(done, total, now - self.began), flush=True)
+        return self.report(done, total)
+
+    def line(self, done: int, total: int, elapsed: float) -> str:
+        left = elapsed * (total - done) / done
+        return (f"  {self.label}: {done} of {total} {self.steps}, {elapsed:.1f} s elapsed, "
+                f"about {left:.0f} s left")
+
+
 class LongJobMixin:
     """``execute`` / ``invoke`` / ``modal`` / ``cancel`` for an operator whose work is a ``Job``.
 
@@ -69,7 +91,9 @@ class LongJobMixin:
     """
 
     job_status = "Working... (Esc to stop)"
+    job_steps = "steps"       # what progress counts, for the console lines
     timer_interval = 0.1
+    console_interval = 2.0    # seconds between progress lines in background mode (scripts, batch)
 
     def __init_subclass__(cls, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
@@ -99,6 +123,8 @@ class LongJobMixin:
                 return report(done, total)
 
             job.progress = progress
+        elif bpy.app.background:
+            job.progress = ConsoleProgress(job.progress, self.bl_label, self.job_steps, self.console_interval)
         try:
             job.run()
         finally:

@@ -5,12 +5,17 @@ In Blender (the extension installed and enabled):
 With the bpy module (registers this checkout as the add-on):
     python scripts/batch_fill.py IN_DIR OUT_DIR [options]
 
-Prints one progress line per file and a summary; exit status 1 when a file failed. Input files are
-never replaced: each output goes to OUT_DIR under the same relative path.
+The arguments are checked once, before any file is read (an unknown method, --library without a
+built library, a bad --max-gap: one error line, exit status 2). While a file is filled, a line every
+2 s gives the gap events done, the time so far and an estimate of the rest; then one line per file
+and a summary; exit status 1 when a file failed. Input files are never replaced: each output goes to
+OUT_DIR under the same relative path.
 """
 from __future__ import annotations
 
 import argparse
+import importlib
+import math
 import os
 import sys
 import tempfile
@@ -61,7 +66,7 @@ def fill_file(source: Path, target: Path, method: str, max_gap: float, prior: st
         n_gaps = len(bpy.context.scene.mocap_gapfill.gaps)
         counts = {"gaps": n_gaps, "filled": 0, "samples": 0, "not_filled": 0}
         if n_gaps:
-            bpy.ops.mocap_gapfill.fill_gaps(method=method.upper(), max_gap=max_gap, prior_source=prior)
+            bpy.ops.mocap_gapfill.fill_gaps(method=method.upper(), scope='ALL', max_gap=max_gap, prior_source=prior)
             last = root.get("mocap_last_fill")
             if last is not None:
                 counts.update({k: int(last[k]) for k in ("filled", "samples", "not_filled")})
@@ -78,23 +83,55 @@ def _error_text(error: Exception) -> str:
     return lines[0] if lines else type(error).__name__
 
 
+def seconds(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"{text}: not a number of seconds >= 0 (0: no limit)")
+    return value
+
+
+def fill_methods() -> list[str]:
+    """The methods the installed add-on's Fill Gaps operator offers."""
+    enum = bpy.ops.mocap_gapfill.fill_gaps.get_rna_type().properties["method"].enum_items
+    return [item.identifier.lower() for item in enum if item.identifier != "NONE"]
+
+
+def library_cache() -> Path:
+    """The add-on's prior library cache file (it may not exist)."""
+    package = bpy.types.MOCAP_GAPFILL_OT_fill_gaps.__module__.rsplit(".operators.", 1)[0]
+    return Path(importlib.import_module(f"{package}.scene.library").cache_path(create=False))
+
+
+def argument_error(args) -> str | None:
+    """What is wrong with the arguments, checked once before any file is read; None when nothing."""
+    methods = fill_methods()
+    if args.method.lower() not in methods:
+        return f"--method {args.method}: unknown fill method (choose from {', '.join(methods)})"
+    if args.library and not library_cache().is_file():
+        return (f"--library: no prior library built ({library_cache()} does not exist; build it in "
+                "Preferences > Add-ons > Mocap Gap Fill > Build / Update Prior)")
+    if not args.input.is_dir():
+        return f"{args.input}: not a folder"
+    if args.output.resolve() == args.input.resolve():
+        return "the output folder must differ from the input folder (inputs are never replaced)"
+    return None
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="batch_fill.py", description=__doc__.splitlines()[0])
     parser.add_argument("input", type=Path, help="folder of C3D files (searched recursively)")
     parser.add_argument("output", type=Path, help="folder for the filled files")
     parser.add_argument("--method", default="auto", help="fill method (default: auto)")
-    parser.add_argument("--max-gap", type=float, default=0.0, help="leave gaps longer than this many seconds (0: no limit)")
+    parser.add_argument("--max-gap", type=seconds, default=0.0, help="leave gaps longer than this many seconds (0: no limit)")
     parser.add_argument("--library", action="store_true", help="use the prior library (Preferences) + each take")
     args = parser.parse_args(argv)
     ensure_addon()
+    problem = argument_error(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     inputs = args.input.resolve()
     outputs = args.output.resolve()
-    if not inputs.is_dir():
-        print(f"error: {args.input}: not a folder", file=sys.stderr)
-        return 2
-    if outputs == inputs:
-        print("error: the output folder must differ from the input folder (inputs are never replaced)", file=sys.stderr)
-        return 2
     # An output folder inside the input folder holds earlier runs' results: never inputs.
     files = [f for f in c3d_files(inputs) if outputs not in f.parents]
     if not files:

@@ -8,9 +8,12 @@
    view-layer update (the depsgraph's first evaluation of 8.9 million keys).
 2. write back: the GENERATED keys of a fill written into the keys of that take
    (``operators.fill.write_result``), for the gaps of one body part (left arm, 6 markers) and for gaps
-   on all 41 markers: 1,000 gaps of 0.5 s either way, placed with a fixed seed, filled by ``linear``.
-3. gap list: ``scene.gap_list.refresh`` (keys -> masks -> ``core.gaps`` -> UIList rows) of that
-   take with 1,000 gaps (all 41 markers), and of a 1-minute take (7,200 frames) with 1,000 gaps.
+   on all 41 markers: 1,000 gaps of 0.5 s either way, placed with a fixed seed, filled by ``linear``;
+   beside it the floor of that work in the same run (one foreach_get + foreach_set of the co of every
+   key of the touched curves).
+3. gap list: ``scene.gap_list.refresh`` (kept key masks -> ``core.gaps`` -> UIList rows) of that
+   take with 1,000 gaps (all 41 markers) after the write-back, the same reading every curve again
+   (what Refresh Gaps does), and of a 1-minute take (7,200 frames) with 1,000 gaps.
 """
 from __future__ import annotations
 
@@ -82,6 +85,23 @@ class Clock:
         return f"{statistics.median(self.wall):.3f} s wall, {statistics.median(self.cpu):.3f} s CPU"
 
 
+def key_access_floor(root, markers: list[int], repeats: int) -> Clock:
+    """Blender's cost of reading and writing every key position of the curves a write-back touches
+    once (a rewrite cannot do less: inserting keys shifts every later key of the curve)."""
+    from mocap_gapfill.scene import take_data
+
+    objects = take_data.markers(root)
+    curves = [take_data.find_fcurve(objects[m], "location", axis) for m in markers for axis in range(3)]
+    buffers = [np.empty(2 * len(c.keyframe_points), dtype=np.float32) for c in curves]
+    clock = Clock()
+    for _ in range(repeats):
+        with clock:
+            for curve, buffer in zip(curves, buffers):
+                curve.keyframe_points.foreach_get("co", buffer)
+                curve.keyframe_points.foreach_set("co", buffer)
+    return clock
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -142,11 +162,19 @@ def main(argv: list[str]) -> int:
             with clock:
                 fill_ops.write_result(root, gappy, gaps, result)
         print(f"write back a fill of {len(gaps)} gaps ({int(result.filled.sum()):,} samples, {name}): {clock}")
+        print(f"  floor, same take: one foreach_get + foreach_set of every key's co on the "
+              f"{3 * len(markers)} touched curves: {key_access_floor(root, markers, args.repeats)}")
     clock = Clock()
     for _ in range(args.repeats):
         with clock:
             gap_list.refresh(bpy.context.scene, root)
     print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames x 41 markers): {clock}")
+    clock = Clock()
+    for _ in range(args.repeats):
+        with clock:
+            take_data.key_masks(root, fresh=True)
+            gap_list.refresh(bpy.context.scene, root)
+    print(f"  the same with every curve read again (Refresh Gaps after editing keys by hand): {clock}")
     # The same on a 1-minute take: the list's cost is mostly reading every key of every marker.
     short = punch(take.with_positions(take.positions[:7200]), list(range(take.n_markers)), 1000, 3)
     clear()

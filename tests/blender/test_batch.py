@@ -2,10 +2,13 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
+import bpy
 import numpy as np
+import pytest
 
 from .conftest import ROOT, data_file
 
@@ -59,3 +62,51 @@ def test_batch_output_inside_the_input_is_not_read_back(tmp_path):
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert [line.split(":")[0] for line in proc.stdout.splitlines() if line.startswith("[")] == ["[1/1] walk.c3d"]
     assert not (out / "filled").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--method", "bogus"], "error: --method bogus: unknown fill method (choose from auto, "),
+    (["--library"], "error: --library: no prior library built"),
+    (["--max-gap", "nan"], "--max-gap: nan: not a number of seconds"),
+    (["--max-gap", "-1"], "--max-gap: -1: not a number of seconds"),
+])
+def test_batch_checks_its_arguments_once_before_any_file(tmp_path, args, message):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    for name in ("a.c3d", "b.c3d"):
+        os.symlink(data_file("c3d41", "02_01.c3d"), inputs / name)
+    env = dict(os.environ, MOCAP_GAPFILL_PRIOR_DIR=str(tmp_path / "no_prior"))
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(tmp_path / "out"), *args],
+                          capture_output=True, text=True, timeout=120, env=env)
+    errors = [line for line in (proc.stdout + proc.stderr).splitlines() if "error" in line.lower()]
+    assert proc.returncode == 2 and len(errors) == 1 and message in errors[0], proc.stdout + proc.stderr
+    assert "Imported" not in proc.stdout and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_background_fill_prints_its_progress(scene, addon, monkeypatch, capsys):
+    """What the batch shows while a file runs: events done, time so far, an estimate of the rest."""
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+    monkeypatch.setattr(addon.operators.fill.MOCAP_GAPFILL_OT_fill_gaps, "console_interval", 0.0)
+    capsys.readouterr()
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  Fill Gaps: ")]
+    assert lines, "no progress line"
+    assert all(re.fullmatch(r"  Fill Gaps: \d+ of \d+ gap events, [\d.]+ s elapsed, about \d+ s left", line)
+               for line in lines), lines[:3]
+
+
+def test_console_progress_lines_are_spaced_and_estimate_the_rest(addon):
+    times = iter([0.0, 1.0, 2.5, 3.0, 6.0])
+    printed = []
+    progress = addon.operators.long_job.ConsoleProgress(lambda done, total: True, "Fill Gaps", "gap events",
+                                                         2.0, clock=lambda: next(times))
+    import builtins
+    original = builtins.print
+    builtins.print = lambda text, **kwargs: printed.append(text)
+    try:
+        assert all(progress(done, 10) for done in (1, 2, 3, 6))
+    finally:
+        builtins.print = original
+    assert printed == ["  Fill Gaps: 2 of 10 gap events, 2.5 s elapsed, about 10 s left",
+                       "  Fill Gaps: 6 of 10 gap events, 6.0 s elapsed, about 4 s left"]
