@@ -102,6 +102,83 @@ def key_access_floor(root, markers: list[int], repeats: int) -> Clock:
     return clock
 
 
+def timed(repeats: int, work) -> Clock:
+    clock = Clock()
+    for _ in range(repeats):
+        with clock:
+            work()
+    return clock
+
+
+def bench_import(path: str, repeats: int) -> None:
+    """The operator's own work (wrapping ``execute``) and the whole ``bpy.ops`` call."""
+    from mocap_gapfill.core import read_c3d
+    from mocap_gapfill.operators import import_c3d
+    from mocap_gapfill.scene import take_data
+
+    inner, outer = Clock(), Clock()
+    operator = import_c3d.MOCAP_GAPFILL_OT_import_c3d
+    execute = operator.execute
+
+    def timed_execute(self, context):
+        with inner:
+            return execute(self, context)
+
+    operator.execute = timed_execute
+    try:
+        for _ in range(repeats):
+            clear()
+            with outer:
+                bpy.ops.mocap_gapfill.import_c3d(filepath=path)
+    finally:
+        operator.execute = execute
+    root = bpy.context.scene.mocap_gapfill.take
+    n_keys = sum(len(c.keyframe_points) for o in take_data.markers(root)
+                 for c in [take_data.find_fcurve(o, "location", a) for a in range(3)])
+    print(f"import {FRAMES} frames x 41 markers ({n_keys:,} location keys): operator work (execute) {inner}; "
+          f"whole bpy.ops call {outer}")
+    print(f"  of which reading the C3D file (core.read_c3d): {timed(repeats, lambda: read_c3d(path))}")
+
+
+def bench_write_back(take, repeats: int):
+    """Write-back of 1,000 linear-filled gaps on the left arm and on all 41 markers; returns the last
+    take's root (all 41 markers filled)."""
+    from mocap_gapfill.core import fill, find_gaps
+    from mocap_gapfill.operators import fill as fill_ops
+    from mocap_gapfill.scene import take_data
+
+    left_arm = take.indices(["LUPA", "LELB", "LFRM", "LWRA", "LWRB", "LFIN"])
+    for name, markers in (("left arm, 6 markers", left_arm), ("all 41 markers", list(range(take.n_markers)))):
+        gappy = punch(take, markers, 1000, 60)
+        gaps = find_gaps(gappy.missing)
+        result = fill(gappy, gaps, method="linear")
+        clock = Clock()
+        for _ in range(repeats):
+            clear()
+            root = take_data.build(bpy.context, gappy, "bench")
+            with clock:
+                fill_ops.write_result(root, gappy, gaps, result)
+        print(f"write back a fill of {len(gaps)} gaps ({int(result.filled.sum()):,} samples, {name}): {clock}")
+        print(f"  floor, same take: one foreach_get + foreach_set of every key's co on the "
+              f"{3 * len(markers)} touched curves: {key_access_floor(root, markers, repeats)}")
+    return root
+
+
+def bench_gap_list(take, root, repeats: int) -> None:
+    from mocap_gapfill.scene import gap_list, take_data
+
+    scene = bpy.context.scene
+    clock = timed(repeats, lambda: gap_list.refresh(scene, root))
+    print(f"gap list of {len(scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames x 41 markers): {clock}")
+    clock = timed(repeats, lambda: (take_data.key_masks(root, fresh=True), gap_list.refresh(scene, root)))
+    print(f"  the same with every curve read again (Refresh Gaps after editing keys by hand): {clock}")
+    short = punch(take.with_positions(take.positions[:7200]), list(range(take.n_markers)), 1000, 3)
+    clear()
+    root = take_data.build(bpy.context, short, "bench")
+    clock = timed(repeats, lambda: gap_list.refresh(scene, root))
+    print(f"gap list of {len(scene.mocap_gapfill.gaps)} gaps (7200 frames x 41 markers): {clock}")
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -111,79 +188,16 @@ def main(argv: list[str]) -> int:
         print(f"error: {args.source}: not found (place the shared data folder beside the checkout)", file=sys.stderr)
         return 2
     ensure_addon()
-    from mocap_gapfill.core import fill, find_gaps, read_c3d
-    from mocap_gapfill.operators import fill as fill_ops, import_c3d
-    from mocap_gapfill.scene import gap_list, take_data
+    from mocap_gapfill.core import read_c3d
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bpy {bpy.app.version_string}; source {args.source.name}; medians of {args.repeats} runs; "
           f"{os.cpu_count()} CPUs, load average {load:.1f} at start")
-    folder = tempfile.mkdtemp(prefix="mocap_gapfill_bench_")
-    path = tiled_file(args.source, folder)
-
-    # 1. import: time execute() alone (wrapping it) and the whole bpy.ops call.
-    inner, outer = Clock(), Clock()
-    execute = import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute
-
-    def timed_execute(self, context):
-        with inner:
-            return execute(self, context)
-
-    import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute = timed_execute
-    try:
-        for _ in range(args.repeats):
-            clear()
-            with outer:
-                bpy.ops.mocap_gapfill.import_c3d(filepath=path)
-    finally:
-        import_c3d.MOCAP_GAPFILL_OT_import_c3d.execute = execute
-    root = bpy.context.scene.mocap_gapfill.take
-    n_keys = sum(len(c.keyframe_points) for o in take_data.markers(root)
-                 for c in [take_data.find_fcurve(o, "location", a) for a in range(3)])
-    print(f"import {FRAMES} frames x 41 markers ({n_keys:,} location keys): operator work (execute) {inner}; "
-          f"whole bpy.ops call {outer}")
-    reading = Clock()
-    for _ in range(args.repeats):
-        with reading:
-            read_c3d(path)
-    print(f"  of which reading the C3D file (core.read_c3d): {reading}")
-
-    # 2. write back a fill, 3. gap list: the tiled take with gaps, re-imported.
+    path = tiled_file(args.source, tempfile.mkdtemp(prefix="mocap_gapfill_bench_"))
+    bench_import(path, args.repeats)
     take = read_c3d(path)
-    left_arm = take.indices(["LUPA", "LELB", "LFRM", "LWRA", "LWRB", "LFIN"])
-    for name, markers in (("left arm, 6 markers", left_arm), ("all 41 markers", list(range(take.n_markers)))):
-        gappy = punch(take, markers, 1000, 60)
-        gaps = find_gaps(gappy.missing)
-        result = fill(gappy, gaps, method="linear")
-        clock = Clock()
-        for _ in range(args.repeats):
-            clear()
-            root = take_data.build(bpy.context, gappy, "bench")
-            with clock:
-                fill_ops.write_result(root, gappy, gaps, result)
-        print(f"write back a fill of {len(gaps)} gaps ({int(result.filled.sum()):,} samples, {name}): {clock}")
-        print(f"  floor, same take: one foreach_get + foreach_set of every key's co on the "
-              f"{3 * len(markers)} touched curves: {key_access_floor(root, markers, args.repeats)}")
-    clock = Clock()
-    for _ in range(args.repeats):
-        with clock:
-            gap_list.refresh(bpy.context.scene, root)
-    print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps ({FRAMES} frames x 41 markers): {clock}")
-    clock = Clock()
-    for _ in range(args.repeats):
-        with clock:
-            take_data.key_masks(root, fresh=True)
-            gap_list.refresh(bpy.context.scene, root)
-    print(f"  the same with every curve read again (Refresh Gaps after editing keys by hand): {clock}")
-    # The same on a 1-minute take: the list's cost is mostly reading every key of every marker.
-    short = punch(take.with_positions(take.positions[:7200]), list(range(take.n_markers)), 1000, 3)
-    clear()
-    root = take_data.build(bpy.context, short, "bench")
-    clock = Clock()
-    for _ in range(args.repeats):
-        with clock:
-            gap_list.refresh(bpy.context.scene, root)
-    print(f"gap list of {len(bpy.context.scene.mocap_gapfill.gaps)} gaps (7200 frames x 41 markers): {clock}")
+    root = bench_write_back(take, args.repeats)
+    bench_gap_list(take, root, args.repeats)
     clear()
     if hasattr(os, "getloadavg"):
         print(f"load average {os.getloadavg()[0]:.1f} at the end")
