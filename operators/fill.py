@@ -156,15 +156,17 @@ def _gap_keys(gaps) -> set[str]:
 
 
 def fill_records_after(records: dict, take, gaps, result) -> dict:
-    """``records`` with those of ``gaps`` replaced by ``result``'s: method and mean confidence of a
-    filled gap, nothing for a gap left unfilled."""
+    """``records`` with those of ``gaps`` replaced by ``result``'s: method and mean confidence of
+    the filled samples of every gap that got any (a gap core filled only in part included, so
+    Remove Fill finds its keys), nothing for a gap left wholly unfilled."""
     reports = {(r.marker, r.start, r.stop): r for r in result.reports}
     for gap in gaps:
         report = reports.get((take.labels[gap.marker], gap.start, gap.stop))
         key = take_data.gap_key(gap.marker, gap.start, gap.stop)
-        if report is not None and report.filled:
-            confidence = float(np.mean(result.confidence[gap.start:gap.stop, gap.marker]))
-            records[key] = {"method": report.method, "confidence": confidence}
+        filled = result.filled[gap.start:gap.stop, gap.marker]
+        if report is not None and filled.any():
+            confidence = float(np.mean(result.confidence[gap.start:gap.stop, gap.marker][filled]))
+            records[key] = {"method": report.method or "?", "confidence": confidence}
         else:
             records.pop(key, None)
     return records

@@ -62,7 +62,7 @@ def test_fill_keys_exactly_the_filled_samples(squat, addon):
     filled = [i for i in items if i.status == 'FILLED']
     assert len(filled) == expected.n_filled_gaps and all(i.method == "spline" for i in filled)
     assert all(0.0 < i.confidence <= 1.0 for i in filled)
-    assert {(i.marker, i.start) for i in items if i.status == 'UNFILLED'} == \
+    assert {(i.marker, i.start) for i in items if i.status != 'FILLED'} == \
         {(r.marker, r.start) for r in expected.unfilled}
     assert root["mocap_last_fill"]["samples"] == int(expected.filled.sum())
 
@@ -274,3 +274,32 @@ def test_a_method_core_does_not_have_is_absent(squat, addon, monkeypatch):
     assert [item[0] for item in addon.scene.options.method_items({})] == ['NONE']
     with pytest.raises(TypeError):  # not in the enum: Blender refuses the value itself
         bpy.ops.mocap_gapfill.fill_gaps(method='NOPE')
+
+
+def test_a_gap_core_fills_in_part_can_be_removed(squat, addon, monkeypatch):
+    """core may fill part of a gap and report it unfilled ("left missing"): its keys are recorded,
+    so Remove Fill is enabled and takes them away."""
+    _, root = squat
+    real_fill = addon.operators.fill.core_fill
+
+    def fill_in_part(take, gaps, **kwargs):
+        result = real_fill(take, gaps, **kwargs)
+        report = next(r for r in result.reports if r.filled and r.stop - r.start >= 4)
+        marker = take.labels.index(report.marker)
+        result.filled[(report.start + report.stop) // 2:report.stop, marker] = False
+        report.filled, report.reason = False, "left missing (simulated)"
+        return result
+
+    monkeypatch.setattr(addon.operators.fill, "core_fill", fill_in_part)
+    settings = bpy.context.scene.mocap_gapfill
+    first = next(g for g in settings.gaps if g.stop - g.start >= 4)
+    settings.is_refreshing = True
+    settings.gap_index = list(settings.gaps).index(first)
+    settings.is_refreshing = False
+    key = (first.marker_index, first.start, first.stop)
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', scope='SELECTED_GAP') == {'FINISHED'}
+    row = next(g for g in settings.gaps if (g.marker_index, g.start, g.stop) == key)
+    assert row.status == 'PARTIAL'
+    assert bpy.ops.mocap_gapfill.remove_fill.poll()
+    assert bpy.ops.mocap_gapfill.remove_fill(scope='ALL') == {'FINISHED'}
+    assert addon.scene.take_data.key_masks(root)[1].sum() == 0
