@@ -87,6 +87,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--library", action="store_true", help="use the prior library (Preferences) + each take")
     args = parser.parse_args(argv)
     ensure_addon()
+    # Checked once here: otherwise every file is read and then fails on the same bad argument.
+    fill_module = sys.modules[bpy.types.MOCAP_GAPFILL_OT_fill_gaps.__module__]
+    methods = [item[0].lower() for item in fill_module.method_items() if item[0] != "NONE"]
+    if args.method.lower() not in methods:
+        print(f"error: --method {args.method}: unknown fill method (choose from {', '.join(methods)})", file=sys.stderr)
+        return 2
     inputs = args.input.resolve()
     outputs = args.output.resolve()
     if not inputs.is_dir():

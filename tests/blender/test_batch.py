@@ -59,3 +59,14 @@ def test_batch_output_inside_the_input_is_not_read_back(tmp_path):
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert [line.split(":")[0] for line in proc.stdout.splitlines() if line.startswith("[")] == ["[1/1] walk.c3d"]
     assert not (out / "filled").exists()
+
+
+def test_batch_rejects_an_unknown_method_before_reading_any_file(tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    os.symlink(data_file("c3d41", "02_01.c3d"), inputs / "walk.c3d")
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(tmp_path / "out"), "--method", "bogus"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("error: --method bogus: unknown fill method (choose from auto")
+    assert "[1/1]" not in proc.stdout and not (tmp_path / "out").exists()
