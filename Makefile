@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DATA ?= ../shared/data
 
-.PHONY: demo test venv clean extension test-blender-legs test-bpy42 test-bpy53
+.PHONY: demo test venv clean extension test-blender-legs test-bpy42 test-bpy53 test-blender-app
 
 $(VENV)/.installed: requirements.txt
 	$(PYTHON) -m venv $(VENV)
@@ -27,7 +27,7 @@ test: venv
 # no python3.13 exists or bpy 5.3 is not on the package index). Each leg makes its venv on first use.
 BLENDER_TESTS := tests/blender tests/blender_install
 PYTHON313 ?=
-test-blender-legs: test-bpy42 test-bpy53
+test-blender-legs: test-bpy42 test-bpy53 test-blender-app
 
 test-bpy42: venv
 	$(PY) scripts/blender_leg.py --name "bpy 4.2" --python-version 3.11 --python $(PYTHON) \
@@ -36,6 +36,12 @@ test-bpy42: venv
 test-bpy53: venv
 	$(PY) scripts/blender_leg.py --name "bpy 5.3" --python-version 3.13 $(if $(PYTHON313),--python $(PYTHON313)) \
 		--optional --requirements requirements-bpy53.txt --venv .venv-bpy53 -- -q $(BLENDER_TESTS)
+
+# tests/blender_app on the real Blender application: Blender >= 4.2 from $BLENDER or PATH, else Debian's
+# package (Debian 13, root), else a Debian 13 chroot cached in /var/cache/mocap-gapfill (older Debian,
+# root; about 4 minutes and 1.4 GB the first time); skipped with a message anywhere else.
+test-blender-app: venv
+	$(PY) scripts/blender_app_leg.py
 
 # Per-platform extension zips in dist/ (downloads the scipy wheels into wheels/).
 extension: venv

@@ -70,9 +70,14 @@ def log_draws(cls, method):
         LOG["draws"].append({"class": cls.__name__, "region": context.region.type,
                              "area": context.area.type, "text": record})
 
-    def list_draw_item(self, context, layout, *args):
+    # Blender passes a UIList's draw_item as many arguments as the function declares.
+    n_args = original.__code__.co_argcount
+
+    def list_draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0, flt_flag=0):
         record = []
-        original(self, context, LoggingLayout(layout, record), *args)
+        args = (self, context, LoggingLayout(layout, record), data, item, icon, active_data, active_propname,
+                index, flt_flag)
+        original(*args[:n_args])
         LOG["draws"].append({"class": cls.__name__, "region": context.region.type,
                              "area": context.area.type, "text": record})
 
@@ -105,19 +110,24 @@ def install_and_setup():
     LOG["import"] = sorted(bpy.ops.mocap_gapfill.import_c3d(filepath=TAKE))
     LOG["fill"] = sorted(bpy.ops.mocap_gapfill.fill_gaps(method='AUTO'))
     settings = bpy.context.scene.mocap_gapfill
-    filled = [k for k, g in enumerate(settings.gaps) if g.status == 'FILLED']
-    index = max(filled, key=lambda k: settings.gaps[k].frame_end - settings.gaps[k].frame_start)
+    scene = bpy.context.scene
+    # The longest filled gap with data on both sides (an edge gap is an extrapolation).
+    inner = [k for k, g in enumerate(settings.gaps) if g.status == 'FILLED'
+             and scene.frame_start < g.frame_start and g.frame_end < scene.frame_end]
+    index = max(inner, key=lambda k: settings.gaps[k].frame_end - settings.gaps[k].frame_start)
+    window, view3d = area('VIEW_3D')
+    for obj in settings.take.children:        # frame the whole body, then select like a user
+        obj.select_set(True)
+    with bpy.context.temp_override(window=window, area=view3d, region=region(view3d)):
+        bpy.ops.view3d.view_selected()
     settings.gap_index = index                # what a click on the row does: select marker, move playhead
     gap = settings.gaps[index]
     bpy.context.scene.frame_set((gap.frame_start + gap.frame_end) // 2)
     LOG["selected_gap"] = {"marker": gap.marker, "frame_start": gap.frame_start, "frame_end": gap.frame_end,
                            "status": gap.status, "method": gap.method,
                            "selected": [o.name for o in bpy.context.selected_objects]}
-    window, view3d = area('VIEW_3D')
     view3d.spaces.active.show_region_ui = True
     view3d.spaces.active.overlay.show_relationship_lines = False   # marker -> root lines hide the body
-    with bpy.context.temp_override(window=window, area=view3d, region=region(view3d)):
-        bpy.ops.view3d.view_all()
     LOG["steps"].append("setup")
 
 
@@ -164,8 +174,23 @@ def session():
     view3d.type = 'GRAPH_EDITOR'          # the same area shows the selected marker's curves
     yield
     window, graph = area('GRAPH_EDITOR')
-    with bpy.context.temp_override(window=window, area=graph, region=region(graph)):
-        bpy.ops.graph.view_all()
+    # Select the generated keys of the selected gap and frame them with a second of data each side.
+    gap = LOG["selected_gap"]
+    marker = bpy.context.view_layer.objects.active
+    selected = 0
+    for curve in sys.modules[MODULE + ".operators.anim_compat"].fcurves(marker):
+        for key in curve.keyframe_points:
+            key.select_control_point = key.select_left_handle = key.select_right_handle = (
+                key.type == 'GENERATED' and gap["frame_start"] <= key.co.x <= gap["frame_end"])
+            selected += key.select_control_point
+    LOG["graph_selected_keys"] = selected
+    curves = region(graph)
+    window.event_simulate(type='MOUSEMOVE', value='NOTHING', x=curves.x + curves.width // 2,
+                          y=curves.y + curves.height // 2)     # zoom about the middle of the view
+    yield
+    with bpy.context.temp_override(window=window, area=graph, region=curves):
+        bpy.ops.graph.view_selected()
+        bpy.ops.view2d.zoom_out(zoomfacx=0.35, zoomfacy=0.25)
     yield
     yield
     capture("graph", graph)

@@ -154,3 +154,21 @@ def test_batch_fill_rejects_a_bad_argument_in_one_line(installed, app, tmp_path,
     assert len(errors) == 1 and errors[0].startswith(message), output(proc)
     assert "Imported" not in proc.stdout, "files were read before the argument was checked"
     assert not (tmp_path / "out").exists()
+
+
+def test_bench_blender_runs_in_the_binary(installed, app):
+    """scripts/bench_blender.py in the application, on the installed extension (one run per figure)."""
+    user, _ = installed
+    source = DATA / "c3d41" / "85_12.c3d"
+    if not source.is_file():
+        pytest.skip(f"real data not found: {source}")
+    proc = app.run(["-b", "--python", ROOT / "scripts" / "use_installed_extension.py",
+                    "--python", ROOT / "scripts" / "bench_blender.py", "--", "--repeats", "1"], user=user, timeout=1200)
+    assert_clean_exit(proc)
+    assert f"bpy {app.version}; source 85_12.c3d" in proc.stdout
+    for figure in (r"import 72000 frames x 41 markers \(8,856,000 location keys\): operator work",
+                   r"write back a fill of 1000 gaps \([\d,]+ samples, left arm, 6 markers\)",
+                   r"write back a fill of 1000 gaps \([\d,]+ samples, all 41 markers\)",
+                   r"gap list of 1000 gaps \(72000 frames x 41 markers\)",
+                   r"gap list of 1000 gaps \(7200 frames x 41 markers\)"):
+        assert re.search(figure, proc.stdout), f"{figure!r} missing:\n{proc.stdout[-3000:]}"

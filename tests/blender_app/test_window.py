@@ -107,9 +107,10 @@ def test_screenshot_is_not_blank(session, name):
         panel = crop(screen, sidebar["x"], SCREEN[1] - sidebar["y"] - sidebar["height"], sidebar["width"],
                      sidebar["height"])
         assert light_pixels(panel) > 0.01, "the sidebar shows no text"
-    else:   # location curves: Blender draws X red, Y green, Z blue
-        red = (area[..., 0] > 150) & (area[..., 1] < 110) & (area[..., 2] < 110)
-        assert red.sum() > 200, "no red (X location) curve in the Graph Editor"
+    else:   # the filled gap's generated keys, selected: drawn in Blender's selection orange
+        assert session["graph_selected_keys"] > 0
+        orange = (area[..., 0] > 200) & (area[..., 1] > 90) & (area[..., 1] < 190) & (area[..., 2] < 80)
+        assert orange.sum() > 200, "the selected keys of the filled gap are not drawn"
     target = os.environ.get("MOCAP_GAPFILL_SCREENSHOTS")
     if target:
         from PIL import Image
