@@ -7,6 +7,7 @@ here with ezc3d, an independent reader.
 from __future__ import annotations
 
 import re
+import shlex
 import shutil
 from pathlib import Path
 
@@ -30,11 +31,11 @@ def c3d_points(path: Path) -> tuple[list[str], np.ndarray]:
     return list(c3d["parameters"]["POINT"]["LABELS"]["value"]), points
 
 
-def readme_one_liner() -> str:
-    """The Python expression of the README's `blender -b --python-expr "..."` line, exactly."""
-    m = re.search(r'^blender -b --python-expr "([^"]+)"$', (ROOT / "README.md").read_text(), re.M)
-    assert m, "README.md has no `blender -b --python-expr \"...\"` line"
-    return m.group(1)
+def readme_one_liner() -> list[str]:
+    """The arguments of the README's `blender -b ... --python-expr "..."` line, exactly."""
+    m = re.search(r'^blender (-b .*--python-expr "[^"]+")$', (ROOT / "README.md").read_text(), re.M)
+    assert m, "README.md has no `blender -b ... --python-expr \"...\"` line"
+    return shlex.split(m.group(1))
 
 
 def assert_clean_exit(proc, status=0):
@@ -73,7 +74,7 @@ def test_readme_one_liner_fills_every_gap_of_a_real_take(installed, app, tmp_pat
     user, _ = installed
     source = real_take(ONE_LINER_TAKE)
     shutil.copyfile(source, tmp_path / "take.c3d")
-    proc = app.run(["-b", "--python-expr", readme_one_liner()], user=user, cwd=tmp_path)
+    proc = app.run(readme_one_liner(), user=user, cwd=tmp_path)
     assert_clean_exit(proc)
     assert re.search(r"Info: Filled (\d+) of \1 gaps", proc.stdout), proc.stdout[-3000:]
 
@@ -86,6 +87,16 @@ def test_readme_one_liner_fills_every_gap_of_a_real_take(installed, app, tmp_pat
     np.testing.assert_allclose(after[~was_missing], before[~was_missing], rtol=1e-6, atol=1e-3)
 
 
+def test_readme_one_liner_exits_non_zero_on_a_broken_file(installed, app, tmp_path):
+    user, _ = installed
+    (tmp_path / "take.c3d").write_bytes(real_take("squat.c3d").read_bytes()[:3000])
+    proc = app.run(readme_one_liner(), user=user, cwd=tmp_path)
+    assert proc.returncode == 1, output(proc)[-3000:]
+    assert re.search(r"^Error: take\.c3d: parameter 'LABELS' .* runs past the end of the file$", proc.stdout, re.M), \
+        output(proc)[-3000:]
+    assert not (tmp_path / "take_filled.c3d").exists()
+
+
 @pytest.mark.xfail(strict=True, reason="core bug, also with the bpy module and `python -m core fill`: auto "
                    "(datadriven) fills the gaps at the start and end of the Walking_Hybrid takes with values "
                    "of 1e6-1e11 mm (validation error 3e8 mm, still chosen)")
@@ -93,7 +104,7 @@ def test_readme_one_liner_fills_stay_near_the_take(installed, app, tmp_path):
     user, _ = installed
     source = real_take(ONE_LINER_TAKE)
     shutil.copyfile(source, tmp_path / "take.c3d")
-    assert_clean_exit(app.run(["-b", "--python-expr", readme_one_liner()], user=user, cwd=tmp_path))
+    assert_clean_exit(app.run(readme_one_liner(), user=user, cwd=tmp_path))
     _, before = c3d_points(source)
     _, after = c3d_points(tmp_path / "take_filled.c3d")
     low, high = np.nanmin(before, axis=(0, 1)) - 1000, np.nanmax(before, axis=(0, 1)) + 1000

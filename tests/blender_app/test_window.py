@@ -117,5 +117,6 @@ def test_screenshot_is_not_blank(session, name):
 
         picture = Image.fromarray(np.ascontiguousarray(area))
         size = (round(area.shape[1] * DOCS_SCALE), round(area.shape[0] * DOCS_SCALE))
-        picture.resize(size, Image.LANCZOS).save(Path(target) / f"blender_{name}.png", optimize=True)
+        picture = picture.resize(size, Image.LANCZOS).quantize(256, Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        picture.save(Path(target) / f"blender_{name}.png", optimize=True)     # a 256-colour PNG: ~35 kB
 
