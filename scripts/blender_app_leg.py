@@ -3,10 +3,12 @@
     python scripts/blender_app_leg.py [-- PYTEST_ARGS]     # `make test-blender-app`
 
 Which Blender, in this order:
-1. `$BLENDER` or `blender` on PATH, when it is Blender >= 4.2: used as it is.
-2. Debian >= 13 as root: `apt-get install -y blender python3-numpy xvfb xauth x11-apps` (Debian's Blender
-   runs on the system Python 3.13 but does not depend on python3-numpy, which the add-on needs).
-3. Debian < 13 as root on x86-64: the same packages in a Debian 13 (trixie) chroot made with debootstrap
+1. `$BLENDER`, when it is Blender >= 4.2.
+2. Debian >= 13 as root: Debian's, after `apt-get install -y` of whichever of blender python3-numpy
+   xvfb xauth x11-apps is missing (Debian's Blender runs on the system Python 3.13 but does not
+   depend on python3-numpy, which the add-on needs).
+3. `blender` on PATH, when it is Blender >= 4.2.
+4. Debian < 13 as root on x86-64: the same packages in a Debian 13 (trixie) chroot made with debootstrap
    and kept in /var/cache/mocap-gapfill/trixie (`$MOCAP_GAPFILL_CACHE`), reused when present. Each
    Blender command runs in a private mount namespace that binds /tmp, the checkout and ../shared into
    the chroot at the same paths, so nothing stays mounted on the host.
@@ -90,7 +92,8 @@ def chroot_prefix(rootfs: Path) -> list[str]:
 
 def inside(rootfs: Path, command: list[str]) -> int:
     """In a private mount namespace: mount /proc, /dev, /sys and the shared folders, chroot, exec."""
-    binds = [Path("/tmp"), ROOT, DATA.resolve()]
+    # ../shared may be a symlink: bound at its own path and at the path it points to.
+    binds = [Path("/tmp"), ROOT, DATA, DATA.resolve()]
     subprocess.run(["mount", "-t", "proc", "proc", str(rootfs / "proc")], check=True)
     for system in ("/dev", "/sys"):
         subprocess.run(["mount", "--rbind", system, str(rootfs) + system], check=True)
@@ -116,7 +119,7 @@ def ensure_chroot() -> list[str]:
             return chroot_prefix(rootfs)
         began = time.perf_counter()
         print(f"setting up a Debian 13 (trixie) chroot with {' '.join(PACKAGES)} in {rootfs} "
-              "(first use only; a few minutes, about 1.5 GB) ...", flush=True)
+              "(first use only: about 4 minutes and 1.4 GB on a 2-core machine) ...", flush=True)
         if not (rootfs / "usr" / "bin" / "apt-get").is_file():
             if shutil.which("debootstrap") is None:
                 apt_install(["debootstrap"])
@@ -140,23 +143,37 @@ def ensure_chroot() -> list[str]:
 
 # -- choosing the Blender -----------------------------------------------------------------------------
 
+def missing_packages(packages) -> list[str]:
+    """The Debian packages of `packages` that dpkg does not list as installed."""
+    def installed(name):
+        proc = subprocess.run(["dpkg-query", "-W", "-f=${Status}", name], capture_output=True, text=True)
+        return proc.returncode == 0 and proc.stdout.endswith(" installed")
+    return [name for name in packages if not installed(name)]
+
+
 def find_blender() -> tuple[list[str], str, str]:
     """(prefix that runs programs where the Blender is, its blender command, description); raises Skip."""
     own = os.environ.get("BLENDER") or shutil.which("blender")
     own_version = blender_version([own]) if own else None
-    if own_version and own_version[:2] >= MIN_VERSION:
+    recent = bool(own_version) and own_version[:2] >= MIN_VERSION
+    if recent and os.environ.get("BLENDER"):
+        return [], own, f"$BLENDER={own}"
+    release = os_release()
+    debian = platform.system() == "Linux" and release.get("ID") == "debian"
+    major = int(release.get("VERSION_ID", "0").split(".")[0] or 0) if debian else 0
+    if debian and major >= 13 and os.geteuid() == 0:
+        missing = missing_packages(PACKAGES)     # Debian's blender alone has no numpy, and no Xvfb
+        if missing:
+            apt_install(missing)
+        return [], "blender", "Debian's blender package"
+    if recent:
         return [], own, own
     found = f"Blender {'.'.join(map(str, own_version))} at {own}" if own_version else "no blender on PATH"
-    release = os_release()
-    if platform.system() != "Linux" or release.get("ID") != "debian":
+    if not debian:
         raise Skip(f"{found}, and this is {release.get('PRETTY_NAME') or platform.system()}: the leg installs "
                    "Blender >= 4.2 only on Debian (set BLENDER=/path/to/blender to use another)")
     if os.geteuid() != 0:
         raise Skip(f"{found}, and installing Debian's Blender needs root (set BLENDER=/path/to/blender)")
-    major = int(release.get("VERSION_ID", "0").split(".")[0] or 0)
-    if major >= 13:
-        apt_install(PACKAGES)
-        return [], "blender", "Debian's blender package"
     if platform.machine() != "x86_64" or shutil.which("unshare") is None:
         raise Skip(f"{found} on Debian {major} {platform.machine()}: the trixie chroot needs x86-64 and unshare")
     return ensure_chroot(), "blender", f"Debian 13 chroot in {CACHE / 'trixie'} (this is Debian {major})"

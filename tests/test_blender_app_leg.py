@@ -46,7 +46,7 @@ def test_blender_version_reads_the_first_line(tmp_path):
 def test_a_recent_blender_from_the_environment_is_used_as_it_is(machine, monkeypatch, tmp_path):
     machine(system="Darwin")
     monkeypatch.setenv("BLENDER", fake_blender(tmp_path, "4.2.0"))
-    assert leg.find_blender() == ([], os.environ["BLENDER"], os.environ["BLENDER"])
+    assert leg.find_blender() == ([], os.environ["BLENDER"], f"$BLENDER={os.environ['BLENDER']}")
 
 
 def test_other_systems_skip_saying_why(machine, monkeypatch, tmp_path, capsys):
@@ -66,11 +66,21 @@ def test_not_root_skips_saying_why(machine):
         leg.find_blender()
 
 
-def test_debian_13_installs_the_packages(machine):
+def test_debian_13_installs_the_missing_packages(machine, monkeypatch):
     installs = machine(release={"ID": "debian", "VERSION_ID": "13"})
-    assert leg.find_blender() == ([], "blender", "Debian's blender package")
-    assert installs == [(leg.PACKAGES, ())]
     assert "python3-numpy" in leg.PACKAGES      # Debian's blender does not depend on it
+    monkeypatch.setattr(leg, "missing_packages", lambda packages: [p for p in packages if p != "blender"])
+    assert leg.find_blender() == ([], "blender", "Debian's blender package")
+    assert installs == [(tuple(p for p in leg.PACKAGES if p != "blender"), ())]
+    monkeypatch.setattr(leg, "missing_packages", lambda packages: [])
+    leg.find_blender()
+    assert len(installs) == 1                    # nothing missing: no apt-get
+
+
+def test_missing_packages_asks_dpkg():
+    if leg.shutil.which("dpkg-query") is None:
+        pytest.skip("no dpkg-query on this machine")
+    assert leg.missing_packages(["dpkg", "no-such-package-mocap-gapfill"]) == ["no-such-package-mocap-gapfill"]
 
 
 def test_older_debian_reuses_a_ready_chroot(machine):
