@@ -87,9 +87,15 @@ def test_a_killed_worker_is_retried_and_every_output_appears_once(in_dir, tmp_pa
     client, cluster, description = start_client(workers=2)
     try:
         rows = run_batch(client, jobs, method="spline", task=kill_worker_once)
+        # The same cluster through the command line's --scheduler (a farm's scheduler address).
+        remote = _cli("batch", str(in_dir), str(tmp_path / "remote"), "--scheduler", cluster.scheduler_address,
+                      "--method", "spline")
     finally:
         client.close()
         cluster.close()
+    assert remote.returncode == 0, remote.stderr
+    assert f"cluster: scheduler {cluster.scheduler_address}; workers: tcp://" in remote.stderr
+    assert (tmp_path / "remote" / "a.c3d").read_bytes() == (out / "a.c3d").read_bytes()
     assert (tmp_path / "killed-once").exists()  # the worker really was killed
     assert [r["status"] for r in rows] == ["filled"] * 6
     assert [r["retries"] for r in rows] == [1, 0, 0, 0, 0, 0]
