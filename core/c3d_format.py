@@ -42,6 +42,19 @@ _HEADER_BYTES = {0, 1} | set(range(376, 394)) | set(range(396, 468))
 MAX_LABELS_PER_PARAM = 255  # a dimension is one byte: LABELS holds 255, then LABELS2, LABELS3, ...
 
 
+UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0}  # millimetres per unit
+_UNIT_ALIASES = {
+    "": "mm", "mm": "mm", "millimeter": "mm", "millimeters": "mm", "millimetre": "mm", "millimetres": "mm",
+    "cm": "cm", "centimeter": "cm", "centimeters": "cm", "centimetre": "cm", "centimetres": "cm",
+    "m": "m", "meter": "m", "meters": "m", "metre": "m", "metres": "m",
+}
+
+
+def normalise_units(units: str) -> str | None:
+    """``"MM"`` -> ``"mm"``; None for units that are not a length we know (blank means mm)."""
+    return _UNIT_ALIASES.get(units.strip().lower())
+
+
 def _dec_to_ieee(raw: np.ndarray) -> np.ndarray:
     """DEC F-floats (as little-endian uint16 pairs, high word first) to IEEE float32 values."""
     words = raw.reshape(-1, 2).astype(np.uint32)
@@ -149,6 +162,8 @@ class C3DFile:
     rate: float
     data_offset: int  # byte offset of the data block
     frame_count_source: str  # which field gave n_frames (for diagnostics)
+    # (byte offset, group) of the data blocks other groups keep after the point data (ROTATION...)
+    other_blocks: tuple[tuple[int, str], ...] = ()
 
     @property
     def is_float(self) -> bool:
@@ -161,6 +176,33 @@ class C3DFile:
     def param(self, group: str, name: str) -> Parameter | None:
         g = self.groups.get(group)
         return g.params.get(name) if g else None
+
+    def point_strings(self, base: str) -> list[str]:
+        """POINT:<base>, <base>2, <base>3... (LABELS, DESCRIPTIONS) joined: 255 strings each at most."""
+        point = self.groups.get("POINT")
+        out: list[str] = []
+        for k in range(1, 1000):
+            param = point.params.get(base if k == 1 else f"{base}{k}") if point else None
+            if param is None or param.type != CHAR:
+                break
+            out.extend(param.strings())
+        return out
+
+    def point_labels(self) -> list[str]:
+        """One label per point as stored (spaces and NULs trimmed at the ends only; an inner NUL
+        is kept, so the label round-trips). Points without a label get a visible ``*<index>``."""
+        labels = self.point_strings("LABELS")[:self.n_points]
+        labels.extend(f"*{i}" for i in range(len(labels), self.n_points))
+        return labels
+
+    def point_units(self) -> tuple[str, str]:
+        """(``mm``/``cm``/``m``, the POINT:UNITS text as stored); other units raise ``C3DError``."""
+        param = self.param("POINT", "UNITS")
+        raw = param.string() if param is not None and param.type == CHAR else ""
+        units = normalise_units(raw)
+        if units is None:
+            raise _fail(self.path, f"unsupported point units {raw!r} (expected mm, cm or m)")
+        return units, raw
 
     def frame_values(self) -> np.ndarray:
         """The data block as (frames, values_per_frame), native dtype (float32 or int16), no copy for Intel."""
@@ -343,19 +385,6 @@ def _frames_in_data(buf: bytes, data_offset: int, data_end: int, frame_bytes: in
     return n
 
 
-def other_data_blocks(groups: dict[str, Group], data_offset: int, size: int) -> list[tuple[int, str]]:
-    """(byte offset, group) of data blocks other groups keep after the point data (``ROTATION:DATA_START``)."""
-    blocks = []
-    for name, group in groups.items():
-        param = group.params.get("DATA_START")
-        if name == "POINT" or param is None or param.type != INT or param.count != 1:
-            continue
-        offset = (int(param.uints()[0]) - 1) * BLOCK
-        if data_offset < offset < size:
-            blocks.append((offset, name))
-    return sorted(blocks)
-
-
 def _analog_from_parameters(groups: dict[str, Group], rate: float, fallback: int) -> int:
     """ANALOG:USED x samples per point frame (ANALOG:RATE / POINT:RATE), or ``fallback``."""
     analog = groups.get("ANALOG")
@@ -376,10 +405,187 @@ def _analog_from_parameters(groups: dict[str, Group], rate: float, fallback: int
     return channels * int(round(ratio))
 
 
-def parse(path: str | os.PathLike) -> C3DFile:
-    """Parse and validate a C3D file's header and parameters; the data block is decoded on demand."""
-    path = os.fspath(path)
-    buf = _read_bytes(path)
+class _Fields:
+    """The header words and POINT parameters ``parse`` reads, with the checks each read needs."""
+
+    def __init__(self, header: bytes, groups: dict[str, Group]) -> None:
+        self.header, self.groups = header, groups
+        point = groups.get("POINT")
+        self.point = point.params if point else {}
+
+    def word(self, index: int) -> int:
+        """1-based header word, unsigned."""
+        return int(np.frombuffer(self.header, "<u2", 1, 2 * (index - 1))[0])
+
+    def header_float(self, offset: int) -> float:
+        return float(np.frombuffer(self.header, "<f4", 1, offset)[0])
+
+    def point_value(self, name: str, unsigned: bool = False) -> float | None:
+        param = self.point.get(name)
+        if param is None or param.type == CHAR or param.count < 1:
+            return None
+        return float((param.uints() if unsigned else param.floats())[0])
+
+
+def _scale_and_rate(path: str, fields: _Fields) -> tuple[float, float]:
+    """POINT:SCALE and POINT:RATE (the parameters when usable, else the header's)."""
+    scale = fields.header_float(12)
+    pscale = fields.point_value("SCALE")
+    if pscale is not None and np.isfinite(pscale) and pscale != 0:
+        scale = pscale
+    if not np.isfinite(scale) or scale == 0:
+        declared = max(fields.word(2), int(fields.point_value("USED", unsigned=True) or 0))
+        if declared:  # the sign of the scale says how the points are stored: no guess
+            raise _fail(path, f"invalid POINT:SCALE {scale} for {declared} points")
+        scale = -1.0  # no points: the storage only matters for analog samples
+    rate = fields.header_float(20)
+    prate = fields.point_value("RATE")
+    if prate is not None and np.isfinite(prate) and prate > 0:
+        rate = prate
+    if not np.isfinite(rate) or rate <= 0 or rate > 1e6:
+        raise _fail(path, f"invalid frame rate {rate}")
+    return scale, rate
+
+
+def _data_offset(path: str, fields: _Fields, size: int, param_start: int) -> int:
+    data_start = fields.word(9)
+    pstart = fields.point_value("DATA_START", unsigned=True)
+    if pstart is not None and pstart > 0:
+        data_start = int(pstart)
+    offset = (data_start - 1) * BLOCK
+    if data_start < 2 or offset > size:
+        raise _fail(path, f"data block {data_start} is outside the file ({size} bytes)")
+    if param_start <= offset < param_start + 4:
+        raise _fail(path, f"data block {data_start} overlaps the parameter section")
+    return offset
+
+
+@dataclass(frozen=True)
+class _FrameClaim:
+    count: int
+    source: str
+    saturated: bool  # a 16-bit 65535 that may stand for more: the data block's size decides
+    trial_start: int | None
+
+
+def _frame_claim(path: str, fields: _Fields) -> _FrameClaim:
+    """The claimed frame count: 16-bit header, POINT:FRAMES (int16 or float), POINT:LONG_FRAMES, or
+    TRIAL:ACTUAL_START/END_FIELD (32-bit). Longer claims win; a saturated 65535 with more data
+    present means the writer could not say, so the data block's size decides (``_data_layout``)."""
+    first, last = fields.word(4), fields.word(5)
+    trial = fields.groups.get("TRIAL")
+    t_start, t_end = _trial_frame(trial, "ACTUAL_START_FIELD"), _trial_frame(trial, "ACTUAL_END_FIELD")
+    trial_count = t_end - t_start + 1 if t_start is not None and t_end is not None and t_end >= t_start > 0 else None
+    candidates: list[tuple[int, str]] = []
+    long_frames = fields.point_value("LONG_FRAMES")
+    if long_frames is not None and np.isfinite(long_frames) and long_frames > 0:
+        candidates.append((int(long_frames), "POINT:LONG_FRAMES"))
+    if trial_count is not None and trial_count > 65535:
+        candidates.append((trial_count, "TRIAL:ACTUAL_START/END_FIELD"))
+    frames = fields.point.get("FRAMES")
+    if frames is not None and frames.type != CHAR and frames.count >= 1:
+        value = frames.floats()[0] if frames.type == FLOAT else frames.uints()[0]
+        if np.isfinite(value) and value >= 0:
+            candidates.append((int(value), "POINT:FRAMES"))
+    if last >= first:
+        candidates.append((last - first + 1, "header"))
+    if not candidates:
+        raise _fail(path, f"no frame count (header frames {first}..{last}, no POINT:FRAMES)")
+    long_claims = [c for c in candidates if c[0] > 65535]
+    if long_claims:
+        count, source = max(long_claims, key=lambda c: c[0])
+    else:  # ordinary files: POINT:FRAMES if present, else the header
+        count, source = next((c for c in candidates if c[1] == "POINT:FRAMES"), candidates[-1])
+    saturated = count == 65535 and 65535 not in (trial_count, long_frames)
+    return _FrameClaim(count, source, saturated, t_start)
+
+
+def _other_block_candidates(groups: dict[str, Group], data_offset: int, size: int) -> list[tuple[str, list[int]]]:
+    """(group, possible byte offsets) of the data blocks other groups declare (``ROTATION:DATA_START``).
+
+    Only groups that hold data count: a USED of 0 (ezc3d writes an empty ROTATION group) has none,
+    whatever its pointer says. The pointer is a 16-bit block number that wraps in long files
+    (ezc3d stores block 92,256 as 26,720), so every value + k x 65,536 blocks inside the file, past
+    the point data start, is a candidate; ``_data_layout`` keeps the first one past the point data."""
+    found = []
+    for name, group in groups.items():
+        param = group.params.get("DATA_START")
+        if name == "POINT" or param is None or param.type != INT or param.count != 1:
+            continue
+        used = group.params.get("USED")
+        if used is not None and used.type != CHAR and used.count >= 1 and int(used.uints()[0]) == 0:
+            continue
+        block = int(param.uints()[0])
+        offsets = [(block - 1 + k * 65536) * BLOCK for k in range(size // (65536 * BLOCK) + 2)]
+        offsets = [offset for offset in offsets if data_offset < offset < size]
+        if block > 0 and offsets:
+            found.append((name, offsets))
+    return found
+
+
+def _other_blocks(candidates: list[tuple[str, list[int]]], point_end: int) -> tuple[tuple[int, str], ...]:
+    """The other data blocks consistent with point data ending at ``point_end``, sorted by offset."""
+    chosen = []
+    for name, offsets in candidates:
+        fitting = [offset for offset in offsets if offset >= point_end]
+        if fitting:
+            chosen.append((fitting[0], name))
+    return tuple(sorted(chosen))
+
+
+def _layouts(fields: _Fields, rate: float) -> list[tuple[int, int, str]]:
+    """The frame layouts (points, analog samples per frame) the file declares: the header's words
+    2-3, and the parameters' POINT:USED and ANALOG:USED x ANALOG:RATE / POINT:RATE if different."""
+    layouts = [(fields.word(2), fields.word(3), "header")]
+    used = fields.point_value("USED", unsigned=True)
+    points = int(used) if used is not None else fields.word(2)
+    param_layout = (points, _analog_from_parameters(fields.groups, rate, fields.word(3)))
+    if param_layout != layouts[0][:2]:
+        layouts.append(param_layout + ("parameters",))
+    return layouts
+
+
+@dataclass(frozen=True)
+class _Layout:
+    n_points: int
+    analog_per_frame: int
+    n_frames: int
+    source: str
+    other_blocks: tuple[tuple[int, str], ...]
+
+
+def _data_layout(path: str, buf: bytes, fields: _Fields, scale: float, rate: float, data_offset: int,
+                 claim: _FrameClaim) -> _Layout:
+    """The layout whose frames fit the data block; when header and parameters disagree and both
+    fit, the file is ambiguous and refused. The point data end where another group's block starts."""
+    size = len(buf)
+    word = 4 if scale < 0 else 2
+    others = _other_block_candidates(fields.groups, data_offset, size)
+    fitting, problems = [], []
+    for n_points, analog_per_frame, _ in _layouts(fields, rate):
+        frame_bytes = (4 * n_points + analog_per_frame) * word
+        least = 65535 if claim.saturated else claim.count  # frames the point data hold at least
+        blocks = _other_blocks(others, data_offset + least * frame_bytes)
+        data_end = min([size] + [offset for offset, _ in blocks])
+        available = (data_end - data_offset) // frame_bytes if frame_bytes else 0
+        n_frames, source = claim.count, claim.source
+        if claim.saturated and available > 65535:
+            n_frames, source = _frames_in_data(buf, data_offset, data_end, frame_bytes), "data block size"
+        if frame_bytes and n_frames > available:
+            problems.append(f"data block holds {available} frames but {source} says {n_frames} (file truncated?)")
+            continue
+        fitting.append(_Layout(n_points, analog_per_frame, n_frames, source, blocks))
+    if not fitting:
+        raise _fail(path, problems[0])
+    if len(fitting) > 1:
+        one, two = fitting
+        raise _fail(path, f"header says {one.n_points} points and {one.analog_per_frame} analog samples per "
+                          f"frame, parameters say {two.n_points} and {two.analog_per_frame}: cannot tell which is right")
+    return fitting[0]
+
+
+def _preamble(path: str, buf: bytes) -> tuple[int, int]:
+    """(processor, byte offset of the parameter section) after the checks every C3D file passes."""
     size = len(buf)
     if size == 0:
         raise _fail(path, "empty file")
@@ -394,112 +600,27 @@ def parse(path: str | os.PathLike) -> C3DFile:
     processor = buf[param_start + 3]
     if processor not in PROCESSORS:
         raise _fail(path, f"unknown processor type {processor} (expected 84, 85 or 86)")
+    return processor, param_start
+
+
+def parse(path: str | os.PathLike) -> C3DFile:
+    """Parse and validate a C3D file's header and parameters; the data block is decoded on demand."""
+    path = os.fspath(path)
+    buf = _read_bytes(path)
+    processor, param_start = _preamble(path, buf)
     header = _intel_header(buf, processor)
     groups = _parse_parameters(path, buf, param_start + 4, processor)
-
-    def hword(index: int) -> int:  # 1-based header word, unsigned
-        return int(np.frombuffer(header, "<u2", 1, 2 * (index - 1))[0])
-
-    point = groups.get("POINT")
-    pparams = point.params if point else {}
-
-    def pvalue(name: str, kind: str = "f"):
-        param = pparams.get(name)
-        if param is None or param.type == CHAR or param.count < 1:
-            return None
-        return (param.floats() if kind == "f" else param.uints())[0]
-
-    scale = float(np.frombuffer(header, "<f4", 1, 12)[0])
-    pscale = pvalue("SCALE")
-    if pscale is not None and np.isfinite(pscale) and pscale != 0:
-        scale = float(pscale)
-    if not np.isfinite(scale) or scale == 0:
-        if n_points:
-            raise _fail(path, f"invalid POINT:SCALE {scale}")
-        scale = -1.0
-    rate = float(np.frombuffer(header, "<f4", 1, 20)[0])
-    prate = pvalue("RATE")
-    if prate is not None and np.isfinite(prate) and prate > 0:
-        rate = float(prate)
-    if not np.isfinite(rate) or rate <= 0 or rate > 1e6:
-        raise _fail(path, f"invalid frame rate {rate}")
-    data_start = hword(9)
-    pstart = pvalue("DATA_START", "u")
-    if pstart is not None and int(pstart) > 0:
-        data_start = int(pstart)
-    data_offset = (data_start - 1) * BLOCK
-    if data_start < 2 or data_offset > size:
-        raise _fail(path, f"data block {data_start} is outside the file ({size} bytes)")
-    if param_start <= data_offset < param_start + 4:
-        raise _fail(path, f"data block {data_start} overlaps the parameter section")
-
-    # The true frame count: 16-bit header, POINT:FRAMES (int16 or float), POINT:LONG_FRAMES, or
-    # TRIAL:ACTUAL_START/END_FIELD (32-bit). Longer claims win; a saturated 65535 with more data
-    # present means the writer could not say, so the data block's size decides (below).
-    first, last = hword(4), hword(5)
-    trial = groups.get("TRIAL")
-    t_start, t_end = _trial_frame(trial, "ACTUAL_START_FIELD"), _trial_frame(trial, "ACTUAL_END_FIELD")
-    candidates: list[tuple[int, str]] = []
-    long_frames = pvalue("LONG_FRAMES")
-    if long_frames is not None and np.isfinite(long_frames) and long_frames > 0:
-        candidates.append((int(long_frames), "POINT:LONG_FRAMES"))
-    if t_start is not None and t_end is not None and t_end >= t_start > 0 and t_end - t_start + 1 > 65535:
-        candidates.append((t_end - t_start + 1, "TRIAL:ACTUAL_START/END_FIELD"))
-    frames_param = pparams.get("FRAMES")
-    if frames_param is not None and frames_param.type != CHAR and frames_param.count >= 1:
-        value = frames_param.floats()[0] if frames_param.type == FLOAT else frames_param.uints()[0]
-        if np.isfinite(value) and value >= 0:
-            candidates.append((int(value), "POINT:FRAMES"))
-    if last >= first:
-        candidates.append((last - first + 1, "header"))
-    if not candidates:
-        raise _fail(path, f"no frame count (header frames {first}..{last}, no POINT:FRAMES)")
-    long_claims = [c for c in candidates if c[0] > 65535]
-    if long_claims:
-        claimed, source = max(long_claims, key=lambda c: c[0])
-    else:  # ordinary files: POINT:FRAMES if present, else the header
-        claimed, source = next((c for c in candidates if c[1] == "POINT:FRAMES"), candidates[-1])
-
-    # The frame layout (points, analog samples per frame): the header's words 2-3, or the
-    # parameters' POINT:USED and ANALOG:USED x ANALOG:RATE / POINT:RATE. When they disagree the
-    # data block decides: the one whose frames fit is used; if both fit, the file is ambiguous.
-    word = 4 if scale < 0 else 2
-    layouts = [(hword(2), hword(3), "header")]
-    used = pvalue("USED", "u")
-    param_layout = (int(used) if used is not None else hword(2), _analog_from_parameters(groups, rate, hword(3)))
-    if param_layout != layouts[0][:2]:
-        layouts.append(param_layout + ("parameters",))
-    # A count of exactly 65535 from a 16-bit field may be saturated; LONG_FRAMES or TRIAL saying
-    # 65535 means it. The point data end where another group's data block (ROTATION...) starts.
-    trial_count = t_end - t_start + 1 if t_start is not None and t_end is not None and t_end >= t_start > 0 else None
-    saturated = claimed == 65535 and 65535 not in (trial_count, long_frames)
-    data_end = min([size] + [offset for offset, _ in other_data_blocks(groups, data_offset, size)])
-    fitting, problems = [], []
-    for n_points, analog_per_frame, origin in layouts:
-        frame_bytes = (4 * n_points + analog_per_frame) * word
-        available = (data_end - data_offset) // frame_bytes if frame_bytes else 0
-        n_frames, count_source = claimed, source
-        if saturated and available > 65535:
-            n_frames, count_source = _frames_in_data(buf, data_offset, data_end, frame_bytes), "data block size"
-        if frame_bytes == 0:
-            n_frames = claimed
-        elif n_frames > available:
-            problems.append(f"data block holds {available} frames but {count_source} says {n_frames} "
-                            f"(file truncated?)")
-            continue
-        fitting.append((n_points, analog_per_frame, n_frames, count_source))
-    if not fitting:
-        raise _fail(path, problems[0])
-    if len(fitting) > 1:
-        (p1, a1, *_), (p2, a2, *_) = fitting
-        raise _fail(path, f"header says {p1} points and {a1} analog samples per frame, parameters say "
-                          f"{p2} and {a2}: cannot tell which is right")
-    n_points, analog_per_frame, n_frames, source = fitting[0]
+    fields = _Fields(header, groups)
+    scale, rate = _scale_and_rate(path, fields)
+    data_offset = _data_offset(path, fields, len(buf), param_start)
+    claim = _frame_claim(path, fields)
+    layout = _data_layout(path, buf, fields, scale, rate, data_offset, claim)
+    first, t_start = fields.word(4), claim.trial_start
     first_frame = first
     if t_start is not None and t_start > 0 and (first == 0 or t_start > 65535 or t_start == first):
         first_frame = t_start
-    return C3DFile(path, buf, processor, header, groups, n_points, analog_per_frame, first_frame, n_frames,
-                   scale, rate, data_offset, source)
+    return C3DFile(path, buf, processor, header, groups, layout.n_points, layout.analog_per_frame, first_frame,
+                   layout.n_frames, scale, rate, data_offset, layout.source, layout.other_blocks)
 
 
 # ---------------------------------------------------------------------------------------------

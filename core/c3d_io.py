@@ -43,18 +43,9 @@ from . import c3d_format as fmt
 from .errors import C3DError
 from .take import Take
 
-UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0}  # millimetres per unit
-_UNIT_ALIASES = {
-    "": "mm", "mm": "mm", "millimeter": "mm", "millimeters": "mm", "millimetre": "mm", "millimetres": "mm",
-    "cm": "cm", "centimeter": "cm", "centimeters": "cm", "centimetre": "cm", "centimetres": "cm",
-    "m": "m", "meter": "m", "meters": "m", "metre": "m", "metres": "m",
-}
+UNIT_SCALE = fmt.UNIT_SCALE
+normalise_units = fmt.normalise_units
 _UNLABELLED = re.compile(r"\*\d*")
-
-
-def normalise_units(units: str) -> str | None:
-    """``"MM"`` -> ``"mm"``; None for units that are not a length we know."""
-    return _UNIT_ALIASES.get(units.strip().lower())
 
 
 def clean_labels(original: list[str]) -> tuple[list[str], np.ndarray]:
@@ -81,37 +72,12 @@ def clean_labels(original: list[str]) -> tuple[list[str], np.ndarray]:
     return clean, unlabelled
 
 
-def _point_labels(c3d: fmt.C3DFile) -> list[str]:
-    labels: list[str] = []
-    point = c3d.groups.get("POINT")
-    for k in range(1, 1000):
-        param = point.params.get("LABELS" if k == 1 else f"LABELS{k}") if point else None
-        if param is None or param.type != fmt.CHAR:
-            break
-        labels.extend(param.strings())
-        if len(labels) >= c3d.n_points:
-            break
-    labels = labels[:c3d.n_points]
-    # files with fewer labels than points: name the rest visibly rather than refuse the file
-    labels.extend(f"*{i}" for i in range(len(labels), c3d.n_points))
-    return labels
-
-
-def _file_units(c3d: fmt.C3DFile) -> tuple[str, str]:
-    param = c3d.param("POINT", "UNITS")
-    raw = param.string() if param is not None and param.type == fmt.CHAR else ""
-    units = normalise_units(raw)
-    if units is None:
-        raise C3DError(f"{c3d.path}: unsupported point units {raw!r} (expected mm, cm or m)")
-    return units, raw
-
-
 def read_c3d(path: str | os.PathLike) -> Take:
     """Read the marker trajectories of a C3D file (millimetres, NaN = missing)."""
     path = os.fspath(path)
     try:
         c3d = fmt.parse(path)
-        units, _ = _file_units(c3d)
+        units, _ = c3d.point_units()
         raw = c3d.raw_points()
     except C3DError:
         raise
@@ -128,7 +94,7 @@ def read_c3d(path: str | os.PathLike) -> Take:
         if units != "mm":
             xyz *= UNIT_SCALE[units]
     xyz[missing] = np.nan
-    original = _point_labels(c3d)
+    original = c3d.point_labels()
     labels, unlabelled = clean_labels(original)
     return Take(
         labels=labels,
@@ -176,18 +142,6 @@ def _chunked_char(group: fmt.Group, base: str, values: list[str]) -> None:
         param = fmt.char_param(base if k == 1 else f"{base}{k}", chunk)
         param.dims = (param.dims[0], len(chunk))  # always a matrix: one string per point
         group.params[param.name.upper()] = param
-
-
-def _template_strings(c3d: fmt.C3DFile | None, base: str) -> list[str]:
-    if c3d is None or "POINT" not in c3d.groups:
-        return []
-    out: list[str] = []
-    for k in range(1, 1000):
-        param = c3d.groups["POINT"].params.get(base if k == 1 else f"{base}{k}")
-        if param is None or param.type != fmt.CHAR:
-            break
-        out.extend(param.strings())
-    return out
 
 
 def _check_take(take: Take, path: str) -> None:
@@ -317,10 +271,10 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     old_units = point.params.get("UNITS")
     if old_units is None or old_units.type != fmt.CHAR or normalise_units(old_units.string()) != take.units:
         _set(point, fmt.char_param("UNITS", [take.units]))
-    old_labels = _template_strings(source, "LABELS")[:source.n_points] if source is not None else []
+    old_labels = source.point_strings("LABELS")[:source.n_points] if source is not None else []
     if old_labels != list(take.original_labels):
         _chunked_char(point, "LABELS", list(take.original_labels))
-        old_desc = _template_strings(source, "DESCRIPTIONS")
+        old_desc = source.point_strings("DESCRIPTIONS") if source is not None else []
         by_label = dict(zip(old_labels, old_desc))
         _chunked_char(point, "DESCRIPTIONS", [by_label.get(label, "") for label in take.original_labels])
     first = int(take.first_frame)
@@ -344,6 +298,10 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
 
     _set(point, fmt.int_param("DATA_START", [0]))
     extras = _extra_blocks(source, path, n) if source is not None else []
+    empty = groups.get("ROTATION")
+    if n > 65535 and empty is not None and "ROTATION" not in {name for name, _ in extras}:
+        # ezc3d stops at 65,535 frames in any file with a ROTATION group; this one holds no data
+        del groups["ROTATION"]
     for group, _ in extras:
         _set(groups[group], fmt.int_param("DATA_START", [0]))
     section = fmt.serialize_parameters(groups)
@@ -356,8 +314,12 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
         _set(groups[group], fmt.int_param("DATA_START", [block]))
         tail += [segment, bytes((-len(segment)) % fmt.BLOCK)]
         block += -(-len(segment) // fmt.BLOCK)
-    if extras and block > 65535:
-        raise C3DError(f"{path}: too large for C3D (a block pointer would pass 65535)")
+    # past block 65,535 a pointer wraps (16 bits), as ezc3d writes it; the reader recognises it
+    kept = {name for name, _ in extras} | {"POINT"}
+    for name, group in groups.items():  # an empty group's pointer (ezc3d's ROTATION): past the data
+        old = group.params.get("DATA_START")
+        if name not in kept and old is not None and old.type == fmt.INT and old.count == 1:
+            _set(group, fmt.int_param("DATA_START", [block], scalar=not old.dims))
     section = fmt.serialize_parameters(groups)
     header = fmt.build_header(source.header if source is not None else None, n_points=m,
                               analog_per_frame=analog_per_frame, first_frame=first, n_frames=n, scale=scale,
@@ -371,7 +333,7 @@ def _extra_blocks(source: fmt.C3DFile, path: str, n: int) -> list[tuple[str, byt
 
     Each runs to the next such block or the end of the file; they hold per-frame data, so the
     take must keep the template's frame count."""
-    starts = fmt.other_data_blocks(source.groups, source.data_offset, len(source.buffer))
+    starts = list(source.other_blocks)
     if not starts:
         return []
     if source.n_frames != n:
@@ -384,7 +346,7 @@ def _extra_blocks(source: fmt.C3DFile, path: str, n: int) -> list[tuple[str, byt
 
 def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, missing: np.ndarray) -> None:
     """Carry the template's residual/camera words over for samples both files observe."""
-    src_labels = _point_labels(source)
+    src_labels = source.point_labels()
     positions_of: dict[str, list[int]] = {}
     for j, label in enumerate(src_labels):
         positions_of.setdefault(label, []).append(j)
