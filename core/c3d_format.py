@@ -436,7 +436,8 @@ def _scale_and_rate(path: str, fields: _Fields) -> tuple[float, float]:
     if not np.isfinite(scale) or scale == 0:
         declared = max(fields.word(2), int(fields.point_value("USED", unsigned=True) or 0))
         if declared:  # the sign of the scale says how the points are stored: no guess
-            raise _fail(path, f"invalid POINT:SCALE {scale} for {declared} points")
+            stored = f"{pscale:g}, header scale {scale:g}" if pscale is not None else f"{scale:g}"
+            raise _fail(path, f"invalid POINT:SCALE ({stored}) for {declared} points")
         scale = -1.0  # no points: the storage only matters for analog samples
     rate = fields.header_float(20)
     prate = fields.point_value("RATE")
@@ -603,10 +604,11 @@ def _preamble(path: str, buf: bytes) -> tuple[int, int]:
     return processor, param_start
 
 
-def parse(path: str | os.PathLike) -> C3DFile:
-    """Parse and validate a C3D file's header and parameters; the data block is decoded on demand."""
+def parse(path: str | os.PathLike, buffer: bytes | None = None) -> C3DFile:
+    """Parse and validate a C3D file's header and parameters; the data block is decoded on demand.
+    With ``buffer``, parse those bytes (``path`` only names them in messages)."""
     path = os.fspath(path)
-    buf = _read_bytes(path)
+    buf = _read_bytes(path) if buffer is None else buffer
     processor, param_start = _preamble(path, buf)
     header = _intel_header(buf, processor)
     groups = _parse_parameters(path, buf, param_start + 4, processor)

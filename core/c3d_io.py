@@ -35,13 +35,15 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
+import signal
+import stat
+import threading
 
 import numpy as np
 
 from . import c3d_format as fmt
 from .errors import C3DError
-from .take import Take
+from .take import FilledRange, Take, filled_ranges
 
 UNIT_SCALE = fmt.UNIT_SCALE
 normalise_units = fmt.normalise_units
@@ -72,8 +74,18 @@ def clean_labels(original: list[str]) -> tuple[list[str], np.ndarray]:
     return clean, unlabelled
 
 
+FILL_GROUP = "MOCAP_GAPFILL"  # this add-on's parameter group: the filled ranges (other tools ignore it)
+_RANGE_FIELDS = 5  # point index, start, stop (0-based samples, stop exclusive), method index, confidence
+
+
 def read_c3d(path: str | os.PathLike) -> Take:
-    """Read the marker trajectories of a C3D file (millimetres, NaN = missing)."""
+    """Read the marker trajectories of a C3D file (millimetres, NaN = missing).
+
+    ``Take.filled`` lists the samples that were calculated, not measured: the ranges of the
+    MOCAP_GAPFILL group when the file has one (written by ``write_c3d``), otherwise the runs of
+    present samples with residual word 0 (residual 0 and camera mask 0, the C3D convention for
+    "interpolated") -- but only in files that also hold measured samples with a positive word:
+    files with 0 everywhere (many exporters write no residuals) are all measured."""
     path = os.fspath(path)
     try:
         c3d = fmt.parse(path)
@@ -96,16 +108,39 @@ def read_c3d(path: str | os.PathLike) -> Take:
     xyz[missing] = np.nan
     original = c3d.point_labels()
     labels, unlabelled = clean_labels(original)
-    return Take(
-        labels=labels,
-        positions=xyz,
-        rate=c3d.rate,
-        first_frame=int(c3d.first_frame),
-        units=units,
-        original_labels=original,
-        unlabelled=unlabelled,
-        source_path=os.path.abspath(path),
-    )
+    filled = _read_filled(c3d, labels, word, missing)
+    return Take(labels=labels, positions=xyz, rate=c3d.rate, first_frame=int(c3d.first_frame), units=units,
+                original_labels=original, unlabelled=unlabelled, source_path=os.path.abspath(path), filled=filled)
+
+
+def _read_filled(c3d: fmt.C3DFile, labels: list[str], word: np.ndarray, missing: np.ndarray) -> tuple[FilledRange, ...]:
+    if FILL_GROUP in c3d.groups:
+        return _filled_from_group(c3d.groups[FILL_GROUP], labels, c3d.n_frames)
+    with np.errstate(invalid="ignore"):
+        measured_words = (word > 0).any()
+    if not measured_words:
+        return ()
+    return filled_ranges(labels, (word == 0) & ~missing)
+
+
+def _filled_from_group(group: fmt.Group, labels: list[str], n_frames: int) -> tuple[FilledRange, ...]:
+    """The MOCAP_GAPFILL ranges; rows that do not fit this file (edited by another tool) are skipped."""
+    param = group.params.get("METHODS")
+    methods = param.strings() if param is not None and param.type == fmt.CHAR else []
+    rows = []
+    for k in range(1, 10_000):
+        param = group.params.get("RANGES" if k == 1 else f"RANGES{k}")
+        if param is None or param.type != fmt.FLOAT or len(param.dims) != 2 or param.dims[0] != _RANGE_FIELDS:
+            break
+        rows.append(param.floats().reshape(-1, _RANGE_FIELDS))
+    out = []
+    for point, start, stop, method, confidence in np.concatenate(rows) if rows else []:
+        if not (np.isfinite([point, start, stop, method]).all() and 0 <= point < len(labels)
+                and 0 <= start < stop <= n_frames):
+            continue
+        name = methods[int(method)] if 0 <= method < len(methods) else ""
+        out.append(FilledRange(labels[int(point)], int(start), int(stop), name, float(confidence)))
+    return tuple(out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -113,11 +148,15 @@ def read_c3d(path: str | os.PathLike) -> Take:
 
 
 def _set(group: fmt.Group, param: fmt.Parameter) -> None:
-    """Replace or add a parameter, keeping an existing one's description and lock."""
+    """Replace or add a parameter, keeping an existing one's name (its case), description, lock and
+    dimensions (a scalar stays a scalar) when the value count is the same."""
     old = group.params.get(param.name.upper())
     if old is not None:
+        param.name = old.name
         param.description = old.description or param.description
         param.locked = old.locked
+        if old.type == param.type and old.count == param.count and old.type != fmt.CHAR:
+            param.dims = old.dims
     group.params[param.name.upper()] = param
 
 
@@ -149,7 +188,7 @@ def _check_take(take: Take, path: str) -> None:
         raise C3DError(f"{path}: cannot write units {take.units!r} (expected mm, cm or m)")
     if len(take.original_labels) != take.n_markers:
         raise C3DError(f"{path}: {len(take.original_labels)} original labels for {take.n_markers} markers")
-    if not (np.isfinite(take.rate) and take.rate > 0):
+    if not (np.isfinite(take.rate) and 0 < take.rate <= 1e6):
         raise C3DError(f"{path}: invalid frame rate {take.rate}")
     if not 0 <= int(take.first_frame) < 2 ** 31:
         raise C3DError(f"{path}: first frame {take.first_frame} cannot be stored")
@@ -167,72 +206,122 @@ def same_file(a: str, b: str | None) -> bool:
         return os.path.abspath(a) == os.path.abspath(b)
 
 
-def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
-              template: str | os.PathLike | None = None) -> None:
-    """Write ``take`` to ``path`` (see the module doc for what is kept and how)."""
-    path = os.fspath(path)
+def _destination(path: str, take: Take, overwrite: bool) -> str:
     out = os.path.abspath(path)
-    template_path = os.fspath(template) if template is not None else take.source_path
     if os.path.isdir(out):
         raise C3DError(f"{path}: is a directory")
-    if os.path.exists(out) and not overwrite:
-        what = "is the take's source file" if same_file(out, take.source_path) else "exists"
-        raise C3DError(f"{path}: {what}; not replaced (pass overwrite=True to replace it)")
+    if os.path.lexists(out):
+        if not overwrite:
+            what = "is the take's source file" if same_file(out, take.source_path) else "exists"
+            raise C3DError(f"{path}: {what}; not replaced (pass overwrite=True to replace it)")
+        if not stat.S_ISREG(os.stat(out).st_mode):  # a device or pipe: never replaced by a file
+            raise C3DError(f"{path}: is not a regular file; not replaced")
     folder = os.path.dirname(out)
     if not os.path.isdir(folder):
         raise C3DError(f"{path}: folder {folder} does not exist")
-    _check_take(take, path)
+    return out
 
+
+def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
+              template: str | os.PathLike | None = None) -> list[str]:
+    """Write ``take`` to ``path`` (see the module doc for what is kept and how).
+
+    The output is parsed back in memory before any file is created: a file this reader (or, by
+    the rules it checks, ezc3d) would reject is never written -- safe repairs of the template's
+    parameters are made and returned as notes (one line each, for the caller to show), anything
+    else raises ``C3DError`` naming the file. Samples in ``take.filled`` get residual word 0 and
+    their ranges go into the MOCAP_GAPFILL group. Returns the notes (empty when nothing needed
+    repair)."""
+    path = os.fspath(path)
+    out = _destination(path, take, overwrite)
+    _check_take(take, path)
+    template_path = os.fspath(template) if template is not None else take.source_path
     source = None
     if template_path is not None:
         if not os.path.exists(template_path):
             raise C3DError(f"{path}: template {template_path} not found "
                            "(set take.source_path = None to write without a template)")
         source = fmt.parse(template_path)
+    notes: list[str] = []
     try:
-        blob = _encode(take, source, path)
+        parts = _encode(take, source, path, notes)
     except C3DError:
         raise
     except (ValueError, TypeError, OverflowError) as error:
         raise C3DError(f"{path}: cannot write ({error})") from None
+    _check_output(path, parts, take)
+    notes += atomic_write(out, parts)
+    return [f"{path}: {note}" for note in notes]
 
+
+def _check_output(path: str, parts: list, take: Take) -> None:
+    """Parse the output bytes as a reader would; refuse (one line) anything that would not read back."""
+    buffer = b"".join(parts)
     try:
-        handle, temp = tempfile.mkstemp(prefix=f".{os.path.basename(out)}.", suffix=".tmp", dir=folder)
-    except OSError as error:
-        raise C3DError(f"{path}: cannot write in {folder} ({error.strerror or error})") from None
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            for part in blob:
-                stream.write(part)
-            stream.flush()
-            os.fsync(stream.fileno())  # the bytes are on disk before the name points at them (~30 ms)
-        os.replace(temp, out)
-    except OSError as error:
-        try:
-            os.unlink(temp)
-        except OSError:
-            pass
-        raise C3DError(f"{path}: cannot write ({error.strerror or error})") from None
+        c3d = fmt.parse(path, buffer)
+        units, _ = c3d.point_units()
+    except C3DError as error:
+        raise C3DError(f"{path}: not written: the output would not read back "
+                       f"({str(error).removeprefix(path + ': ')})") from None
+    got = (c3d.n_points, c3d.n_frames, c3d.first_frame, units, c3d.point_labels())
+    want = (take.n_markers, take.n_frames, int(take.first_frame), take.units, list(take.original_labels))
+    if got != want:
+        raise C3DError(f"{path}: not written: the output would read back as {got[:4]} instead of {want[:4]}")
+    # ezc3d places every frame by ANALOG:USED x ANALOG:RATE / POINT:RATE: they must match the data
+    if c3d.analog_per_frame and fmt._analog_from_parameters(c3d.groups, c3d.rate, -1) != c3d.analog_per_frame:
+        raise C3DError(f"{path}: not written: ANALOG:USED and ANALOG:RATE do not describe the "
+                       f"{c3d.analog_per_frame} analog samples per frame")
 
 
-def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
+def _encode(take: Take, source: fmt.C3DFile | None, path: str, notes: list[str]) -> list:
     """Header, parameter section and data block of the output file, as byte-like parts."""
+    analog_per_frame, analog_subframes, analog = _analog_samples(source, take.n_frames, path)
+    values = _point_block(take, source, analog_per_frame, path)
+    if analog is not None:
+        values[:, 4 * take.n_markers:] = analog
+    scale = -abs(source.scale) if source is not None and source.scale else -0.1
+    groups = _copy_groups(source.groups) if source is not None else {}
+    _point_parameters(groups, take, source, scale)
+    _trial_parameters(groups, take)
+    _repair_analog(groups, take.rate, analog_per_frame, source is None, path, notes)
+    extras = _extra_blocks(source, path, take.n_frames) if source is not None else []
+    empty = groups.get("ROTATION")
+    if take.n_frames > 65535 and empty is not None and "ROTATION" not in {name for name, _ in extras}:
+        # ezc3d stops at 65,535 frames in any file with a ROTATION group; this one holds no data
+        del groups["ROTATION"]
+        notes.append("dropped the empty ROTATION group (with one, ezc3d reads at most 65,535 frames)")
+    words = values[:, :4 * take.n_markers].reshape(take.n_frames, take.n_markers, 4)[..., 3]
+    _fill_group(groups, take, words, notes)
+    section, data_start, tail = _place_blocks(groups, values.nbytes, extras)
+    header = fmt.build_header(source.header if source is not None else None, n_points=take.n_markers,
+                              analog_per_frame=analog_per_frame, first_frame=int(take.first_frame),
+                              n_frames=take.n_frames, scale=scale, data_start=data_start,
+                              analog_subframes=analog_subframes, rate=take.rate)
+    data = memoryview(values.reshape(-1)).cast("B") if values.size else b""
+    return [header, section, data, bytes((-values.nbytes) % fmt.BLOCK)] + tail
+
+
+def _analog_samples(source: fmt.C3DFile | None, n: int, path: str):
+    """(analog samples per frame, analog subframes, the samples or None) copied from the template."""
+    if source is None or not source.analog_per_frame:
+        return 0, 1, None
+    if source.n_frames != n:
+        raise C3DError(f"{path}: the take has {n} frames but its template {source.path} has "
+                       f"{source.n_frames}: its analog data cannot be kept aligned")
+    analog = source.analog_values()
+    if not source.is_float:
+        fmt_param = source.param("ANALOG", "FORMAT")
+        if fmt_param is not None and fmt_param.type == fmt.CHAR and fmt_param.string().upper() == "UNSIGNED":
+            analog = analog.view(np.uint16)
+    subframes = int(np.frombuffer(source.header, "<u2", 1, 18)[0]) or 1
+    return source.analog_per_frame, subframes, analog
+
+
+def _point_block(take: Take, source: fmt.C3DFile | None, analog_per_frame: int, path: str) -> np.ndarray:
+    """(frames, 4 x markers + analog) float32: x, y, z in the take's units and the residual word
+    (-1 missing, 0 calculated, the template's word where it measured the sample too)."""
     n, m = take.n_frames, take.n_markers
     factor = UNIT_SCALE[take.units]
-    analog_per_frame, analog_subframes, analog = 0, 1, None
-    if source is not None and source.analog_per_frame:
-        if source.n_frames != n:
-            raise C3DError(f"{path}: the take has {n} frames but its template {source.path} has "
-                           f"{source.n_frames}: its analog data cannot be kept aligned")
-        analog_per_frame = source.analog_per_frame
-        analog = source.analog_values()
-        if not source.is_float:
-            fmt_param = source.param("ANALOG", "FORMAT")
-            if fmt_param is not None and fmt_param.type == fmt.CHAR and fmt_param.string().upper() == "UNSIGNED":
-                analog = analog.view(np.uint16)
-        analog_subframes = int(np.frombuffer(source.header, "<u2", 1, 18)[0]) or 1
-
-    # Point block: x, y, z in the take's units, then the residual/camera word.
     values = np.zeros((n, 4 * m + analog_per_frame), dtype="<f4")
     points = values[:, :4 * m].reshape(n, m, 4)
     pos = take.positions
@@ -250,15 +339,15 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
     xyz[missing] = 0.0
     words = points[..., 3]
     words[missing] = -1.0
-    scale = -0.1
-    if source is not None:
-        scale = -abs(source.scale) if source.scale else -0.1
-        if source.n_frames == n and source.n_points:
-            _keep_residual_words(take, source, words, missing)
-    if analog is not None:
-        values[:, 4 * m:] = analog
+    if source is not None and source.n_frames == n and source.n_points:
+        _keep_residual_words(take, source, words, missing)
+    if take.filled:
+        words[take.generated] = 0.0  # residual 0 and camera mask 0: calculated, not measured
+    return values
 
-    groups = _copy_groups(source.groups) if source is not None else {}
+
+def _point_parameters(groups: dict[str, fmt.Group], take: Take, source: fmt.C3DFile | None, scale: float) -> None:
+    n, m = take.n_frames, take.n_markers
     point = _group(groups, "POINT")
     _set(point, fmt.int_param("USED", [m]))
     # POINT:FRAMES is 16-bit (ezc3d refuses a float FRAMES, though c3d.org allows it): past 65535
@@ -277,55 +366,123 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str) -> list:
         old_desc = source.point_strings("DESCRIPTIONS") if source is not None else []
         by_label = dict(zip(old_labels, old_desc))
         _chunked_char(point, "DESCRIPTIONS", [by_label.get(label, "") for label in take.original_labels])
-    first = int(take.first_frame)
-    trial = groups.get("TRIAL")
-    if trial is not None or n >= 65535 or first > 65535:
+
+
+def _trial_parameters(groups: dict[str, fmt.Group], take: Take) -> None:
+    first, n = int(take.first_frame), take.n_frames
+    if "TRIAL" in groups or n >= 65535 or first > 65535:
         trial = _group(groups, "TRIAL")
         last = first + n - 1
         _set(trial, fmt.int_param("ACTUAL_START_FIELD", [first & 0xFFFF, first >> 16]))
         _set(trial, fmt.int_param("ACTUAL_END_FIELD", [last & 0xFFFF, last >> 16]))
-    analog_group = groups.get("ANALOG")
-    if analog_per_frame and analog_group is not None and "RATE" not in analog_group.params:
-        # without ANALOG:RATE other readers (ezc3d) misplace every frame after the first: add it
-        used = analog_group.params.get("USED")
-        channels = int(used.uints()[0]) if used is not None and used.type == fmt.INT and used.count else 0
-        if channels and analog_per_frame % channels == 0:
-            _set(analog_group, fmt.float_param("RATE", [take.rate * (analog_per_frame // channels)]))
-    if source is None:
-        analog_group = _group(groups, "ANALOG")
-        _set(analog_group, fmt.int_param("USED", [0]))
-        _set(analog_group, fmt.float_param("RATE", [take.rate]))
 
+
+def _number(param: fmt.Parameter | None, unsigned: bool = False) -> float | None:
+    if param is None or param.type == fmt.CHAR or param.count < 1:
+        return None
+    return float((param.uints() if unsigned else param.floats())[0])
+
+
+def _repair_analog(groups: dict[str, fmt.Group], rate: float, analog_per_frame: int, new_file: bool,
+                   path: str, notes: list[str]) -> None:
+    """Make ANALOG:USED and ANALOG:RATE describe the analog samples written (``analog_per_frame``
+    per point frame), as other readers need; a note says what changed, C3DError when no repair is safe."""
+    if new_file:
+        group = _group(groups, "ANALOG")
+        _set(group, fmt.int_param("USED", [0]))
+        _set(group, fmt.float_param("RATE", [rate]))
+        return
+    group = groups.get("ANALOG")
+    if group is None and not analog_per_frame:
+        return
+    group = _group(groups, "ANALOG")
+    channels = _number(group.params.get("USED"), unsigned=True)
+    arate = _number(group.params.get("RATE"))
+    ratio = arate / rate if arate is not None and np.isfinite(arate) and arate > 0 else None
+    whole = ratio is not None and ratio >= 0.5 and abs(ratio - round(ratio)) <= 1e-3
+    if not analog_per_frame:
+        if channels:
+            _set(group, fmt.int_param("USED", [0]))
+            notes.append(f"ANALOG:USED was {channels:g} but the data hold no analog samples: set to 0")
+        if arate is not None and not (np.isfinite(arate) and arate >= 0):
+            _set(group, fmt.float_param("RATE", [rate]))
+            notes.append(f"ANALOG:RATE was {arate:g}: set to the point rate {rate:g} (no analog samples)")
+        return
+    if whole and channels and channels * round(ratio) == analog_per_frame:
+        return
+    if whole and analog_per_frame % round(ratio) == 0:
+        used = analog_per_frame // round(ratio)
+        _set(group, fmt.int_param("USED", [used]))
+        notes.append(f"ANALOG:USED was {channels} but the data hold {used} channels: set to {used}")
+    elif channels and analog_per_frame % int(channels) == 0:
+        new_rate = rate * (analog_per_frame // int(channels))
+        _set(group, fmt.float_param("RATE", [new_rate]))
+        notes.append(f"ANALOG:RATE was {arate} but the data hold {analog_per_frame // int(channels)} samples "
+                     f"per frame of {channels:g} channels: set to {new_rate:g}")
+    else:
+        raise C3DError(f"{path}: not written: the {analog_per_frame} analog samples per frame of the template "
+                       f"fit neither ANALOG:USED ({channels}) nor ANALOG:RATE ({arate})")
+
+
+def _fill_group(groups: dict[str, fmt.Group], take: Take, words: np.ndarray, notes: list[str]) -> None:
+    """Replace the MOCAP_GAPFILL group with the take's filled ranges (those with present samples),
+    unless the residual words say the same (ranges read from residuals, without method or
+    confidence, in a file that holds measured words > 0): then the parameters stay as they were.
+
+    RANGES (RANGES2...: 255 ranges each) is a float (5, ranges) matrix, one column per range: point
+    index (0-based, in POINT:LABELS order), start and stop (0-based samples of the data block, stop
+    exclusive), method (0-based index into METHODS) and confidence (0-1, NaN unknown)."""
+    groups.pop(FILL_GROUP, None)
+    if not take.filled:
+        return
+    generated, column = take.generated, {label: k for k, label in enumerate(take.labels)}
+    ranges = [r for r in take.filled if r.marker in column and generated[max(r.start, 0):r.stop, column[r.marker]].any()]
+    if not ranges:
+        return
+    described = any(r.method or np.isfinite(r.confidence) for r in ranges)
+    if not described and (words > 0).any() and np.array_equal(words == 0, generated):
+        return  # the residuals alone say it (``read_c3d``)
+    methods = sorted({r.method for r in ranges})
+    rows = np.array([[column[r.marker], max(r.start, 0), min(r.stop, take.n_frames), methods.index(r.method),
+                      r.confidence] for r in ranges], dtype=np.float64)
+    group = _group(groups, FILL_GROUP)
+    group.description = b"Mocap Gap Fill: samples calculated by a gap fill, not measured"
+    group.params["METHODS"] = fmt.char_param("METHODS", methods, "fill methods named by RANGES")
+    group.params["METHODS"].dims = (group.params["METHODS"].dims[0], len(methods))
+    for k in range(0, len(rows), fmt.MAX_LABELS_PER_PARAM):
+        name = "RANGES" if k == 0 else f"RANGES{k // fmt.MAX_LABELS_PER_PARAM + 1}"
+        chunk = rows[k:k + fmt.MAX_LABELS_PER_PARAM]
+        group.params[name] = fmt.Parameter(name, fmt.FLOAT, (_RANGE_FIELDS, len(chunk)), chunk.astype("<f4").tobytes(),
+                                           b"point, start, stop (0-based, exclusive), method, confidence")
+    try:
+        fmt.serialize_parameters(groups)
+    except ValueError:  # the parameter section has 255 blocks at most
+        del groups[FILL_GROUP]
+        notes.append(f"{len(ranges)} filled ranges do not fit the parameter section: "
+                     "the filled samples are marked by residual 0 only")
+
+
+def _place_blocks(groups: dict[str, fmt.Group], point_bytes: int, extras: list[tuple[str, bytes]]):
+    """(parameter section, POINT:DATA_START block, the other data blocks with their padding): the
+    section's size sets the pointers, which are in the section, so it is serialised twice."""
+    point = groups["POINT"]
     _set(point, fmt.int_param("DATA_START", [0]))
-    extras = _extra_blocks(source, path, n) if source is not None else []
-    empty = groups.get("ROTATION")
-    if n > 65535 and empty is not None and "ROTATION" not in {name for name, _ in extras}:
-        # ezc3d stops at 65,535 frames in any file with a ROTATION group; this one holds no data
-        del groups["ROTATION"]
     for group, _ in extras:
         _set(groups[group], fmt.int_param("DATA_START", [0]))
-    section = fmt.serialize_parameters(groups)
-    data_start = 2 + len(section) // fmt.BLOCK
+    data_start = 2 + len(fmt.serialize_parameters(groups)) // fmt.BLOCK
     _set(point, fmt.int_param("DATA_START", [data_start]))
-    pad = (-values.nbytes) % fmt.BLOCK
-    block = data_start + (values.nbytes + pad) // fmt.BLOCK
+    block = data_start + -(-point_bytes // fmt.BLOCK)
     tail: list = []
     for group, segment in extras:  # other data blocks (e.g. ROTATION) follow the point data
-        _set(groups[group], fmt.int_param("DATA_START", [block]))
+        _set(groups[group], fmt.int_param("DATA_START", [block]))  # past 65,535 it wraps, as ezc3d writes
         tail += [segment, bytes((-len(segment)) % fmt.BLOCK)]
         block += -(-len(segment) // fmt.BLOCK)
-    # past block 65,535 a pointer wraps (16 bits), as ezc3d writes it; the reader recognises it
     kept = {name for name, _ in extras} | {"POINT"}
     for name, group in groups.items():  # an empty group's pointer (ezc3d's ROTATION): past the data
         old = group.params.get("DATA_START")
         if name not in kept and old is not None and old.type == fmt.INT and old.count == 1:
-            _set(group, fmt.int_param("DATA_START", [block], scalar=not old.dims))
-    section = fmt.serialize_parameters(groups)
-    header = fmt.build_header(source.header if source is not None else None, n_points=m,
-                              analog_per_frame=analog_per_frame, first_frame=first, n_frames=n, scale=scale,
-                              data_start=data_start, analog_subframes=analog_subframes, rate=take.rate)
-    data = memoryview(values.reshape(-1)).cast("B") if values.size else b""
-    return [header, section, data, bytes(pad)] + tail
+            _set(group, fmt.int_param("DATA_START", [block]))
+    return fmt.serialize_parameters(groups), data_start, tail
 
 
 def _extra_blocks(source: fmt.C3DFile, path: str, n: int) -> list[tuple[str, bytes]]:
@@ -367,3 +524,133 @@ def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, mis
     sub_words[keep] = src_word[keep]
     sub_words[~sub_missing & src_missing] = 0.0  # filled where the source had a gap
     words[:, take_idx] = sub_words
+
+
+# ---------------------------------------------------------------------------------------------
+# Atomic writes
+
+_TEMP = re.compile(r"\..+\.mocap-gapfill-(\d+)(?:-\d+)?\.tmp")
+
+
+def _pid_alive(pid: int) -> bool:
+    if os.name == "nt":  # os.kill(pid, 0) would terminate the process on Windows
+        import ctypes
+
+        handle = ctypes.windll.kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
+        if not handle:
+            return False
+        code = ctypes.c_ulong()
+        ctypes.windll.kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
+        ctypes.windll.kernel32.CloseHandle(handle)
+        return code.value == 259  # STILL_ACTIVE
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # EPERM: alive, another user's
+        return True
+    return True
+
+
+def clean_stale_temps(folder: str) -> list[str]:
+    """Remove the temporary files that a killed write (its process no longer running) left in
+    ``folder``; returns their names."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _TEMP.fullmatch(entry.name)
+        if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
+            try:
+                os.unlink(entry.path)
+                removed.append(entry.name)
+            except OSError:
+                pass
+    return removed
+
+
+def _create_temp(out: str) -> tuple[int, str]:
+    """An exclusive new file ``.<name>.mocap-gapfill-<pid>.tmp`` beside ``out``, created with mode
+    0666 so the umask applies as to any new file."""
+    folder, name = os.path.split(out)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for k in range(100):
+        temp = os.path.join(folder, f".{name}.mocap-gapfill-{os.getpid()}{f'-{k}' if k else ''}.tmp")
+        try:
+            return os.open(temp, flags, 0o666), temp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {out}")
+
+
+class _Terminated(BaseException):
+    """SIGTERM during a write: unwinds like KeyboardInterrupt so the temporary file is removed."""
+
+
+class _TerminateAfterCleanup:
+    """While active, SIGTERM (when nobody else handles it) raises ``_Terminated`` -- held back
+    until ``arm()`` (the temporary file's name is known) -- and once the block's cleanup has run the
+    process ends by the signal, as it would have."""
+
+    def __init__(self) -> None:
+        self.active = self.armed = self.pending = False
+
+    def _handler(self, signum, frame) -> None:
+        if self.armed:
+            raise _Terminated()
+        self.pending = True
+
+    def arm(self) -> None:
+        self.armed = True
+        if self.pending:
+            raise _Terminated()
+
+    def __enter__(self) -> "_TerminateAfterCleanup":
+        self.active = (threading.current_thread() is threading.main_thread()
+                       and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)
+        if self.active:
+            signal.signal(signal.SIGTERM, self._handler)
+        return self
+
+    def __exit__(self, kind, error, traceback) -> None:
+        if not self.active:
+            return
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if kind is _Terminated or self.pending:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+def atomic_write(out: str, parts: list) -> list[str]:
+    """Write ``parts`` to ``out`` through a temporary file in its folder (fsynced, then
+    ``os.replace``): ``out`` is either untouched or complete. The temporary file is removed on every
+    error path, KeyboardInterrupt and SIGTERM included; stale ones of killed runs are removed first.
+    A new file gets the umask's mode, a replaced one keeps its mode. Returns notes."""
+    folder = os.path.dirname(out)
+    removed = clean_stale_temps(folder)
+    notes = [f"removed {len(removed)} temporary file(s) left by an interrupted write"] if removed else []
+    with _TerminateAfterCleanup() as terminate:
+        try:
+            handle, temp = _create_temp(out)
+        except OSError as error:
+            raise C3DError(f"{out}: cannot write in {folder} ({error.strerror or error})") from None
+        try:
+            terminate.arm()
+            if os.path.exists(out):
+                os.chmod(temp, stat.S_IMODE(os.stat(out).st_mode))
+            with os.fdopen(handle, "wb") as stream:
+                for part in parts:
+                    stream.write(part)
+                stream.flush()
+                os.fsync(stream.fileno())  # the bytes are on disk before the name points at them (~30 ms)
+            os.replace(temp, out)
+        except BaseException as error:
+            try:
+                os.unlink(temp)
+            except OSError:
+                pass
+            if isinstance(error, OSError):
+                raise C3DError(f"{out}: cannot write ({error.strerror or error})") from None
+            raise
+    return notes

@@ -1,9 +1,22 @@
 """The Take: one motion capture recording as arrays, independent of any file format."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class FilledRange:
+    """Samples ``[start, stop)`` (0-based frame indices) of one marker that a fill calculated
+    rather than measured. ``method`` and ``confidence`` (0-1, NaN when unknown) describe the fill."""
+
+    marker: str  # the take's clean label
+    start: int
+    stop: int
+    method: str = ""
+    confidence: float = math.nan
 
 
 @dataclass
@@ -16,6 +29,8 @@ class Take:
     unlabelled: per marker, True for unlabelled/virtual points such as ``*0``.
     units: the file's point units ("mm", "cm", "m"); positions are always millimetres.
     source_path: the file this take was read from; used as the template on write-back.
+    filled: the sample ranges a fill generated (``FilledRange``); ``read_c3d`` restores them and
+        ``write_c3d`` marks them in the file. ``generated`` is the same as a mask.
     """
 
     labels: list[str]
@@ -26,6 +41,7 @@ class Take:
     original_labels: list[str] = field(default_factory=list)
     unlabelled: np.ndarray | None = None
     source_path: str | None = None
+    filled: tuple[FilledRange, ...] = ()
 
     def __post_init__(self) -> None:
         self.positions = np.asarray(self.positions, dtype=np.float64)
@@ -57,6 +73,16 @@ class Take:
         return np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
 
     @property
+    def generated(self) -> np.ndarray:
+        """(frames, markers) bool: True on the present samples of the ``filled`` ranges."""
+        mask = np.zeros((self.n_frames, self.n_markers), dtype=bool)
+        column = {label: k for k, label in enumerate(self.labels)}
+        for r in self.filled:
+            if r.marker in column:
+                mask[max(r.start, 0):r.stop, column[r.marker]] = True
+        return mask & ~self.missing
+
+    @property
     def duration(self) -> float:
         return self.n_frames / self.rate
 
@@ -66,8 +92,9 @@ class Take:
     def indices(self, labels) -> list[int]:
         return [self.labels.index(name) for name in labels]
 
-    def with_positions(self, positions: np.ndarray) -> "Take":
-        """A copy of this take with other positions (same markers and metadata)."""
+    def with_positions(self, positions: np.ndarray, filled: tuple[FilledRange, ...] | None = None) -> "Take":
+        """A copy of this take with other positions (same markers and metadata); ``filled``
+        replaces the filled ranges (default: kept)."""
         return Take(
             labels=list(self.labels),
             positions=positions,
@@ -77,6 +104,7 @@ class Take:
             original_labels=list(self.original_labels),
             unlabelled=self.unlabelled.copy(),
             source_path=self.source_path,
+            filled=tuple(self.filled if filled is None else filled),
         )
 
 
@@ -100,3 +128,19 @@ def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float
     out = positions.copy()
     out[same] = reference[same]
     return out
+
+
+def filled_ranges(labels: list[str], mask: np.ndarray, method: str = "",
+                  confidence: np.ndarray | None = None) -> tuple[FilledRange, ...]:
+    """The runs of True in a (frames, markers) ``mask`` as ``FilledRange``s, each with ``method``
+    and the mean of ``confidence`` (same shape as mask) over the run, or NaN."""
+    mask = np.asarray(mask, dtype=bool)
+    padded = np.zeros((mask.shape[0] + 2, mask.shape[1]), dtype=np.int8)
+    padded[1:-1] = mask
+    edges = np.diff(padded, axis=0)
+    starts, stops = np.argwhere(edges.T == 1), np.argwhere(edges.T == -1)  # sorted by marker, frame
+    ranges = []
+    for (k, start), (_, stop) in zip(starts, stops):
+        value = float(np.mean(confidence[start:stop, k])) if confidence is not None else math.nan
+        ranges.append(FilledRange(labels[k], int(start), int(stop), method, value))
+    return tuple(ranges)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -125,3 +126,13 @@ def test_devices_and_pipes_are_refused_not_read(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(C3DError, match="not a regular file"):
         read_c3d(fifo)
+
+
+@pytest.mark.parametrize("source", DEFAULT_SOURCES[:2])
+@pytest.mark.parametrize("kind", ["scale0", "scalenan"])
+def test_zero_or_nan_point_scale_is_refused_in_one_line(corpus, source, kind):
+    """POINT:SCALE 0 or NaN with a zero header scale: the storage of the points is unknown. Was an
+    UnboundLocalError (n_points read before it was set)."""
+    path = next(p for p in corpus if p.name == f"{Path(source).stem}_{kind}.c3d")
+    with pytest.raises(C3DError, match=r"invalid POINT:SCALE \((0|nan), header scale 0\) for \d+ points"):
+        read_c3d(path)

@@ -79,6 +79,8 @@ def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 1
             for at in rng.integers(0, min(size, 3 * 512), size=int(rng.integers(1, 5))):
                 blob[at] = int(rng.integers(0, 256))
             emit(f"{stem}_flip{k}.c3d", bytes(blob))
+        if data[param_start + 3] == 84:
+            out.extend(hostile_parameter_files(source, folder))
     for k, n in enumerate((1000, 10_000, 100_000)):
         emit(f"random{k}.c3d", rng.integers(0, 256, n, dtype=np.uint8).tobytes())
     for k in range(3):  # random bytes behind a plausible header start: gets further into a parser
@@ -90,6 +92,42 @@ def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 1
     directory.mkdir(exist_ok=True)
     out.append(directory)
     out.append(folder / "does_not_exist.c3d")
+    return out
+
+
+def _set_param(group: str, param):
+    def edit(groups):
+        groups[group].params[param.name] = param
+    return edit
+
+
+HOSTILE_PARAMETERS = {  # name -> (edit of the parameter groups, header scale zeroed)
+    "scale0": (lambda fmt: _set_param("POINT", fmt.float_param("SCALE", [0.0])), True),
+    "scalenan": (lambda fmt: _set_param("POINT", fmt.float_param("SCALE", [float("nan")])), True),
+    "analog_used9": (lambda fmt: _set_param("ANALOG", fmt.int_param("USED", [9])), False),
+    "analog_ratenan": (lambda fmt: _set_param("ANALOG", fmt.float_param("RATE", [float("nan")])), False),
+}
+
+
+def hostile_parameter_files(source: Path, folder: Path) -> list[Path]:
+    """Copies of an Intel C3D file with one hostile parameter each (``HOSTILE_PARAMETERS``):
+    POINT:SCALE 0 or NaN with a zero header scale, ANALOG:USED disagreeing with the header,
+    ANALOG:RATE NaN. Named ``<stem>_<kind>.c3d``."""
+    from .. import c3d_format as fmt
+    from .io import _rewrite_parameters
+
+    out = []
+    for kind, (make_edit, zero_scale) in HOSTILE_PARAMETERS.items():
+        path = folder / f"{source.stem}_{kind}.c3d"
+        try:
+            _rewrite_parameters(str(source), str(path), make_edit(fmt))
+        except (KeyError, fmt.C3DError):
+            continue  # a group the source lacks (no ANALOG group)
+        if zero_scale:
+            blob = bytearray(path.read_bytes())
+            blob[12:16] = bytes(4)
+            path.write_bytes(bytes(blob))
+        out.append(path)
     return out
 
 
