@@ -275,6 +275,48 @@ def _intel_header(buf: bytes, processor: int) -> bytes:
     return bytes(head)
 
 
+def _parameter_record(path: str, buf: bytes, body: int, name: str, locked: bool, processor: int
+                      ) -> tuple[Parameter, int]:
+    """The parameter whose type byte is at ``body``, and the offset just past its description."""
+    end = len(buf)
+    if body + 2 > end:
+        raise _fail(path, f"parameter {name!r} truncated")
+    ptype = _s8(buf[body])
+    if ptype not in (CHAR, BYTE, INT, FLOAT):
+        raise _fail(path, f"parameter {name!r} has unknown type {ptype}")
+    n_dims = buf[body + 1]
+    if body + 2 + n_dims > end:
+        raise _fail(path, f"parameter {name!r} truncated")
+    dims = tuple(int(d) for d in buf[body + 2:body + 2 + n_dims])
+    count = math.prod(dims)  # exact: a corrupt 255-dimension record must not wrap around
+    data_pos = body + 2 + n_dims
+    size = count * abs(ptype)
+    if data_pos + size + 1 > end:
+        raise _fail(path, f"parameter {name!r} ({size} bytes) runs past the end of the file")
+    if ptype == INT:
+        data = _ints(buf, data_pos, count, processor).astype("<i2").tobytes()
+    elif ptype == FLOAT:
+        data = _floats(buf, data_pos, count, processor).astype("<f4").tobytes()
+    else:
+        data = bytes(buf[data_pos:data_pos + size])
+    desc_len = buf[data_pos + size]
+    desc = bytes(buf[data_pos + size + 1:data_pos + size + 1 + desc_len])
+    return Parameter(name, ptype, dims, data, desc, locked), data_pos + size + 1 + desc_len
+
+
+def _record_name(path: str, buf: bytes, pos: int) -> tuple[str, bool, int, int]:
+    """(name, locked, group id, offset of the next-record word) of the record at ``pos``."""
+    n_chars = _s8(buf[pos])
+    group_id = _s8(buf[pos + 1])
+    name_end = pos + 2 + abs(n_chars)
+    if name_end + 2 > len(buf):
+        raise _fail(path, f"parameter section truncated at byte {pos}")
+    raw_name = bytes(buf[pos + 2:name_end])
+    if not all(32 <= b < 127 for b in raw_name):
+        raise _fail(path, f"unreadable parameter name at byte {pos} (corrupt parameter section)")
+    return raw_name.decode("ascii").strip(), n_chars < 0, group_id, name_end  # case kept for write-back
+
+
 def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict[str, Group]:
     """Walk the parameter records from ``start`` (after the 4-byte preamble) to the end marker."""
     end = len(buf)
@@ -288,59 +330,21 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
     for _ in range(100_000):  # each record advances pos by at least 4 bytes; this only bounds a loop
         if pos + 2 > end:
             break  # ran off the file without an end marker: accept what was read (seen in real files)
-        n_chars = _s8(buf[pos])
-        group_id = _s8(buf[pos + 1])
-        if n_chars == 0 or group_id == 0:
+        if _s8(buf[pos]) == 0 or _s8(buf[pos + 1]) == 0:
             break
-        locked = n_chars < 0
-        n_chars = abs(n_chars)
-        name_end = pos + 2 + n_chars
-        if name_end + 2 > end:
-            raise _fail(path, f"parameter section truncated at byte {pos}")
-        raw_name = bytes(buf[pos + 2:name_end])
-        if not all(32 <= b < 127 for b in raw_name):
-            raise _fail(path, f"unreadable parameter name at byte {pos} (corrupt parameter section)")
-        name = raw_name.decode("ascii").strip()  # case kept for write-back; keys are upper case
-        offset_pos = name_end
+        name, locked, group_id, offset_pos = _record_name(path, buf, pos)
         next_offset = int(_ints(buf, offset_pos, 1, processor)[0])
         body = offset_pos + 2
         if group_id < 0:
             if body + 1 > end:
                 raise _fail(path, f"parameter section truncated in group {name!r}")
             desc_len = buf[body]
-            desc = buf[body + 1:body + 1 + desc_len]
             natural = body + 1 + desc_len
-            gid = -group_id
-            if gid in groups_by_id:
-                # a second record for the same group id: keep the first (as other readers do)
-                pass
-            else:
-                groups_by_id[gid] = Group(gid, name, bytes(desc), locked)
+            # a second record for the same group id: keep the first (as other readers do)
+            groups_by_id.setdefault(-group_id, Group(-group_id, name, bytes(buf[body + 1:natural]), locked))
         else:
-            if body + 2 > end:
-                raise _fail(path, f"parameter {name!r} truncated")
-            ptype = _s8(buf[body])
-            if ptype not in (CHAR, BYTE, INT, FLOAT):
-                raise _fail(path, f"parameter {name!r} has unknown type {ptype}")
-            n_dims = buf[body + 1]
-            if body + 2 + n_dims > end:
-                raise _fail(path, f"parameter {name!r} truncated")
-            dims = tuple(int(d) for d in buf[body + 2:body + 2 + n_dims])
-            count = math.prod(dims)  # exact: a corrupt 255-dimension record must not wrap around
-            data_pos = body + 2 + n_dims
-            size = count * abs(ptype)
-            if data_pos + size + 1 > end:
-                raise _fail(path, f"parameter {name!r} ({size} bytes) runs past the end of the file")
-            if ptype == INT:
-                data = _ints(buf, data_pos, count, processor).astype("<i2").tobytes()
-            elif ptype == FLOAT:
-                data = _floats(buf, data_pos, count, processor).astype("<f4").tobytes()
-            else:
-                data = bytes(buf[data_pos:data_pos + size])
-            desc_len = buf[data_pos + size]
-            desc = bytes(buf[data_pos + size + 1:data_pos + size + 1 + desc_len])
-            natural = data_pos + size + 1 + desc_len
-            pending.append((group_id, Parameter(name, ptype, dims, data, desc, locked)))
+            param, natural = _parameter_record(path, buf, body, name, locked, processor)
+            pending.append((group_id, param))
         if next_offset == 0:
             break
         if next_offset < 0:

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import DATA, data_dir
 from core import C3DError, read_c3d
-from core.benchmarks.corrupt import DEFAULT_SOURCES, OURS, classify, make_corpus, run_corpus
+from core.benchmarks.corrupt import BARE_EZC3D, DEFAULT_SOURCES, OURS, classify, make_corpus, run_corpus, write_outputs
 
 
 @pytest.fixture(scope="module")
@@ -136,3 +136,17 @@ def test_zero_or_nan_point_scale_is_refused_in_one_line(corpus, source, kind):
     path = next(p for p in corpus if p.name == f"{Path(source).stem}_{kind}.c3d")
     with pytest.raises(C3DError, match=r"invalid POINT:SCALE \((0|nan), header scale 0\) for \d+ points"):
         read_c3d(path)
+
+
+@pytest.mark.slow
+def test_every_output_written_from_the_corpus_reads_back(corpus, tmp_path):
+    """Whatever this reader loads, write_c3d writes a file this reader and ezc3d read (checked in
+    child processes) or refuses in one line before writing."""
+    pytest.importorskip("ezc3d")
+    written, refused, errors = write_outputs(corpus, tmp_path)
+    assert not errors and written
+    assert all("\n" not in line and ": " in line for line in refused)
+    for script in (OURS, BARE_EZC3D):
+        results = run_corpus(written, script, timeout=30.0)
+        failed = [(p.name, r[:2]) for p, r in zip(written, results) if r[0] != "loaded"]
+        assert not failed

@@ -1,12 +1,14 @@
 """Corrupted C3D files: how read_c3d and bare ezc3d fare (loaded / refused / crashed / hung).
 
 Builds a corpus from real files (truncations at many offsets, byte flips in the first three blocks,
-random bytes, an empty file, a directory, a missing path), reads each one in a child process with a
-time limit and prints the counts. The corpus builder is also used by tests/test_c3d_corrupt.py.
+hostile parameters, random bytes, an empty file, a directory, a missing path), reads each one in a
+child process with a time limit and prints the counts. Then writes every file this reader loads back
+out with write_c3d and re-reads each output with read_c3d and with bare ezc3d (child processes: ezc3d
+can crash), printing how many fail (target 0). The corpus builder is also used by
+tests/test_c3d_corrupt.py.
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -155,6 +157,46 @@ def run_corpus(paths: list[Path], script: str, timeout: float, workers: int = 2)
         return list(pool.map(lambda p: classify(p, script, timeout), paths))
 
 
+def write_outputs(paths: list[Path], folder: Path) -> tuple[list[Path], list[str], list[str]]:
+    """``write_c3d(read_c3d(p))`` for every corpus file this reader loads, in-process (this code
+    raises only C3DError): (outputs written, one-line refusals to write, unexpected errors)."""
+    from ..c3d_io import read_c3d, write_c3d
+    from ..errors import C3DError
+
+    folder.mkdir(parents=True, exist_ok=True)
+    written, refused, errors = [], [], []
+    for path in paths:
+        try:
+            take = read_c3d(path)
+        except C3DError:
+            continue
+        out = folder / f"out_{path.name}"
+        try:
+            write_c3d(take, out, overwrite=True)
+        except C3DError as error:
+            refused.append(str(error))
+            continue
+        except Exception as error:  # noqa: BLE001 -- counted and printed: a bug to fix
+            errors.append(f"{path.name}: {type(error).__name__}: {error}")
+            continue
+        written.append(out)
+    return written, refused, errors
+
+
+def _reread_outputs(paths: list[Path], tmp: Path, timeout: float, with_ezc3d: bool) -> None:
+    written, refused, errors = write_outputs(paths, tmp / "outputs")
+    print(f"outputs: {len(written)} written from the loaded files, {len(refused)} refused before writing "
+          f"(one line each), {len(errors)} other errors")
+    for line in errors:
+        print(f"  write error: {line}")
+    for name, script in (("read_c3d", OURS), ("bare ezc3d", BARE_EZC3D))[:2 if with_ezc3d else 1]:
+        results = run_corpus(written, script, timeout)
+        failed = [(p, r) for p, r in zip(written, results) if r[0] != "loaded"]
+        print(f"outputs re-read by {name:<10}: {len(failed)} of {len(written)} fail (target 0)")
+        for path, (kind, detail, _) in failed[:10]:
+            print(f"  {name} {kind}: {path.name}: {detail}")
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data"), help="the shared data folder")
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds before a read counts as hung")
@@ -187,4 +229,5 @@ def run(args) -> int:
             for path, (kind, detail, _) in zip(paths, bare):
                 if kind in ("crashed", "hung"):
                     print(f"  ezc3d {kind}: {path.name}: {detail}")
+        _reread_outputs(paths, Path(tmp), args.timeout, not args.no_ezc3d)
     return 0
