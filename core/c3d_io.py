@@ -1,30 +1,44 @@
 """Read a C3D file into a ``Take`` and write a ``Take`` back, keeping everything else the file held.
 
-``read_c3d(path) -> Take`` and ``write_c3d(take, path, *, overwrite=False, template=None)``.
+``read_c3d(path) -> Take`` and ``write_c3d(take, path, *, overwrite=False, template=None) -> notes``.
 
 Conventions (DESIGN §2):
 - Labels: the clean label is the part after the last ``:`` (subject prefix stripped); the file's
-  label is kept in ``Take.original_labels`` and written back. Unlabelled virtual points (``*0``,
-  ``*1``...) and empty labels are kept and flagged in ``Take.unlabelled``. A clean label seen again
-  gets a visible suffix: the second ``LFHD`` becomes ``LFHD#2``, the third ``LFHD#3``. More than
-  255 points use ``POINT:LABELS2``, ``LABELS3``...
+  label is kept in ``Take.original_labels`` and written back (an inner NUL byte included). Unlabelled
+  virtual points (``*0``, ``*1``...) and empty labels are kept and flagged in ``Take.unlabelled``. A
+  clean label seen again gets a visible suffix: the second ``LFHD`` becomes ``LFHD#2``, the third
+  ``LFHD#3``. More than 255 points use ``POINT:LABELS2``, ``LABELS3``... (``C3DFile.point_labels``).
 - Units ``mm``, ``cm``, ``m`` (any case; blank means mm) become millimetres on read and go back to
-  the take's units on write.
+  the take's units on write (``C3DFile.point_units``).
 - A sample is missing (NaN) when its residual word is negative or its x, y, z are all exactly zero.
+- Generated samples (``Take.filled``, ``Take.generated``): written with residual word 0 (residual 0,
+  camera mask 0: "calculated, not measured" in C3D), still-missing samples with -1; the ranges
+  (marker, start, stop, method, confidence) go into the MOCAP_GAPFILL parameter group, which other
+  tools ignore (``_fill_group`` gives its layout). On read they come from that group, or else from
+  residual word 0 in files that also hold measured samples with a word > 0. To mark new fills, pass
+  them on the take: ``take.with_positions(result.positions, filled=take.filled + new_ranges)``
+  (``core.take.filled_ranges`` turns a fill mask into ranges).
 - Writing: the template (``template=`` or the take's ``source_path``) gives the header events and
-  every parameter group, and its analog samples (and other data blocks such as ROTATION) are
-  copied unchanged; the point data are replaced. The parameters the writer sets: POINT:USED,
-  FRAMES, LONG_FRAMES, SCALE, RATE, DATA_START, UNITS and LABELS/DESCRIPTIONS (only where they
-  changed), TRIAL:ACTUAL_START/END_FIELD, and ANALOG:RATE when a template with analog data lacks it.
-  The output is always Intel float32 (integer sources are promoted: their int16 * scale values are
-  exact in float32 to within float32 rounding). Missing samples are written as x = y = z = 0 with
-  residual word -1; observed samples keep the template's residual/camera word where the template
-  observed them too, and get 0 (the usual "interpolated" residual) where the template had a gap.
-  65,535 frames or more: POINT:FRAMES and the header saturate at 65,535 (ezc3d refuses the float
-  POINT:FRAMES that c3d.org allows), POINT:LONG_FRAMES and TRIAL:ACTUAL_START_FIELD /
-  ACTUAL_END_FIELD (32-bit, Vicon's convention) carry the true range.
-- The write goes to a temporary file in the target folder (fsynced), then ``os.replace``; an
-  existing file (the input included) is never replaced unless ``overwrite=True``.
+  every parameter group (names, descriptions, types and dimensions kept exactly), and its analog
+  samples (and other data blocks such as ROTATION) are copied unchanged; the point data are
+  replaced. The parameters the writer sets: POINT:USED, FRAMES, LONG_FRAMES, SCALE, RATE,
+  DATA_START, UNITS and LABELS/DESCRIPTIONS (only where they changed), TRIAL:ACTUAL_START/END_FIELD,
+  other groups' DATA_START, ANALOG:USED / RATE where they do not describe the analog samples
+  written, and the MOCAP_GAPFILL group. The output is always Intel float32 (integer sources are
+  promoted: their int16 * scale values are exact in float32 to within float32 rounding). Observed
+  samples keep the template's residual/camera word where the template observed them too, and get 0
+  where the template had a gap. 65,535 frames or more: POINT:FRAMES and the header saturate at
+  65,535 (ezc3d refuses the float POINT:FRAMES that c3d.org allows), POINT:LONG_FRAMES and
+  TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD (32-bit, Vicon's convention) carry the true range; an
+  empty ROTATION group is dropped (ezc3d reads at most 65,535 frames of a file with one).
+- What is written must read back: the output is parsed in memory before any file is created. Safe
+  repairs of the template (ANALOG:USED disagreeing with the samples, ANALOG:RATE NaN) are made and
+  returned as one-line notes; anything else is refused with a one-line ``C3DError``.
+- The write goes to ``.<name>.mocap-gapfill-<pid>.tmp`` in the target folder (fsynced), then
+  ``os.replace``: created with the umask's mode (a replaced file keeps its own), removed on every
+  error path (KeyboardInterrupt and SIGTERM included); the next write to a folder removes those that
+  killed processes left. An existing file (the input included) is never replaced unless
+  ``overwrite=True``, and never one that is not a regular file.
 - A template with analog (or ROTATION) data and another frame count than the take is refused:
   those samples could not stay aligned. An observed sample exactly at (0, 0, 0) reads back as
   missing: that is the all-zero convention.
@@ -393,9 +407,11 @@ def _repair_analog(groups: dict[str, fmt.Group], rate: float, analog_per_frame: 
         _set(group, fmt.float_param("RATE", [rate]))
         return
     group = groups.get("ANALOG")
-    if group is None and not analog_per_frame:
+    if group is None:
+        if analog_per_frame:  # a bare new group would need SCALE, OFFSET... that nothing can tell
+            raise C3DError(f"{path}: not written: the template has {analog_per_frame} analog samples per "
+                           "frame but no ANALOG group describing them")
         return
-    group = _group(groups, "ANALOG")
     channels = _number(group.params.get("USED"), unsigned=True)
     arate = _number(group.params.get("RATE"))
     ratio = arate / rate if arate is not None and np.isfinite(arate) and arate > 0 else None
