@@ -228,7 +228,11 @@ def _destination(path: str, take: Take, overwrite: bool) -> str:
         if not overwrite:
             what = "is the take's source file" if same_file(out, take.source_path) else "exists"
             raise C3DError(f"{path}: {what}; not replaced (pass overwrite=True to replace it)")
-        if not stat.S_ISREG(os.stat(out).st_mode):  # a device or pipe: never replaced by a file
+        try:
+            mode = os.stat(out).st_mode
+        except OSError:  # a dangling symbolic link: os.replace replaces the link itself
+            mode = stat.S_IFREG
+        if not stat.S_ISREG(mode):  # a device or pipe: never replaced by a file
             raise C3DError(f"{path}: is not a regular file; not replaced")
     folder = os.path.dirname(out)
     if not os.path.isdir(folder):
@@ -277,10 +281,11 @@ def _check_output(path: str, parts: list, take: Take) -> None:
     except C3DError as error:
         raise C3DError(f"{path}: not written: the output would not read back "
                        f"({str(error).removeprefix(path + ': ')})") from None
-    got = (c3d.n_points, c3d.n_frames, c3d.first_frame, units, c3d.point_labels())
-    want = (take.n_markers, take.n_frames, int(take.first_frame), take.units, list(take.original_labels))
+    got = (c3d.n_points, c3d.n_frames, c3d.first_frame, units)
+    want = (take.n_markers, take.n_frames, int(take.first_frame), take.units)
     if got != want:
-        raise C3DError(f"{path}: not written: the output would read back as {got[:4]} instead of {want[:4]}")
+        raise C3DError(f"{path}: not written: the output would read back as (points, frames, first frame, "
+                       f"units) {got} instead of {want}")
     # ezc3d places every frame by ANALOG:USED x ANALOG:RATE / POINT:RATE: they must match the data
     if c3d.analog_per_frame and fmt._analog_from_parameters(c3d.groups, c3d.rate, -1) != c3d.analog_per_frame:
         raise C3DError(f"{path}: not written: ANALOG:USED and ANALOG:RATE do not describe the "
@@ -290,7 +295,7 @@ def _check_output(path: str, parts: list, take: Take) -> None:
 def _encode(take: Take, source: fmt.C3DFile | None, path: str, notes: list[str]) -> list:
     """Header, parameter section and data block of the output file, as byte-like parts."""
     analog_per_frame, analog_subframes, analog = _analog_samples(source, take.n_frames, path)
-    values = _point_block(take, source, analog_per_frame, path)
+    values, generated = _point_block(take, source, analog_per_frame, path)
     if analog is not None:
         values[:, 4 * take.n_markers:] = analog
     scale = -abs(source.scale) if source is not None and source.scale else -0.1
@@ -305,7 +310,7 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str, notes: list[str])
         del groups["ROTATION"]
         notes.append("dropped the empty ROTATION group (with one, ezc3d reads at most 65,535 frames)")
     words = values[:, :4 * take.n_markers].reshape(take.n_frames, take.n_markers, 4)[..., 3]
-    _fill_group(groups, take, words, notes)
+    _fill_group(groups, take, words, generated, notes)
     section, data_start, tail = _place_blocks(groups, values.nbytes, extras)
     header = fmt.build_header(source.header if source is not None else None, n_points=take.n_markers,
                               analog_per_frame=analog_per_frame, first_frame=int(take.first_frame),
@@ -331,9 +336,10 @@ def _analog_samples(source: fmt.C3DFile | None, n: int, path: str):
     return source.analog_per_frame, subframes, analog
 
 
-def _point_block(take: Take, source: fmt.C3DFile | None, analog_per_frame: int, path: str) -> np.ndarray:
+def _point_block(take: Take, source: fmt.C3DFile | None, analog_per_frame: int, path: str):
     """(frames, 4 x markers + analog) float32: x, y, z in the take's units and the residual word
-    (-1 missing, 0 calculated, the template's word where it measured the sample too)."""
+    (-1 missing, 0 calculated, the template's word where it measured the sample too); and the
+    generated samples: ``take.generated`` and those the template has a gap at (filled without a range)."""
     n, m = take.n_frames, take.n_markers
     factor = UNIT_SCALE[take.units]
     values = np.zeros((n, 4 * m + analog_per_frame), dtype="<f4")
@@ -353,11 +359,11 @@ def _point_block(take: Take, source: fmt.C3DFile | None, analog_per_frame: int, 
     xyz[missing] = 0.0
     words = points[..., 3]
     words[missing] = -1.0
+    generated = take.generated
     if source is not None and source.n_frames == n and source.n_points:
-        _keep_residual_words(take, source, words, missing)
-    if take.filled:
-        words[take.generated] = 0.0  # residual 0 and camera mask 0: calculated, not measured
-    return values
+        generated |= _keep_residual_words(take, source, words, missing)
+    words[generated] = 0.0  # residual 0 and camera mask 0: calculated, not measured
+    return values, generated
 
 
 def _point_parameters(groups: dict[str, fmt.Group], take: Take, source: fmt.C3DFile | None, scale: float) -> None:
@@ -440,19 +446,22 @@ def _repair_analog(groups: dict[str, fmt.Group], rate: float, analog_per_frame: 
                        f"fit neither ANALOG:USED ({channels}) nor ANALOG:RATE ({arate})")
 
 
-def _fill_group(groups: dict[str, fmt.Group], take: Take, words: np.ndarray, notes: list[str]) -> None:
-    """Replace the MOCAP_GAPFILL group with the take's filled ranges (those with present samples),
-    unless the residual words say the same (ranges read from residuals, without method or
-    confidence, in a file that holds measured words > 0): then the parameters stay as they were.
+def _fill_group(groups: dict[str, fmt.Group], take: Take, words: np.ndarray, generated: np.ndarray,
+                notes: list[str]) -> None:
+    """Replace the MOCAP_GAPFILL group with the ranges of the ``generated`` samples: the take's
+    filled ranges (those with present samples) and, without a method, the samples filled where the
+    template had a gap -- unless the residual words say the same (no method or confidence, and
+    measured words > 0 in the file): then the parameters stay as they were.
 
     RANGES (RANGES2...: 255 ranges each) is a float (5, ranges) matrix, one column per range: point
     index (0-based, in POINT:LABELS order), start and stop (0-based samples of the data block, stop
     exclusive), method (0-based index into METHODS) and confidence (0-1, NaN unknown)."""
     groups.pop(FILL_GROUP, None)
-    if not take.filled:
+    if not generated.any():
         return
-    generated, column = take.generated, {label: k for k, label in enumerate(take.labels)}
-    ranges = [r for r in take.filled if r.marker in column and generated[max(r.start, 0):r.stop, column[r.marker]].any()]
+    marked, column = take.generated, {label: k for k, label in enumerate(take.labels)}
+    ranges = [r for r in take.filled if r.marker in column and marked[max(r.start, 0):r.stop, column[r.marker]].any()]
+    ranges += filled_ranges(take.labels, generated & ~marked)
     if not ranges:
         return
     described = any(r.method or np.isfinite(r.confidence) for r in ranges)
@@ -517,8 +526,10 @@ def _extra_blocks(source: fmt.C3DFile, path: str, n: int) -> list[tuple[str, byt
     return [(name, bytes(source.buffer[offset:end])) for (offset, name), end in zip(starts, ends)]
 
 
-def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, missing: np.ndarray) -> None:
-    """Carry the template's residual/camera words over for samples both files observe."""
+def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, missing: np.ndarray) -> np.ndarray:
+    """Carry the template's residual/camera words over for samples both files observe; returns the
+    samples the take has where the template (matched by label) had a gap: filled."""
+    filled = np.zeros(missing.shape, dtype=bool)
     src_labels = source.point_labels()
     positions_of: dict[str, list[int]] = {}
     for j, label in enumerate(src_labels):
@@ -530,7 +541,7 @@ def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, mis
             take_idx.append(i)
             src_idx.append(slots.pop(0))
     if not take_idx:
-        return
+        return filled
     src = source.point_values()[:, src_idx]
     src_word = src[..., 3]
     src_missing = (src_word < 0) | (src[..., :3] == 0).all(axis=2)
@@ -538,8 +549,9 @@ def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, mis
     keep = ~sub_missing & ~src_missing
     sub_words = words[:, take_idx]
     sub_words[keep] = src_word[keep]
-    sub_words[~sub_missing & src_missing] = 0.0  # filled where the source had a gap
     words[:, take_idx] = sub_words
+    filled[:, take_idx] = ~sub_missing & src_missing
+    return filled
 
 
 # ---------------------------------------------------------------------------------------------

@@ -135,3 +135,22 @@ def test_a_stale_group_of_the_template_is_replaced(tmp_path):
     out = tmp_path / "cleared.c3d"
     write_c3d(back.with_positions(back.positions, filled=()), out)
     assert FILL_GROUP not in fmt.parse(out).groups
+
+
+@pytest.mark.parametrize("name", ["02_01.c3d", "135_02.c3d"])
+def test_fills_without_ranges_are_still_marked(name, tmp_path):
+    """A fill written without ranges (``with_positions(result.positions)``): the samples the template
+    had a gap at are generated too -- by residual alone where the file measures residuals (its
+    parameters then stay as they were), else through the group."""
+    take = read_c3d(data_dir("c3d41") / name)
+    positions = take.positions.copy()
+    positions[50:90, [2, 5]] = np.nan
+    holed_path = tmp_path / f"holed_{name}"
+    write_c3d(take.with_positions(positions), holed_path)
+    holed = read_c3d(holed_path)
+    result = fill(holed, method="linear")
+    out = tmp_path / name
+    write_c3d(holed.with_positions(result.positions), out)
+    back = read_c3d(out)
+    np.testing.assert_array_equal(back.generated, holed.generated | result.filled)
+    assert (FILL_GROUP in fmt.parse(out).groups) == (name == "135_02.c3d")

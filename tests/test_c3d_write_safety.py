@@ -275,3 +275,20 @@ def test_analog_samples_that_fit_no_channel_count_are_refused_before_writing(tmp
     with pytest.raises(C3DError, match="not written: the .* analog samples per frame"):
         write_c3d(take, tmp_path / "out.c3d")
     assert sorted(os.listdir(tmp_path)) == ["odd.c3d"]
+
+
+def test_labels_the_format_cannot_hold_exactly_still_write(tmp_path):
+    """Outer spaces are trimmed on read and characters outside latin-1 become '?': written, not refused."""
+    take = _take(labels=[" A ", "Bé", "C✓"])
+    out = tmp_path / "odd_labels.c3d"
+    write_c3d(take, out)
+    assert read_c3d(out).original_labels == ["A", "Bé", "C?"]
+
+
+def test_a_dangling_symlink_is_replaced_only_when_asked(tmp_path):
+    link = tmp_path / "link.c3d"
+    link.symlink_to(tmp_path / "nowhere.c3d")
+    with pytest.raises(C3DError, match="exists"):
+        write_c3d(_take(), link)
+    write_c3d(_take(), link, overwrite=True)
+    assert read_c3d(link).n_frames == 50
