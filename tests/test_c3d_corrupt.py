@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -9,7 +10,7 @@ import pytest
 
 from conftest import DATA, data_dir
 from core import C3DError, read_c3d
-from core.benchmarks.corrupt import DEFAULT_SOURCES, OURS, classify, make_corpus, run_corpus
+from core.benchmarks.corrupt import BARE_EZC3D, DEFAULT_SOURCES, OURS, classify, make_corpus, run_corpus, write_outputs
 
 
 @pytest.fixture(scope="module")
@@ -125,3 +126,27 @@ def test_devices_and_pipes_are_refused_not_read(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(C3DError, match="not a regular file"):
         read_c3d(fifo)
+
+
+@pytest.mark.parametrize("source", DEFAULT_SOURCES[:2])
+@pytest.mark.parametrize("kind", ["scale0", "scalenan"])
+def test_zero_or_nan_point_scale_is_refused_in_one_line(corpus, source, kind):
+    """POINT:SCALE 0 or NaN with a zero header scale: the storage of the points is unknown. Was an
+    UnboundLocalError (n_points read before it was set)."""
+    path = next(p for p in corpus if p.name == f"{Path(source).stem}_{kind}.c3d")
+    with pytest.raises(C3DError, match=r"invalid POINT:SCALE \((0|nan), header scale 0\) for \d+ points"):
+        read_c3d(path)
+
+
+@pytest.mark.slow
+def test_every_output_written_from_the_corpus_reads_back(corpus, tmp_path):
+    """Whatever this reader loads, write_c3d writes a file this reader and ezc3d read (checked in
+    child processes) or refuses in one line before writing."""
+    pytest.importorskip("ezc3d")
+    written, refused, errors = write_outputs(corpus, tmp_path)
+    assert not errors and written
+    assert all("\n" not in line and ": " in line for line in refused)
+    for script in (OURS, BARE_EZC3D):
+        results = run_corpus(written, script, timeout=30.0)
+        failed = [(p.name, r[:2]) for p, r in zip(written, results) if r[0] != "loaded"]
+        assert not failed
