@@ -689,9 +689,25 @@ def _record(name: str, group_id: int, locked: bool, body: bytes) -> bytes:
     return np.int8(n).tobytes() + np.int8(group_id).tobytes() + raw + np.int16(len(body) + 2).astype("<i2").tobytes() + body
 
 
-def build_header(template: bytes | None, *, n_points: int, analog_per_frame: int, first_frame: int,
-                 n_frames: int, scale: float, data_start: int, analog_subframes: int, rate: float) -> bytes:
+@dataclass(frozen=True)
+class HeaderFields:
+    """What the writer sets in the header block (the rest comes from the template)."""
+
+    n_points: int
+    analog_per_frame: int
+    first_frame: int
+    n_frames: int
+    scale: float
+    data_start: int
+    analog_subframes: int
+    rate: float
+
+
+def build_header(template: bytes | None, fields: HeaderFields) -> bytes:
     """An Intel header block; events and other fields come from ``template`` (already Intel)."""
+    n_points, analog_per_frame, first_frame = fields.n_points, fields.analog_per_frame, fields.first_frame
+    n_frames, scale, data_start, rate = fields.n_frames, fields.scale, fields.data_start, fields.rate
+    analog_subframes = fields.analog_subframes
     head = bytearray(template if template is not None else bytes(BLOCK))
     if template is None:
         head[294:296] = np.uint16(0).astype("<u2").tobytes()

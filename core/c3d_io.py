@@ -312,10 +312,10 @@ def _encode(take: Take, source: fmt.C3DFile | None, path: str, notes: list[str])
     words = values[:, :4 * take.n_markers].reshape(take.n_frames, take.n_markers, 4)[..., 3]
     _fill_group(groups, take, words, generated, notes)
     section, data_start, tail = _place_blocks(groups, values.nbytes, extras)
-    header = fmt.build_header(source.header if source is not None else None, n_points=take.n_markers,
-                              analog_per_frame=analog_per_frame, first_frame=int(take.first_frame),
-                              n_frames=take.n_frames, scale=scale, data_start=data_start,
-                              analog_subframes=analog_subframes, rate=take.rate)
+    fields = fmt.HeaderFields(n_points=take.n_markers, analog_per_frame=analog_per_frame,
+                              first_frame=int(take.first_frame), n_frames=take.n_frames, scale=scale,
+                              data_start=data_start, analog_subframes=analog_subframes, rate=take.rate)
+    header = fmt.build_header(source.header if source is not None else None, fields)
     data = memoryview(values.reshape(-1)).cast("B") if values.size else b""
     return [header, section, data, bytes((-values.nbytes) % fmt.BLOCK)] + tail
 
