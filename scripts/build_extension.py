@@ -1,4 +1,4 @@
-"""Build the Blender extension zips: download the scipy wheels, list them, pack per platform.
+"""Build the Blender extension zips: download the scipy and threadpoolctl wheels, list them, pack per platform.
 
     python scripts/build_extension.py                    # all platforms, Python 3.11 and 3.13 (make extension)
     python scripts/build_extension.py --platform linux-x64 --python 3.11 --dist out/ext
@@ -24,6 +24,9 @@ MANIFEST = "blender_manifest.toml"
 # Wheels packed into the zip. numpy is bundled with Blender: never packed. ezc3d is not packed either:
 # core reads/writes C3D itself (core/c3d_format.py); ezc3d is only the tests' independent reader.
 PACKAGES = ("scipy",)
+# Pure-Python wheels (py3-none-any): one file packed into every platform's zip. threadpoolctl limits
+# BLAS threads inside fills (core/threads.py).
+PURE_PACKAGES = ("threadpoolctl",)
 PYTHONS = ("3.11", "3.13")             # Blender 4.2-5.0 use 3.11, Blender 5.1+ 3.13
 # Blender platform -> pip platform tags. pip expands a macOS tag to every older macOS version, but not
 # manylinux tags, so those are listed. Blender 4.2 itself needs glibc 2.28 and macOS 11.2.
@@ -94,6 +97,20 @@ def download_wheel(wheels_dir: Path, package: str, version: str, python: str, pl
         reason = (proc.stderr.strip().splitlines() or ["no matching file was downloaded"])[-1]
         raise BuildError(f"no {package}=={version} wheel for {platform}, Python {python}: {reason}")
     return found
+
+
+def download_pure_wheel(wheels_dir: Path, package: str, version: str) -> Path:
+    """A pure-Python wheel (``py3-none-any``) from wheels/ if present, else `pip download` it."""
+    pattern = f"{package}-{version}-py3-none-any.whl"
+    if (wheels_dir / pattern).is_file():
+        return wheels_dir / pattern
+    cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
+           "--only-binary=:all:", "--no-deps", "--dest", str(wheels_dir), f"{package}=={version}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0 or not (wheels_dir / pattern).is_file():
+        reason = (proc.stderr.strip().splitlines() or ["no matching file was downloaded"])[-1]
+        raise BuildError(f"no {package}=={version} pure-Python wheel: {reason}")
+    return wheels_dir / pattern
 
 
 def manifest_wheels(manifest_text: str) -> list[str]:
@@ -179,13 +196,14 @@ def build(platforms: list[str], pythons: list[str], *, source: Path = ROOT, whee
     full = set(platforms) == set(PLATFORMS) and set(pythons) == set(PYTHONS)
     update_manifest = full if update_manifest is None else update_manifest
 
-    pins = pinned_versions(source / "requirements.txt")
     wheels_dir.mkdir(parents=True, exist_ok=True)
     wheels = []
-    for package, version in pins.items():
+    for package, version in pinned_versions(source / "requirements.txt").items():
         for python in pythons:
             for platform in platforms:
                 wheels.append(download_wheel(wheels_dir, package, version, python, platform))
+    for package, version in pinned_versions(source / "requirements.txt", PURE_PACKAGES).items():
+        wheels.append(download_pure_wheel(wheels_dir, package, version))
     listed = sorted(f"./wheels/{w.name}" for w in wheels)
     log(f"wheels: {len(wheels)} in {wheels_dir} ({sum(w.stat().st_size for w in wheels) / 1e6:.0f} MB)")
 

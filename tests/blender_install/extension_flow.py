@@ -3,7 +3,7 @@
     python extension_flow.py ZIP TAKE.c3d OUT.c3d METHOD
 
 Installs the extension zip into the user resources, enables it, runs import -> fill -> export through
-bpy.ops and prints one line `RESULT {json}`. scipy and ezc3d are hidden from the test virtualenv so that
+bpy.ops and prints one line `RESULT {json}`. scipy, threadpoolctl and ezc3d are hidden from the test virtualenv so that
 only copies unpacked from the zip's wheels can be imported: the test proves that the packed scipy wheel
 works, and that the add-on needs no ezc3d (the zip carries none, and every attempt to import it is logged).
 """
@@ -12,7 +12,7 @@ import json
 import os
 import sys
 
-HIDDEN = ("scipy", "ezc3d")
+HIDDEN = ("scipy", "threadpoolctl", "ezc3d")
 VENV_SITE = {os.path.realpath(p) for p in sys.path if p.endswith("site-packages")}
 
 
@@ -54,6 +54,8 @@ def main(zip_path, take_path, out_path, method):
     result["ezc3d_in_sys_modules"] = "ezc3d" in sys.modules
     import scipy
     result["scipy"] = scipy.__file__
+    import threadpoolctl
+    result["threadpoolctl"] = threadpoolctl.__file__
     try:
         import ezc3d
         result["ezc3d"] = ezc3d.__file__

@@ -77,8 +77,9 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     assert not [n for n in names if n.startswith(".") or "/." in n or "__pycache__" in n or n.endswith(".pyc")]
     cp = "cp" + PYTHON.replace(".", "")
     wheels = sorted(n.split("/", 1)[1].split("-")[0] for n in names if n.startswith("wheels/"))
-    assert wheels == ["scipy"]            # no ezc3d: core reads and writes C3D itself
-    assert all(f"-{cp}-" in n and "linux" in n for n in names if n.startswith("wheels/"))
+    assert wheels == ["scipy", "threadpoolctl"]    # no ezc3d: core reads and writes C3D itself
+    assert all(f"-{cp}-" in n and "linux" in n for n in names if n.startswith("wheels/scipy"))
+    assert all(n.endswith("-py3-none-any.whl") for n in names if n.startswith("wheels/threadpoolctl"))
     manifest = zipfile.ZipFile(linux_zip).read("blender_manifest.toml").decode()
     assert 'platforms = ["linux-x64"]' in manifest
     assert re.search(r'^maintainer = ".+ <[^@ ]+@[^@ ]+>"$', manifest, re.M), "the maintainer has a contact"
@@ -112,6 +113,7 @@ def test_installed_zip_imports_fills_and_exports_a_real_take(linux_zip, tmp_path
     assert Path(result["addon_file"]).is_relative_to(user / "extensions" / "user_default" / "mocap_gapfill")
     # scipy was imported from the wheel the zip carried, not the venv.
     assert Path(result["scipy"]).is_relative_to(user / "extensions" / ".local"), result["scipy"]
+    assert Path(result["threadpoolctl"]).is_relative_to(user / "extensions" / ".local"), result["threadpoolctl"]
     # ezc3d: never looked up by Blender or the add-on during the flow, and not importable at all there.
     assert result["ezc3d_lookups"] == 0 and not result["ezc3d_in_sys_modules"], result
     assert result["ezc3d"] is None, f"ezc3d importable inside the installed extension: {result['ezc3d']}"
