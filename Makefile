@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DATA ?= ../shared/data
 
-.PHONY: demo test venv clean extension test-blender-legs test-bpy42 test-bpy53 test-blender-app
+.PHONY: demo test lint venv clean extension test-blender-legs test-bpy42 test-bpy53 test-blender-app
 
 $(VENV)/.installed: requirements.txt
 	$(PYTHON) -m venv $(VENV)
@@ -18,10 +18,16 @@ demo: venv
 	$(PY) scripts/demo.py --data $(DATA)
 
 # The whole suite on bpy 5.0.1, then the Blender tests on the other supported Blender versions.
-test: venv
+test: venv lint
 	@mkdir -p out
 	$(PY) -m pytest -q tests; status=$$?; echo $$status > out/pytest-status; exit $$status
 	$(MAKE) --no-print-directory test-blender-legs
+
+# pyflakes' checks (undefined names, unused imports, ...) over the whole tree: a name used before it is
+# assigned on some path is a crash waiting for the input that takes that path.
+lint: venv
+	@mkdir -p out
+	$(PY) -m ruff check --quiet --no-cache --select F --output-format concise .; status=$$?; echo $$status > out/lint-status; exit $$status
 
 # Blender tests on bpy 4.2 LTS (Python 3.11) and bpy 5.3 (Python 3.13; skipped with a message where
 # no python3.13 exists or bpy 5.3 is not on the package index). Each leg makes its venv on first use.

@@ -6,7 +6,6 @@ import json
 import numpy as np
 import pytest
 
-from conftest import data_dir
 from core import evaluate as ev
 from core.fill import METHODS, EventFill, Method
 from core.markerset import CMU41, SCENARIOS
