@@ -178,7 +178,7 @@ def session():
     gap = LOG["selected_gap"]
     marker = bpy.context.view_layer.objects.active
     selected = 0
-    for curve in sys.modules[MODULE + ".operators.anim_compat"].fcurves(marker):
+    for curve in sys.modules[MODULE + ".scene.anim_compat"].fcurves(marker):
         for key in curve.keyframe_points:
             key.select_control_point = key.select_left_handle = key.select_right_handle = (
                 key.type == 'GENERATED' and gap["frame_start"] <= key.co.x <= gap["frame_end"])

@@ -97,9 +97,6 @@ def test_readme_one_liner_exits_non_zero_on_a_broken_file(installed, app, tmp_pa
     assert not (tmp_path / "take_filled.c3d").exists()
 
 
-@pytest.mark.xfail(strict=True, reason="core bug, also with the bpy module and `python -m core fill`: auto "
-                   "(datadriven) fills the gaps at the start and end of the Walking_Hybrid takes with values "
-                   "of 1e6-1e11 mm (validation error 3e8 mm, still chosen)")
 def test_readme_one_liner_fills_stay_near_the_take(installed, app, tmp_path):
     user, _ = installed
     source = real_take(ONE_LINER_TAKE)
