@@ -27,6 +27,7 @@ import numpy as np
 
 from .confidence import default_confidence, event_confidence
 from .gaps import Gap, GapEvent, find_gaps, group_events
+from .plausible import allowed, confidence_factor, partner_counts, project, range_excess, seconds_to_data
 from .take import Take
 
 __all__ = ["CannotFill", "EventFill", "FillResult", "GapReport", "METHODS", "Method", "default_confidence",
@@ -123,7 +124,11 @@ def register_method(name: str, options: type | None = None, delegates: bool = Fa
 
 @dataclass
 class GapReport:
-    """What happened to one gap."""
+    """What happened to one gap.
+
+    low_confidence: filled, but its mean confidence is below ``LOW_CONFIDENCE`` (info holds the
+    numbers: ``confidence_mean``, ``confidence_min``, ``range_excess_max_mm``, ``unsupported_samples``).
+    """
 
     marker: str
     start: int
@@ -133,6 +138,7 @@ class GapReport:
     seconds: float
     reason: str = ""
     info: dict = field(default_factory=dict)
+    low_confidence: bool = False
 
 
 @dataclass
@@ -141,6 +147,7 @@ class FillResult:
     filled: np.ndarray  # (frames, markers) bool: True only where a missing sample got a value
     confidence: np.ndarray  # (frames, markers) in [0, 1]; 1 for observed samples, 0 where still missing
     reports: list[GapReport]
+    notes: list[str] = field(default_factory=list)  # e.g. the time limit was reached
 
     @property
     def n_filled_gaps(self) -> int:
@@ -150,6 +157,16 @@ class FillResult:
     def unfilled(self) -> list[GapReport]:
         return [r for r in self.reports if not r.filled]
 
+    @property
+    def low_confidence(self) -> list[GapReport]:
+        return [r for r in self.reports if r.filled and r.low_confidence]
+
+
+DEFAULT_TIME_LIMIT = 600.0  # seconds; then the remaining events get ``LATE_METHODS``
+LATE_METHODS = ("rigid", "linear")  # cheap, and with the projection plausible
+LOW_CONFIDENCE = 0.3
+EVENT_OVERLAP = 0.5  # gaps share an event when they overlap by half the longer one (``group_events``)
+
 
 def fill(
     take: Take,
@@ -158,99 +175,243 @@ def fill(
     prior=None,
     max_gap: float | None = None,
     progress: Callable[[int, int], bool] | None = None,
+    time_limit: float | None = DEFAULT_TIME_LIMIT,
+    min_confidence: float | None = None,
     **options,
 ) -> FillResult:
     """Fill ``gaps`` (default: every gap of the take) with ``method``.
 
+    Only the samples the segment model supports are given to the method (``core.plausible``: no
+    free extrapolation; an edge gap is cut to its supported part next to the data, the rest stays
+    missing with a reason). All fills are then projected onto the take's rigid-pair distance
+    ranges, and each sample's confidence lowered with the remaining range excess and, in edge gaps,
+    the distance from support.
+
     max_gap: seconds; longer gaps stay missing with a reason.
     progress: called as ``progress(done_events, total_events)``; returning False stops early,
         leaving the remaining gaps unfilled with reason "cancelled".
+    time_limit: seconds; events started after it get the cheap ``LATE_METHODS`` (noted in the
+        reports and ``FillResult.notes``). None: no limit.
+    min_confidence: gaps whose mean confidence is below it stay unfilled (with the numbers).
+    options: the method's options (see its options class); unknown ones raise ValueError.
     """
     if method not in METHODS:
         raise ValueError(f"unknown fill method {method!r}; known: {', '.join(sorted(METHODS))}")
     if max_gap is not None and not (max_gap > 0 and math.isfinite(max_gap)):
         raise ValueError(f"max gap must be a positive number of seconds, got {max_gap!r}")
+    if time_limit is not None and not (time_limit >= 0 and not math.isnan(time_limit)):
+        raise ValueError(f"time limit must be a non-negative number of seconds, got {time_limit!r}")
+    if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
+        raise ValueError(f"min confidence must be between 0 and 1, got {min_confidence!r}")
     spec = METHODS[method]
     parsed = spec.parse(options)
-    missing = take.missing
+    canvas = Canvas(take, method)
     if gaps is None:
-        gaps = find_gaps(missing)
-    positions = take.positions.copy()
-    filled = np.zeros(missing.shape, dtype=bool)
-    confidence = (~missing).astype(np.float64)
-    reports: list[GapReport] = []
-
-    too_long = [g for g in gaps if max_gap is not None and g.length > max_gap * take.rate]
-    for gap in too_long:
-        reports.append(GapReport(take.labels[gap.marker], gap.start, gap.stop, method, False, 0.0,
-                                 f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)"))
-    skipped = set(too_long)  # Gap is frozen (hashable): O(1) membership for takes with many gaps
-    events = group_events([g for g in gaps if g not in skipped])
-    cancelled = False
+        gaps = find_gaps(canvas.missing)
+    for gap in gaps:
+        if max_gap is not None and gap.length > max_gap * take.rate:
+            canvas.skip(gap, f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)")
+    events = group_events(canvas.plan(gaps), min_overlap=EVENT_OVERLAP)
+    notes: list[str] = []
+    began = time.perf_counter()
     for done, event in enumerate(events):
-        if progress is not None and not cancelled and progress(done, len(events)) is False:
-            cancelled = True
-        if cancelled:
-            reports.extend(_reports(take, event, method, 0.0, None, filled, missing, "cancelled"))
-            continue
-        began = time.perf_counter()
-        try:
-            answer = spec.run(take, event, prior, parsed)
-            reason = ""
-        except CannotFill as error:
-            answer, reason = None, str(error)
-        seconds = time.perf_counter() - began
-        if answer is not None:
-            _apply(take, event, answer, missing, positions, filled, confidence)
-        reports.extend(_reports(take, event, method, seconds, answer, filled, missing, reason))
-    if progress is not None and not cancelled:
-        progress(len(events), len(events))
-    reports.sort(key=lambda r: (take.labels.index(r.marker), r.start))
-    return FillResult(positions, filled, confidence, reports)
-
-
-def _apply(take: Take, event: GapEvent, answer: EventFill, missing, positions, filled, confidence) -> None:
-    """Copy the answer into the event's missing samples. ``missing`` is the take's mask, computed once
-    per ``fill`` call: recomputing it per event made long takes with many gaps quadratic."""
-    window = slice(event.start, event.stop)
-    markers = list(event.markers)
-    values = np.asarray(answer.positions, dtype=np.float64)
-    expected = (event.stop - event.start, len(markers), 3)
-    if values.shape != expected:
-        raise ValueError(f"method returned shape {values.shape} for an event of shape {expected}")
-    gap_mask = event.mask()
-    # Only samples that are really missing: a caller's gap list covering observed samples must not
-    # let a method overwrite them.
-    usable = gap_mask & np.isfinite(values).all(axis=2) & missing[window][:, markers]
-    if answer.confidence is not None:
-        conf = np.clip(np.asarray(answer.confidence, dtype=np.float64), 0.0, 1.0)
+        if progress is not None and progress(done, len(events)) is False:
+            for rest in events[done:]:
+                canvas.record(rest, None, 0.0, "cancelled")
+            break
+        late = time_limit is not None and time.perf_counter() - began > time_limit
+        if late and not notes:
+            notes.append(f"time limit of {time_limit:g} s reached after {done} of {len(events)} events: "
+                         f"the rest filled with {' then '.join(LATE_METHODS)}")
+        tic = time.perf_counter()
+        view, shifted = canvas.view(event)
+        answer, reason = _late_answer(view, shifted) if late else _answer(spec, view, shifted, prior, parsed)
+        if late and answer is not None:
+            answer.info["note"] = notes[0]
+        canvas.record(event, answer, time.perf_counter() - tic, reason)
     else:
-        conf = event_confidence(event, take.rate)
-    target = positions[window][:, markers]
-    target[usable] = values[usable]
-    positions[window, markers] = target
-    filled_window = filled[window][:, markers]
-    filled_window |= usable
-    filled[window, markers] = filled_window
-    conf_window = confidence[window][:, markers]
-    conf_window[usable] = conf[usable]
-    confidence[window, markers] = conf_window
+        if progress is not None:
+            progress(len(events), len(events))
+    return FillResult(*canvas.finish(min_confidence), notes=notes)
 
 
-def _reports(take, event, method, seconds, answer, filled, missing, reason) -> list[GapReport]:
-    """A gap is done when each of its samples is filled or observed (a gap given over observed samples
-    is done when its missing ones are)."""
-    reports = []
-    for gap in event.gaps:
+def _answer(spec: Method, take: Take, event: GapEvent, prior, parsed) -> tuple[EventFill | None, str]:
+    try:
+        return spec.run(take, event, prior, parsed), ""
+    except CannotFill as error:
+        return None, str(error)
+
+
+def _late_answer(take: Take, event: GapEvent) -> tuple[EventFill | None, str]:
+    """``LATE_METHODS`` in turn, each filling what the ones before left missing."""
+    out, why, used = None, "", []
+    for name in LATE_METHODS:
+        answer, reason = _answer(METHODS[name], take, event, None, METHODS[name].parse({}))
+        if answer is None:
+            why = why or reason
+            continue
+        values = np.asarray(answer.positions, dtype=np.float64)
+        if out is None:
+            out = np.full(values.shape, np.nan)
+        todo = ~np.isfinite(out).all(axis=2) & np.isfinite(values).all(axis=2)
+        if todo.any():
+            out[todo] = values[todo]
+            used.append(name)
+    if out is None:
+        return None, why
+    return EventFill(out, method="+".join(used) or LATE_METHODS[0]), ""
+
+
+@dataclass
+class _Record:
+    """What happened to one requested gap (filled in as its planned part is filled)."""
+
+    gap: Gap
+    method: str
+    reason: str = ""  # why samples stay missing (support, max gap, the method's own reason)
+    seconds: float = 0.0
+    info: dict = field(default_factory=dict)
+    edge_seconds: np.ndarray | None = None  # seconds from data per sample, edge gaps only
+
+
+class Canvas:
+    """The fill under way: which part of each gap is filled (``plan``), the events' answers
+    (``record``), then the projection, confidence and reports (``finish``).
+
+    ``missing`` is the take's mask, computed once per ``fill`` call (per event made long takes with
+    many gaps quadratic); every event's answer is judged against the original take.
+    """
+
+    def __init__(self, take: Take, method: str):
+        self.take, self.method = take, method
+        self.missing = take.missing
+        self.observed = ~self.missing
+        self.segments = take.segments
+        self.positions = take.positions.copy()
+        self.filled = np.zeros(self.missing.shape, dtype=bool)
+        self.confidence = self.observed.astype(np.float64)
+        self.records: dict[Gap, _Record] = {}
+        self.planned: dict[Gap, Gap] = {}  # planned part -> requested gap
+        self.holes: dict[Gap, np.ndarray] = {}  # planned part -> samples not to fill (interior gaps)
+
+    def skip(self, gap: Gap, reason: str) -> None:
+        self.records[gap] = _Record(gap, self.method, reason)
+
+    def plan(self, gaps: list[Gap]) -> list[Gap]:
+        """The parts of ``gaps`` that may be filled: an edge gap is cut to its supported run next to
+        the data; an interior gap keeps its extent, its unsupported samples noted as holes."""
+        planned = []
+        for gap in gaps:
+            if gap in self.records:
+                continue
+            ok, why = allowed(self.segments, self.observed, gap, self.take.rate, self.take.first_frame)
+            record = self.records[gap] = _Record(gap, self.method, why)
+            if gap.is_edge:
+                record.edge_seconds = seconds_to_data(gap, self.take.rate)
+            part = _supported_part(gap, ok)
+            if part is None:
+                continue
+            self.planned[part] = gap
+            if not gap.is_edge and not ok.all():
+                self.holes[part] = ~ok
+            planned.append(part)
+        return planned
+
+    def view(self, event: GapEvent) -> tuple[Take, GapEvent]:
+        """The take as the method sees it for ``event``: cropped so that an edge gap cut short still
+        touches the take's edge, and the event in the cropped frames."""
+        n = self.take.n_frames
+        lo = min([g.start for g in event.gaps if self.planned[g].at_start and not g.at_start], default=0)
+        hi = max([g.stop for g in event.gaps if self.planned[g].at_end and not g.at_end], default=n)
+        if lo == 0 and hi == n:
+            return self.take, event
+        lo, hi = min(lo, event.start), max(hi, event.stop)
+        view = self.take.with_positions(self.take.positions[lo:hi], same_segments=True)
+        shifted = GapEvent(tuple(Gap(g.marker, g.start - lo, g.stop - lo, hi - lo) for g in event.gaps))
+        return view, shifted
+
+    def record(self, event: GapEvent, answer: EventFill | None, seconds: float, reason: str) -> None:
+        """Write the answer's values into the missing, supported samples of the event's gaps."""
+        markers = list(event.markers)
+        values = conf = None
+        if answer is not None:
+            values = np.asarray(answer.positions, dtype=np.float64)
+            expected = (event.stop - event.start, len(markers), 3)
+            if values.shape != expected:
+                raise ValueError(f"method returned shape {values.shape} for an event of shape {expected}")
+            conf = np.clip(np.asarray(answer.confidence, dtype=np.float64), 0.0, 1.0) \
+                if answer.confidence is not None else event_confidence(event, self.take.rate)
+        for part in event.gaps:
+            record = self.records[self.planned[part]]
+            record.seconds, record.method = seconds, (answer.method or self.method) if answer else self.method
+            if answer is None:
+                record.reason = reason + (f"; {record.reason}" if reason and record.reason else record.reason)
+                continue
+            record.info = dict(answer.info)
+            column, rows = markers.index(part.marker), slice(part.start - event.start, part.stop - event.start)
+            got = values[rows, column]
+            ok = np.isfinite(got).all(axis=1) & self.missing[part.start:part.stop, part.marker]
+            if part in self.holes:
+                ok &= ~self.holes[part]
+            own = answer.reasons.get(part.marker, "")
+            if not ok.any() and own:  # the method's reason first, then why the rest is not tried
+                record.reason = own + (f"; {record.reason}" if record.reason else "")
+            elif not ok.all() and not record.reason:
+                record.reason = own
+            frames = np.arange(part.start, part.stop)[ok]
+            self.positions[frames, part.marker] = got[ok]
+            self.filled[frames, part.marker] = True
+            self.confidence[frames, part.marker] = conf[rows, column][ok]
+
+    def finish(self, min_confidence: float | None):
+        """Project every fill onto the distance ranges, lower the confidence, report every gap."""
+        markers = np.flatnonzero(self.filled.any(axis=0))
+        self.positions = project(self.positions, self.filled, self.segments, markers)
+        over = range_excess(self.positions, self.segments, markers)
+        reports = [self._report(record, over, min_confidence) for record in self.records.values()]
+        reports.sort(key=lambda r: (self.take.labels.index(r.marker), r.start))
+        return self.positions, self.filled, self.confidence, reports
+
+    def _report(self, record: _Record, over: np.ndarray, min_confidence: float | None) -> GapReport:
+        gap = record.gap
         rows = slice(gap.start, gap.stop)
-        done = answer is not None and bool((filled[rows, gap.marker] | ~missing[rows, gap.marker]).all())
-        why = reason
-        if answer is not None and not done:
-            why = answer.reasons.get(gap.marker, "method returned no value for some samples")
-        reports.append(GapReport(
-            marker=take.labels[gap.marker], start=gap.start, stop=gap.stop,
-            method=(answer.method if answer is not None and answer.method else method),
-            filled=done, seconds=seconds, reason="" if done else why,
-            info=dict(answer.info) if answer is not None else {},
-        ))
-    return reports
+        filled = self.filled[rows, gap.marker]
+        info = dict(record.info)
+        if filled.any():
+            counts = partner_counts(self.segments, self.observed, gap.marker, rows)
+            seconds = record.edge_seconds if record.edge_seconds is not None else np.zeros(gap.length)
+            conf = self.confidence[rows, gap.marker] * confidence_factor(over[rows, gap.marker], counts, seconds)
+            self.confidence[rows, gap.marker] = np.where(filled, conf, self.confidence[rows, gap.marker])
+            info.update(confidence_mean=round(float(conf[filled].mean()), 4),
+                        confidence_min=round(float(conf[filled].min()), 4),
+                        range_excess_max_mm=round(float(over[rows, gap.marker][filled].max()), 3),
+                        unsupported_samples=int((counts[filled] == 0).sum()))
+            info["low_confidence"] = info["confidence_mean"] < LOW_CONFIDENCE
+            if min_confidence is not None and info["confidence_mean"] < min_confidence:
+                record.reason = (f"confidence {info['confidence_mean']:.2f} is below the minimum "
+                                 f"{min_confidence:g}: left unfilled")
+                frames = np.arange(gap.start, gap.stop)[filled]
+                self.positions[frames, gap.marker] = np.nan
+                self.filled[frames, gap.marker] = False
+                self.confidence[frames, gap.marker] = 0.0
+        done = bool((self.filled[rows, gap.marker] | self.observed[rows, gap.marker]).all())
+        reason = "" if done else (record.reason or "method returned no value for some samples")
+        return GapReport(self.take.labels[gap.marker], gap.start, gap.stop, record.method, done, record.seconds,
+                         reason, info, low_confidence=bool(done and info.get("low_confidence")))
+
+
+def _supported_part(gap: Gap, ok: np.ndarray) -> Gap | None:
+    """The gap, or for an edge gap the run of ``ok`` samples next to the observed side (None if empty)."""
+    if ok.all():
+        return gap
+    if gap.at_start and gap.at_end:
+        return None
+    if gap.at_start:
+        bad = np.flatnonzero(~ok)[-1]
+        start, stop = gap.start + bad + 1, gap.stop
+    elif gap.at_end:
+        bad = np.flatnonzero(~ok)[0]
+        start, stop = gap.start, gap.start + bad
+    else:
+        return gap
+    return Gap(gap.marker, int(start), int(stop), gap.take_frames) if stop > start else None

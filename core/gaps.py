@@ -69,9 +69,42 @@ def find_gaps(missing: np.ndarray) -> list[Gap]:
     return [Gap(int(m), int(a), int(b), missing.shape[0]) for m, a, b in zip(marker_idx, starts, stops)]
 
 
-def group_events(gaps: list[Gap]) -> list[GapEvent]:
-    """Group gaps that overlap in time (transitively) into events, ordered by start."""
+def group_events(gaps: list[Gap], min_overlap: float | None = None) -> list[GapEvent]:
+    """Group gaps into events, ordered by start.
+
+    Default: gaps that overlap in time, transitively. With ``min_overlap`` (a fraction), two gaps
+    join one event only when their overlap is at least that fraction of the longer one (again
+    transitively): gaps of a body part hidden together form one event, while a short gap never
+    joins a long gap it merely falls inside, so the events of a take with many gaps stay small.
+    """
     ordered = sorted(gaps, key=lambda g: (g.start, g.marker))
+    if min_overlap is None:
+        return _chained(ordered)
+    parent = list(range(len(ordered)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    open_gaps: list[int] = []  # indices of gaps that may still overlap the next one
+    for i, gap in enumerate(ordered):
+        open_gaps = [j for j in open_gaps if ordered[j].stop > gap.start]
+        for j in open_gaps:
+            other = ordered[j]
+            overlap = min(other.stop, gap.stop) - gap.start
+            if overlap >= min_overlap * max(other.length, gap.length):
+                parent[root(i)] = root(j)
+        open_gaps.append(i)
+    groups: dict[int, list[Gap]] = {}
+    for i, gap in enumerate(ordered):
+        groups.setdefault(root(i), []).append(gap)
+    events = [GapEvent(tuple(sorted(group, key=lambda g: (g.marker, g.start)))) for group in groups.values()]
+    return sorted(events, key=lambda e: (e.start, e.markers))
+
+
+def _chained(ordered: list[Gap]) -> list[GapEvent]:
     events: list[list[Gap]] = []
     reach = -1
     for gap in ordered:

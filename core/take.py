@@ -49,8 +49,9 @@ class Take:
         return self.positions.shape[1]
 
     def __setattr__(self, name, value) -> None:
-        if name == "positions":  # a new positions array invalidates the cached missing mask
+        if name == "positions":  # a new positions array invalidates the cached mask and model
             self.__dict__.pop("_missing", None)
+            self.__dict__.pop("_segments", None)
         super().__setattr__(name, value)
 
     @property
@@ -69,6 +70,16 @@ class Take:
         return cached
 
     @property
+    def segments(self):
+        """The take's segment model (``core.segments.find_segments``), computed once per take."""
+        cached = self.__dict__.get("_segments")
+        if cached is None:
+            from .segments import find_segments
+
+            cached = self.__dict__["_segments"] = find_segments(self)
+        return cached
+
+    @property
     def duration(self) -> float:
         return self.n_frames / self.rate
 
@@ -78,9 +89,10 @@ class Take:
     def indices(self, labels) -> list[int]:
         return [self.labels.index(name) for name in labels]
 
-    def with_positions(self, positions: np.ndarray) -> "Take":
-        """A copy of this take with other positions (same markers and metadata)."""
-        return Take(
+    def with_positions(self, positions: np.ndarray, same_segments: bool = False) -> "Take":
+        """A copy of this take with other positions (same markers and metadata); with
+        ``same_segments`` it keeps this take's segment model (e.g. a few samples hidden for a trial)."""
+        out = Take(
             labels=list(self.labels),
             positions=positions,
             rate=self.rate,
@@ -90,6 +102,9 @@ class Take:
             unlabelled=self.unlabelled.copy(),
             source_path=self.source_path,
         )
+        if same_segments and "_segments" in self.__dict__:
+            out.__dict__["_segments"] = self.__dict__["_segments"]
+        return out
 
 
 def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float) -> np.ndarray:

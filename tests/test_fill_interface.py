@@ -35,12 +35,17 @@ def test_unknown_method_is_a_value_error():
         fill(_take(), method="nope")
 
 
+def _independent_take(frames=50, markers=3, rate=10.0):
+    walk = np.cumsum(np.random.default_rng(1).normal(0, 30, (frames, markers, 3)), axis=0)
+    return Take([f"M{i}" for i in range(markers)], walk, rate)
+
+
 def test_values_go_only_into_missing_samples(scratch_methods):
     def everywhere(take, event, prior=None, **options):
         return EventFill(np.full((event.stop - event.start, len(event.markers), 3), -1.0), method="everywhere")
 
     scratch_methods("everywhere", everywhere)
-    take = _take()
+    take = _independent_take()  # no rigid pairs: the plausibility projection leaves the values alone
     positions = take.positions.copy()
     positions[10:20, 0] = np.nan
     positions[15:30, 1] = np.nan  # same event, overlapping window

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from core.fill import fill
-from core.gaps import Gap
+from core.fill import METHODS, fill
+from core.gaps import Gap, GapEvent
 from core.markerset import CMU41
 from core.take import Take
 
@@ -27,9 +27,11 @@ def test_pca_recovers_low_rank_motion(start, stop, join):
     truth = take.positions.copy()
     positions = truth.copy()
     positions[start:stop, 3] = np.nan
-    result = fill(take.with_positions(positions), method="pca", join=join)
-    assert result.filled[start:stop, 3].all()
-    error = np.linalg.norm(result.positions[start:stop, 3] - truth[start:stop, 3], axis=1)
+    # The method itself: fill's support rule would keep most of an edge gap of these non-rigid markers.
+    event = GapEvent((Gap(3, start, stop, take_frames=take.n_frames),))
+    answer = METHODS["pca"](take.with_positions(positions), event, join=join)
+    assert np.isfinite(answer.positions).all()
+    error = np.linalg.norm(answer.positions[:, 0] - truth[start:stop, 3], axis=1)
     motion = np.ptp(truth[:, 3], axis=0).max()
     assert error.max() < 1e-6 * motion, (error.max(), motion)
 
@@ -136,18 +138,26 @@ def test_unknown_transform_is_an_error():
 
 def test_confidence_follows_the_border_error():
     take = _low_rank_take(seed=8)
+    event = GapEvent((Gap(2, 300, 360, take_frames=take.n_frames),))
     positions = take.positions.copy()
     positions[300:360, 2] = np.nan
-    exact = fill(take.with_positions(positions), method="pca")
-    assert np.allclose(exact.confidence[300:360, 2], 1.0)
+    exact = METHODS["pca"](take.with_positions(positions), event)  # the method's own confidence
+    assert np.allclose(exact.confidence[:, 0], 1.0)
     data = take.positions.copy()
     data[:, 2, 0] += 40.0 * np.sin(2 * np.pi * 0.05 * np.arange(take.n_frames) / take.rate)
     positions = data.copy()
     positions[300:360, 2] = np.nan
-    rough = fill(take.with_positions(positions), method="pca")
-    border = rough.reports[0].info["pca_border_error_mm"]["M2"]
+    rough = METHODS["pca"](take.with_positions(positions), event)
+    border = rough.info["pca_border_error_mm"]["M2"]
     assert border > 10
-    np.testing.assert_allclose(rough.confidence[300:360, 2], np.exp(-1.5 * border / 20.0), rtol=1e-3)
+    np.testing.assert_allclose(rough.confidence[:, 0], np.exp(-1.5 * border / 20.0), rtol=1e-3)
+    # In an edge gap fill lowers it further with the distance from support: no marker is rigid with M2.
+    positions[-30:, 2] = np.nan
+    edge = GapEvent((Gap(2, take.n_frames - 30, take.n_frames, take_frames=take.n_frames),))
+    own = METHODS["pca"](take.with_positions(positions), edge).confidence[:, 0]
+    result = fill(take.with_positions(positions), method="pca")
+    got = result.confidence[-30:, 2]
+    assert result.filled[-30:, 2].all() and (got <= own + 1e-12).all() and got[-1] < 0.9 * own[-1]
 
 
 def test_unlabelled_points_are_not_donors():

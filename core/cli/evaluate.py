@@ -18,7 +18,8 @@ def _list(text: str) -> list[str]:
 
 
 def add_parser(subparsers) -> None:
-    from ..evaluate import DEFAULT_FOLDER, DEFAULT_LENGTHS, DEFAULT_RATE, MARGIN_SECONDS, SCENARIO_NAMES
+    from ..evaluate import (DEFAULT_FOLDER, DEFAULT_LENGTHS, DEFAULT_RATE, MARGIN_SECONDS, REAL_GAPS_FOLDER,
+                            SCENARIO_NAMES)
 
     parser = subparsers.add_parser(
         "evaluate", help="remove known data from real takes, fill with each method, print the error table",
@@ -43,6 +44,11 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--quick", action="store_true",
                         help=f"under a minute: the {QUICK_TAKES} shortest takes long enough for every length, "
                              f"{QUICK_PLACEMENTS} placement each")
+    parser.add_argument("--plausibility", nargs="?", const=REAL_GAPS_FOLDER, default=None, metavar="FOLDER",
+                        help="instead of the protocol: fill every take of FOLDER (default "
+                             f"{REAL_GAPS_FOLDER}) with each method, no prior, and report the 95th "
+                             "percentile rigid-pair deviation of the filled samples and the share of "
+                             "missing samples filled (overall, interior gaps <= 2 s)")
     parser.add_argument("--json", default="out/evaluation.json", help="results file (default out/evaluation.json)")
     parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file")
     parser.set_defaults(run=run)
@@ -52,6 +58,8 @@ def run(args) -> int:
     from .. import evaluate as ev
 
     began = time.perf_counter()
+    if args.plausibility:
+        return _run_plausibility(ev, args, began)
     takes, skipped, notes = ev.load_takes(args.data, args.rate)
     tested = None
     if args.quick:
@@ -79,6 +87,11 @@ def run(args) -> int:
     results["seconds"] = elapsed
     text = _report(ev, results, count, len(takes), notes, per_take, elapsed)
     print(text)
+    _write(args, results, text)
+    return 0
+
+
+def _write(args, results: dict, text: str) -> None:
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -90,6 +103,27 @@ def run(args) -> int:
         md.parent.mkdir(parents=True, exist_ok=True)
         md.write_text(text + "\n")
         print(f"wrote {md}")
+
+
+def _run_plausibility(ev, args, began: float) -> int:
+    folder = Path(args.plausibility)
+    if not folder.is_dir():
+        raise OSError(f"{folder}: no such folder (point --plausibility at a folder of C3D files)")
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".c3d")
+    if not paths:
+        raise OSError(f"{folder}: no C3D files")
+    methods = args.methods or ["auto", "datadriven", "spline", "pca"]
+    log = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
+    results = ev.evaluate_real(paths, methods, progress=log)
+    elapsed = time.perf_counter() - began
+    results["seconds"] = elapsed
+    text = "\n".join([
+        f"Plausibility on {len(paths)} real takes of {folder} (no prior, default options): 95th percentile "
+        f"of |distance - observed mean| over rigid pairs (std <= {ev.RIGID_STD_MM:g} mm where both are seen) "
+        f"at filled samples; share of missing samples filled, overall and in interior gaps <= "
+        f"{ev.SHORT_GAP_SECONDS:g} s.", "", ev.plausibility_table(results), "", f"Run time {elapsed:.0f} s."])
+    print(text)
+    _write(args, results, text)
     return 0
 
 

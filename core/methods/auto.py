@@ -137,7 +137,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
         hidden = np.zeros(positions.shape[:2], dtype=bool)
         hidden[a:a + span, markers] = pattern
         positions[hidden] = np.nan
-        trial_take = take.with_positions(positions)
+        trial_take = take.with_positions(positions, same_segments=True)
         # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
         trial_event = group_events(find_gaps(hidden))[0]
         for name in names:

@@ -22,7 +22,7 @@ measurements behind each default: docs/measurements.md.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,13 +32,19 @@ from ..fill import CannotFill, EventFill, register_method
 from ..gaps import GapEvent, group_events
 from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
+from ..plausible import project
 from ..prior import Prior, build_prior
 from ..search import Index, get_index, query_window
+from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
 
 PAD = 2  # observed samples each side of the event used by the finite differences
 MIN_OWN = 30  # observed frames a marker needs in the take to be learnt from its own frames
+MIN_OWN_FRAMES = 100  # own prior frames worth searching; fewer visible markers are used to reach it
+# The soft segment-distance term: weight relative to the pose term, and majorise-minimise steps.
+SEGMENT_WEIGHT = 10.0
+SEGMENT_STEPS = 3
 ALIGNS = ("local", "heading")
 SOLVERS = ("banded", "gradient")
 
@@ -59,6 +65,8 @@ class DataDrivenOptions:
     w_motion: float = 1.0
     w_smooth: float | None = None
     bones: float = 0.0
+    segment_weight: float = SEGMENT_WEIGHT
+    segment_steps: int = SEGMENT_STEPS
     reduce: int | None = 12
     oversample: int = 4
     search_rate: float | None = 30.0
@@ -84,6 +92,28 @@ def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | 
     masked[near] = np.nan
     prior = build_prior([Take(list(labels), masked, take.rate)], labels=labels, up=up)
     return prior if prior.n_frames else None
+
+
+def _own_visible(take: Take, markers: list[int], visible: list[str], margin: int) -> list[str]:
+    """The visible markers the take's own prior frames can use: all of them when at least
+    ``MIN_OWN_FRAMES`` frames show them with the event markers, else a set that keeps that many (or
+    half the frames showing the event markers, if fewer), adding the markers seen most often with
+    the event markers first (a take with many gaps rarely shows every marker at once)."""
+    observed = ~take.missing
+    usable = lambda mask: ~dilate(~mask, margin)  # noqa: E731 (frames at least ``margin`` from a gap)
+    base = observed[:, markers].all(axis=1)
+    columns = take.indices(visible)
+    if usable(base & observed[:, columns].all(axis=1)).sum() >= MIN_OWN_FRAMES:
+        return visible
+    need = min(MIN_OWN_FRAMES, max(PAD + 1, int(usable(base).sum()) // 2))
+    together = (observed[:, columns] & base[:, None]).sum(axis=0)
+    chosen, mask = [], base
+    for j in np.argsort(-together, kind="stable"):
+        trial = mask & observed[:, columns[j]]
+        if usable(trial).sum() >= need:
+            chosen.append(j)
+            mask = trial
+    return [visible[j] for j in sorted(chosen)] or visible
 
 
 def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> list[int]:
@@ -140,13 +170,16 @@ def find_sources(take: Take, event: GapEvent, prior: Prior | None, options: Data
                and (library is None or labels[m] in library.labels)]
     if not visible:
         raise CannotFill("no marker is visible throughout the gap to search the prior with")
+    margin = int(round(options.self_margin * take.rate))
+    if library is None and options.include_self:
+        visible = _own_visible(take, markers, visible, margin)
     reliable = [v for v in visible if v in RELIABLE]
     features = reliable if len(reliable) >= 3 else visible
     sources: list[Prior] = []
     if library is not None and library.n_frames:
         sources.append(library)
     if options.include_self:
-        own = _self_prior(take, event_labels + visible, up, int(round(options.self_margin * take.rate)))
+        own = _self_prior(take, event_labels + visible, up, margin)
         if own is not None:
             sources.append(own)
     if not sources:
@@ -330,20 +363,34 @@ def fill_datadriven(take: Take, event: GapEvent, prior: Prior | None, options: D
 
     Markers with nothing to learn from (not in the library and observed on fewer than ``MIN_OWN``
     frames of the take) are left missing with a reason; the others are filled as their own events.
+    An event whose markers have no prior frame in common (a take never showing them all at once,
+    and no library) is filled marker by marker.
     """
     in_library = set(prior.labels) if prior is not None and prior.n_frames else set()
     observed = (~take.missing).sum(axis=0)
     usable = [m for m in event.markers if take.labels[m] in in_library or observed[m] >= MIN_OWN]
     if len(usable) == len(event.markers):
-        return _fill_event(take, event, prior, options)
+        try:
+            return _fill_event(take, event, prior, options)
+        except CannotFill:
+            if len(event.markers) == 1:
+                raise
+        return _fill_parts(take, event, prior, options, [GapEvent((g,)) for g in event.gaps], {})
     if not usable:
         raise CannotFill("no prior frames for these markers: give a prior database that has them")
+    reasons = {m: "no prior frames for this marker (not in the prior, hardly ever observed in the take)"
+               for m in event.markers if m not in usable}
+    return _fill_parts(take, event, prior, options, group_events([g for g in event.gaps if g.marker in usable]),
+                       reasons)
+
+
+def _fill_parts(take: Take, event: GapEvent, prior: Prior | None, options: DataDrivenOptions,
+                parts: list[GapEvent], reasons: dict) -> EventFill:
+    """The event filled as the smaller events ``parts``; a part that cannot be filled keeps its reason."""
     markers = list(event.markers)
     out = np.full((event.stop - event.start, len(markers), 3), np.nan)
-    reasons = {m: "no prior frames for this marker (not in the prior, hardly ever observed in the take)"
-               for m in markers if m not in usable}
     info = {}
-    for sub in group_events([g for g in event.gaps if g.marker in usable]):
+    for sub in parts:
         try:
             part = _fill_event(take, sub, prior, options)
         except CannotFill as error:
@@ -360,6 +407,8 @@ def _fill_event(take: Take, event: GapEvent, prior: Prior | None, options: DataD
     problem = setup.problem
     if options.solver == "banded" and problem.bone_weight <= 0:
         x = solve_banded(problem)
+        if options.segment_weight > 0:
+            x = _segment_steps(x, setup, take.segments, options)
     elif options.solver == "banded":  # bone terms are not quadratic: refine the exact quadratic fill
         x = solve_gradient(problem, x0=solve_banded(problem), levels=1)
     else:
@@ -368,6 +417,36 @@ def _fill_event(take: Take, event: GapEvent, prior: Prior | None, options: DataD
     start = event.start - setup.window_start
     result = values[start:start + (event.stop - event.start)]
     return EventFill(positions=result, method="datadriven", info=dict(setup.info, solver=options.solver))
+
+
+def _segment_steps(x: np.ndarray, setup: EventProblem, segments: Segments, options: DataDrivenOptions) -> np.ndarray:
+    """Minimise the energy plus the soft segment term λ Σ excess² over the take's rigid pairs
+    (``core.segments``: excess beyond the learned distance range), λ = ``segment_weight`` times the
+    pose weight. Each step majorises the term at the current solution by isotropic pulls towards
+    the projections onto the ranges, folded into the pose term, and solves that exactly with the
+    banded solver, so the energy never rises and the structure stays banded."""
+    problem, query = setup.problem, setup.query
+    markers = list(query.markers)
+    rows = segments.involving(markers)
+    if len(rows) == 0:
+        return x
+    base = problem.pose_weights()
+    for _ in range(options.segment_steps):
+        window = query.window.copy()
+        window[:, markers] = x
+        editable = np.zeros(window.shape[:2], dtype=bool)
+        editable[:, markers] = problem.unknown
+        target = project(window, editable, segments, markers, steps=1)[:, markers]
+        pull = (np.abs(target - x).sum(axis=2) > 1e-6) & problem.unknown
+        if not pull.any():
+            break
+        weight = options.segment_weight * base * pull
+        total = base + weight
+        pose = (base[..., None] * problem.pose + weight[..., None] * target) / np.maximum(total, 1e-300)[..., None]
+        scale = problem.w_pose * np.asarray(problem.weight, dtype=np.float64)[:, None]
+        folded = replace(problem, pose=pose, pose_weight=total / np.maximum(scale, 1e-300))
+        x = solve_banded(folded)
+    return x
 
 
 def _add_bones(problem: Problem, window, positions, labels, markers, visible, weight):

@@ -1,0 +1,140 @@
+"""Plausibility of fills against the take's segment model (``core.segments``).
+
+- ``allowed``: which samples of a gap may be filled at all. A sample is *supported* when markers
+  rigid with the gapped one (its segment) are visible at that frame. No free extrapolation: a sample
+  is filled when at least ``RIGID_SUPPORT`` partners are visible (a rigid fit carries the marker), or
+  when some partner is visible and the sample is within ``HORIZON_SECONDS`` of the marker's own
+  observed data, or when only other markers are visible (the data-driven and PCA fills' support)
+  within ``CORRELATION_HORIZON_SECONDS``, or — in an interior gap, with data on both sides — within
+  ``REACH_SECONDS`` of it.
+  Every other sample stays missing with a plain-language reason.
+- ``project``: moves filled samples until the distances to their rigid partners lie in the learned
+  ranges (Jacobi iterations of pairwise distance corrections; observed samples never move).
+- ``confidence_factor``: per filled sample, exp(-range excess / ``VIOLATION_SCALE_MM``), times
+  exp(-seconds from the marker's data / ``SUPPORT_SECONDS``) in an edge gap where no partner is
+  visible.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .arrays import runs
+from .gaps import Gap
+from .segments import Segments, excess, pair_distances
+
+RIGID_SUPPORT = 3
+HORIZON_SECONDS = 2.0
+REACH_SECONDS = 2.0
+CORRELATION_HORIZON_SECONDS = 0.5
+PROJECTION_STEPS = 100  # Jacobi steps at most; they stop once every range holds to 1 µm
+VIOLATION_SCALE_MM = 10.0
+SUPPORT_SECONDS = 1.0
+
+
+def partner_counts(segments: Segments, observed: np.ndarray, marker: int, rows: slice) -> np.ndarray:
+    """Per frame of ``rows``, how many rigid partners of ``marker`` are observed."""
+    partners = segments.partners(marker)
+    if len(partners) == 0:
+        return np.zeros(len(range(*rows.indices(observed.shape[0]))), dtype=int)
+    return observed[rows][:, partners].sum(axis=1)
+
+
+def seconds_to_data(gap: Gap, rate: float) -> np.ndarray:
+    """Per gap sample, seconds to the nearest observed sample of the marker (edge gaps: one side)."""
+    t = np.arange(gap.length)
+    before, after = t + 1, gap.length - t
+    if gap.at_start and gap.at_end:
+        return np.full(gap.length, np.inf)
+    if gap.at_start:
+        return after / rate
+    if gap.at_end:
+        return before / rate
+    return np.minimum(before, after) / rate
+
+
+def allowed(segments: Segments, observed: np.ndarray, gap: Gap, rate: float,
+            first_frame: int = 1) -> tuple[np.ndarray, str]:
+    """(gap.length,) bool: samples that may be filled (module docstring), and why the others may not."""
+    count = partner_counts(segments, observed, gap.marker, slice(gap.start, gap.stop))
+    seconds = seconds_to_data(gap, rate)
+    others = observed[gap.start:gap.stop].sum(axis=1) > 0  # data-driven / PCA support, weaker
+    ok = (count >= RIGID_SUPPORT) | ((count >= 1) & (seconds <= HORIZON_SECONDS)) | \
+        (others & (seconds <= CORRELATION_HORIZON_SECONDS))
+    if not gap.is_edge:
+        ok |= seconds <= REACH_SECONDS
+    if ok.all():
+        return ok, ""
+    starts, stops = runs(~ok)
+    a, b = int(starts[0]), int(stops[0])
+    frames = f"frames {first_frame + gap.start + a}–{first_frame + gap.start + b - 1}"
+    if len(segments.partners(gap.marker)) == 0:
+        why = f"no marker moves rigidly with this one in the take: nothing supports a fill in {frames}"
+    elif (count[a:b] == 0).all():
+        why = f"no marker of this segment is visible in {frames}"
+    else:
+        why = (f"fewer than {RIGID_SUPPORT} markers of this segment are visible in {frames}, more than "
+               f"{HORIZON_SECONDS:g} s from this marker's data")
+    more = len(starts) - 1
+    return ok, why + (f" (and {more} more stretch{'es' if more > 1 else ''})" if more else "")
+
+
+def project(window: np.ndarray, editable: np.ndarray, segments: Segments, markers,
+            steps: int = PROJECTION_STEPS) -> np.ndarray:
+    """``window`` (frames, take markers, 3) with the ``editable`` (frames, take markers) samples moved
+    so that rigid-pair distances involving ``markers`` lie in their ranges. A pair with both samples
+    editable shares the correction; with one, that one takes it all."""
+    rows = segments.involving(markers)
+    frames = np.flatnonzero(editable.any(axis=1))
+    if len(rows) == 0 or len(frames) == 0:
+        return window
+    out = window.copy()
+    out[frames] = _project_frames(window[frames], editable[frames], segments, rows, steps)
+    return out
+
+
+def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments, rows: np.ndarray,
+                    steps: int) -> np.ndarray:
+    pairs, low, high = segments.pairs[rows], segments.low[rows], segments.high[rows]
+    a, b = pairs[:, 0], pairs[:, 1]
+    z = window.copy()
+    move_a, move_b = editable[:, a], editable[:, b]
+    share_a = np.where(move_a & move_b, 0.5, move_a.astype(float))
+    share_b = np.where(move_a & move_b, 0.5, move_b.astype(float))
+    for _ in range(steps):
+        diff = z[:, a] - z[:, b]
+        length = np.linalg.norm(diff, axis=2)
+        target = np.clip(length, low, high)
+        delta = np.where(np.isfinite(length), target - length, 0.0)
+        if not (np.abs(delta) > 1e-3 * np.maximum(move_a, move_b)).any():
+            break
+        unit = diff / np.maximum(length, 1e-9)[..., None]
+        step = np.nan_to_num(delta[..., None] * unit)
+        correction = np.zeros_like(z)
+        count = np.zeros(z.shape[:2])
+        active = (np.abs(delta) > 0).astype(float)
+        np.add.at(correction, (slice(None), a), share_a[..., None] * step)
+        np.add.at(correction, (slice(None), b), -share_b[..., None] * step)
+        np.add.at(count, (slice(None), a), active * (share_a > 0))
+        np.add.at(count, (slice(None), b), active * (share_b > 0))
+        z = np.where(editable[..., None], z + correction / np.maximum(count, 1.0)[..., None], z)
+    return z
+
+
+def range_excess(window: np.ndarray, segments: Segments, markers) -> np.ndarray:
+    """(frames, take markers): per sample of ``markers``, the largest excess (mm) of its rigid-pair
+    distances over their ranges; 0 elsewhere and where no pair can be measured."""
+    out = np.zeros(window.shape[:2])
+    rows = segments.involving(markers)
+    if len(rows) == 0:
+        return out
+    pairs = segments.pairs[rows]
+    over = np.nan_to_num(excess(pair_distances(window, pairs), segments.low[rows], segments.high[rows]))
+    for column in (0, 1):
+        np.maximum.at(out, (slice(None), pairs[:, column]), over)
+    return out
+
+
+def confidence_factor(excess_mm: np.ndarray, partners_visible: np.ndarray, seconds: np.ndarray) -> np.ndarray:
+    """How much a filled sample's confidence falls with its range excess and its distance from support."""
+    unsupported = np.where(partners_visible == 0, seconds, 0.0)
+    return np.exp(-excess_mm / VIOLATION_SCALE_MM) * np.exp(-unsupported / SUPPORT_SECONDS)

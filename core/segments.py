@@ -1,0 +1,130 @@
+"""The segment model of a take: which markers move rigidly together, and how far apart they stay.
+
+``find_segments(take)`` learns it from the take itself, for any marker set: for every pair of
+labelled markers seen together on enough frames, the distance statistics where both are observed;
+a pair whose distance varies by at most ``max_std`` mm is *rigid* (its two markers sit on one body
+segment), with an allowed distance range from the observed distances widened by a tolerance.
+Clusters are groups of markers rigid with each other pairwise (the segments). For CMU41 labels,
+markers sharing a ``markerset.SEGMENTS`` segment are a hint: they count as rigid up to
+``hint_std`` mm.
+
+The model serves the fill methods (distance constraints, the plausibility projection), the support
+test for edge and long gaps (which markers of a segment are visible) and the report.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arrays import statistic_frames
+from .markerset import SEGMENTS
+from .take import Take
+
+MAX_STD = 8.0  # mm: distance std of a rigid pair
+HINT_STD = 20.0  # mm: the same for markers sharing a CMU41 segment
+MIN_TOGETHER = 20  # sampled frames a pair must be seen together on
+TOLERANCE = 3.0  # mm added beyond the observed range (at least one std)
+QUANTILE = 0.005  # the range spans these quantiles of the observed distances
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Rigid marker pairs of a take and their distance ranges (mm), and the clusters they form.
+
+    pairs: (n, 2) marker indices, a < b; mean, std: distance statistics where both are observed;
+    low, high: the allowed range; clusters: tuples of marker indices, each pairwise rigid.
+    """
+
+    labels: tuple[str, ...]
+    pairs: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    clusters: tuple[tuple[int, ...], ...]
+
+    def partners(self, marker: int) -> np.ndarray:
+        """Markers rigid with ``marker``, most rigid first."""
+        rows = np.flatnonzero((self.pairs == marker).any(axis=1))
+        rows = rows[np.argsort(self.std[rows], kind="stable")]
+        other = self.pairs[rows]
+        return np.where(other[:, 0] == marker, other[:, 1], other[:, 0])
+
+    def involving(self, markers) -> np.ndarray:
+        """Indices of the pairs with at least one marker in ``markers``."""
+        return np.flatnonzero(np.isin(self.pairs, list(markers)).any(axis=1))
+
+    def cluster_of(self, marker: int) -> tuple[int, ...]:
+        """The largest cluster holding ``marker`` (just the marker when it has no rigid partner)."""
+        holding = [c for c in self.clusters if marker in c]
+        return max(holding, key=len) if holding else (marker,)
+
+
+def pair_distances(positions: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """(frames, pairs) distances between the pairs' markers, NaN where either is missing."""
+    if len(pairs) == 0:
+        return np.zeros((len(positions), 0))
+    return np.linalg.norm(positions[:, pairs[:, 0]] - positions[:, pairs[:, 1]], axis=2)
+
+
+def excess(distances: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """How far (mm) each distance lies outside its range [low, high]; 0 inside, NaN stays NaN."""
+    return np.maximum(low - distances, 0.0) + np.maximum(distances - high, 0.0)
+
+
+def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_STD,
+                  min_together: int = MIN_TOGETHER) -> Segments:
+    """The take's rigid pairs, their distance ranges and clusters (module docstring)."""
+    labelled = np.flatnonzero(~np.asarray(take.unlabelled, dtype=bool))
+    sample = take.positions[statistic_frames(take.n_frames)][:, labelled]
+    a, b = np.triu_indices(len(labelled), k=1)
+    d = np.linalg.norm(sample[:, a] - sample[:, b], axis=2)  # (frames, candidate pairs)
+    seen = np.isfinite(d)
+    count = seen.sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        mean = np.where(seen, d, 0.0).sum(axis=0) / np.maximum(count, 1)
+        std = np.sqrt((np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1))
+    limit = np.full(len(a), float(max_std))
+    mates = _hinted(take.labels, labelled, a, b)
+    limit[mates] = max(max_std, hint_std)
+    rigid = (count >= min_together) & (std <= limit)
+    idx = np.flatnonzero(rigid)
+    lo_q, hi_q = np.zeros(0), np.zeros(0)
+    if len(idx):
+        lo_q, hi_q = np.nanquantile(d[:, idx], [QUANTILE, 1 - QUANTILE], axis=0)
+    margin = np.maximum(TOLERANCE, std[idx])
+    pairs = np.stack([labelled[a[idx]], labelled[b[idx]]], axis=1) if len(idx) else np.zeros((0, 2), int)
+    clusters = _clusters(pairs, std[idx], take.n_markers)
+    return Segments(tuple(take.labels), pairs.astype(int), mean[idx], std[idx],
+                    np.maximum(lo_q - margin, 0.0), hi_q + margin, clusters)
+
+
+def _hinted(labels, labelled: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Candidate pairs whose labels share a CMU41 segment."""
+    segment_of: dict[str, set[str]] = {}
+    for name, members in SEGMENTS.items():
+        for label in members:
+            segment_of.setdefault(label, set()).add(name)
+    names = [labels[i] for i in labelled]
+    return np.array([bool(segment_of.get(names[i], set()) & segment_of.get(names[j], set()))
+                     for i, j in zip(a, b)], dtype=bool)
+
+
+def _clusters(pairs: np.ndarray, std: np.ndarray, n_markers: int) -> tuple[tuple[int, ...], ...]:
+    """Per marker, a greedy clique of rigid partners (most rigid first); distinct clusters only."""
+    rigid = np.zeros((n_markers, n_markers), dtype=bool)
+    order = np.full((n_markers, n_markers), np.inf)
+    if len(pairs):
+        rigid[pairs[:, 0], pairs[:, 1]] = rigid[pairs[:, 1], pairs[:, 0]] = True
+        order[pairs[:, 0], pairs[:, 1]] = order[pairs[:, 1], pairs[:, 0]] = std
+    found: set[tuple[int, ...]] = set()
+    for m in range(n_markers):
+        if not rigid[m].any():
+            continue
+        members = [m]
+        for j in np.argsort(order[m], kind="stable"):
+            if np.isfinite(order[m, j]) and rigid[j, members].all():
+                members.append(int(j))
+        found.add(tuple(sorted(members)))
+    return tuple(sorted(found))

@@ -1,0 +1,172 @@
+"""The segment model and the plausibility rules of every fill: support, projection, confidence, limits."""
+import numpy as np
+import pytest
+
+from core.fill import fill
+from core.segments import excess, find_segments, pair_distances
+from core.take import Take
+
+RATE = 100.0
+
+
+def _rotations(t: np.ndarray, speed: float) -> np.ndarray:
+    a, b = speed * t, 0.7 * speed * t
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    rz = np.stack([ca, -sa, 0 * t, sa, ca, 0 * t, 0 * t, 0 * t, 1 + 0 * t], 1).reshape(-1, 3, 3)
+    rx = np.stack([1 + 0 * t, 0 * t, 0 * t, 0 * t, cb, -sb, 0 * t, sb, cb], 1).reshape(-1, 3, 3)
+    return rz @ rx
+
+
+def two_bodies(frames: int = 600, seed: int = 0) -> Take:
+    """Markers A-D on one rigid body, E-G on another moving independently, and a free marker H."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / RATE
+    first = rng.normal(0, 80, (4, 3))
+    second = rng.normal(0, 60, (3, 3))
+    centre1 = np.stack([400 * np.sin(0.5 * t), 300 * np.cos(0.3 * t), 1000 + 0 * t], 1)
+    centre2 = np.stack([300 * np.cos(0.8 * t), 500 * np.sin(0.4 * t), 800 + 100 * np.sin(t)], 1)
+    body1 = np.einsum("fij,mj->fmi", _rotations(t, 1.1), first) + centre1[:, None]
+    body2 = np.einsum("fij,mj->fmi", _rotations(t, -0.6), second) + centre2[:, None]
+    free = np.stack([600 * np.sin(1.3 * t), 200 * np.cos(2.1 * t), 500 + 300 * np.sin(0.9 * t)], 1)[:, None]
+    return Take(list("ABCDEFGH"), np.concatenate([body1, body2, free], axis=1), RATE)
+
+
+def test_segments_of_a_synthetic_rigid_body():
+    take = two_bodies()
+    segments = find_segments(take)
+    pairs = {tuple(sorted(take.labels[i] for i in p)) for p in segments.pairs}
+    within = {(a, b) for group in ("ABCD", "EFG") for i, a in enumerate(group) for b in group[i + 1:]}
+    assert pairs == within
+    assert set(segments.clusters) == {(0, 1, 2, 3), (4, 5, 6)}
+    d = pair_distances(take.positions, segments.pairs)
+    assert np.allclose(d, segments.mean, atol=1e-6) and np.allclose(segments.std, 0, atol=1e-6)
+    assert (excess(d, segments.low, segments.high) == 0).all()
+    assert list(segments.partners(0)) and set(segments.partners(7)) == set()
+
+
+def test_segments_in_any_marker_set_with_partial_visibility():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[:300, 1] = np.nan  # B seen only in the second half: still rigid with A, C, D
+    segments = find_segments(take.with_positions(positions))
+    assert 1 in {int(m) for m in segments.cluster_of(0)}
+
+
+def test_edge_gap_without_support_stays_missing_with_its_reason():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[:250, 0:4] = np.nan  # the whole first body unseen for 2.5 s at the start
+    result = fill(take.with_positions(positions), method="auto")
+    report = next(r for r in result.reports if r.marker == "A")
+    assert not report.filled
+    assert report.reason.startswith("no marker of this segment is visible in frames 1–")
+    # Next to the data the edge gap is filled from the markers seen meanwhile (a short horizon) ...
+    assert result.filled[200:250, 0].all()
+    # ... never far from it.
+    assert not result.filled[:100, 0].any()
+
+
+def test_edge_gap_carried_by_visible_segment_markers_is_filled_whole():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[:400, 0] = np.nan  # B, C, D visible throughout: a rigid fit carries A
+    result = fill(take.with_positions(positions), method="auto")
+    assert result.reports[0].filled
+    assert np.abs(result.positions[:400, 0] - take.positions[:400, 0]).max() < 1e-3
+
+
+def test_one_frame_interior_gap_is_filled_even_inside_long_gaps_of_others():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[:350, 4:7] = np.nan  # the second body's leading edge gap (unsupported, stays missing)
+    positions[200, 7] = np.nan  # a 1-frame gap of H, inside it in time
+    positions[300, 0] = np.nan  # and one of A
+    for method in ("auto", "datadriven", "pca", "spline", "linear"):
+        result = fill(take.with_positions(positions), method=method)
+        assert result.filled[200, 7] and result.filled[300, 0], method
+
+
+def test_projection_brings_other_methods_into_the_distance_ranges():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[100:300, 0] = np.nan  # linear cuts the chord of a rotating body: distances shrink
+    gappy = take.with_positions(positions)
+    raw = positions.copy()
+    t = (np.arange(100, 300) - 99) / 201.0
+    raw[100:300, 0] = positions[99, 0] + t[:, None] * (positions[300, 0] - positions[99, 0])
+    segments = gappy.segments
+    rows = segments.involving([0])
+    before = excess(pair_distances(raw, segments.pairs[rows]), segments.low[rows], segments.high[rows])
+    result = fill(gappy, method="linear")
+    after = excess(pair_distances(result.positions, segments.pairs[rows]), segments.low[rows], segments.high[rows])
+    assert np.nanmax(before) > 20 and np.nanmax(after) < 0.05 * np.nanmax(before)
+    assert np.array_equal(result.positions[~gappy.missing], positions[~gappy.missing])
+
+
+def test_segment_term_reduces_the_datadriven_violation():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[150:260, 0:2] = np.nan  # two markers of the first body: each other's partner
+    gappy = take.with_positions(positions)
+    segments = gappy.segments
+    rows = segments.involving([0, 1])
+
+    def worst(result):
+        d = pair_distances(result.positions[150:260], segments.pairs[rows])
+        return np.nanmean(excess(d, segments.low[rows], segments.high[rows]))
+
+    # Without the fill's projection the energy's own term must do the work: compare the method itself.
+    from core.fill import METHODS
+    from core.gaps import find_gaps, group_events
+
+    event = group_events(find_gaps(gappy.missing))[0]
+    plain = METHODS["datadriven"](gappy, event, segment_weight=0.0)
+    constrained = METHODS["datadriven"](gappy, event)
+    window = gappy.positions[150:260].copy()
+
+    def violation(answer):
+        z = window.copy()
+        z[:, [0, 1]] = answer.positions
+        return np.nanmean(excess(pair_distances(z, segments.pairs[rows]), segments.low[rows], segments.high[rows]))
+
+    assert violation(constrained) < 0.5 * violation(plain)
+    assert worst(fill(gappy, method="datadriven")) <= violation(constrained) + 1e-9
+
+
+def test_low_confidence_is_reported_with_its_numbers_and_min_confidence_leaves_it():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[-45:, 7] = np.nan  # the free marker's trailing gap: no partner, extrapolated 0.45 s
+    gappy = take.with_positions(positions)
+    result = fill(gappy, method="pca")
+    report = result.reports[0]
+    assert report.filled and report.low_confidence, report.info
+    for key in ("confidence_mean", "confidence_min", "range_excess_max_mm", "unsupported_samples"):
+        assert key in report.info
+    assert report.info["low_confidence"] is True and report.info["unsupported_samples"] == 45
+    assert result.low_confidence == [report]
+    kept = fill(gappy, method="pca", min_confidence=0.5)
+    assert not kept.reports[0].filled and "below the minimum 0.5" in kept.reports[0].reason
+    assert not kept.filled.any() and np.isnan(kept.positions[-45:, 7]).all()
+
+
+def test_time_limit_falls_back_to_the_cheap_methods_with_a_note():
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[100:120, 0] = np.nan
+    positions[300:330, 5] = np.nan
+    calls = []
+    result = fill(take.with_positions(positions), method="auto", time_limit=0.0,
+                  progress=lambda done, total: calls.append((done, total)) or True)
+    assert all(r.filled for r in result.reports)
+    assert result.notes and "time limit" in result.notes[0]
+    assert all(r.method in ("rigid", "linear", "rigid+linear") and "time limit" in r.info["note"] for r in result.reports)
+    assert calls[-1] == (2, 2)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), -1.0])
+def test_bad_limits_are_refused(bad):
+    with pytest.raises(ValueError, match="time limit"):
+        fill(two_bodies(), method="linear", time_limit=bad)
+    with pytest.raises(ValueError, match="min confidence"):
+        fill(two_bodies(), method="linear", min_confidence=bad)
