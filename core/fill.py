@@ -165,7 +165,8 @@ class FillResult:
 DEFAULT_TIME_LIMIT = 600.0  # seconds; then the remaining events get ``LATE_METHODS``
 LATE_METHODS = ("rigid", "linear")  # cheap, and with the projection plausible
 LOW_CONFIDENCE = 0.3
-EVENT_OVERLAP = 0.5  # gaps share an event when they overlap by half the longer one (``group_events``)
+EVENT_OVERLAP = 0.5
+BREAK_MM = 10.0  # filled samples still this far outside a rigid-pair range after the projection stay missing  # gaps share an event when they overlap by half the longer one (``group_events``)
 
 
 def fill(
@@ -184,8 +185,9 @@ def fill(
     Only the samples the segment model supports are given to the method (``core.plausible``: no
     free extrapolation; an edge gap is cut to its supported part next to the data, the rest stays
     missing with a reason). All fills are then projected onto the take's rigid-pair distance
-    ranges, and each sample's confidence lowered with the remaining range excess and, in edge gaps,
-    the distance from support.
+    ranges; samples the projection cannot bring within ``BREAK_MM`` of them stay missing; each
+    sample's confidence falls with the remaining range excess and, in edge gaps, the distance from
+    support.
 
     max_gap: seconds; longer gaps stay missing with a reason.
     progress: called as ``progress(done_events, total_events)``; returning False stops early,
@@ -368,6 +370,18 @@ class Canvas:
         markers = np.flatnonzero(self.filled.any(axis=0))
         self.positions = project(self.positions, self.filled, self.segments, markers)
         over = range_excess(self.positions, self.segments, markers)
+        broken = self.filled & (over > BREAK_MM)
+        if broken.any():  # no fill of these samples keeps the learned distances: never output one
+            self.positions[broken] = np.nan
+            self.filled[broken] = False
+            self.confidence[broken] = 0.0
+            for record in self.records.values():
+                gap = record.gap
+                hit = broken[gap.start:gap.stop, gap.marker]
+                if hit.any() and not record.reason:
+                    first = gap.start + int(np.flatnonzero(hit)[0]) + self.take.first_frame
+                    record.reason = (f"{int(hit.sum())} sample(s) from frame {first} on would break the "
+                                     f"distances to its segment by more than {BREAK_MM:g} mm: left missing")
         reports = [self._report(record, over, min_confidence) for record in self.records.values()]
         reports.sort(key=lambda r: (self.take.labels.index(r.marker), r.start))
         return self.positions, self.filled, self.confidence, reports

@@ -2,8 +2,8 @@
 
 ``find_segments(take)`` learns it from the take itself, for any marker set: for every pair of
 labelled markers seen together on enough frames, the distance statistics where both are observed;
-a pair whose distance varies by at most ``max_std`` mm is *rigid* (its two markers sit on one body
-segment), with an allowed distance range from the observed distances widened by a tolerance.
+a pair whose distance varies by at most ``max_std`` mm, seen together on at least ``MIN_SHARE`` of
+the frames showing either, is *rigid* (its two markers sit on one body segment), with an allowed distance range from the observed distances widened by a tolerance.
 Clusters are groups of markers rigid with each other pairwise (the segments). For CMU41 labels,
 markers sharing a ``markerset.SEGMENTS`` segment are a hint: they count as rigid up to
 ``hint_std`` mm.
@@ -24,6 +24,7 @@ from .take import Take
 MAX_STD = 8.0  # mm: distance std of a rigid pair
 HINT_STD = 20.0  # mm: the same for markers sharing a CMU41 segment
 MIN_TOGETHER = 20  # sampled frames a pair must be seen together on
+MIN_SHARE = 0.25  # ... and at least this share of the sampled frames showing either of them
 TOLERANCE = 3.0  # mm added beyond the observed range (at least one std)
 QUANTILE = 0.005  # the range spans these quantiles of the observed distances
 
@@ -88,7 +89,10 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
     limit = np.full(len(a), float(max_std))
     mates = _hinted(take.labels, labelled, a, b)
     limit[mates] = max(max_std, hint_std)
-    rigid = (count >= min_together) & (std <= limit)
+    # Seen together on a fair share of the frames showing either: a pair seen together only while
+    # the subject holds still looks rigid without being so.
+    either = (np.isfinite(sample[:, a, 0]) | np.isfinite(sample[:, b, 0])).sum(axis=0)
+    rigid = (count >= min_together) & (std <= limit) & (count >= MIN_SHARE * either)
     idx = np.flatnonzero(rigid)
     lo_q, hi_q = np.zeros(0), np.zeros(0)
     if len(idx):

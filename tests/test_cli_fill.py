@@ -45,8 +45,10 @@ def test_round_trip_keeps_parameters_analogs_and_observed_points(tmp_path, metho
     assert np.array_equal(a["data"]["points"][:3][:, observed], b["data"]["points"][:3][:, observed])
     filled_now = (b["data"]["meta_points"]["residuals"][0] >= 0) & ~observed
     rows = json.loads(report.read_text())["gaps"]
-    assert rows and set(rows[0]) == {"marker", "start", "stop", "method", "filled", "seconds", "reason", "info"}
-    assert sum(r["stop"] - r["start"] for r in rows if r["filled"]) == filled_now.sum() > 0
+    assert rows and set(rows[0]) == {"marker", "start", "stop", "method", "filled", "seconds", "reason",
+                                     "low_confidence", "info"}
+    # Edge gaps may be filled in part (next to the data, where supported): reported as not filled.
+    assert 0 < sum(r["stop"] - r["start"] for r in rows if r["filled"]) <= filled_now.sum()
     assert all(r["reason"] for r in rows if not r["filled"])
 
 

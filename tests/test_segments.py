@@ -170,3 +170,14 @@ def test_bad_limits_are_refused(bad):
         fill(two_bodies(), method="linear", time_limit=bad)
     with pytest.raises(ValueError, match="min confidence"):
         fill(two_bodies(), method="linear", min_confidence=bad)
+
+
+def test_low_confidence_reaches_the_report_json_rows():
+    from core.cli.fill import report_rows
+
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[-45:, 7] = np.nan
+    gappy = take.with_positions(positions)
+    rows = report_rows(gappy, fill(gappy, method="pca"))
+    assert rows[0]["low_confidence"] is True and rows[0]["info"]["confidence_mean"] < 0.3

@@ -37,6 +37,8 @@ def add_parser(subparsers) -> None:
                              "cache from 'prior build' (repeatable)")
     parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
+    parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
+                        help="leave gaps whose mean confidence is below X (0-1) unfilled")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
     parser.add_argument("--overwrite", action="store_true", help="allow replacing OUT (and the input itself)")
     parser.set_defaults(run=run)
@@ -44,7 +46,8 @@ def add_parser(subparsers) -> None:
 
 def fill_options(args) -> dict:
     """Keyword arguments for ``core.fill`` from the command line: the one place options are built."""
-    options = {"method": args.method, "max_gap": args.max_gap}
+    options = {"method": args.method, "max_gap": args.max_gap,
+               "min_confidence": getattr(args, "min_confidence", None)}
     if getattr(args, "prior", None):
         from ..prior import prior_from_paths
 
@@ -57,7 +60,7 @@ def fill_options(args) -> dict:
 def report_rows(take, result) -> list[dict]:
     return [{
         "marker": r.marker, "start": r.start, "stop": r.stop, "method": r.method, "filled": r.filled,
-        "seconds": r.seconds, "reason": r.reason, "info": r.info,
+        "seconds": r.seconds, "reason": r.reason, "low_confidence": r.low_confidence, "info": r.info,
     } for r in result.reports]
 
 
@@ -88,9 +91,10 @@ def run(args) -> int:
                    "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
                    "gaps": report_rows(take, result)}
         _write_atomic(args.report, json.dumps(payload, indent=1, default=_jsonable))
-    unfilled = len(result.unfilled)
+    unfilled, low = len(result.unfilled), len(result.low_confidence)
     print(f"{args.output}: filled {result.n_filled_gaps} of {len(result.reports)} gaps "
           f"({int(result.filled.sum())} samples) with {args.method}"
+          + (f", {low} with low confidence" if low else "")
           + (f"; {unfilled} left missing (see --report)" if unfilled else ""), file=sys.stderr)
     return 0
 

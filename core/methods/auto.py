@@ -16,7 +16,10 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
   that marker (a candidate that left any of its trial samples unfilled ranks last);
 - ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
 Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
-marker's ranking.
+marker's ranking; interior samples no candidate filled are interpolated linearly at the end (always
+possible with data on both sides). Validated candidates are ranked by their validation error plus
+``PLAUSIBILITY_WEIGHT`` times their fill's mean excess over the take's rigid-pair distance ranges
+on the event (``core.segments``).
 
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; such
@@ -49,7 +52,9 @@ from ..arrays import window_starts
 from ..confidence import event_confidence
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import GapEvent, find_gaps, group_events
+from ..plausible import range_excess
 from ..take import Take
+from ._support import event_gaps
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
 # Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
@@ -69,6 +74,9 @@ CALIBRATION = {"datadriven": 0.65}
 MODES = ("blend", "marker", "event")
 # blend weights error ** -BLEND_POWER: the clearly best candidate dominates, close ones share.
 BLEND_POWER = 4.0
+# Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
+# distance ranges on the event: validation error and plausibility together.
+PLAUSIBILITY_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -312,35 +320,102 @@ class AutoOptions:
 @register_method("auto", AutoOptions, delegates=True)
 def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
-    mode, trials, options, confidence_scale = opts.mode, opts.trials, opts.passed, opts.confidence_scale
     names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
-    labels = [take.labels[m] for m in event.markers]
     pattern = event.mask()
-    span, n_markers = pattern.shape
-    check = self_validate(take, event, names, trials, prior, options)
+    check = self_validate(take, event, names, opts.trials, prior, opts.passed)
     notes = check.notes
+    answers = Answers(take, event, prior, opts.passed, notes)
     scores = check.scores()
-    measured = check.scores(calibrated=False)  # for confidence and diagnostics
-    if mode == "blend":
+    if opts.mode == "blend":
         scores = pooled(scores)
     if check.trials and not check.matched:
         scores = by_fallback(names, scores, fallback_order(event))
         notes.append("shortened trials only rule out candidates; the others in fallback order")
-    ranking = rank(names, scores, mode, fallback_order(event))
-    answers: dict[str, np.ndarray | None] = {}
+    else:
+        scores = scores + PLAUSIBILITY_WEIGHT * implausibility(take, event, names, scores, answers)
+    ranking = rank(names, scores, opts.mode, fallback_order(event))
+    out, source, weights = combine(pattern, names, scores, ranking, answers, opts.mode)
+    closed = _interpolate_rest(take, event, out)
+    if closed:
+        notes.append(f"{closed} interior sample(s) no candidate filled: linear interpolation")
+    measured = check.scores(calibrated=False)  # for confidence and diagnostics
+    confidence = _confidence(take, event, check, names, measured, source, opts.confidence_scale)
+    interpolated = (source < 0) & pattern & np.isfinite(out).all(axis=2)
+    confidence[interpolated] = 0.5 * event_confidence(event, take.rate)[interpolated]
+    choice = _choice([take.labels[m] for m in event.markers], names, ranking, source, weights)
+    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
+    method = "auto:" + ("+".join(used_methods) if used_methods else ("linear" if closed else "none"))
+    info = _diagnostics(take, event, opts.mode, names, choice, weights, measured, check, notes)
+    reasons = {}
+    for j, m in enumerate(event.markers):
+        if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
+            reasons[m] = "no candidate could fill it: " + ("; ".join(notes) or "every candidate left it missing")
+    return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
 
-    def answer(name: str) -> np.ndarray | None:
-        if name not in answers:
-            answers[name], why = _run(name, take, event, prior, options)
-            if answers[name] is None and why:
-                notes.append(f"{name} on the event: {why}")
-        return answers[name]
 
-    out, source, weights = combine(pattern, names, scores, ranking, answer, mode)
-    confidence = np.zeros(pattern.shape)
-    unvalidated = 0.5 * event_confidence(event, take.rate)  # fill's default shape, halved
+class Answers:
+    """Each candidate's positions for the event, computed once when first asked for."""
+
+    def __init__(self, take: Take, event: GapEvent, prior, options: dict, notes: list[str]):
+        self.take, self.event, self.prior, self.options, self.notes = take, event, prior, options, notes
+        self.done: dict[str, np.ndarray | None] = {}
+
+    def __call__(self, name: str) -> np.ndarray | None:
+        if name not in self.done:
+            self.done[name], why = _run(name, self.take, self.event, self.prior, self.options)
+            if self.done[name] is None and why:
+                self.notes.append(f"{name} on the event: {why}")
+        return self.done[name]
+
+
+def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.ndarray, answers) -> np.ndarray:
+    """(candidates, markers): the mean excess (mm) of each validated candidate's fill over the take's
+    rigid-pair distance ranges (``core.segments``) on the event; 0 where not validated."""
+    out = np.zeros(scores.shape)
+    segments = take.segments
+    markers = list(event.markers)
+    if len(segments.involving(markers)) == 0:
+        return out
+    window = take.positions[event.start:event.stop]
+    pattern = event.mask()
+    for c, name in enumerate(names):
+        if not np.isfinite(scores[c]).any() or answers(name) is None:
+            continue
+        z = window.copy()
+        z[:, markers] = np.where(pattern[..., None], answers(name), z[:, markers])
+        over = range_excess(z, segments, markers)[:, markers]
+        out[c] = np.where(pattern, over, 0.0).sum(axis=0) / np.maximum(pattern.sum(axis=0), 1)
+    return out
+
+
+def _interpolate_rest(take: Take, event: GapEvent, out: np.ndarray) -> int:
+    """Fill, in place, the interior gap samples still missing by linear interpolation (always possible
+    with data on both sides); returns how many."""
+    count = 0
+    for column, gap in event_gaps(event):
+        rows = slice(gap.start - event.start, gap.stop - event.start)
+        todo = ~np.isfinite(out[rows, column]).all(axis=1)
+        if gap.is_edge or not todo.any():
+            continue
+        before, after = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
+        if not (np.isfinite(before).all() and np.isfinite(after).all()):
+            continue
+        t = np.arange(1, gap.length + 1, dtype=np.float64) / (gap.length + 1)
+        line = before + t[:, None] * (after - before)
+        out[rows, column][todo] = line[todo]
+        count += int(todo.sum())
+    return count
+
+
+def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str], measured: np.ndarray,
+                source: np.ndarray, scale: float) -> np.ndarray:
+    """Per filled sample exp(-e / scale), e the validation error of the candidate that filled it (its
+    profile along the gap when the trials matched the event); half fill's default without trials."""
+    span, n_markers = source.shape
+    confidence = np.zeros(source.shape)
+    unvalidated = 0.5 * event_confidence(event, take.rate)
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
@@ -353,10 +428,14 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
                                        measured[c, j])
                 else:
                     profile = np.full(span, measured[c, j])
-                confidence[rows_c, j] = np.exp(-profile[rows_c] / confidence_scale)
+                confidence[rows_c, j] = np.exp(-profile[rows_c] / scale)
             else:  # no validation of this candidate here
                 confidence[rows_c, j] = unvalidated[rows_c, j]
-    # Per marker: the methods whose values it holds, the dominant one first (blend weight >= 10 %).
+    return confidence
+
+
+def _choice(labels: list[str], names: list[str], ranking, source: np.ndarray, weights) -> dict:
+    """Per marker: the methods whose values it holds, the dominant one first (blend weight >= 10 %)."""
     choice = {}
     for j, label in enumerate(labels):
         used = [names[c] for c in ranking[j] if np.any(source[:, j] == c)
@@ -364,9 +443,12 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
         used += [names[c] for c in sorted(weights[j], key=lambda c: -weights[j][c])
                  if weights[j][c] >= 0.1 and names[c] not in used]
         choice[label] = "+".join(used) if used else None
-    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
-    method = "auto:" + ("+".join(used_methods) if used_methods else "none")
-    info = {
+    return choice
+
+
+def _diagnostics(take, event, mode, names, choice, weights, measured, check, notes) -> dict:
+    labels = [take.labels[m] for m in event.markers]
+    return {
         "auto_mode": mode,
         "auto_choice": choice,
         "auto_weights": {label: {names[c]: round(w, 3) for c, w in weights[j].items()}
@@ -379,8 +461,3 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
         "auto_trial_seconds": (check.pattern.shape[0] / take.rate) if check.trials else 0.0,
         "auto_note": "; ".join(notes),
     }
-    reasons = {}
-    for j, m in enumerate(event.markers):
-        if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
-            reasons[m] = "no candidate could fill it: " + ("; ".join(notes) or "every candidate left it missing")
-    return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
