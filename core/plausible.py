@@ -109,15 +109,22 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
             break
         unit = diff / np.maximum(length, 1e-9)[..., None]
         step = np.nan_to_num(delta[..., None] * unit)
-        correction = np.zeros_like(z)
-        count = np.zeros(z.shape[:2])
         active = (np.abs(delta) > 0).astype(float)
-        np.add.at(correction, (slice(None), a), share_a[..., None] * step)
-        np.add.at(correction, (slice(None), b), -share_b[..., None] * step)
-        np.add.at(count, (slice(None), a), active * (share_a > 0))
-        np.add.at(count, (slice(None), b), active * (share_b > 0))
+        correction = _per_marker(share_a[..., None] * step, a, z.shape[1]) - \
+            _per_marker(share_b[..., None] * step, b, z.shape[1])
+        count = _per_marker(active * (share_a > 0), a, z.shape[1]) + _per_marker(active * (share_b > 0), b, z.shape[1])
         z = np.where(editable[..., None], z + correction / np.maximum(count, 1.0)[..., None], z)
     return z
+
+
+def _per_marker(values: np.ndarray, columns: np.ndarray, n_markers: int) -> np.ndarray:
+    """Sum of per-pair ``values`` (frames, pairs, ...) into their markers ``columns``: (frames, markers, ...)."""
+    frames = values.shape[0]
+    flat = values.reshape(frames, len(columns), -1)
+    index = (np.arange(frames)[:, None] * n_markers + columns[None, :]).ravel()
+    out = np.stack([np.bincount(index, weights=flat[..., k].ravel(), minlength=frames * n_markers)
+                    for k in range(flat.shape[2])], axis=-1)
+    return out.reshape((frames, n_markers) + values.shape[2:])
 
 
 def range_excess(window: np.ndarray, segments: Segments, markers) -> np.ndarray:
