@@ -9,7 +9,7 @@
   ``REACH_SECONDS`` of it.
   Every other sample stays missing with a plain-language reason.
 - ``project``: moves filled samples until the distances to their rigid partners lie in the learned
-  ranges (Jacobi iterations of pairwise distance corrections; observed samples never move).
+  ranges (Gauss-Seidel sweeps of pairwise distance corrections; observed samples never move).
 - ``confidence_factor``: per filled sample, exp(-range excess / ``VIOLATION_SCALE_MM``), times
   exp(-seconds from the marker's data / ``SUPPORT_SECONDS``) in an edge gap where no partner is
   visible.
@@ -26,7 +26,7 @@ RIGID_SUPPORT = 3
 HORIZON_SECONDS = 2.0
 REACH_SECONDS = 2.0
 CORRELATION_HORIZON_SECONDS = 0.5
-PROJECTION_STEPS = 100  # Jacobi steps at most; they stop once every range holds to 1 µm
+PROJECTION_STEPS = 300  # Gauss-Seidel sweeps at most; they stop once every range holds to 1 µm
 VIOLATION_SCALE_MM = 10.0
 SUPPORT_SECONDS = 1.0
 
@@ -94,26 +94,32 @@ def project(window: np.ndarray, editable: np.ndarray, segments: Segments, marker
 
 def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments, rows: np.ndarray,
                     steps: int) -> np.ndarray:
-    pairs, low, high = segments.pairs[rows], segments.low[rows], segments.high[rows]
-    a, b = pairs[:, 0], pairs[:, 1]
+    """Gauss-Seidel sweeps over the pairs (vectorised over frames): each pair's distance is put back
+    into its range at once, so chains of constraints (a whole limb) converge in a few sweeps."""
     z = window.copy()
-    move_a, move_b = editable[:, a], editable[:, b]
-    share_a = np.where(move_a & move_b, 0.5, move_a.astype(float))
-    share_b = np.where(move_a & move_b, 0.5, move_b.astype(float))
+    pairs, low, high = segments.pairs[rows], segments.low[rows], segments.high[rows]
+    move = editable[:, pairs[:, 0]], editable[:, pairs[:, 1]]
+    useful = (move[0] | move[1]).any(axis=0)
+    order = np.flatnonzero(useful)
+    both = move[0] & move[1]
+    share_a = np.where(both, 0.5, move[0].astype(float))
+    share_b = np.where(both, 0.5, move[1].astype(float))
     for _ in range(steps):
-        diff = z[:, a] - z[:, b]
-        length = np.linalg.norm(diff, axis=2)
-        target = np.clip(length, low, high)
-        delta = np.where(np.isfinite(length), target - length, 0.0)
-        if not (np.abs(delta) > 1e-3 * np.maximum(move_a, move_b)).any():
+        worst = 0.0
+        for i in order:
+            a, b = pairs[i]
+            diff = z[:, a] - z[:, b]
+            length = np.sqrt((diff ** 2).sum(axis=1))
+            delta = np.clip(length, low[i], high[i]) - length
+            delta = np.where(np.isfinite(delta), delta, 0.0)
+            if not delta.any():
+                continue
+            step = diff * (delta / np.maximum(length, 1e-9))[:, None]
+            z[:, a] += share_a[:, i, None] * step
+            z[:, b] -= share_b[:, i, None] * step
+            worst = max(worst, float(np.abs(delta * (share_a[:, i] + share_b[:, i] > 0)).max()))
+        if worst < 1e-3:
             break
-        unit = diff / np.maximum(length, 1e-9)[..., None]
-        step = np.nan_to_num(delta[..., None] * unit)
-        active = (np.abs(delta) > 0).astype(float)
-        correction = _per_marker(share_a[..., None] * step, a, z.shape[1]) - \
-            _per_marker(share_b[..., None] * step, b, z.shape[1])
-        count = _per_marker(active * (share_a > 0), a, z.shape[1]) + _per_marker(active * (share_b > 0), b, z.shape[1])
-        z = np.where(editable[..., None], z + correction / np.maximum(count, 1.0)[..., None], z)
     return z
 
 
