@@ -26,7 +26,8 @@ RIGID_SUPPORT = 3
 HORIZON_SECONDS = 2.0
 REACH_SECONDS = 2.0
 CORRELATION_HORIZON_SECONDS = 0.5
-PROJECTION_STEPS = 300  # Gauss-Seidel sweeps at most; they stop once every range holds to 1 µm
+PROJECTION_STEPS = 300  # Gauss-Seidel sweeps at most; they stop once every range holds to PROJECTION_TOLERANCE_MM
+PROJECTION_TOLERANCE_MM = 0.05
 VIOLATION_SCALE_MM = 10.0
 SUPPORT_SECONDS = 1.0
 
@@ -104,6 +105,7 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
     both = move[0] & move[1]
     share_a = np.where(both, 0.5, move[0].astype(float))
     share_b = np.where(both, 0.5, move[1].astype(float))
+    history: list[float] = []
     for _ in range(steps):
         worst = 0.0
         for i in order:
@@ -118,7 +120,9 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
             z[:, a] += share_a[:, i, None] * step
             z[:, b] -= share_b[:, i, None] * step
             worst = max(worst, float(np.abs(delta * (share_a[:, i] + share_b[:, i] > 0)).max()))
-        if worst < 1e-3:
+        history.append(worst)
+        # Done, or as far as it gets (10 sweeps gained less than 10 %: the ranges conflict there).
+        if worst < PROJECTION_TOLERANCE_MM or (len(history) > 10 and worst > 0.9 * history[-11]):
             break
     return z
 

@@ -23,10 +23,11 @@ from .take import Take
 
 MAX_STD = 8.0  # mm: distance std of a rigid pair
 HINT_STD = 20.0  # mm: the same for markers sharing a CMU41 segment
-MIN_TOGETHER = 20  # sampled frames a pair must be seen together on
+MIN_TOGETHER = 10  # sampled frames a pair must be seen together on
 MIN_SHARE = 0.25  # ... and at least this share of the sampled frames showing either of them
 TOLERANCE = 3.0  # mm added beyond the observed range (at least one std)
 QUANTILE = 0.005  # the range spans these quantiles of the observed distances
+SAMPLE_FRAMES = 400  # evenly spaced frames the statistics are taken over (keeps long takes fast)
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
                   min_together: int = MIN_TOGETHER) -> Segments:
     """The take's rigid pairs, their distance ranges and clusters (module docstring)."""
     labelled = np.flatnonzero(~np.asarray(take.unlabelled, dtype=bool))
-    sample = take.positions[statistic_frames(take.n_frames)][:, labelled]
+    sample = take.positions[statistic_frames(take.n_frames, SAMPLE_FRAMES)][:, labelled]
     a, b = np.triu_indices(len(labelled), k=1)
     d = np.linalg.norm(sample[:, a] - sample[:, b], axis=2)  # (frames, candidate pairs)
     seen = np.isfinite(d)
@@ -94,9 +95,11 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
     either = (np.isfinite(sample[:, a, 0]) | np.isfinite(sample[:, b, 0])).sum(axis=0)
     rigid = (count >= min_together) & (std <= limit) & (count >= MIN_SHARE * either)
     idx = np.flatnonzero(rigid)
-    lo_q, hi_q = np.zeros(0), np.zeros(0)
-    if len(idx):
-        lo_q, hi_q = np.nanquantile(d[:, idx], [QUANTILE, 1 - QUANTILE], axis=0)
+    ordered = np.sort(d[:, idx], axis=0)  # NaN sort last: the seen distances come first
+    last = count[idx] - 1
+    columns = np.arange(len(idx))
+    lo_q = ordered[np.floor(QUANTILE * last).astype(int), columns]
+    hi_q = ordered[np.ceil((1 - QUANTILE) * last).astype(int), columns]
     margin = np.maximum(TOLERANCE, std[idx])
     pairs = np.stack([labelled[a[idx]], labelled[b[idx]]], axis=1) if len(idx) else np.zeros((0, 2), int)
     clusters = _clusters(pairs, std[idx], take.n_markers)
