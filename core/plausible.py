@@ -116,7 +116,7 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
             delta = np.where(np.isfinite(delta), delta, 0.0)
             if not delta.any():
                 continue
-            step = diff * (delta / np.maximum(length, 1e-9))[:, None]
+            step = np.nan_to_num(diff * (delta / np.maximum(length, 1e-9))[:, None])  # a missing partner: no pull
             z[:, a] += share_a[:, i, None] * step
             z[:, b] -= share_b[:, i, None] * step
             worst = max(worst, float(np.abs(delta * (share_a[:, i] + share_b[:, i] > 0)).max()))

@@ -181,3 +181,17 @@ def test_low_confidence_reaches_the_report_json_rows():
     gappy = take.with_positions(positions)
     rows = report_rows(gappy, fill(gappy, method="pca"))
     assert rows[0]["low_confidence"] is True and rows[0]["info"]["confidence_mean"] < 0.3
+
+
+def test_projection_ignores_missing_partners():
+    from core.plausible import project
+
+    take = two_bodies()
+    window = take.positions[:50].copy()
+    window[:25, 1] = np.nan  # a partner missing on half the frames
+    window[:, 0] += 30.0  # A pushed out of its ranges
+    editable = np.zeros(window.shape[:2], dtype=bool)
+    editable[:, 0] = True
+    out = project(window, editable, take.segments, [0])
+    assert np.isfinite(out[:, 0]).all() and np.isnan(out[:25, 1]).all()
+    assert np.abs(out[:, 0] - take.positions[:50, 0]).max() < np.abs(window[:, 0] - take.positions[:50, 0]).max()
