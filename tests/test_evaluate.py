@@ -252,3 +252,22 @@ def test_placements_do_not_depend_on_the_other_takes():
     alone, _ = ev.make_placements([b], scenarios=["single", "left_leg"], per_take=3, seed=7)
     strip = lambda ps: [(p.scenario, p.length, p.start, p.markers) for p in ps]  # noqa: E731
     assert strip(p for p in both if p.take == 1) == strip(alone)
+
+
+def test_plausibility_measures_rigid_pair_deviation_and_filled_shares():
+    from tests.test_segments import two_bodies
+
+    take = two_bodies()
+    positions = take.positions.copy()
+    positions[100:110, 0] = np.nan  # interior, 0.1 s
+    positions[:50, 7] = np.nan  # edge gap of the free marker
+    gappy = take.with_positions(positions)
+    filled_positions = positions.copy()
+    filled_positions[100:110, 0] = take.positions[100:110, 0] + [20.0, 0.0, 0.0]  # 20 mm off
+    filled = np.zeros(positions.shape[:2], dtype=bool)
+    filled[100:110, 0] = True
+    got = ev.plausibility(gappy, filled_positions, filled)
+    assert 5.0 < got["p95_deviation_mm"] <= 20.0 + 1e-9
+    assert got["short_interior_filled_percent"] == 100.0
+    assert got["filled_percent"] == pytest.approx(100.0 * 10 / 60)
+    assert ev.plausibility(gappy, take.positions, filled)["p95_deviation_mm"] < 1e-6
