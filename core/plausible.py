@@ -28,7 +28,6 @@ REACH_SECONDS = 2.0
 CORRELATION_HORIZON_SECONDS = 0.5
 PROJECTION_STEPS = 300  # Gauss-Seidel sweeps at most; they stop once every range holds to PROJECTION_TOLERANCE_MM
 PROJECTION_TOLERANCE_MM = 0.5
-RELAXATION = 1.5  # over-relaxed sweeps: chains of constraints converge several times faster
 VIOLATION_SCALE_MM = 10.0
 SUPPORT_SECONDS = 1.0
 
@@ -120,8 +119,8 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
                 continue
             step = diff * (delta / np.maximum(length, 1e-9))[:, None]
             step[~seen] = 0.0
-            z[:, a] += RELAXATION * share_a[:, i, None] * step
-            z[:, b] -= RELAXATION * share_b[:, i, None] * step
+            z[:, a] += share_a[:, i, None] * step
+            z[:, b] -= share_b[:, i, None] * step
             worst = max(worst, float(np.abs(delta * (share_a[:, i] + share_b[:, i] > 0)).max()))
         history.append(worst)
         # Done, or as far as it gets (10 sweeps gained less than 10 %: the ranges conflict there).
