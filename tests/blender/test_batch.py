@@ -28,7 +28,10 @@ def test_batch_fills_a_folder(tmp_path):
     progress = [line for line in lines if line.startswith("[")]
     assert [line.split(":")[0] for line in progress] == ["[1/3] broken.c3d", "[2/3] squat.c3d", "[3/3] sub/walk.c3d"]
     assert "error:" in progress[0] and "broken.c3d" in progress[0]
-    assert "147 gaps, 146 filled" in progress[1], proc.stdout
+    # Linear fills that would break squat's learned segment distances stay missing (core.fill), so
+    # the count is a property, not a pin: most of the 147 gaps are filled.
+    filled = int(progress[1].split("147 gaps, ")[1].split(" filled")[0])
+    assert 130 <= filled < 147, proc.stdout
     assert lines[-1].startswith("3 files: 2 written, 1 failed"), proc.stdout
     assert proc.returncode == 1  # a file failed
     assert "Traceback" not in proc.stdout + proc.stderr
