@@ -65,8 +65,9 @@ class Take:
         return self.positions.shape[1]
 
     def __setattr__(self, name, value) -> None:
-        if name == "positions":  # a new positions array invalidates the cached missing mask
+        if name == "positions":  # a new positions array invalidates the cached mask and model
             self.__dict__.pop("_missing", None)
+            self.__dict__.pop("_segments", None)
         super().__setattr__(name, value)
 
     @property
@@ -82,6 +83,16 @@ class Take:
             cached = np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
             cached.flags.writeable = False
             self.__dict__["_missing"] = cached
+        return cached
+
+    @property
+    def segments(self):
+        """The take's segment model (``core.segments.find_segments``), computed once per take."""
+        cached = self.__dict__.get("_segments")
+        if cached is None:
+            from .segments import find_segments
+
+            cached = self.__dict__["_segments"] = find_segments(self)
         return cached
 
     @property
@@ -104,10 +115,12 @@ class Take:
     def indices(self, labels) -> list[int]:
         return [self.labels.index(name) for name in labels]
 
-    def with_positions(self, positions: np.ndarray, filled: tuple[FilledRange, ...] | None = None) -> "Take":
+    def with_positions(self, positions: np.ndarray, filled: tuple[FilledRange, ...] | None = None,
+                       same_segments: bool = False) -> "Take":
         """A copy of this take with other positions (same markers and metadata); ``filled``
-        replaces the filled ranges (default: kept)."""
-        return Take(
+        replaces the filled ranges (default: kept); with ``same_segments`` it keeps this take's
+        segment model (e.g. a few samples hidden for a trial)."""
+        out = Take(
             labels=list(self.labels),
             positions=positions,
             rate=self.rate,
@@ -118,6 +131,9 @@ class Take:
             source_path=self.source_path,
             filled=tuple(self.filled if filled is None else filled),
         )
+        if same_segments and "_segments" in self.__dict__:
+            out.__dict__["_segments"] = self.__dict__["_segments"]
+        return out
 
 
 def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float) -> np.ndarray:

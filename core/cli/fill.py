@@ -41,6 +41,8 @@ def add_parser(subparsers) -> None:
                              "cache from 'prior build' (repeatable)")
     parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
+    parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
+                        help="leave gaps whose mean confidence is below X (0-1) unfilled")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
     parser.add_argument("--overwrite", action="store_true",
                         help="allow replacing an existing OUT or report (and the input itself)")
@@ -49,7 +51,8 @@ def add_parser(subparsers) -> None:
 
 def fill_options(args) -> dict:
     """Keyword arguments for ``core.fill`` from the command line: the one place options are built."""
-    options = {"method": args.method, "max_gap": args.max_gap}
+    options = {"method": args.method, "max_gap": args.max_gap,
+               "min_confidence": getattr(args, "min_confidence", None)}
     if getattr(args, "prior", None):
         from ..prior import prior_from_paths
 
@@ -119,7 +122,7 @@ def usable_prior(prior, take, name: str) -> tuple[object, str]:
 def report_rows(take, result) -> list[dict]:
     return [{
         "marker": r.marker, "start": r.start, "stop": r.stop, "method": r.method, "filled": r.filled,
-        "seconds": r.seconds, "reason": r.reason, "info": r.info,
+        "seconds": r.seconds, "reason": r.reason, "low_confidence": r.low_confidence, "info": r.info,
     } for r in result.reports]
 
 
@@ -142,7 +145,8 @@ def fill_file(source: str, output: str, *, method: str, prior=None, max_gap: flo
             "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
             "gaps": report_rows(take, result),
             "summary": {"gaps": len(result.reports), "filled_gaps": result.n_filled_gaps,
-                        "filled_samples": int(result.filled.sum())}}
+                        "filled_samples": int(result.filled.sum()),
+                        "low_confidence_gaps": len(result.low_confidence)}}
 
 
 def run(args) -> int:
@@ -160,9 +164,10 @@ def run(args) -> int:
     if args.report:
         write_report(args.report, payload, overwrite=args.overwrite)
     summary = payload["summary"]
-    unfilled = summary["gaps"] - summary["filled_gaps"]
+    unfilled, low = summary["gaps"] - summary["filled_gaps"], summary["low_confidence_gaps"]
     print(f"{args.output}: filled {summary['filled_gaps']} of {summary['gaps']} gaps "
           f"({summary['filled_samples']} samples) with {args.method}"
+          + (f", {low} with low confidence" if low else "")
           + (f"; {unfilled} left missing (see --report)" if unfilled else ""), file=sys.stderr)
     return 0
 

@@ -1,0 +1,159 @@
+"""Plausibility of fills against the take's segment model (``core.segments``).
+
+- ``allowed``: which samples of a gap may be filled at all. A sample is *supported* when markers
+  rigid with the gapped one (its segment) are visible at that frame. No free extrapolation: a sample
+  is filled when at least ``RIGID_SUPPORT`` partners are visible (a rigid fit carries the marker), or
+  when some partner is visible and the sample is within ``HORIZON_SECONDS`` of the marker's own
+  observed data, or when only other markers are visible (the data-driven and PCA fills' support)
+  within ``CORRELATION_HORIZON_SECONDS``, or — in an interior gap, with data on both sides — within
+  ``REACH_SECONDS`` of it.
+  Every other sample stays missing with a plain-language reason.
+- ``project``: moves filled samples until the distances to their rigid partners lie in the learned
+  ranges (Gauss-Seidel sweeps of pairwise distance corrections; observed samples never move).
+- ``confidence_factor``: per filled sample, exp(-range excess / ``VIOLATION_SCALE_MM``), times
+  exp(-seconds from the marker's data / ``SUPPORT_SECONDS``) in an edge gap where no partner is
+  visible.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .arrays import runs
+from .gaps import Gap
+from .segments import Segments, excess, pair_distances
+
+RIGID_SUPPORT = 3
+HORIZON_SECONDS = 2.0
+REACH_SECONDS = 2.0
+CORRELATION_HORIZON_SECONDS = 0.5
+PROJECTION_STEPS = 300  # Gauss-Seidel sweeps at most; they stop once every range holds to PROJECTION_TOLERANCE_MM
+PROJECTION_TOLERANCE_MM = 0.5
+VIOLATION_SCALE_MM = 10.0
+SUPPORT_SECONDS = 1.0
+
+
+def partner_counts(segments: Segments, observed: np.ndarray, marker: int, rows: slice) -> np.ndarray:
+    """Per frame of ``rows``, how many rigid partners of ``marker`` are observed."""
+    partners = segments.partners(marker)
+    if len(partners) == 0:
+        return np.zeros(len(range(*rows.indices(observed.shape[0]))), dtype=int)
+    return observed[rows][:, partners].sum(axis=1)
+
+
+def seconds_to_data(gap: Gap, rate: float) -> np.ndarray:
+    """Per gap sample, seconds to the nearest observed sample of the marker (edge gaps: one side)."""
+    t = np.arange(gap.length)
+    before, after = t + 1, gap.length - t
+    if gap.at_start and gap.at_end:
+        return np.full(gap.length, np.inf)
+    if gap.at_start:
+        return after / rate
+    if gap.at_end:
+        return before / rate
+    return np.minimum(before, after) / rate
+
+
+def allowed(segments: Segments, observed: np.ndarray, gap: Gap, rate: float,
+            first_frame: int = 1) -> tuple[np.ndarray, str]:
+    """(gap.length,) bool: samples that may be filled (module docstring), and why the others may not."""
+    count = partner_counts(segments, observed, gap.marker, slice(gap.start, gap.stop))
+    seconds = seconds_to_data(gap, rate)
+    others = observed[gap.start:gap.stop].sum(axis=1) > 0  # data-driven / PCA support, weaker
+    ok = (count >= RIGID_SUPPORT) | ((count >= 1) & (seconds <= HORIZON_SECONDS)) | \
+        (others & (seconds <= CORRELATION_HORIZON_SECONDS))
+    if not gap.is_edge:
+        ok |= seconds <= REACH_SECONDS
+    if ok.all():
+        return ok, ""
+    starts, stops = runs(~ok)
+    a, b = int(starts[0]), int(stops[0])
+    frames = f"frames {first_frame + gap.start + a}–{first_frame + gap.start + b - 1}"
+    if len(segments.partners(gap.marker)) == 0:
+        why = f"no marker moves rigidly with this one in the take: nothing supports a fill in {frames}"
+    elif (count[a:b] == 0).all():
+        why = f"no marker of this segment is visible in {frames}"
+    else:
+        why = (f"fewer than {RIGID_SUPPORT} markers of this segment are visible in {frames}, more than "
+               f"{HORIZON_SECONDS:g} s from this marker's data")
+    more = len(starts) - 1
+    return ok, why + (f" (and {more} more stretch{'es' if more > 1 else ''})" if more else "")
+
+
+def project(window: np.ndarray, editable: np.ndarray, segments: Segments, markers,
+            steps: int = PROJECTION_STEPS) -> np.ndarray:
+    """``window`` (frames, take markers, 3) with the ``editable`` (frames, take markers) samples moved
+    so that rigid-pair distances involving ``markers`` lie in their ranges. A pair with both samples
+    editable shares the correction; with one, that one takes it all."""
+    rows = segments.involving(markers)
+    frames = np.flatnonzero(editable.any(axis=1))
+    if len(rows) == 0 or len(frames) == 0:
+        return window
+    out = window.copy()
+    out[frames] = _project_frames(window[frames], editable[frames], segments, rows, steps)
+    return out
+
+
+def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments, rows: np.ndarray,
+                    steps: int) -> np.ndarray:
+    """Gauss-Seidel sweeps over the pairs (vectorised over frames): each pair's distance is put back
+    into its range at once, so chains of constraints (a whole limb) converge in a few sweeps."""
+    z = window.copy()
+    pairs, low, high = segments.pairs[rows], segments.low[rows], segments.high[rows]
+    move = editable[:, pairs[:, 0]], editable[:, pairs[:, 1]]
+    useful = (move[0] | move[1]).any(axis=0)
+    order = np.flatnonzero(useful)
+    both = move[0] & move[1]
+    share_a = np.where(both, 0.5, move[0].astype(float))
+    share_b = np.where(both, 0.5, move[1].astype(float))
+    history: list[float] = []
+    for _ in range(steps):
+        worst = 0.0
+        for i in order:
+            a, b = pairs[i]
+            diff = z[:, a] - z[:, b]
+            length = np.sqrt(np.einsum("fc,fc->f", diff, diff))
+            delta = np.clip(length, low[i], high[i]) - length
+            seen = np.isfinite(delta)  # a partner missing on a frame: no pull there
+            delta[~seen] = 0.0
+            if not delta.any():
+                continue
+            step = diff * (delta / np.maximum(length, 1e-9))[:, None]
+            step[~seen] = 0.0
+            z[:, a] += share_a[:, i, None] * step
+            z[:, b] -= share_b[:, i, None] * step
+            worst = max(worst, float(np.abs(delta * (share_a[:, i] + share_b[:, i] > 0)).max()))
+        history.append(worst)
+        # Done, or as far as it gets (10 sweeps gained less than 10 %: the ranges conflict there).
+        if worst < PROJECTION_TOLERANCE_MM or (len(history) > 10 and worst > 0.9 * history[-11]):
+            break
+    return z
+
+
+def _per_marker(values: np.ndarray, columns: np.ndarray, n_markers: int) -> np.ndarray:
+    """Sum of per-pair ``values`` (frames, pairs, ...) into their markers ``columns``: (frames, markers, ...)."""
+    frames = values.shape[0]
+    flat = values.reshape(frames, len(columns), -1)
+    index = (np.arange(frames)[:, None] * n_markers + columns[None, :]).ravel()
+    out = np.stack([np.bincount(index, weights=flat[..., k].ravel(), minlength=frames * n_markers)
+                    for k in range(flat.shape[2])], axis=-1)
+    return out.reshape((frames, n_markers) + values.shape[2:])
+
+
+def range_excess(window: np.ndarray, segments: Segments, markers) -> np.ndarray:
+    """(frames, take markers): per sample of ``markers``, the largest excess (mm) of its rigid-pair
+    distances over their ranges; 0 elsewhere and where no pair can be measured."""
+    out = np.zeros(window.shape[:2])
+    rows = segments.involving(markers)
+    if len(rows) == 0:
+        return out
+    pairs = segments.pairs[rows]
+    over = np.nan_to_num(excess(pair_distances(window, pairs), segments.low[rows], segments.high[rows]))
+    for column in (0, 1):
+        np.maximum.at(out, (slice(None), pairs[:, column]), over)
+    return out
+
+
+def confidence_factor(excess_mm: np.ndarray, partners_visible: np.ndarray, seconds: np.ndarray) -> np.ndarray:
+    """How much a filled sample's confidence falls with its range excess and its distance from support."""
+    unsupported = np.where(partners_visible == 0, seconds, 0.0)
+    return np.exp(-excess_mm / VIOLATION_SCALE_MM) * np.exp(-unsupported / SUPPORT_SECONDS)
