@@ -20,6 +20,7 @@ import numpy as np
 
 from .gaps import Gap, GapEvent, find_gaps, group_events
 from .take import Take
+from .threads import blas_limited
 
 
 class CannotFill(Exception):
@@ -100,6 +101,7 @@ def default_confidence(length: int, rate: float) -> np.ndarray:
     return np.exp(-distance)
 
 
+@blas_limited  # one BLAS thread per fill: see core.threads
 def fill(
     take: Take,
     gaps: list[Gap] | None = None,

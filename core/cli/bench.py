@@ -8,7 +8,9 @@ from .. import benchmarks
 
 
 def _available() -> list[str]:
-    return sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__) if not m.name.startswith("_"))
+    """Benchmark modules: those with a ``run`` (others, like the kNN reference, are their helpers)."""
+    names = (m.name for m in pkgutil.iter_modules(benchmarks.__path__) if not m.name.startswith("_"))
+    return sorted(n for n in names if hasattr(importlib.import_module(f"core.benchmarks.{n}"), "run"))
 
 
 def add_parser(subparsers) -> None:
