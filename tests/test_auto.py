@@ -96,28 +96,59 @@ def classic(*names):
     return present
 
 
-def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
-    monkeypatch.setitem(METHODS, "shift1", shifted_linear(1.0))
-    monkeypatch.setitem(METHODS, "shift10", shifted_linear(10.0))
+def _exact_line_case():
     truth = linear_noisy_case()
     exact = truth.with_positions(truth.positions.copy())
     exact.positions[:, 0] = np.array([100.0, -50.0, 900.0]) + np.array([400.0, 250.0, -30.0]) * (
         np.arange(600)[:, None] / RATE)  # exactly linear: the shifted fills err by exactly their shift
+    return exact
+
+
+def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
+    monkeypatch.setitem(METHODS, "shift1", shifted_linear(1.0))
+    monkeypatch.setitem(METHODS, "shift3", shifted_linear(3.0))
+    exact = _exact_line_case()
     punched, gaps = punch(exact, 0, 200, 230)
-    result = fill(punched, gaps=gaps, method="auto", candidates=("shift10", "shift1"))
+    result = fill(punched, gaps=gaps, method="auto", candidates=("shift3", "shift1"))
     report = result.reports[0]
     assert report.filled and report.method == "auto:shift1"
     info = report.info
     assert info["auto_choice"] == {"M0": "shift1"}
     assert info["auto_validation_mm"]["shift1"] == pytest.approx(1.0)
-    assert info["auto_validation_mm"]["shift10"] == pytest.approx(10.0)
-    # Blend weights error ** -4: 1 : 1e-4, so the fill sits 1 + 9e-4 mm off the exact line.
-    assert info["auto_weights"]["M0"] == {"shift1": 1.0, "shift10": 0.0}  # rounded to 3 decimals
+    assert info["auto_validation_mm"]["shift3"] == pytest.approx(3.0)
+    # Blend weights error ** -4: 1 : 1/81, so the fill sits (1 + 3 / 81) / (1 + 1 / 81) mm off the line.
+    assert info["auto_weights"]["M0"] == {"shift1": round(81 / 82, 3), "shift3": round(1 / 82, 3)}
     line = exact.positions[200:230, 0]
-    assert np.allclose(result.positions[200:230, 0] - line, [1 + 9 / (1 + 1e4), 0, 0], atol=1e-6)
+    assert np.allclose(result.positions[200:230, 0] - line, [84 / 82, 0, 0], atol=1e-6)
     assert info["auto_trials"] == auto.TRIALS and info["auto_trial_seconds"] == pytest.approx(1.0)
     # Confidence derives from the validation error: exp(-1 mm / 20 mm) on every filled sample.
     assert np.allclose(result.confidence[200:230, 0], np.exp(-1.0 / auto.CONFIDENCE_SCALE_MM))
+    assert np.array_equal(result.positions[~punched.missing], punched.positions[~punched.missing])
+
+
+def test_a_candidate_far_behind_after_one_trial_is_not_run_again(monkeypatch):
+    calls = {"shift1": 0, "shift10": 0}
+
+    def counted(name, offset):
+        method = shifted_linear(offset)
+
+        def run(*args, **kwargs):
+            calls[name] += 1
+            return method(*args, **kwargs)
+        return run
+
+    monkeypatch.setitem(METHODS, "shift1", counted("shift1", 1.0))
+    monkeypatch.setitem(METHODS, "shift10", counted("shift10", 10.0))
+    punched, gaps = punch(_exact_line_case(), 0, 200, 230)
+    result = fill(punched, gaps=gaps, method="auto", candidates=("shift10", "shift1"))
+    info = result.reports[0].info
+    # 10 mm > RULE_OUT x 1 mm after the first trial: shift10 skips the other trials and the event,
+    # and with one candidate left validation stops.
+    assert calls == {"shift10": 1, "shift1": 2}
+    assert info["auto_weights"]["M0"] == {"shift1": 1.0}
+    assert info["auto_validation_mm"]["shift10"] == pytest.approx(10.0)
+    line = _exact_line_case().positions[200:230, 0]
+    assert np.allclose(result.positions[200:230, 0] - line, [1.0, 0, 0], atol=1e-9)
     assert np.array_equal(result.positions[~punched.missing], punched.positions[~punched.missing])
 
 

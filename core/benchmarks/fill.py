@@ -1,5 +1,5 @@
 """Data-driven fill speed: prior build / cache load, fill time against prior size and gap length,
-banded vs gradient solver.
+banded vs gradient solver; with ``--long``, auto end to end on a 10-minute take with real-mask gaps.
 
 The million-frame prior is the c3d41 takes scaled up for this benchmark only: mirrored left/right
 (geometry reflected, labels swapped with ``mirror_label``), small scale changes and time-warps.
@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from ._long_take import add_long_arguments, run_long
+
 DEFAULT_DATA = "../shared/data/c3d41"
 
 
@@ -24,6 +26,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--lengths", default="1,2,4", help="gap lengths (s) of the scaling table")
     parser.add_argument("--take", default="135_02.c3d", help="take that gets the gaps")
     parser.add_argument("--workers", type=int, default=1, help="threads of the kd-tree queries (default 1)")
+    add_long_arguments(parser)
 
 
 def augment(takes, frames: int, seed: int = 0):
@@ -70,6 +73,8 @@ def _gap_take(take, names, start, length):
 
 
 def run(args) -> int:
+    if args.long:
+        return run_long(args)
     from ..c3d_io import read_c3d
     from ..energy import energy
     from ..evaluate import restrict

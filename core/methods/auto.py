@@ -82,6 +82,10 @@ MODES = ("blend", "marker", "event")
 # blend weights error ** -BLEND_POWER: measured on c3d41 (30 Hz, seeded placements), power 4 beat 2
 # (ties too much weight to poor candidates) and 8 (close to picking one, which is noisier).
 BLEND_POWER = 4.0
+# Candidates whose validation error is above RULE_OUT x the best one's for every marker skip the later
+# trials and the event (their blend weight would be below RULE_OUT ** -BLEND_POWER = 0.4 % of the
+# best's); when one candidate is left, validation stops. Measured on the c3d41 evaluation: see README.
+RULE_OUT = 4.0
 
 
 @dataclass(frozen=True)
@@ -153,14 +157,22 @@ def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[
 
 
 def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
-             options: dict) -> tuple[dict[str, np.ndarray], list[str]]:
+             options: dict, rule_out: float | None = None) -> tuple[dict[str, np.ndarray], list[str]]:
     """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
-    elsewhere, inf where the candidate left a hidden sample unfilled); and notes on failures."""
+    elsewhere and in trials it did not run, inf where it left a hidden sample unfilled); and notes.
+
+    ``rule_out``: after each trial, candidates whose score (``pooled`` calibrated mean error so far)
+    exceeds ``rule_out`` times the best for every marker skip the later trials (see ``RULE_OUT``);
+    validation stops when one candidate is left.
+    """
     markers = list(event.markers)
     span = pattern.shape[0]
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
     notes = []
+    active = list(names)
     for k, trial in enumerate(trials):
+        if k > 0 and len(active) == 1:
+            break
         positions = take.positions[trial.lo:trial.hi].copy()
         a = trial.start - trial.lo
         truth = positions[a:a + span][:, markers].copy()
@@ -170,7 +182,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
         trial_take = take.with_positions(positions)
         # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
         trial_event = group_events(find_gaps(hidden))[0]
-        for name in names:
+        for name in active:
             got, why = _run(name, trial_take, trial_event, prior, options)
             err = np.full(pattern.shape, np.inf)
             if got is not None:
@@ -180,11 +192,22 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
                 notes.append(f"{name}: {why}")
             err[~pattern] = np.nan
             errors[name][k] = err
+        if rule_out is not None:
+            active = _survivors(errors, active, rule_out)
     return errors, notes
 
 
+def _survivors(errors: dict[str, np.ndarray], names: list[str], rule_out: float) -> list[str]:
+    """The candidates within ``rule_out`` times the best score for at least one marker."""
+    calibration = np.array([CALIBRATION.get(n, 1.0) for n in names])[:, None]
+    scores = pooled(np.array([_marker_scores(errors[n]) for n in names]) * calibration)
+    best = scores.min(axis=0)
+    keep = (scores <= rule_out * np.maximum(best, 1e-6)).any(axis=1) & np.isfinite(scores).any(axis=1)
+    return [n for n, k in zip(names, keep) if k] or list(names)
+
+
 def _marker_scores(errors: np.ndarray) -> np.ndarray:
-    """Mean error per marker over trials and hidden samples (inf if any sample was unfilled)."""
+    """Mean error per marker over the trials run and hidden samples (inf if any sample was unfilled)."""
     scores = []
     for j in range(errors.shape[2]):
         values = errors[:, :, j][~np.isnan(errors[:, :, j])]
@@ -238,7 +261,9 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
             short //= 2
     errors: dict[str, np.ndarray] = {}
     if found:
-        errors, failures = validate(take, event, names, found, trial_pattern, prior, options)
+        # Shortened trials rank by the fixed order, not by error: there only failures rule out.
+        errors, failures = validate(take, event, names, found, trial_pattern, prior, options,
+                                    RULE_OUT if trial_pattern is pattern else None)
         notes += failures
     else:
         notes.append("no window for validation; fallback order "
@@ -285,15 +310,15 @@ def rank(names: list[str], scores: np.ndarray, mode: str = "marker",
 
 
 def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: list[list[int]], answer,
-            mode: str = "blend", power: float = BLEND_POWER, top: int | None = None
-            ) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
+            mode: str = "blend", power: float = BLEND_POWER, top: int | None = None,
+            rule_out: float | None = RULE_OUT) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
     """The event's positions (frames, markers, 3) from the candidates' answers (``answer(name)`` ->
     array or None), the candidate index that filled each sample (-1 where none did; for a blend,
     its best candidate) and per marker the blend weights {candidate: weight}.
 
     Each marker takes its best candidate's values (``blend``: the mean of the ``top`` best validated
-    candidates weighted by error ** -power), then any samples still missing from the next candidates
-    in its ranking.
+    candidates weighted by error ** -power, leaving out those above ``rule_out`` times the best
+    error, which are not run), then any samples still missing from the next candidates in its ranking.
     """
     n_markers = pattern.shape[1]
     out = np.full(pattern.shape + (3,), np.nan)
@@ -302,6 +327,8 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
     for j in range(n_markers):
         if mode == "blend" and np.isfinite(scores[:, j]).any():
             usable = [c for c in ranking[j] if np.isfinite(scores[c, j])][:top]
+            if rule_out is not None:
+                usable = [c for c in usable if scores[c, j] <= rule_out * max(scores[usable[0], j], 1e-6)]
             stack = [(max(scores[c, j], 1e-6) ** -power, answer(names[c])) for c in usable]
             stack = [(w, a[:, j]) for w, a in stack if a is not None]
             if stack:

@@ -76,8 +76,11 @@ def principal_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     From the eigen-decomposition of the small covariance matrix: the same as the paper's SVD of the
     frames x coordinates matrix, an order of magnitude faster for long takes.
     """
-    n = matrix.shape[0]
-    covariance = matrix.T @ matrix / max(n - 1, 1)
+    return _eigen_components(matrix.T @ matrix / max(matrix.shape[0] - 1, 1))
+
+
+def _eigen_components(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``principal_components`` from the covariance matrix."""
     eigenvalues, vectors = np.linalg.eigh(covariance)
     order = np.argsort(eigenvalues)[::-1]
     return np.sqrt(np.clip(eigenvalues[order], 0.0, None)), vectors[:, order]
@@ -109,31 +112,45 @@ def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, targe
     n, k, _ = train.shape
     columns = slice(3 * target, 3 * target + 3)
     full = train.reshape(n, 3 * k)
-    zeroed = full.copy()
-    zeroed[:, columns] = 0.0
     w = np.repeat(weights, 3)
     mean = full.mean(axis=0)
-    mean_zeroed = zeroed.mean(axis=0)
     std = full.std(axis=0)
     std[std == 0] = 1.0
     n_full = (full - mean) / std * w
-    n_zero = (zeroed - mean_zeroed) / std * w
+    # The zeroed matrix (target columns 0) normalised the same way is n_full with those columns 0
+    # (its mean there is 0); for lstsq its covariance is n_full's with the target's rows and columns
+    # zeroed: one product instead of two, and no second training matrix.
+    mean_zeroed = mean.copy()
+    mean_zeroed[columns] = 0.0
     m_zero = query.reshape(len(query), 3 * k).copy()
     m_zero[:, columns] = 0.0
     m_zero = (m_zero - mean_zeroed) / std * w
-    # The published transformation depends on the PCs' arbitrary signs, so it keeps the paper's SVD.
-    pcs = _svd_components if transform == "published" else principal_components
-    sv_full, v_full = pcs(n_full)
-    sv_zero, v_zero = pcs(n_zero)
-    count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
-    v = v_full[:, :count]
-    v0 = v_zero[:, :count]
-    if transform == "published":
+    if transform == "published":  # depends on the PCs' arbitrary signs: keeps the paper's SVD
+        n_zero = n_full.copy()
+        n_zero[:, columns] = 0.0
+        sv_full, v_full = _svd_components(n_full)
+        sv_zero, v_zero = _svd_components(n_zero)
+        count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
+        v, v0 = v_full[:, :count], v_zero[:, :count]
         to_full = v.T @ v0
     else:
+        covariance = n_full.T @ n_full / max(n - 1, 1)
+        sv_full, v_full = _eigen_components(covariance)
+        cross = covariance  # n_zero.T @ n_full / (n - 1): the target's rows zeroed
+        cross[columns, :] = 0.0
+        zeroed_cov = cross.copy()
+        zeroed_cov[:, columns] = 0.0
+        sv_zero, v_zero = _eigen_components(zeroed_cov)
+        count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
+        v, v0 = v_full[:, :count], v_zero[:, :count]
         # The map from scores in the zeroed basis to scores in the full basis that fits the training
-        # frames best: exact for low-rank motion, and independent of the PCs' signs.
-        to_full, *_ = np.linalg.lstsq(n_zero @ v0, n_full @ v, rcond=None)
+        # frames best, argmin ||n_zero v0 T - n_full v||: exact for low-rank motion and independent of
+        # the PCs' signs. Its normal equations are diagonal (v0 are eigenvectors of zeroed_cov), so
+        # T = diag(1 / sv0²) v0^T cross v; like lstsq, directions with a negligible sv0 map to 0.
+        sv0 = sv_zero[:count]
+        usable = sv0 > np.finfo(float).eps * max(n, count) * max(sv_zero[0], 1e-300)
+        to_full = np.zeros((count, count))
+        to_full[usable] = (v0[:, usable].T @ cross @ v) / (sv0[usable, None] ** 2)
     rebuilt = m_zero @ v0 @ to_full @ v.T
     rebuilt = mean + rebuilt * std / w
     return rebuilt[:, columns]
@@ -193,14 +210,16 @@ def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_w
         borders = borders[visible[borders, marker] & visible[borders][:, donors].all(axis=1)]
         query_frames = np.concatenate([frames, borders])
         markers = np.concatenate([[marker], donors])
-        data = positions[:, markers]
-        # Mean donor trajectory: a coordinate system moving with the subject.
-        moving = positions[:, donors].mean(axis=1, keepdims=True)
+        # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
+        used = np.concatenate([np.flatnonzero(training), query_frames])
+        data = positions[used][:, markers]
+        moving = data[:, 1:].mean(axis=1, keepdims=True)
         weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
         weights = np.concatenate([[mm_weight], weights])
         local = data - moving
-        rebuilt = reconstruct(local[training], local[query_frames], weights, 0, min_cum_sv, transform)
-        rebuilt += moving[query_frames, 0]
+        n_train = int(training.sum())
+        rebuilt = reconstruct(local[:n_train], local[n_train:], weights, 0, min_cum_sv, transform)
+        rebuilt += moving[n_train:, 0]
         values = rebuilt[:len(frames)]
         if len(borders):
             error = positions[borders, marker] - rebuilt[len(frames):]
