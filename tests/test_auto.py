@@ -142,9 +142,9 @@ def test_a_candidate_far_behind_after_one_trial_is_not_run_again(monkeypatch):
     punched, gaps = punch(_exact_line_case(), 0, 200, 230)
     result = fill(punched, gaps=gaps, method="auto", candidates=("shift10", "shift1"))
     info = result.reports[0].info
-    # 10 mm > RULE_OUT x 1 mm after the first trial: shift10 skips the other trials and the event,
+    # 10 mm > RULE_OUT x 1 mm after RULE_OUT_AFTER trials: shift10 skips the last trial and the event,
     # and with one candidate left validation stops.
-    assert calls == {"shift10": 1, "shift1": 2}
+    assert calls == {"shift10": auto.RULE_OUT_AFTER, "shift1": auto.RULE_OUT_AFTER + 1}
     assert info["auto_weights"]["M0"] == {"shift1": 1.0}
     assert info["auto_validation_mm"]["shift10"] == pytest.approx(10.0)
     line = _exact_line_case().positions[200:230, 0]

@@ -84,8 +84,11 @@ MODES = ("blend", "marker", "event")
 BLEND_POWER = 4.0
 # Candidates whose validation error is above RULE_OUT x the best one's for every marker skip the later
 # trials and the event (their blend weight would be below RULE_OUT ** -BLEND_POWER = 0.4 % of the
-# best's); when one candidate is left, validation stops. Measured on the c3d41 evaluation: see README.
+# best's); when one candidate is left, validation stops. Judged from RULE_OUT_AFTER trials: after one,
+# errors of 0.5 s trials are too noisy (c3d41 --quick, 85_02 right leg 0.5 s: spline ruled out,
+# auto 1.54 -> 3.69 cm).
 RULE_OUT = 4.0
+RULE_OUT_AFTER = 2
 
 
 @dataclass(frozen=True)
@@ -161,9 +164,9 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
     elsewhere and in trials it did not run, inf where it left a hidden sample unfilled); and notes.
 
-    ``rule_out``: after each trial, candidates whose score (``pooled`` calibrated mean error so far)
-    exceeds ``rule_out`` times the best for every marker skip the later trials (see ``RULE_OUT``);
-    validation stops when one candidate is left.
+    ``rule_out``: from the ``RULE_OUT_AFTER``-th trial on, candidates whose score (``pooled``
+    calibrated mean error so far) exceeds ``rule_out`` times the best for every marker skip the later
+    trials (see ``RULE_OUT``); validation stops when one candidate is left.
     """
     markers = list(event.markers)
     span = pattern.shape[0]
@@ -192,7 +195,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
                 notes.append(f"{name}: {why}")
             err[~pattern] = np.nan
             errors[name][k] = err
-        if rule_out is not None:
+        if rule_out is not None and k + 1 >= RULE_OUT_AFTER:
             active = _survivors(errors, active, rule_out)
     return errors, notes
 
