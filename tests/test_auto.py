@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.fill import METHODS, CannotFill, EventFill, fill
+from core.fill import METHODS, CannotFill, EventFill, Method, fill
 from core.gaps import Gap, GapEvent, find_gaps
 from core.methods import auto
 from core.methods._support import empty_answer, event_gaps, rows
@@ -105,8 +105,8 @@ def _exact_line_case():
 
 
 def test_picks_the_candidate_with_the_lower_validation_error(monkeypatch):
-    monkeypatch.setitem(METHODS, "shift1", shifted_linear(1.0))
-    monkeypatch.setitem(METHODS, "shift3", shifted_linear(3.0))
+    monkeypatch.setitem(METHODS, "shift1", Method("shift1", shifted_linear(1.0)))
+    monkeypatch.setitem(METHODS, "shift3", Method("shift3", shifted_linear(3.0)))
     exact = _exact_line_case()
     punched, gaps = punch(exact, 0, 200, 230)
     result = fill(punched, gaps=gaps, method="auto", candidates=("shift3", "shift1"))
@@ -137,8 +137,8 @@ def test_a_candidate_far_behind_after_one_trial_is_not_run_again(monkeypatch):
             return method(*args, **kwargs)
         return run
 
-    monkeypatch.setitem(METHODS, "shift1", counted("shift1", 1.0))
-    monkeypatch.setitem(METHODS, "shift10", counted("shift10", 10.0))
+    monkeypatch.setitem(METHODS, "shift1", Method("shift1", counted("shift1", 1.0)))
+    monkeypatch.setitem(METHODS, "shift10", Method("shift10", counted("shift10", 10.0)))
     punched, gaps = punch(_exact_line_case(), 0, 200, 230)
     result = fill(punched, gaps=gaps, method="auto", candidates=("shift10", "shift1"))
     info = result.reports[0].info
@@ -209,7 +209,7 @@ def test_find_trials_are_nearby_disjoint_and_observed():
 
 
 def test_failing_candidate_is_reported_and_skipped(monkeypatch):
-    monkeypatch.setitem(METHODS, "refuses", refuses)
+    monkeypatch.setitem(METHODS, "refuses", Method("refuses", refuses))
     truth = linear_noisy_case()
     punched, gaps = punch(truth, 0, 300, 330)
     result = fill(punched, gaps=gaps, method="auto", candidates=("refuses", "linear"))
