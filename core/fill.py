@@ -18,9 +18,14 @@ An option no method of the call knows is an error, raised before any work.
 """
 from __future__ import annotations
 
+import itertools
 import math
+import os
 import time
-from dataclasses import dataclass, field, fields
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -152,6 +157,13 @@ class FillResult:
         return [r for r in self.reports if not r.filled]
 
 
+# Seconds of take each side of a gap event that its method sees. A method's cost per event grows with
+# the take (PCA training frames, the data-driven fill's own-take prior, auto's trial takes), so on long
+# takes the cost would grow with the square of the length; 60 s keeps every take of up to 2 minutes,
+# and so every c3d41 take of the evaluation, whole.
+CONTEXT_SECONDS = 60.0
+
+
 @blas_limited  # one BLAS thread per fill: see core.threads
 def fill(
     take: Take,
@@ -160,6 +172,8 @@ def fill(
     prior=None,
     max_gap: float | None = None,
     progress: Callable[[int, int], bool] | None = None,
+    workers: int | None = None,
+    context: float | None = CONTEXT_SECONDS,
     **options,
 ) -> FillResult:
     """Fill ``gaps`` (default: every gap of the take) with ``method``.
@@ -167,11 +181,20 @@ def fill(
     max_gap: seconds; longer gaps stay missing with a reason.
     progress: called as ``progress(done_events, total_events)``; returning False stops early,
         leaving the remaining gaps unfilled with reason "cancelled".
+    workers: gap events filled at once on a thread pool (default ``default_workers()``: all cores
+        but one); the result is identical to ``workers=1`` (see ``_answers``).
+    context: seconds of take each side of an event that its method sees (None: the whole take);
+        bounds the cost per event on long takes (see ``CONTEXT_SECONDS``).
     """
     if method not in METHODS:
         raise ValueError(f"unknown fill method {method!r}; known: {', '.join(sorted(METHODS))}")
     if max_gap is not None and not (max_gap > 0 and math.isfinite(max_gap)):
         raise ValueError(f"max gap must be a positive number of seconds, got {max_gap!r}")
+    workers = default_workers() if workers is None else workers
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
+    if context is not None and not context > 0:
+        raise ValueError(f"context must be a positive number of seconds or None, got {context!r}")
     spec = METHODS[method]
     parsed = spec.parse(options)
     missing = take.missing
@@ -189,26 +212,89 @@ def fill(
     skipped = set(too_long)  # Gap is frozen (hashable): O(1) membership for takes with many gaps
     events = group_events([g for g in gaps if g not in skipped])
     cancelled = False
-    for done, event in enumerate(events):
-        if progress is not None and not cancelled and progress(done, len(events)) is False:
-            cancelled = True
-        if cancelled:
-            reports.extend(_reports(take, event, method, 0.0, None, filled, missing, "cancelled"))
-            continue
-        began = time.perf_counter()
-        try:
-            answer = spec.run(take, event, prior, parsed)
-            reason = ""
-        except CannotFill as error:
-            answer, reason = None, str(error)
-        seconds = time.perf_counter() - began
-        if answer is not None:
-            _apply(take, event, answer, missing, positions, filled, confidence)
-        reports.extend(_reports(take, event, method, seconds, answer, filled, missing, reason))
+    frames = None if context is None else int(math.ceil(context * take.rate))
+    answers = _answers(spec, take, events, prior, parsed, workers, frames)
+    try:
+        for done, event in enumerate(events):
+            if progress is not None and not cancelled and progress(done, len(events)) is False:
+                cancelled = True
+                answers.close()  # cancels the events not started
+            if cancelled:
+                reports.extend(_reports(take, event, method, 0.0, None, filled, missing, "cancelled"))
+                continue
+            answer, reason, seconds = next(answers)
+            if answer is not None:
+                _apply(take, event, answer, missing, positions, filled, confidence)
+            reports.extend(_reports(take, event, method, seconds, answer, filled, missing, reason))
+    finally:
+        answers.close()
     if progress is not None and not cancelled:
         progress(len(events), len(events))
     reports.sort(key=lambda r: (take.labels.index(r.marker), r.start))
     return FillResult(positions, filled, confidence, reports)
+
+
+def default_workers() -> int:
+    """All cores this process may use but one (at least 1)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, cores - 1)
+
+
+def _solve_event(spec: Method, take: Take, event: GapEvent, prior, parsed, frames: int | None):
+    """(answer or None, reason, seconds) for one event, on the take cropped to ``frames`` around it."""
+    began = time.perf_counter()
+    local, local_event = local_view(take, event, frames)
+    try:
+        answer, reason = spec.run(local, local_event, prior, parsed), ""
+    except CannotFill as error:
+        answer, reason = None, str(error)
+    return answer, reason, time.perf_counter() - began
+
+
+def _answers(spec: Method, take: Take, events: list[GapEvent], prior, parsed, workers: int,
+             frames: int | None) -> Iterator[tuple[EventFill | None, str, float]]:
+    """Each event's ``_solve_event`` result, in event order.
+
+    With ``workers`` > 1 the events run on a thread pool (numpy and scipy release the GIL), at most
+    ``2 * workers`` ahead of the one consumed. Every method sees the original take, never another
+    event's fill, so the answers, applied in event order, are the serial ones bit for bit. Closing
+    the generator cancels the events not started.
+    """
+    if workers == 1 or len(events) < 2:
+        for event in events:
+            yield _solve_event(spec, take, event, prior, parsed, frames)
+        return
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="fill")
+    pending: deque = deque()
+    upcoming = iter(events)
+    try:
+        for event in itertools.islice(upcoming, 2 * workers):
+            pending.append(pool.submit(_solve_event, spec, take, event, prior, parsed, frames))
+        while pending:
+            result = pending.popleft().result()
+            for event in itertools.islice(upcoming, 1):
+                pending.append(pool.submit(_solve_event, spec, take, event, prior, parsed, frames))
+            yield result
+    finally:
+        for future in pending:
+            future.cancel()
+        pool.shutdown(wait=True)
+
+
+def local_view(take: Take, event: GapEvent, frames: int | None) -> tuple[Take, GapEvent]:
+    """The take cropped to ``frames`` samples each side of the event (a view, not a copy) and the event
+    in its frame numbers; the take itself when the crop would keep all of it. Edge gaps stay edge
+    gaps: the crop only ends early where the take goes on beyond ``frames`` of data."""
+    lo = 0 if frames is None else max(0, event.start - frames)
+    hi = take.n_frames if frames is None else min(take.n_frames, event.stop + frames)
+    if lo == 0 and hi == take.n_frames:
+        return take, event
+    local = take.with_positions(take.positions[lo:hi])
+    gaps = tuple(replace(g, start=g.start - lo, stop=g.stop - lo, take_frames=hi - lo) for g in event.gaps)
+    return local, GapEvent(gaps)
 
 
 def _apply(take: Take, event: GapEvent, answer: EventFill, missing, positions, filled, confidence) -> None:

@@ -1,6 +1,8 @@
 """Speed machinery: BLAS threads limited in every fill, the kNN reference and the real-mask protocol."""
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 from threadpoolctl import threadpool_info
@@ -77,3 +79,134 @@ def test_real_masks_are_laid_by_label():
         expected = mask[label] if label in mask else np.zeros(frames, dtype=bool)
         assert np.array_equal(gapped.missing[:, j], expected | np.isnan(truth.positions[:frames, j]).any(axis=1))
     assert sum(label in mask for label in truth.labels) == 26
+
+
+def _reports(result):
+    return [(r.marker, r.start, r.stop, r.method, r.filled, r.reason, repr(r.info)) for r in result.reports]
+
+
+@pytest.mark.parametrize("method", ["datadriven", "auto"])
+def test_parallel_events_give_the_serial_result_bit_for_bit(method):
+    from core.c3d_io import read_c3d
+
+    take = read_c3d(data_dir("real_gaps") / "nick_freeform_001.c3d")
+    if method == "auto":  # a few events of the take, to keep the test short
+        from core.gaps import find_gaps, group_events
+        gaps = [g for e in group_events(find_gaps(take.missing))[:6] for g in e.gaps]
+    else:
+        gaps = None
+    serial = fill(take, gaps=gaps, method=method, workers=1)
+    parallel = fill(take, gaps=gaps, method=method, workers=3)
+    assert len(serial.reports) > 5
+    assert np.array_equal(serial.positions, parallel.positions, equal_nan=True)
+    assert np.array_equal(serial.filled, parallel.filled)
+    assert np.array_equal(serial.confidence, parallel.confidence)
+    assert _reports(serial) == _reports(parallel)
+
+
+@pytest.fixture
+def slow_method():
+    import threading
+    import time
+
+    threads = set()
+
+    def slow(take, event, prior=None, **options):
+        threads.add(threading.current_thread().name)
+        # Later events finish first: the pool's completion order is not the event order.
+        time.sleep(0.02 * (event.start % 3))
+        value = np.full((event.stop - event.start, len(event.markers), 3), float(event.start))
+        return EventFill(value)
+
+    register_method("_slow")(slow)
+    yield threads
+    METHODS.pop("_slow", None)
+
+
+def _many_gaps_take():
+    positions = np.random.default_rng(1).normal(size=(400, 3, 3))
+    for start in range(10, 390, 20):
+        positions[start:start + 5, start % 3] = np.nan
+    return Take(["a", "b", "c"], positions, 100.0)
+
+
+def test_parallel_events_keep_event_order_and_cancel_the_rest(slow_method):
+    take = _many_gaps_take()
+    serial = fill(take, method="_slow", workers=1)
+    assert slow_method == {threading.main_thread().name}
+    parallel = fill(take, method="_slow", workers=4)
+    assert len(slow_method - {threading.main_thread().name}) == 4  # the pool's threads ran events
+    assert np.array_equal(serial.positions, parallel.positions, equal_nan=True)
+    calls = []
+
+    def stop_after_five(done, total):
+        calls.append(done)
+        return done < 5
+
+    cancelled = fill(take, method="_slow", workers=4, progress=stop_after_five)
+    assert calls == list(range(6))
+    assert sum(r.filled for r in cancelled.reports) == 5
+    assert {r.reason for r in cancelled.reports if not r.filled} == {"cancelled"}
+
+
+def test_workers_must_be_a_whole_number():
+    take = _many_gaps_take()
+    for bad in (0, -1, 1.5, "2"):
+        with pytest.raises(ValueError, match="workers"):
+            fill(take, method="linear", workers=bad)
+
+
+def test_long_takes_are_filled_from_a_window_around_each_event(monkeypatch):
+    from core.fill import local_view
+    from core.gaps import find_gaps, group_events
+
+    positions = np.random.default_rng(2).normal(size=(1000, 3, 3))
+    positions[0:10, 0] = np.nan  # edge gap at the start
+    positions[500:520, 1] = np.nan
+    positions[990:1000, 2] = np.nan  # edge gap at the end
+    take = Take(["a", "b", "c"], positions, 10.0)
+    events = group_events(find_gaps(take.missing))
+    seen = []
+    for event in events:
+        local, local_event = local_view(take, event, 100)
+        seen.append((local.n_frames, local_event.start, local_event.stop))
+        assert np.array_equal(local.positions[local_event.start:local_event.stop],
+                              take.positions[event.start:event.stop], equal_nan=True)
+        assert [g.is_edge for g in local_event.gaps] == [g.is_edge for g in event.gaps]
+    assert seen == [(110, 0, 10), (220, 100, 120), (110, 100, 110)]
+    whole = local_view(take, events[1], 600)
+    assert whole[0] is take and whole[1] is events[1]
+    # The methods get the cropped take: with 10 s of context each side the spline fill is the same
+    # as on the whole take (its window is a few samples), and the sizes seen are the crops'.
+    sizes = []
+    original = METHODS["linear"].function
+
+    def spy(take, event, prior, *rest):
+        sizes.append(take.n_frames)
+        return original(take, event, prior, *rest)
+
+    monkeypatch.setitem(METHODS, "linear", replace_function(METHODS["linear"], spy))
+    cropped = fill(take, method="linear", context=10.0)
+    assert sizes == [110, 220, 110]
+    whole_fill = fill(take, method="linear", context=None)
+    assert np.array_equal(cropped.positions, whole_fill.positions, equal_nan=True)
+
+
+def replace_function(method, function):
+    from dataclasses import replace
+    return replace(method, function=function)
+
+
+def test_command_line_workers(tmp_path, capsys):
+    from core.__main__ import main
+    from core.c3d_io import read_c3d
+
+    source = data_dir("real_gaps") / "nick_freeform_001.c3d"
+    outputs = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}.c3d"
+        assert main(["fill", str(source), "-o", str(out), "--method", "spline", "--workers", workers]) == 0
+        outputs.append(read_c3d(out).positions)
+    assert np.array_equal(outputs[0], outputs[1], equal_nan=True)
+    assert main(["fill", str(source), "-o", str(tmp_path / "x.c3d"), "--workers", "0"]) != 0
+    assert "--workers must be at least 1" in capsys.readouterr().err

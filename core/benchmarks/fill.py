@@ -118,9 +118,9 @@ def run(args) -> int:
     start = target.n_frames // 2
     gapped = _gap_take(target, arm, start, length)
     began = time.perf_counter()
-    fill(gapped, method="datadriven", prior=big, workers=args.workers)
+    fill(gapped, method="datadriven", prior=big, search_workers=args.workers, workers=1)
     cold = time.perf_counter() - began
-    warm = _median(lambda: fill(gapped, method="datadriven", prior=big, workers=args.workers), args.repeats)
+    warm = _median(lambda: fill(gapped, method="datadriven", prior=big, search_workers=args.workers, workers=1), args.repeats)
     print(f"fill 4 s left-arm gap at {rate:g} Hz, prior {big.n_frames} frames: cold {cold:.2f} s "
           f"(builds the kd-tree), cached trees {warm:.3f} s = {1000 * warm / 4:.0f} ms per gap-second (median)")
 
@@ -153,9 +153,9 @@ def run(args) -> int:
         for seconds in lengths:
             punched = _gap_take(target, arm, start, int(round(seconds * rate)))
             began = time.perf_counter()
-            fill(punched, method="datadriven", prior=prior, workers=args.workers)
+            fill(punched, method="datadriven", prior=prior, search_workers=args.workers, workers=1)
             cold = time.perf_counter() - began
-            warm = _median(lambda: fill(punched, method="datadriven", prior=prior, workers=args.workers), args.repeats)
+            warm = _median(lambda: fill(punched, method="datadriven", prior=prior, search_workers=args.workers, workers=1), args.repeats)
             cells.append(f"{warm:.3f} ({cold:.2f})")
         print(f"| {prior.n_frames} | " + " | ".join(cells) + " |")
     print("\n(the paper's anchor: about 10 s of compute per 1 s of gap)")

@@ -37,6 +37,8 @@ def add_parser(subparsers) -> None:
                              "cache from 'prior build' (repeatable)")
     parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="gap events filled at once (default: all cores but one); same result for any N")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
     parser.add_argument("--overwrite", action="store_true", help="allow replacing OUT (and the input itself)")
     parser.set_defaults(run=run)
@@ -51,6 +53,10 @@ def fill_options(args) -> dict:
         options["prior"] = prior_from_paths(args.prior)
     if getattr(args, "solver", None):
         options["solver"] = args.solver
+    if getattr(args, "workers", None) is not None:
+        if args.workers < 1:
+            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+        options["workers"] = args.workers
     return options
 
 

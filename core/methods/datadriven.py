@@ -63,7 +63,7 @@ class DataDrivenOptions:
     oversample: int = 4
     search_rate: float | None = 30.0
     reduce_above: int = 50_000
-    workers: int = 1
+    search_workers: int = 1  # threads of each kd-tree query (fill's ``workers`` runs events in parallel)
     solver: str = "banded"
     levels: int = 3
 
@@ -191,7 +191,7 @@ def search(query: Query, options: DataDrivenOptions) -> Neighbours:
     for src in query.sources:
         index = get_index(src, query.features, query.visible, reduce=options.reduce,
                           reduce_above=options.reduce_above)
-        dist, idx = query_window(index, qfeat, options.k, src.clips, stride, workers=options.workers,
+        dist, idx = query_window(index, qfeat, options.k, src.clips, stride, workers=options.search_workers,
                                  oversample=options.oversample)
         if src is query.library:  # > 1 prefers the take's own frames (same actor and marker placement)
             dist = dist * options.library_penalty
