@@ -69,15 +69,21 @@ class Method:
         ``options`` (a frozen dataclass); without an options class, ``function(take, event, prior)``.
     delegates: the method runs other methods (``auto``): it also accepts their options and hands
         each of them the ones it knows (``for_method``), in ``options.passed``.
+    prepare: ``prepare(take, events, options)`` -> options, called once per ``fill`` before any
+        event with every event of the call (``auto`` plans which events share a validation);
+        options fields with ``init=False`` are such per-call state, never user options.
     """
 
     name: str
     function: Callable[..., EventFill]
     options: type | None = None
     delegates: bool = False
+    prepare: Callable[..., Any] | None = None
 
     def own_options(self) -> frozenset[str]:
-        return frozenset(f.name for f in fields(self.options) if f.name != "passed") if self.options else frozenset()
+        if not self.options:
+            return frozenset()
+        return frozenset(f.name for f in fields(self.options) if f.name != "passed" and f.init)
 
     def known_options(self) -> frozenset[str]:
         """Option names this method accepts (for ``auto``, also those of every other method)."""
@@ -118,10 +124,11 @@ def for_method(name: str, options: dict) -> dict:
 METHODS: dict[str, Method] = {}
 
 
-def register_method(name: str, options: type | None = None, delegates: bool = False) -> Callable:
+def register_method(name: str, options: type | None = None, delegates: bool = False,
+                    prepare: Callable[..., Any] | None = None) -> Callable:
     """Decorator registering ``function`` as fill method ``name`` with its options dataclass."""
     def decorate(function: Callable[..., EventFill]) -> Callable[..., EventFill]:
-        METHODS[name] = Method(name, function, options, delegates)
+        METHODS[name] = Method(name, function, options, delegates, prepare)
         return function
 
     return decorate
@@ -211,6 +218,8 @@ def fill(
                                  f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)"))
     skipped = set(too_long)  # Gap is frozen (hashable): O(1) membership for takes with many gaps
     events = group_events([g for g in gaps if g not in skipped])
+    if spec.prepare is not None:
+        parsed = spec.prepare(take, events, parsed)
     cancelled = False
     frames = None if context is None else int(math.ceil(context * take.rate))
     answers = _answers(spec, take, events, prior, parsed, workers, frames)
@@ -293,6 +302,7 @@ def local_view(take: Take, event: GapEvent, frames: int | None) -> tuple[Take, G
     if lo == 0 and hi == take.n_frames:
         return take, event
     local = take.with_positions(take.positions[lo:hi])
+    local.first_frame = take.first_frame + lo  # frame numbers stay those of the take
     gaps = tuple(replace(g, start=g.start - lo, stop=g.stop - lo, take_frames=hi - lo) for g in event.gaps)
     return local, GapEvent(gaps)
 

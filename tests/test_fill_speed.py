@@ -89,12 +89,12 @@ def _reports(result):
 def test_parallel_events_give_the_serial_result_bit_for_bit(method):
     from core.c3d_io import read_c3d
 
-    take = read_c3d(data_dir("real_gaps") / "nick_freeform_001.c3d")
-    if method == "auto":  # a few events of the take, to keep the test short
-        from core.gaps import find_gaps, group_events
-        gaps = [g for e in group_events(find_gaps(take.missing))[:6] for g in e.gaps]
-    else:
-        gaps = None
+    from core.gaps import find_gaps, group_events
+
+    take = read_c3d(data_dir("real_gaps") / "squat.c3d")
+    # The short events (auto: with validations shared between events of one gap pattern), to keep
+    # the test short.
+    gaps = [g for e in group_events(find_gaps(take.missing)) if e.stop - e.start <= 20 for g in e.gaps]
     serial = fill(take, gaps=gaps, method=method, workers=1)
     parallel = fill(take, gaps=gaps, method=method, workers=3)
     assert len(serial.reports) > 5
@@ -210,3 +210,31 @@ def test_command_line_workers(tmp_path, capsys):
     assert np.array_equal(outputs[0], outputs[1], equal_nan=True)
     assert main(["fill", str(source), "-o", str(tmp_path / "x.c3d"), "--workers", "0"]) != 0
     assert "--workers must be at least 1" in capsys.readouterr().err
+
+
+def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypatch):
+    from core.fill import Method
+    from core.methods import auto
+    from tests_support_shift import counted_shift
+
+    calls = []
+    monkeypatch.setitem(METHODS, "shift1", Method("shift1", counted_shift(1.0, calls)))
+    monkeypatch.setitem(METHODS, "shift2", Method("shift2", counted_shift(2.0, calls)))
+    candidates = ("shift1", "shift2")  # within RULE_OUT of each other: both run every trial
+    t = np.arange(900, dtype=float)[:, None, None]
+    positions = np.concatenate([t * [1.0, 2.0, 0.5], t * [0.5, -1.0, 2.0] + 100.0], axis=1)
+    positions[200:230, 0] = np.nan
+    positions[600:630, 0] = np.nan  # the same pattern far away
+    positions[400:420, 1] = np.nan  # another pattern
+    take = Take(["a", "b"], positions, 100.0)
+    shared = fill(take, method="auto", candidates=candidates, workers=1)
+    # Validated: the first 30-sample event and the 20-sample one, three trials each; every event filled.
+    assert calls.count(30) == 2 * (auto.TRIALS + 2) and calls.count(20) == 2 * (auto.TRIALS + 1)
+    notes = {r.start: r.info["auto_note"] for r in shared.reports}
+    assert "validation shared with the event at sample 200" in notes[600] and "shared" not in notes[200]
+    calls.clear()
+    own = fill(take, method="auto", candidates=candidates, workers=1, share_trials=False)
+    assert calls.count(30) == 2 * 2 * (auto.TRIALS + 1)
+    assert np.allclose(shared.positions, own.positions)  # the same offsets, so the same blend
+    parallel = fill(take, method="auto", candidates=candidates, workers=3)
+    assert np.array_equal(shared.positions, parallel.positions) and _reports(shared) == _reports(parallel)

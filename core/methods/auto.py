@@ -41,7 +41,10 @@ mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import threading
+from concurrent.futures import Future
+from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
@@ -332,14 +335,68 @@ class AutoOptions:
     trials: int = TRIALS
     mode: str = "blend"
     confidence_scale: float = CONFIDENCE_SCALE_MM
+    share_trials: bool = True
     passed: dict = field(default_factory=dict)
+    shared: "SharedValidations | None" = field(default=None, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"unknown auto mode {self.mode!r}; known: {', '.join(MODES)}")
 
 
-@register_method("auto", AutoOptions, delegates=True)
+def _pattern_key(event: GapEvent) -> tuple:
+    """What a validation depends on besides the take: markers, gap pattern, which edges it touches."""
+    mask = event.mask()
+    gaps = event.gaps
+    return (event.markers, mask.shape, np.packbits(mask).tobytes(),
+            any(g.at_start for g in gaps), any(g.at_end for g in gaps))
+
+
+class SharedValidations:
+    """One validation per gap pattern for the events of one ``fill`` call.
+
+    Events with the same markers and gap pattern (squat.c3d: 28 events, 15 patterns; a long take
+    with recurring occlusions far fewer) use the validation of the first of them in event order,
+    measured in its neighbourhood. Per-call state, thread-safe: with events on a thread pool a later
+    event waits for its pattern's first event (started before it), so the result is the serial one.
+    """
+
+    def __init__(self, take: Take, events: list[GapEvent]):
+        self.first_frame = take.first_frame
+        self.owner: dict[tuple, int] = {}  # pattern -> take frame of its first event
+        for event in events:
+            self.owner.setdefault(_pattern_key(event), event.start)
+        self._results: dict[tuple, Future] = {}
+        self._lock = threading.Lock()
+
+    def validation(self, take: Take, event: GapEvent, compute: Callable[[], "Validation"]) -> "Validation":
+        key = _pattern_key(event)
+        owner = self.owner.get(key)
+        start = event.start + take.first_frame - self.first_frame  # frame in the whole take
+        if owner is None:
+            return compute()
+        with self._lock:
+            future = self._results.setdefault(key, Future())
+        if start != owner:
+            shared = future.result()
+            return replace(shared, notes=shared.notes + [f"validation shared with the event at sample {owner}"])
+        try:
+            result = compute()
+        except BaseException as error:
+            future.set_exception(error)
+            raise
+        future.set_result(result)
+        return result
+
+
+def plan_validations(take: Take, events: list[GapEvent], opts: AutoOptions) -> AutoOptions:
+    """``AutoOptions`` for one ``fill`` call: with ``share_trials``, a fresh ``SharedValidations``."""
+    planned = replace(opts)
+    object.__setattr__(planned, "shared", SharedValidations(take, events) if opts.share_trials else None)
+    return planned
+
+
+@register_method("auto", AutoOptions, delegates=True, prepare=plan_validations)
 def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
     mode, trials, options, confidence_scale = opts.mode, opts.trials, opts.passed, opts.confidence_scale
@@ -349,8 +406,11 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
     labels = [take.labels[m] for m in event.markers]
     pattern = event.mask()
     span, n_markers = pattern.shape
-    check = self_validate(take, event, names, trials, prior, options)
-    notes = check.notes
+    if opts.shared is not None:
+        check = opts.shared.validation(take, event, lambda: self_validate(take, event, names, trials, prior, options))
+    else:
+        check = self_validate(take, event, names, trials, prior, options)
+    notes = list(check.notes)  # the validation may be shared with other events: never changed here
     scores = check.scores()
     measured = check.scores(calibrated=False)  # for confidence and diagnostics
     if mode == "blend":

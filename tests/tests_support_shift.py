@@ -1,0 +1,20 @@
+"""A fake fill method for the speed tests: linear interpolation shifted along x, counting its calls."""
+import numpy as np
+
+from core.fill import EventFill
+from core.methods._support import empty_answer, event_gaps, rows
+
+
+def counted_shift(offset_mm: float, calls: list):
+    """A method that records each event's length in ``calls`` and fills linearly, ``offset_mm`` off."""
+    def method(take, event, prior=None):
+        calls.append(event.stop - event.start)
+        out = empty_answer(event)
+        for column, gap in event_gaps(event):
+            if gap.is_edge:
+                continue
+            a, b = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
+            f = np.arange(1, gap.length + 1)[:, None] / (gap.length + 1)
+            out[rows(event, gap), column] = a + f * (b - a) + np.array([offset_mm, 0.0, 0.0])
+        return EventFill(out)
+    return method
