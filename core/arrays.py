@@ -73,8 +73,8 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """Batched least-squares rigid fits: rotations R (n, 3, 3) and translations t (n, 3) with
     ``R @ source_i + t ~ target_i``; source and target (n, points, 3), or (points, 3) for one fit.
 
-    The rotation is the orthogonal polar factor of the cross-covariance, found by Newton iterations
-    X <- (X + X^-T) / 2 (vectorised 3x3 algebra, much faster than batched SVDs). Fits where that
+    The rotation is the orthogonal polar factor of the cross-covariance, found by scaled Newton
+    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs). Fits where that
     does not give a rotation (a reflection, or a rank-deficient covariance: three points, planar or
     coincident ones) take the SVD solution with the smallest direction's sign corrected: a
     reflection is never returned.
@@ -86,7 +86,10 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
         return rotation[0], translation[0]
     cs = source.mean(axis=1, keepdims=True)
     cd = target.mean(axis=1, keepdims=True)
-    h = np.einsum("nmi,nmj->nij", target - cd, source - cs)  # R maximises tr(R^T h)
+    a, b = target - cd, source - cs
+    h = a[:, 0, :, None] * b[:, 0, None, :]  # sum over points of the outer products: R maximises tr(R^T h)
+    for point in range(1, a.shape[1]):
+        h += a[:, point, :, None] * b[:, point, None, :]
     x = h / np.maximum(np.linalg.norm(h, axis=(1, 2)), 1e-12)[:, None, None]
     if source.shape[1] <= 3:  # three points span a plane at most: straight to the SVD
         bad = np.ones(len(h), dtype=bool)
@@ -103,14 +106,28 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def _polar(x: np.ndarray) -> np.ndarray:
     """Newton iterations towards the polar factor of ``x`` (n, 3, 3), in place; True where they did
-    not give a rotation."""
+    not give a rotation.
+
+    Scaled Newton (Higham): X <- (g X + (g X)^-T) / 2 with g = sqrt(|X^-1| / |X|) (Frobenius),
+    iterating only the fits not converged yet, on the nine entries as contiguous rows.
+    """
+    n = len(x)
+    entries = np.ascontiguousarray(x.reshape(n, 9).T)  # (9, n): row 3 i + j is X[:, i, j]
     with np.errstate(all="ignore"):  # degenerate fits go to the SVD fallback
+        active = np.arange(n)
+        current = entries
         for _ in range(30):
-            new = 0.5 * (x + _inverse_transpose(x))
-            done = np.nanmax(np.abs(new - x)) < 1e-10 if np.isfinite(new).any() else True
-            x[...] = new
-            if done:
+            inverse_t = _cofactor_inverse_transpose(current)
+            scale = np.sqrt(np.sqrt((inverse_t ** 2).sum(axis=0) / (current ** 2).sum(axis=0)))
+            new = 0.5 * (scale * current + inverse_t / scale)
+            change = np.abs(new - current).max(axis=0)
+            entries[:, active] = new
+            going = change >= 1e-10  # NaN (no inverse) stops too: the checks below catch it
+            if not going.any():
                 break
+            active = active[going]
+            current = new[:, going]
+        x[...] = entries.T.reshape(n, 3, 3)
         bad = ~np.isfinite(x).all(axis=(1, 2))
         bad[~bad] = ~(np.linalg.det(x[~bad]) > 0)
         # A rank-deficient covariance (planar points) has no inverse: Newton does not converge.
@@ -119,21 +136,19 @@ def _polar(x: np.ndarray) -> np.ndarray:
     return bad
 
 
-def _inverse_transpose(m: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) inverse transposes by cofactors."""
-    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
-    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
-    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+def _cofactor_inverse_transpose(m: np.ndarray) -> np.ndarray:
+    """Inverse transposes by cofactors of 3x3 matrices given as (9, n) rows of entries."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
     cof = np.empty_like(m)
-    cof[:, 0, 0] = m11 * m22 - m12 * m21
-    cof[:, 0, 1] = m12 * m20 - m10 * m22
-    cof[:, 0, 2] = m10 * m21 - m11 * m20
-    cof[:, 1, 0] = m02 * m21 - m01 * m22
-    cof[:, 1, 1] = m00 * m22 - m02 * m20
-    cof[:, 1, 2] = m01 * m20 - m00 * m21
-    cof[:, 2, 0] = m01 * m12 - m02 * m11
-    cof[:, 2, 1] = m02 * m10 - m00 * m12
-    cof[:, 2, 2] = m00 * m11 - m01 * m10
-    det = m00 * cof[:, 0, 0] + m01 * cof[:, 0, 1] + m02 * cof[:, 0, 2]
+    cof[0] = m11 * m22 - m12 * m21
+    cof[1] = m12 * m20 - m10 * m22
+    cof[2] = m10 * m21 - m11 * m20
+    cof[3] = m02 * m21 - m01 * m22
+    cof[4] = m00 * m22 - m02 * m20
+    cof[5] = m01 * m20 - m00 * m21
+    cof[6] = m01 * m12 - m02 * m11
+    cof[7] = m02 * m10 - m00 * m12
+    cof[8] = m00 * m11 - m01 * m10
+    det = m00 * cof[0] + m01 * cof[1] + m02 * cof[2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        return cof / det[:, None, None]
+        return cof / det

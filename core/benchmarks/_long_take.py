@@ -113,9 +113,9 @@ def run_long(args) -> int:
     seconds = time.perf_counter() - began
     rss_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     hidden = gapped.missing
-    error = np.linalg.norm(result.positions - complete.positions, axis=2)[hidden & result.filled]
+    error = np.linalg.norm(result.positions - complete.positions, axis=2)[hidden & result.filled]  # NaN where the source takes miss samples
     print(f"auto end to end: {seconds:.1f} s (target <= 60 s) = {1000 * seconds / mgs:.0f} ms per "
-          f"marker-gap-second; {result.n_filled_gaps}/{len(gaps)} gaps filled, mean error {error.mean():.1f} mm")
+          f"marker-gap-second; {result.n_filled_gaps}/{len(gaps)} gaps filled, mean error {np.nanmean(error):.1f} mm")
     print(f"peak memory (max RSS): {rss_after:.0f} MiB (target <= 2048 MiB); {rss_before:.0f} MiB before the fill")
     print(f"load after: {os.getloadavg()[0]:.2f} (1-min average)")
     return 0
