@@ -69,6 +69,31 @@ def distance_statistics(positions: np.ndarray, marker: int) -> tuple[np.ndarray,
     return mean, np.sqrt(var), count
 
 
+def take_distance_statistics(take, marker: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``distance_statistics(take.positions, marker)``, computed once per take and marker (read-only
+    arrays, cached on the take like its missing mask). A take made by ``statistics_from(trial, take)``
+    answers with ``take``'s statistics."""
+    source = take.__dict__.get("_statistics_of")
+    if source is not None:
+        return take_distance_statistics(source, marker)
+    cache = take.__dict__.setdefault("_distance_statistics", {})
+    if marker not in cache:
+        stats = distance_statistics(take.positions, marker)
+        for array in stats:
+            array.flags.writeable = False
+        cache[marker] = stats
+    return cache[marker]
+
+
+def statistics_from(take, source) -> None:
+    """Let ``take`` (same frames as ``source``, a few more samples hidden: ``auto``'s trial takes) use
+    ``source``'s distance statistics: take-wide figures that a hidden trial window hardly changes,
+    computed once per event instead of once per trial and candidate."""
+    if take.n_frames != source.n_frames:
+        raise ValueError(f"statistics of a {source.n_frames}-frame take for a {take.n_frames}-frame one")
+    take.__dict__["_statistics_of"] = source
+
+
 def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Batched least-squares rigid fits: rotations R (n, 3, 3) and translations t (n, 3) with
     ``R @ source_i + t ~ target_i``; source and target (n, points, 3), or (points, 3) for one fit.

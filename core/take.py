@@ -49,8 +49,10 @@ class Take:
         return self.positions.shape[1]
 
     def __setattr__(self, name, value) -> None:
-        if name == "positions":  # a new positions array invalidates the cached missing mask
+        if name == "positions":  # a new positions array invalidates what is cached from it
             self.__dict__.pop("_missing", None)
+            self.__dict__.pop("_distance_statistics", None)
+            self.__dict__.pop("_statistics_of", None)
         super().__setattr__(name, value)
 
     @property

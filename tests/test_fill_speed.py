@@ -238,3 +238,26 @@ def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypat
     assert np.allclose(shared.positions, own.positions)  # the same offsets, so the same blend
     parallel = fill(take, method="auto", candidates=candidates, workers=3)
     assert np.array_equal(shared.positions, parallel.positions) and _reports(shared) == _reports(parallel)
+
+
+def test_distance_statistics_are_computed_once_per_take_and_shared_with_trial_takes(monkeypatch):
+    import core.arrays as arrays
+
+    calls = []
+    original = arrays.distance_statistics
+    monkeypatch.setattr(arrays, "distance_statistics", lambda p, m: calls.append(m) or original(p, m))
+    positions = np.random.default_rng(3).normal(size=(200, 4, 3)) * 100
+    take = Take(["a", "b", "c", "d"], positions, 100.0)
+    first = arrays.take_distance_statistics(take, 1)
+    assert arrays.take_distance_statistics(take, 1) is first and calls == [1]
+    assert all(np.array_equal(x, y) for x, y in zip(first, original(positions, 1)))
+    assert not first[1].flags.writeable
+    hidden = positions.copy()
+    hidden[50:80, 1] = np.nan
+    trial = take.with_positions(hidden)
+    arrays.statistics_from(trial, take)
+    assert arrays.take_distance_statistics(trial, 1) is first and calls == [1]
+    take.positions = positions * 2.0  # new positions: recomputed
+    assert np.allclose(arrays.take_distance_statistics(take, 1)[0], 2.0 * first[0]) and calls == [1, 1]
+    with pytest.raises(ValueError, match="200-frame take for a 100-frame"):
+        arrays.statistics_from(take.with_positions(positions[:100]), take)

@@ -48,7 +48,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..arrays import window_starts
+from ..arrays import statistics_from, window_starts
 from ..confidence import event_confidence
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import GapEvent, find_gaps, group_events
@@ -156,6 +156,8 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
         hidden[a:a + span, markers] = pattern
         positions[hidden] = np.nan
         trial_take = take.with_positions(positions)
+        if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
+            statistics_from(trial_take, take)
         # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
         trial_event = group_events(find_gaps(hidden))[0]
         for name in active:

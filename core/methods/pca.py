@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..arrays import distance_statistics
+from ..arrays import take_distance_statistics
 from ..confidence import event_confidence
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
@@ -60,9 +60,9 @@ ERROR_PER_BORDER_ERROR = 1.5
 CONFIDENCE_SCALE_MM = 20.0
 
 
-def mean_distances(positions: np.ndarray, marker: int) -> np.ndarray:
+def mean_distances(take: Take, marker: int) -> np.ndarray:
     """Mean distance (mm) over frames from ``marker`` to every marker, NaN where never both visible."""
-    mean, _, count = distance_statistics(positions, marker)
+    mean, _, count = take_distance_statistics(take, marker)
     return np.where(count > 0, mean, np.nan)
 
 
@@ -208,7 +208,7 @@ def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFi
     window = np.arange(event.start, event.stop)
     for column, marker in enumerate(event.markers):
         frames = window[~visible[window, marker]]  # this marker's missing frames in the event
-        distances = mean_distances(positions, marker)
+        distances = mean_distances(take, marker)
         donors = _donors(take, visible, marker, frames, distal_threshold, distances)
         if len(donors) == 0:
             reasons[marker] = "pca: no other marker is visible throughout the gap"

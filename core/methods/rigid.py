@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..arrays import distance_statistics, kabsch
+from ..arrays import kabsch, take_distance_statistics
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..markerset import SEGMENTS
@@ -45,9 +45,10 @@ def segment_mates(label: str) -> set[str]:
     return {other for members in SEGMENTS.values() if label in members for other in members} - {label}
 
 
-def distance_std(positions: np.ndarray, marker: int) -> np.ndarray:
+def distance_std(take: Take, marker: int) -> np.ndarray:
     """Std (mm) over frames of the distance from ``marker`` to every marker; inf if seen together < 3 times."""
-    _, std, count = distance_statistics(positions, marker)
+    _, std, count = take_distance_statistics(take, marker)
+    std = std.copy()
     std[count < 3] = np.inf
     std[marker] = np.inf
     return std
@@ -55,7 +56,7 @@ def distance_std(positions: np.ndarray, marker: int) -> np.ndarray:
 
 def rank_donors(take: Take, marker: int, max_std: float = MAX_STD) -> list[int]:
     """Candidate donors for ``marker``, best first (segment mates, then by distance std)."""
-    std = distance_std(take.positions, marker)
+    std = distance_std(take, marker)
     mates = segment_mates(take.labels[marker])
     order = sorted(range(take.n_markers), key=lambda j: (take.labels[j] not in mates, std[j]))
     # Unlabelled points (``*12``) may be different markers over time: never donors.
