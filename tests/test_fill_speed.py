@@ -8,6 +8,7 @@ import pytest
 from threadpoolctl import threadpool_info
 
 from conftest import data_dir
+from tests_support_shift import counted_shift
 from core.fill import METHODS, EventFill, fill, register_method
 from core.take import Take
 
@@ -215,12 +216,12 @@ def test_command_line_workers(tmp_path, capsys):
 def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypatch):
     from core.fill import Method
     from core.methods import auto
-    from tests_support_shift import counted_shift
 
     calls = []
-    monkeypatch.setitem(METHODS, "shift1", Method("shift1", counted_shift(1.0, calls)))
     monkeypatch.setitem(METHODS, "shift2", Method("shift2", counted_shift(2.0, calls)))
-    candidates = ("shift1", "shift2")  # within RULE_OUT of each other: both run every trial
+    monkeypatch.setitem(METHODS, "shift3", Method("shift3", counted_shift(3.0, calls)))
+    # Within RULE_OUT of each other and above GOOD_ENOUGH_MM: both run every trial.
+    candidates = ("shift2", "shift3")
     t = np.arange(900, dtype=float)[:, None, None]
     positions = np.concatenate([t * [1.0, 2.0, 0.5], t * [0.5, -1.0, 2.0] + 100.0], axis=1)
     positions[200:230, 0] = np.nan
@@ -261,3 +262,26 @@ def test_distance_statistics_are_computed_once_per_take_and_shared_with_trial_ta
     assert np.allclose(arrays.take_distance_statistics(take, 1)[0], 2.0 * first[0]) and calls == [1, 1]
     with pytest.raises(ValueError, match="200-frame take for a 100-frame"):
         arrays.statistics_from(take.with_positions(positions[:100]), take)
+
+
+def test_auto_stops_trying_candidates_once_one_is_good_enough(monkeypatch):
+    from core.fill import Method
+    from core.methods import auto
+
+    calls = {"near": [], "far": [], "costly": []}
+    monkeypatch.setitem(METHODS, "far", Method("far", counted_shift(5.0, calls["far"])))
+    monkeypatch.setitem(METHODS, "near", Method("near", counted_shift(0.5, calls["near"])))
+    monkeypatch.setitem(METHODS, "costly", Method("costly", counted_shift(0.1, calls["costly"])))
+    t = np.arange(600, dtype=float)[:, None, None]
+    positions = np.concatenate([t * [1.0, 2.0, 0.5], t * [0.5, -1.0, 2.0] + 100.0], axis=1)
+    positions[300:303, 0] = np.nan
+    take = Take(["a", "b"], positions, 100.0)
+    result = fill(take, method="auto", candidates=("far", "near", "costly"), workers=1)
+    info = result.reports[0].info
+    # near (0.5 mm <= GOOD_ENOUGH_MM) ends the first trial: costly is never run, far (10x) is ruled
+    # out after RULE_OUT_AFTER trials, near fills the event alone.
+    assert auto.GOOD_ENOUGH_MM >= 0.5
+    assert calls["costly"] == [] and len(calls["far"]) == auto.RULE_OUT_AFTER
+    assert len(calls["near"]) == auto.RULE_OUT_AFTER + 1
+    assert "costly not tried" in info["auto_note"] and info["auto_validation_mm"]["costly"] is None
+    assert np.allclose(result.positions[300:303, 0, 0] - positions[299, 0, 0], [1.5, 2.5, 3.5])

@@ -79,6 +79,11 @@ BLEND_POWER = 4.0
 # auto 1.54 -> 3.69 cm).
 RULE_OUT = 4.0
 RULE_OUT_AFTER = 2
+# mm: a candidate this close to the hidden truth in the first trial (every marker) ends the search
+# for a better one: the candidates after it in CANDIDATES (the costlier ones) are not tried. About the
+# noise of optical markers; gaps of a few samples (squat.c3d: 16 of its 28 events are 1-3 frames)
+# then cost the interpolators only. The evaluation's gaps (>= 0.5 s) never get there.
+GOOD_ENOUGH_MM = 1.0
 
 
 @dataclass(frozen=True)
@@ -132,35 +137,42 @@ def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[
     return np.asarray(answer.positions, dtype=np.float64), ""
 
 
+def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarray):
+    """The take cropped to the trial with the pattern hidden at it, the trial's event, and the truth."""
+    span = pattern.shape[0]
+    positions = take.positions[trial.lo:trial.hi].copy()
+    a = trial.start - trial.lo
+    truth = positions[a:a + span][:, markers].copy()
+    hidden = np.zeros(positions.shape[:2], dtype=bool)
+    hidden[a:a + span, markers] = pattern
+    positions[hidden] = np.nan
+    trial_take = take.with_positions(positions)
+    if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
+        statistics_from(trial_take, take)
+    # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
+    return trial_take, group_events(find_gaps(hidden))[0], truth
+
+
 def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
-             options: dict, rule_out: float | None = None) -> tuple[dict[str, np.ndarray], list[str]]:
+             options: dict, rule_out: float | None = None, good_enough: float | None = None
+             ) -> tuple[dict[str, np.ndarray], list[str]]:
     """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
     elsewhere and in trials it did not run, inf where it left a hidden sample unfilled); and notes.
 
+    ``good_enough``: in the first trial, once a candidate's mean error is at most this (mm) for
+    every marker, the candidates after it (``CANDIDATES`` lists the cheap ones first) are not tried.
     ``rule_out``: from the ``RULE_OUT_AFTER``-th trial on, candidates whose score (``pooled``
     calibrated mean error so far) exceeds ``rule_out`` times the best for every marker skip the later
     trials (see ``RULE_OUT``); validation stops when one candidate is left.
     """
-    markers = list(event.markers)
-    span = pattern.shape[0]
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
     notes = []
     active = list(names)
     for k, trial in enumerate(trials):
         if k > 0 and len(active) == 1:
             break
-        positions = take.positions[trial.lo:trial.hi].copy()
-        a = trial.start - trial.lo
-        truth = positions[a:a + span][:, markers].copy()
-        hidden = np.zeros(positions.shape[:2], dtype=bool)
-        hidden[a:a + span, markers] = pattern
-        positions[hidden] = np.nan
-        trial_take = take.with_positions(positions)
-        if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
-            statistics_from(trial_take, take)
-        # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
-        trial_event = group_events(find_gaps(hidden))[0]
-        for name in active:
+        trial_take, trial_event, truth = _trial_take(take, trial, list(event.markers), pattern)
+        for c, name in enumerate(active):
             got, why = _run(name, trial_take, trial_event, prior, options)
             err = np.full(pattern.shape, np.inf)
             if got is not None:
@@ -170,6 +182,12 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
                 notes.append(f"{name}: {why}")
             err[~pattern] = np.nan
             errors[name][k] = err
+            if k == 0 and good_enough is not None and c + 1 < len(active) and \
+                    (_marker_scores(errors[name][:1]) <= good_enough).all():
+                notes.append(f"{name} within {good_enough:g} mm in the first trial: "
+                             f"{', '.join(active[c + 1:])} not tried")
+                active = active[:c + 1]
+                break
         if rule_out is not None and k + 1 >= RULE_OUT_AFTER:
             active = _survivors(errors, active, rule_out)
     return errors, notes
@@ -240,8 +258,9 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
     errors: dict[str, np.ndarray] = {}
     if found:
         # Shortened trials rank by the fixed order, not by error: there only failures rule out.
+        matched = trial_pattern is pattern
         errors, failures = validate(take, event, names, found, trial_pattern, prior, options,
-                                    RULE_OUT if trial_pattern is pattern else None)
+                                    RULE_OUT if matched else None, GOOD_ENOUGH_MM if matched else None)
         notes += failures
     else:
         notes.append("no window for validation; fallback order "
