@@ -142,27 +142,38 @@ def _polar(x: np.ndarray) -> np.ndarray:
         active = np.arange(n)
         current = entries
         for _ in range(30):
-            inverse_t = _cofactor_inverse_transpose(current)
+            inverse_t, _ = _cofactor_inverse_transpose(current)
             scale = np.sqrt(np.sqrt((inverse_t ** 2).sum(axis=0) / (current ** 2).sum(axis=0)))
             new = 0.5 * (scale * current + inverse_t / scale)
             change = np.abs(new - current).max(axis=0)
-            entries[:, active] = new
             going = change >= 1e-10  # NaN (no inverse) stops too: the checks below catch it
+            if going.all():
+                current = new
+                if active.size == n:
+                    entries = new
+                else:
+                    entries[:, active] = new
+                continue
+            entries[:, active] = new
             if not going.any():
                 break
             active = active[going]
             current = new[:, going]
-        x[...] = entries.T.reshape(n, 3, 3)
-        bad = ~np.isfinite(x).all(axis=(1, 2))
-        bad[~bad] = ~(np.linalg.det(x[~bad]) > 0)
-        # A rank-deficient covariance (planar points) has no inverse: Newton does not converge.
-        off = np.abs(np.einsum("nji,njk->nik", x, x) - np.eye(3)).max(axis=(1, 2))
-        bad |= ~(off < 1e-6)
+        _, det = _cofactor_inverse_transpose(entries)
+        # X^T X - I: a rank-deficient covariance (planar points) has no inverse, Newton does not converge.
+        rows = entries.reshape(3, 3, n)
+        off = np.zeros(n)
+        for i in range(3):
+            for k in range(i, 3):
+                product = rows[0, i] * rows[0, k] + rows[1, i] * rows[1, k] + rows[2, i] * rows[2, k]
+                off = np.fmax(off, np.abs(product - (1.0 if i == k else 0.0)))
+        bad = ~np.isfinite(entries).all(axis=0) | ~(det > 0) | ~(off < 1e-6)
+    x[...] = entries.T.reshape(n, 3, 3)
     return bad
 
 
-def _cofactor_inverse_transpose(m: np.ndarray) -> np.ndarray:
-    """Inverse transposes by cofactors of 3x3 matrices given as (9, n) rows of entries."""
+def _cofactor_inverse_transpose(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse transposes by cofactors, and determinants, of 3x3 matrices given as (9, n) rows."""
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
     cof = np.empty_like(m)
     cof[0] = m11 * m22 - m12 * m21
@@ -176,4 +187,4 @@ def _cofactor_inverse_transpose(m: np.ndarray) -> np.ndarray:
     cof[8] = m00 * m11 - m01 * m10
     det = m00 * cof[0] + m01 * cof[1] + m02 * cof[2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        return cof / det
+        return cof / det, det
