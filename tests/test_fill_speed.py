@@ -232,7 +232,7 @@ def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypat
     # Validated: the first 30-sample event and the 20-sample one, three trials each; every event filled.
     assert calls.count(30) == 2 * (auto.TRIALS + 2) and calls.count(20) == 2 * (auto.TRIALS + 1)
     notes = {r.start: r.info["auto_note"] for r in shared.reports}
-    assert "validation shared with the event at sample 200" in notes[600] and "shared" not in notes[200]
+    assert "validation shared with event 1 of the fill" in notes[600] and "shared" not in notes[200]
     calls.clear()
     own = fill(take, method="auto", candidates=candidates, workers=1, share_trials=False)
     assert calls.count(30) == 2 * 2 * (auto.TRIALS + 1)

@@ -146,7 +146,7 @@ def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarra
     hidden = np.zeros(positions.shape[:2], dtype=bool)
     hidden[a:a + span, markers] = pattern
     positions[hidden] = np.nan
-    trial_take = take.with_positions(positions)
+    trial_take = take.with_positions(positions, same_segments=True)
     if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
         statistics_from(trial_take, take)
     # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
@@ -359,6 +359,7 @@ class AutoOptions:
     share_trials: bool = True
     passed: dict = field(default_factory=dict)
     shared: "SharedValidations | None" = field(default=None, init=False, compare=False, repr=False)
+    event_index: int = field(default=-1, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -382,25 +383,19 @@ class SharedValidations:
     event waits for its pattern's first event (started before it), so the result is the serial one.
     """
 
-    def __init__(self, take: Take, events: list[GapEvent]):
-        self.first_frame = take.first_frame
-        self.owner: dict[tuple, int] = {}  # pattern -> take frame of its first event
-        for event in events:
-            self.owner.setdefault(_pattern_key(event), event.start)
-        self._results: dict[tuple, Future] = {}
-        self._lock = threading.Lock()
+    def __init__(self, events: list[GapEvent]):
+        self.keys = [_pattern_key(event) for event in events]
+        self.owner: dict[tuple, int] = {}  # pattern -> index of its first event
+        for index, key in enumerate(self.keys):
+            self.owner.setdefault(key, index)
+        self._results: dict[tuple, Future] = {key: Future() for key in self.owner}
 
-    def validation(self, take: Take, event: GapEvent, compute: Callable[[], "Validation"]) -> "Validation":
-        key = _pattern_key(event)
-        owner = self.owner.get(key)
-        start = event.start + take.first_frame - self.first_frame  # frame in the whole take
-        if owner is None:
-            return compute()
-        with self._lock:
-            future = self._results.setdefault(key, Future())
-        if start != owner:
+    def validation(self, index: int, compute: Callable[[], "Validation"]) -> "Validation":
+        key = self.keys[index]
+        owner, future = self.owner[key], self._results[key]
+        if index != owner:
             shared = future.result()
-            return replace(shared, notes=shared.notes + [f"validation shared with the event at sample {owner}"])
+            return replace(shared, notes=shared.notes + [f"validation shared with event {owner + 1} of the fill"])
         try:
             result = compute()
         except BaseException as error:
@@ -410,10 +405,16 @@ class SharedValidations:
         return result
 
 
-def plan_validations(take: Take, events: list[GapEvent], opts: AutoOptions) -> AutoOptions:
-    """``AutoOptions`` for one ``fill`` call: with ``share_trials``, a fresh ``SharedValidations``."""
-    planned = replace(opts)
-    object.__setattr__(planned, "shared", SharedValidations(take, events) if opts.share_trials else None)
+def plan_validations(take: Take, events: list[GapEvent], opts: AutoOptions) -> list[AutoOptions]:
+    """Per event of one ``fill`` call, its ``AutoOptions``: with ``share_trials``, all holding one
+    ``SharedValidations`` and the event's index."""
+    shared = SharedValidations(events) if opts.share_trials else None
+    planned = []
+    for index in range(len(events)):
+        one = replace(opts)
+        object.__setattr__(one, "shared", shared)
+        object.__setattr__(one, "event_index", index)
+        planned.append(one)
     return planned
 
 
@@ -427,8 +428,9 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
     labels = [take.labels[m] for m in event.markers]
     pattern = event.mask()
     span, n_markers = pattern.shape
-    if opts.shared is not None:
-        check = opts.shared.validation(take, event, lambda: self_validate(take, event, names, trials, prior, options))
+    if opts.shared is not None and opts.event_index >= 0:
+        check = opts.shared.validation(opts.event_index,
+                                       lambda: self_validate(take, event, names, trials, prior, options))
     else:
         check = self_validate(take, event, names, trials, prior, options)
     notes = list(check.notes)  # the validation may be shared with other events: never changed here
