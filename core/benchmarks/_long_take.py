@@ -4,7 +4,8 @@ The take: the complete c3d41 takes (restricted to the CMU41 markers) one after a
 until ``--minutes`` are reached, each shifted on the ground plane so that it starts where the one
 before ended. The gaps: the missing-sample masks of ``real_gaps/squat.c3d`` and
 ``nick_freeform_001.c3d`` (26 labels shared with the CMU41 set, 120 Hz), laid by label one after
-another over the whole take. Timed: ``fill(take, method="auto")`` with no library (the data-driven
+another over the whole take. Timed: ``fill(take, method="auto", time_limit=None)`` (auto on every
+event, no switch to cheap methods) with no library (the data-driven
 candidate learns from the take itself); peak memory is the process's peak resident set
 (``resource.getrusage``), printed before and after the fill.
 """
@@ -109,7 +110,7 @@ def run_long(args) -> int:
         return True
 
     began = time.perf_counter()
-    result = fill(gapped, method="auto", progress=progress, **options)
+    result = fill(gapped, method="auto", progress=progress, time_limit=None, **options)  # auto throughout
     seconds = time.perf_counter() - began
     rss_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     hidden = gapped.missing
