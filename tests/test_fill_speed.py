@@ -278,10 +278,37 @@ def test_auto_stops_trying_candidates_once_one_is_good_enough(monkeypatch):
     take = Take(["a", "b"], positions, 100.0)
     result = fill(take, method="auto", candidates=("far", "near", "costly"), workers=1)
     info = result.reports[0].info
-    # near (0.5 mm <= GOOD_ENOUGH_MM) ends the first trial: costly is never run, far (10x) is ruled
-    # out after RULE_OUT_AFTER trials, near fills the event alone.
+    # near (0.5 mm <= GOOD_ENOUGH_MM) ends the first trial and stays that good in every trial:
+    # costly is never run; far (10x near) is left out of the blend, near fills the event alone.
     assert auto.GOOD_ENOUGH_MM >= 0.5
-    assert calls["costly"] == [] and len(calls["far"]) == auto.RULE_OUT_AFTER
-    assert len(calls["near"]) == auto.RULE_OUT_AFTER + 1
+    assert calls["costly"] == [] and len(calls["far"]) == auto.TRIALS
+    assert len(calls["near"]) == auto.TRIALS + 1
     assert "costly not tried" in info["auto_note"] and info["auto_validation_mm"]["costly"] is None
     assert np.allclose(result.positions[300:303, 0, 0] - positions[299, 0, 0], [1.5, 2.5, 3.5])
+
+
+def test_a_good_enough_candidate_that_fails_a_later_trial_brings_the_others_back(monkeypatch):
+    from core.fill import Method
+    from core.methods import auto
+
+    calls = {"flaky": [], "costly": []}
+    flaky_good = counted_shift(0.5, [])
+    flaky_bad = counted_shift(20.0, [])
+
+    def flaky(take, event, prior=None):  # good in the first trial only (the one nearest the gap)
+        calls["flaky"].append(1)
+        return (flaky_good if len(calls["flaky"]) == 1 else flaky_bad)(take, event, prior)
+
+    monkeypatch.setitem(METHODS, "flaky", Method("flaky", flaky))
+    monkeypatch.setitem(METHODS, "costly", Method("costly", counted_shift(3.0, calls["costly"])))
+    t = np.arange(600, dtype=float)[:, None, None]
+    positions = np.concatenate([t * [1.0, 2.0, 0.5], t * [0.5, -1.0, 2.0] + 100.0], axis=1)
+    positions[300:303, 0] = np.nan
+    take = Take(["a", "b"], positions, 100.0)
+    result = fill(take, method="auto", candidates=("flaky", "costly"), workers=1)
+    info = result.reports[0].info
+    # flaky was 0.5 mm in trial 1, 20 mm in trial 2: costly ran on trials 1 and 2, then on trial 3
+    # (flaky is ruled out after two trials at about 7x costly's error) and on the event.
+    assert len(calls["costly"]) == auto.TRIALS + 1, info
+    assert "not tried" not in info["auto_note"]
+    assert info["auto_choice"] == {"a": "costly"}

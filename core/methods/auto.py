@@ -84,10 +84,11 @@ BLEND_POWER = 4.0
 # auto 1.54 -> 3.69 cm).
 RULE_OUT = 4.0
 RULE_OUT_AFTER = 2
-# mm: a candidate this close to the hidden truth in the first trial (every marker) ends the search
-# for a better one: the candidates after it in CANDIDATES (the costlier ones) are not tried. About the
-# noise of optical markers; gaps of a few samples (squat.c3d: 16 of its 28 events are 1-3 frames)
-# then cost the interpolators only. The evaluation's gaps (>= 0.5 s) never get there.
+# mm: a candidate this close to the hidden truth in every trial (every marker) ends the search for a
+# better one: the candidates after it in CANDIDATES (the costlier ones) are not tried. About the noise
+# of optical markers; gaps of a few samples (squat.c3d: 16 of its 28 events are 1-3 frames) then cost
+# the interpolators only. Judged on the first trial alone it picked linear for a foot marker that was
+# still in that trial but not in the gap (c3d41 --quick 30 Hz, 85_02 RMT5 0.5 s: 0.38 -> 9.6 cm).
 GOOD_ENOUGH_MM = 1.0
 # Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
 # distance ranges on the event: validation error and plausibility together.
@@ -167,37 +168,48 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
     elsewhere and in trials it did not run, inf where it left a hidden sample unfilled); and notes.
 
-    ``good_enough``: in the first trial, once a candidate's mean error is at most this (mm) for
-    every marker, the candidates after it (``CANDIDATES`` lists the cheap ones first) are not tried.
+    ``good_enough``: once a candidate's mean error in the first trial is at most this (mm) for every
+    marker, the candidates after it (``CANDIDATES`` lists the cheap ones first) are not tried, as
+    long as it stays that good in every trial; where it does not, they are tried on every trial.
     ``rule_out``: from the ``RULE_OUT_AFTER``-th trial on, candidates whose score (``pooled``
     calibrated mean error so far) exceeds ``rule_out`` times the best for every marker skip the later
     trials (see ``RULE_OUT``); validation stops when one candidate is left.
     """
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
-    notes = []
-    active = list(names)
-    for k, trial in enumerate(trials):
-        if k > 0 and len(active) == 1:
+    notes: list[str] = []
+    made = [_trial_take(take, trial, list(event.markers), pattern) for trial in trials]
+
+    def run(name: str, k: int) -> bool:
+        """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
+        trial_take, trial_event, truth = made[k]
+        got, why = _run(name, trial_take, trial_event, prior, options)
+        err = np.full(pattern.shape, np.inf)
+        if got is not None:
+            err = np.linalg.norm(got - truth, axis=2)
+            err[np.isnan(err)] = np.inf
+        elif why and f"{name}: {why}" not in notes:
+            notes.append(f"{name}: {why}")
+        err[~pattern] = np.nan
+        errors[name][k] = err
+        return good_enough is not None and bool((_marker_scores(errors[name][k:k + 1]) <= good_enough).all())
+
+    active, skipped, good = list(names), [], None
+    for k in range(len(trials)):
+        if k > 0 and len(active) == 1 and not skipped:
             break
-        trial_take, trial_event, truth = _trial_take(take, trial, list(event.markers), pattern)
         for c, name in enumerate(active):
-            got, why = _run(name, trial_take, trial_event, prior, options)
-            err = np.full(pattern.shape, np.inf)
-            if got is not None:
-                err = np.linalg.norm(got - truth, axis=2)
-                err[np.isnan(err)] = np.inf
-            elif why and f"{name}: {why}" not in notes:
-                notes.append(f"{name}: {why}")
-            err[~pattern] = np.nan
-            errors[name][k] = err
-            if k == 0 and good_enough is not None and c + 1 < len(active) and \
-                    (_marker_scores(errors[name][:1]) <= good_enough).all():
-                notes.append(f"{name} within {good_enough:g} mm in the first trial: "
-                             f"{', '.join(active[c + 1:])} not tried")
-                active = active[:c + 1]
+            if run(name, k) and k == 0 and c + 1 < len(active):
+                good, skipped, active = name, active[c + 1:], active[:c + 1]
                 break
-        if rule_out is not None and k + 1 >= RULE_OUT_AFTER:
+        if skipped and not np.all(_marker_scores(errors[good][k:k + 1]) <= good_enough):
+            for name in skipped:  # the cheap candidate was not good here: try the others everywhere
+                for earlier in range(k + 1):
+                    run(name, earlier)
+            active, skipped = active + skipped, []
+        if rule_out is not None and k + 1 >= RULE_OUT_AFTER and not skipped:
             active = _survivors(errors, active, rule_out)
+    if skipped:
+        notes.append(f"{good} within {good_enough:g} mm in every trial: {', '.join(skipped)} not tried")
     return errors, notes
 
 
