@@ -12,18 +12,24 @@ import functools
 from contextlib import nullcontext
 
 try:
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import ThreadpoolController
 except ImportError:  # pragma: no cover - a Blender install without the bundled wheel still fills
-    threadpool_limits = None
+    ThreadpoolController = None
 
 BLAS_THREADS = 1
+_controllers: list = []  # one ThreadpoolController: finding the loaded libraries costs ~25 ms a time
 
 
 def limit_blas(threads: int = BLAS_THREADS):
-    """A context manager limiting BLAS to ``threads`` threads (does nothing without threadpoolctl)."""
-    if threadpool_limits is None:
+    """A context manager limiting BLAS to ``threads`` threads (does nothing without threadpoolctl).
+
+    The libraries are looked up once, at the first fill (numpy's and scipy's BLAS are loaded by then:
+    ``core`` imports both)."""
+    if ThreadpoolController is None:
         return nullcontext()
-    return threadpool_limits(limits=threads, user_api="blas")
+    if not _controllers:
+        _controllers.append(ThreadpoolController())
+    return _controllers[0].limit(limits=threads, user_api="blas")
 
 
 def blas_limited(function):
