@@ -75,7 +75,7 @@ def lay_masks(take, masks: list[dict[str, np.ndarray]]):
 def run_long(args) -> int:
     from ..c3d_io import read_c3d
     from ..evaluate import restrict
-    from ..fill import fill
+    from ..fill import EVENT_OVERLAP, fill
     from ..gaps import find_gaps, group_events
     from ..markerset import CMU41
 
@@ -93,7 +93,7 @@ def run_long(args) -> int:
     complete = tile_takes(takes, int(round(args.minutes * 60 * rate)))
     gapped = lay_masks(complete, masks)
     gaps = find_gaps(gapped.missing)
-    events = group_events(gaps)
+    events = group_events(gaps, min_overlap=EVENT_OVERLAP)  # as fill groups them
     mgs = gapped.missing.sum() / rate
     print(f"take: {gapped.n_frames} frames x {gapped.n_markers} markers at {rate:g} Hz "
           f"({gapped.duration / 60:.1f} min) tiled from {len(files)} c3d41 takes; {len(gaps)} gaps in "
