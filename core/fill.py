@@ -18,9 +18,15 @@ An option no method of the call knows is an error, raised before any work.
 """
 from __future__ import annotations
 
+import itertools
 import math
+import os
+import threading
 import time
-from dataclasses import dataclass, field, fields
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -29,6 +35,7 @@ from .confidence import default_confidence, event_confidence
 from .gaps import Gap, GapEvent, find_gaps, group_events
 from .plausible import allowed, confidence_factor, partner_counts, project, range_excess, seconds_to_data
 from .take import Take
+from .threads import blas_limited
 
 __all__ = ["CannotFill", "EventFill", "FillResult", "GapReport", "METHODS", "Method", "default_confidence",
            "fill", "register_method"]
@@ -64,15 +71,21 @@ class Method:
         ``options`` (a frozen dataclass); without an options class, ``function(take, event, prior)``.
     delegates: the method runs other methods (``auto``): it also accepts their options and hands
         each of them the ones it knows (``for_method``), in ``options.passed``.
+    prepare: ``prepare(take, events, options)`` -> one options instance per event, called once per
+        ``fill`` before any event (``auto`` plans which events share a validation); options fields
+        with ``init=False`` hold such per-call state and are never user options.
     """
 
     name: str
     function: Callable[..., EventFill]
     options: type | None = None
     delegates: bool = False
+    prepare: Callable[..., Any] | None = None
 
     def own_options(self) -> frozenset[str]:
-        return frozenset(f.name for f in fields(self.options) if f.name != "passed") if self.options else frozenset()
+        if not self.options:
+            return frozenset()
+        return frozenset(f.name for f in fields(self.options) if f.name != "passed" and f.init)
 
     def known_options(self) -> frozenset[str]:
         """Option names this method accepts (for ``auto``, also those of every other method)."""
@@ -113,10 +126,11 @@ def for_method(name: str, options: dict) -> dict:
 METHODS: dict[str, Method] = {}
 
 
-def register_method(name: str, options: type | None = None, delegates: bool = False) -> Callable:
+def register_method(name: str, options: type | None = None, delegates: bool = False,
+                    prepare: Callable[..., Any] | None = None) -> Callable:
     """Decorator registering ``function`` as fill method ``name`` with its options dataclass."""
     def decorate(function: Callable[..., EventFill]) -> Callable[..., EventFill]:
-        METHODS[name] = Method(name, function, options, delegates)
+        METHODS[name] = Method(name, function, options, delegates, prepare)
         return function
 
     return decorate
@@ -168,7 +182,14 @@ LOW_CONFIDENCE = 0.3
 EVENT_OVERLAP = 0.5
 BREAK_MM = 10.0  # filled samples still this far outside a rigid-pair range after the projection stay missing  # gaps share an event when they overlap by half the longer one (``group_events``)
 
+# Seconds of take each side of a gap event that its method sees. A method's cost per event grows with
+# the take (PCA training frames, the data-driven fill's own-take prior, auto's trial takes), so on long
+# takes the cost would grow with the square of the length; 60 s keeps every take of up to 2 minutes,
+# and so every c3d41 take of the evaluation, whole.
+CONTEXT_SECONDS = 60.0
 
+
+@blas_limited  # one BLAS thread per fill: see core.threads
 def fill(
     take: Take,
     gaps: list[Gap] | None = None,
@@ -178,6 +199,8 @@ def fill(
     progress: Callable[[int, int], bool] | None = None,
     time_limit: float | None = DEFAULT_TIME_LIMIT,
     min_confidence: float | None = None,
+    workers: int | None = None,
+    context: float | None = CONTEXT_SECONDS,
     **options,
 ) -> FillResult:
     """Fill ``gaps`` (default: every gap of the take) with ``method``.
@@ -195,6 +218,10 @@ def fill(
     time_limit: seconds; events started after it get the cheap ``LATE_METHODS`` (noted in the
         reports and ``FillResult.notes``). None: no limit.
     min_confidence: gaps whose mean confidence is below it stay unfilled (with the numbers).
+    workers: gap events filled at once on a thread pool (default ``default_workers()``: all cores
+        but one); the result is identical to ``workers=1`` (see ``_answers``).
+    context: seconds of take each side of an event that its method sees (None: the whole take);
+        bounds the cost per event on long takes (see ``CONTEXT_SECONDS``).
     options: the method's options (see its options class); unknown ones raise ValueError.
     """
     if method not in METHODS:
@@ -205,6 +232,11 @@ def fill(
         raise ValueError(f"time limit must be a non-negative number of seconds, got {time_limit!r}")
     if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
         raise ValueError(f"min confidence must be between 0 and 1, got {min_confidence!r}")
+    workers = default_workers() if workers is None else workers
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
+    if context is not None and not context > 0:
+        raise ValueError(f"context must be a positive number of seconds or None, got {context!r}")
     spec = METHODS[method]
     parsed = spec.parse(options)
     canvas = Canvas(take, method)
@@ -214,27 +246,113 @@ def fill(
         if max_gap is not None and gap.length > max_gap * take.rate:
             canvas.skip(gap, f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)")
     events = group_events(canvas.plan(gaps), min_overlap=EVENT_OVERLAP)
-    notes: list[str] = []
-    began = time.perf_counter()
-    for done, event in enumerate(events):
-        if progress is not None and progress(done, len(events)) is False:
-            for rest in events[done:]:
-                canvas.record(rest, None, 0.0, "cancelled")
-            break
-        late = time_limit is not None and time.perf_counter() - began > time_limit
-        if late and not notes:
-            notes.append(f"time limit of {time_limit:g} s reached after {done} of {len(events)} events: "
-                         f"the rest filled with {' then '.join(LATE_METHODS)}")
-        tic = time.perf_counter()
-        view, shifted = canvas.view(event)
-        answer, reason = _late_answer(view, shifted) if late else _answer(spec, view, shifted, prior, parsed)
-        if late and answer is not None:
-            answer.info["note"] = notes[0]
-        canvas.record(event, answer, time.perf_counter() - tic, reason)
-    else:
-        if progress is not None:
-            progress(len(events), len(events))
+    per_event = spec.prepare(take, events, parsed) if spec.prepare is not None else [parsed] * len(events)
+    clock = _Clock(time_limit, len(events))
+    frames = None if context is None else int(math.ceil(context * take.rate))
+    answers = _answers(spec, canvas, events, prior, per_event, workers, frames, clock)
+    try:
+        for done, event in enumerate(events):
+            if progress is not None and progress(done, len(events)) is False:
+                answers.close()  # cancels the events not started
+                for rest in events[done:]:
+                    canvas.record(rest, None, 0.0, "cancelled")
+                break
+            answer, reason, seconds = next(answers)
+            canvas.record(event, answer, seconds, reason)
+        else:
+            if progress is not None:
+                progress(len(events), len(events))
+    finally:
+        answers.close()
+    notes = clock.notes
     return FillResult(*canvas.finish(min_confidence), notes=notes)
+
+
+def default_workers() -> int:
+    """All cores this process may use but one (at least 1)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, cores - 1)
+
+
+class _Clock:
+    """The time limit of one ``fill``: whether an event starting now is late, and the note saying so."""
+
+    def __init__(self, time_limit: float | None, total: int):
+        self.time_limit, self.total = time_limit, total
+        self.began = time.perf_counter()
+        self.notes: list[str] = []
+        self._lock = threading.Lock()  # events may start on several threads
+
+    def late(self, index: int) -> bool:
+        if self.time_limit is None or time.perf_counter() - self.began <= self.time_limit:
+            return False
+        with self._lock:
+            if not self.notes:
+                self.notes.append(f"time limit of {self.time_limit:g} s reached after {index} of {self.total} "
+                                  f"events: the rest filled with {' then '.join(LATE_METHODS)}")
+        return True
+
+
+def _solve_event(spec: Method, canvas: "Canvas", event: GapEvent, prior, parsed, frames: int | None,
+                 clock: _Clock, index: int) -> tuple[EventFill | None, str, float]:
+    """(answer or None, reason, seconds) for one event, on the take cropped to ``frames`` around it."""
+    tic = time.perf_counter()
+    late = clock.late(index)
+    view, shifted = local_view(*canvas.view(event), frames)
+    answer, reason = _late_answer(view, shifted) if late else _answer(spec, view, shifted, prior, parsed)
+    if late and answer is not None:
+        answer.info["note"] = clock.notes[0]
+    return answer, reason, time.perf_counter() - tic
+
+
+def _answers(spec: Method, canvas: "Canvas", events: list[GapEvent], prior, per_event: list, workers: int,
+             frames: int | None, clock: _Clock) -> Iterator[tuple[EventFill | None, str, float]]:
+    """Each event's ``_solve_event`` result, in event order.
+
+    With ``workers`` > 1 the events run on a thread pool (numpy and scipy release the GIL), at most
+    ``2 * workers`` ahead of the one consumed. Every method sees the original take, never another
+    event's fill, so the answers, recorded in event order, are the serial ones bit for bit (unless
+    the time limit is reached, which depends on timing anyway). Closing the generator cancels the
+    events not started.
+    """
+    def job(i: int):
+        return _solve_event(spec, canvas, events[i], prior, per_event[i], frames, clock, i)
+
+    if workers == 1 or len(events) < 2:
+        for i in range(len(events)):
+            yield job(i)
+        return
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="fill")
+    pending: deque = deque()
+    upcoming = iter(range(len(events)))
+    try:
+        for i in itertools.islice(upcoming, 2 * workers):
+            pending.append(pool.submit(job, i))
+        while pending:
+            result = pending.popleft().result()
+            for i in itertools.islice(upcoming, 1):
+                pending.append(pool.submit(job, i))
+            yield result
+    finally:
+        for future in pending:
+            future.cancel()
+        pool.shutdown(wait=True)
+
+
+def local_view(take: Take, event: GapEvent, frames: int | None) -> tuple[Take, GapEvent]:
+    """The take cropped to ``frames`` samples each side of the event (a view, not a copy) and the event
+    in its frame numbers; the take itself when the crop would keep all of it. Edge gaps stay edge
+    gaps: the crop only ends early where the take goes on beyond ``frames`` of data."""
+    lo = 0 if frames is None else max(0, event.start - frames)
+    hi = take.n_frames if frames is None else min(take.n_frames, event.stop + frames)
+    if lo == 0 and hi == take.n_frames:
+        return take, event
+    local = take.with_positions(take.positions[lo:hi], same_segments=True)
+    gaps = tuple(replace(g, start=g.start - lo, stop=g.stop - lo, take_frames=hi - lo) for g in event.gaps)
+    return local, GapEvent(gaps)
 
 
 def _answer(spec: Method, take: Take, event: GapEvent, prior, parsed) -> tuple[EventFill | None, str]:

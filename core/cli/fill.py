@@ -41,6 +41,8 @@ def add_parser(subparsers) -> None:
                              "cache from 'prior build' (repeatable)")
     parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="gap events filled at once (default: all cores but one); same result for any N")
     parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
                         help="leave gaps whose mean confidence is below X (0-1) unfilled")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
@@ -59,6 +61,10 @@ def fill_options(args) -> dict:
         options["prior"] = prior_from_paths(args.prior)
     if getattr(args, "solver", None):
         options["solver"] = args.solver
+    if getattr(args, "workers", None) is not None:
+        if args.workers < 1:
+            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+        options["workers"] = args.workers
     return options
 
 

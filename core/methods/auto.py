@@ -44,11 +44,14 @@ mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import threading
+from concurrent.futures import Future
+from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
-from ..arrays import window_starts
+from ..arrays import statistics_from, window_starts
 from ..confidence import event_confidence
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import GapEvent, find_gaps, group_events
@@ -74,6 +77,19 @@ CALIBRATION = {"datadriven": 0.65}
 MODES = ("blend", "marker", "event")
 # blend weights error ** -BLEND_POWER: the clearly best candidate dominates, close ones share.
 BLEND_POWER = 4.0
+# Candidates whose validation error is above RULE_OUT x the best one's for every marker skip the later
+# trials and the event (their blend weight would be below RULE_OUT ** -BLEND_POWER = 0.4 % of the
+# best's); when one candidate is left, validation stops. Judged from RULE_OUT_AFTER trials: after one,
+# errors of 0.5 s trials are too noisy (c3d41 --quick, 85_02 right leg 0.5 s: spline ruled out,
+# auto 1.54 -> 3.69 cm).
+RULE_OUT = 4.0
+RULE_OUT_AFTER = 2
+# mm: a candidate this close to the hidden truth in every trial (every marker) ends the search for a
+# better one: the candidates after it in CANDIDATES (the costlier ones) are not tried. About the noise
+# of optical markers; gaps of a few samples (squat.c3d: 16 of its 28 events are 1-3 frames) then cost
+# the interpolators only. Judged on the first trial alone it picked linear for a foot marker that was
+# still in that trial but not in the gap (c3d41 --quick 30 Hz, 85_02 RMT5 0.5 s: 0.38 -> 9.6 cm).
+GOOD_ENOUGH_MM = 1.0
 # Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
 # distance ranges on the event: validation error and plausibility together.
 PLAUSIBILITY_WEIGHT = 1.0
@@ -130,39 +146,84 @@ def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[
     return np.asarray(answer.positions, dtype=np.float64), ""
 
 
-def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
-             options: dict) -> tuple[dict[str, np.ndarray], list[str]]:
-    """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
-    elsewhere, inf where the candidate left a hidden sample unfilled); and notes on failures."""
-    markers = list(event.markers)
+def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarray):
+    """The take cropped to the trial with the pattern hidden at it, the trial's event, and the truth."""
     span = pattern.shape[0]
+    positions = take.positions[trial.lo:trial.hi].copy()
+    a = trial.start - trial.lo
+    truth = positions[a:a + span][:, markers].copy()
+    hidden = np.zeros(positions.shape[:2], dtype=bool)
+    hidden[a:a + span, markers] = pattern
+    positions[hidden] = np.nan
+    trial_take = take.with_positions(positions, same_segments=True)
+    if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
+        statistics_from(trial_take, take)
+    # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
+    return trial_take, group_events(find_gaps(hidden))[0], truth
+
+
+def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
+             options: dict, rule_out: float | None = None, good_enough: float | None = None
+             ) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
+    elsewhere and in trials it did not run, inf where it left a hidden sample unfilled); and notes.
+
+    ``good_enough``: once a candidate's mean error in the first trial is at most this (mm) for every
+    marker, the candidates after it (``CANDIDATES`` lists the cheap ones first) are not tried, as
+    long as it stays that good in every trial; where it does not, they are tried on every trial.
+    ``rule_out``: from the ``RULE_OUT_AFTER``-th trial on, candidates whose score (``pooled``
+    calibrated mean error so far) exceeds ``rule_out`` times the best for every marker skip the later
+    trials (see ``RULE_OUT``); validation stops when one candidate is left.
+    """
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
-    notes = []
-    for k, trial in enumerate(trials):
-        positions = take.positions[trial.lo:trial.hi].copy()
-        a = trial.start - trial.lo
-        truth = positions[a:a + span][:, markers].copy()
-        hidden = np.zeros(positions.shape[:2], dtype=bool)
-        hidden[a:a + span, markers] = pattern
-        positions[hidden] = np.nan
-        trial_take = take.with_positions(positions, same_segments=True)
-        # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
-        trial_event = group_events(find_gaps(hidden))[0]
-        for name in names:
-            got, why = _run(name, trial_take, trial_event, prior, options)
-            err = np.full(pattern.shape, np.inf)
-            if got is not None:
-                err = np.linalg.norm(got - truth, axis=2)
-                err[np.isnan(err)] = np.inf
-            elif why and f"{name}: {why}" not in notes:
-                notes.append(f"{name}: {why}")
-            err[~pattern] = np.nan
-            errors[name][k] = err
+    notes: list[str] = []
+    made = [_trial_take(take, trial, list(event.markers), pattern) for trial in trials]
+
+    def run(name: str, k: int) -> bool:
+        """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
+        trial_take, trial_event, truth = made[k]
+        got, why = _run(name, trial_take, trial_event, prior, options)
+        err = np.full(pattern.shape, np.inf)
+        if got is not None:
+            err = np.linalg.norm(got - truth, axis=2)
+            err[np.isnan(err)] = np.inf
+        elif why and f"{name}: {why}" not in notes:
+            notes.append(f"{name}: {why}")
+        err[~pattern] = np.nan
+        errors[name][k] = err
+        return good_enough is not None and bool((_marker_scores(errors[name][k:k + 1]) <= good_enough).all())
+
+    active, skipped, good = list(names), [], None
+    for k in range(len(trials)):
+        if k > 0 and len(active) == 1 and not skipped:
+            break
+        for c, name in enumerate(active):
+            if run(name, k) and k == 0 and c + 1 < len(active):
+                good, skipped, active = name, active[c + 1:], active[:c + 1]
+                break
+        if skipped and not np.all(_marker_scores(errors[good][k:k + 1]) <= good_enough):
+            for name in skipped:  # the cheap candidate was not good here: try the others everywhere
+                for earlier in range(k + 1):
+                    run(name, earlier)
+            active, skipped = active + skipped, []
+        if rule_out is not None and k + 1 >= RULE_OUT_AFTER and not skipped:
+            active = _survivors(errors, active, rule_out)
+    if skipped:
+        notes.append(f"{good} within {good_enough:g} mm in every trial: {', '.join(skipped)} not tried")
     return errors, notes
 
 
+def _survivors(errors: dict[str, np.ndarray], names: list[str], rule_out: float) -> list[str]:
+    """The candidates within ``rule_out`` times the best score for at least one marker."""
+    calibration = np.array([CALIBRATION.get(n, 1.0) for n in names])[:, None]
+    scores = pooled(np.array([_marker_scores(errors[n]) for n in names]) * calibration)
+    best = scores.min(axis=0)
+    keep = (scores <= rule_out * np.maximum(best, 1e-6)).any(axis=1) & np.isfinite(scores).any(axis=1)
+    return [n for n, k in zip(names, keep) if k] or list(names)
+
+
 def _marker_scores(errors: np.ndarray) -> np.ndarray:
-    """Mean error per marker over trials and hidden samples (inf if any sample was unfilled)."""
+    """Mean error per marker over the trials run and hidden samples (inf if any sample was unfilled)."""
     scores = []
     for j in range(errors.shape[2]):
         values = errors[:, :, j][~np.isnan(errors[:, :, j])]
@@ -216,7 +277,10 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
             short //= 2
     errors: dict[str, np.ndarray] = {}
     if found:
-        errors, failures = validate(take, event, names, found, trial_pattern, prior, options)
+        # Shortened trials rank by the fixed order, not by error: there only failures rule out.
+        matched = trial_pattern is pattern
+        errors, failures = validate(take, event, names, found, trial_pattern, prior, options,
+                                    RULE_OUT if matched else None, GOOD_ENOUGH_MM if matched else None)
         notes += failures
     else:
         notes.append("no window for validation; fallback order "
@@ -258,15 +322,15 @@ def rank(names: list[str], scores: np.ndarray, mode: str = "marker",
 
 
 def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: list[list[int]], answer,
-            mode: str = "blend", power: float = BLEND_POWER, top: int | None = None
-            ) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
+            mode: str = "blend", power: float = BLEND_POWER, top: int | None = None,
+            rule_out: float | None = RULE_OUT) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
     """The event's positions (frames, markers, 3) from the candidates' answers (``answer(name)`` ->
     array or None), the candidate index that filled each sample (-1 where none did; for a blend,
     its best candidate) and per marker the blend weights {candidate: weight}.
 
     Each marker takes its best candidate's values (``blend``: the mean of the ``top`` best validated
-    candidates weighted by error ** -power), then any samples still missing from the next candidates
-    in its ranking.
+    candidates weighted by error ** -power, leaving out those above ``rule_out`` times the best
+    error, which are not run), then any samples still missing from the next candidates in its ranking.
     """
     n_markers = pattern.shape[1]
     out = np.full(pattern.shape + (3,), np.nan)
@@ -275,6 +339,8 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
     for j in range(n_markers):
         if mode == "blend" and np.isfinite(scores[:, j]).any():
             usable = [c for c in ranking[j] if np.isfinite(scores[c, j])][:top]
+            if rule_out is not None:
+                usable = [c for c in usable if scores[c, j] <= rule_out * max(scores[usable[0], j], 1e-6)]
             stack = [(max(scores[c, j], 1e-6) ** -power, answer(names[c])) for c in usable]
             stack = [(w, a[:, j]) for w, a in stack if a is not None]
             if stack:
@@ -310,22 +376,81 @@ class AutoOptions:
     trials: int = TRIALS
     mode: str = "blend"
     confidence_scale: float = CONFIDENCE_SCALE_MM
+    share_trials: bool = True
     passed: dict = field(default_factory=dict)
+    shared: "SharedValidations | None" = field(default=None, init=False, compare=False, repr=False)
+    event_index: int = field(default=-1, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"unknown auto mode {self.mode!r}; known: {', '.join(MODES)}")
 
 
-@register_method("auto", AutoOptions, delegates=True)
+def _pattern_key(event: GapEvent) -> tuple:
+    """What a validation depends on besides the take: markers, gap pattern, which edges it touches."""
+    mask = event.mask()
+    gaps = event.gaps
+    return (event.markers, mask.shape, np.packbits(mask).tobytes(),
+            any(g.at_start for g in gaps), any(g.at_end for g in gaps))
+
+
+class SharedValidations:
+    """One validation per gap pattern for the events of one ``fill`` call.
+
+    Events with the same markers and gap pattern (squat.c3d: 28 events, 15 patterns; a long take
+    with recurring occlusions far fewer) use the validation of the first of them in event order,
+    measured in its neighbourhood. Per-call state, thread-safe: with events on a thread pool a later
+    event waits for its pattern's first event (started before it), so the result is the serial one.
+    """
+
+    def __init__(self, events: list[GapEvent]):
+        self.keys = [_pattern_key(event) for event in events]
+        self.owner: dict[tuple, int] = {}  # pattern -> index of its first event
+        for index, key in enumerate(self.keys):
+            self.owner.setdefault(key, index)
+        self._results: dict[tuple, Future] = {key: Future() for key in self.owner}
+
+    def validation(self, index: int, compute: Callable[[], "Validation"]) -> "Validation":
+        key = self.keys[index]
+        owner, future = self.owner[key], self._results[key]
+        if index != owner:
+            shared = future.result()
+            return replace(shared, notes=shared.notes + [f"validation shared with event {owner + 1} of the fill"])
+        try:
+            result = compute()
+        except BaseException as error:
+            future.set_exception(error)
+            raise
+        future.set_result(result)
+        return result
+
+
+def plan_validations(take: Take, events: list[GapEvent], opts: AutoOptions) -> list[AutoOptions]:
+    """Per event of one ``fill`` call, its ``AutoOptions``: with ``share_trials``, all holding one
+    ``SharedValidations`` and the event's index."""
+    shared = SharedValidations(events) if opts.share_trials else None
+    planned = []
+    for index in range(len(events)):
+        one = replace(opts)
+        object.__setattr__(one, "shared", shared)
+        object.__setattr__(one, "event_index", index)
+        planned.append(one)
+    return planned
+
+
+@register_method("auto", AutoOptions, delegates=True, prepare=plan_validations)
 def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
     names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
     pattern = event.mask()
-    check = self_validate(take, event, names, opts.trials, prior, opts.passed)
-    notes = check.notes
+    if opts.shared is not None and opts.event_index >= 0:
+        check = opts.shared.validation(opts.event_index,
+                                       lambda: self_validate(take, event, names, opts.trials, prior, opts.passed))
+    else:
+        check = self_validate(take, event, names, opts.trials, prior, opts.passed)
+    notes = list(check.notes)  # the validation may be shared with other events: never changed here
     answers = Answers(take, event, prior, opts.passed, notes)
     scores = check.scores()
     if opts.mode == "blend":
@@ -370,9 +495,15 @@ class Answers:
         return self.done[name]
 
 
-def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.ndarray, answers) -> np.ndarray:
+def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.ndarray, answers,
+                   rule_out: float | None = RULE_OUT) -> np.ndarray:
     """(candidates, markers): the mean excess (mm) of each validated candidate's fill over the take's
-    rigid-pair distance ranges (``core.segments``) on the event; 0 where not validated."""
+    rigid-pair distance ranges (``core.segments``) on the event; 0 where not validated.
+
+    With ``rule_out``, candidates are taken best score first, and one whose score is above
+    ``rule_out`` times the lowest score plus excess so far for every marker is not run (0 kept):
+    excess only adds, so ``combine`` would leave it out anyway.
+    """
     out = np.zeros(scores.shape)
     segments = take.segments
     markers = list(event.markers)
@@ -380,13 +511,20 @@ def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.nda
         return out
     window = take.positions[event.start:event.stop]
     pattern = event.mask()
-    for c, name in enumerate(names):
-        if not np.isfinite(scores[c]).any() or answers(name) is None:
+    bound = np.full(scores.shape[1], np.inf)  # per marker, the lowest score + excess so far
+    for c in np.argsort(np.where(np.isfinite(scores), scores, np.inf).min(axis=1), kind="stable"):
+        name = names[c]
+        if not np.isfinite(scores[c]).any():
+            continue
+        if rule_out is not None and (scores[c] > rule_out * np.maximum(bound, 1e-6)).all():
+            continue
+        if answers(name) is None:
             continue
         z = window.copy()
         z[:, markers] = np.where(pattern[..., None], answers(name), z[:, markers])
         over = range_excess(z, segments, markers)[:, markers]
         out[c] = np.where(pattern, over, 0.0).sum(axis=0) / np.maximum(pattern.sum(axis=0), 1)
+        bound = np.fmin(bound, np.where(np.isfinite(scores[c]), scores[c] + PLAUSIBILITY_WEIGHT * out[c], np.inf))
     return out
 
 
