@@ -44,7 +44,6 @@ mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker
 """
 from __future__ import annotations
 
-import threading
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from typing import Callable
