@@ -36,8 +36,9 @@ def test_round_trip_keeps_parameters_analogs_and_observed_points(tmp_path, metho
     assert main(["fill", str(source), "-o", str(out), "--method", method, "--report", str(report)]) == 0
     a, b = ezc3d.c3d(str(source)), ezc3d.c3d(str(out))
     pa, pb = _parameters(a), _parameters(b)
-    assert pa.keys() == pb.keys()
-    for key in pa:
+    # the only addition: the add-on's record of what it filled
+    assert {group for group, _ in pb.keys() - pa.keys()} <= {"MOCAP_GAPFILL"} and pa.keys() <= pb.keys()
+    for key in pa.keys() - {("POINT", "DATA_START")}:  # the data block moves when the section grows
         assert np.array_equal(pa[key], pb[key]), key
     assert a["data"]["analogs"].shape[1] > 0
     assert np.array_equal(a["data"]["analogs"], b["data"]["analogs"])
@@ -121,3 +122,25 @@ def test_report_in_a_missing_folder_fails_before_writing_the_output(tmp_path, ca
     err = capsys.readouterr().err
     assert "r.json" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_filled_samples_are_marked_in_the_output_with_method_and_confidence(tmp_path):
+    """The output says which samples were calculated: residual 0 on exactly the filled samples
+    (read with ezc3d) and the filled ranges, with their method, back through read_c3d."""
+    from core import read_c3d
+
+    source = _need(DATA / "real_gaps" / "Walking_Hybrid_1_1.c3d")
+    out = tmp_path / "out.c3d"
+    assert main(["fill", str(source), "-o", str(out), "--method", "spline"]) == 0
+    before, after = read_c3d(source), read_c3d(out)
+    filled = before.missing & ~after.missing
+    assert filled.any()
+    # the source's own calculated samples (residual 0 among measured ones) stay marked
+    np.testing.assert_array_equal(after.generated, before.generated | filled)
+    known = {(r.marker, r.start, r.stop) for r in before.filled}
+    new = [r for r in after.filled if (r.marker, r.start, r.stop) not in known]
+    assert new and {r.method for r in new} == {"spline"}
+    assert all(0.0 <= r.confidence <= 1.0 for r in new)
+    assert sum(r.stop - r.start for r in new) == filled.sum()
+    residuals = np.asarray(ezc3d.c3d(str(out))["data"]["meta_points"]["residuals"][0]).T
+    np.testing.assert_array_equal(residuals[:, :before.n_markers] == 0, before.generated | filled)

@@ -15,6 +15,8 @@ import stat
 import sys
 import tempfile
 
+import numpy as np
+
 DEFAULT_METHOD = "auto"
 
 
@@ -132,6 +134,22 @@ def report_rows(take, result) -> list[dict]:
     } for r in result.reports]
 
 
+def fill_ranges(take, result) -> tuple:
+    """The samples ``result`` filled as ``FilledRange``s: one per run of filled samples inside each
+    gap, with the gap's method and the run's mean confidence (what ``write_c3d`` stores in the file)."""
+    from ..take import FilledRange
+
+    ranges = []
+    for report in result.reports:
+        column = take.labels.index(report.marker)
+        done = result.filled[report.start:report.stop, column]
+        edges = np.flatnonzero(np.diff(np.r_[0, done.astype(np.int8), 0]))
+        for start, stop in zip(edges[::2] + report.start, edges[1::2] + report.start):
+            confidence = float(result.confidence[start:stop, column].mean())
+            ranges.append(FilledRange(report.marker, int(start), int(stop), report.method, confidence))
+    return tuple(ranges)
+
+
 def fill_file(source: str, output: str, *, method: str, prior=None, max_gap: float | None = None,
               overwrite: bool = False, options: dict | None = None) -> dict:
     """Read ``source``, fill it, write ``output`` (atomically); the report payload (``notes`` included).
@@ -144,10 +162,12 @@ def fill_file(source: str, output: str, *, method: str, prior=None, max_gap: flo
     take = read_c3d(source)
     prior, note = usable_prior(prior, take, source)
     result = fill(take, method=method, prior=prior, max_gap=max_gap, **(options or {}))
-    write_c3d(take.with_positions(result.positions), output, overwrite=overwrite, template=source)
+    filled = take.filled + fill_ranges(take, result)
+    written = write_c3d(take.with_positions(result.positions, filled=filled), output, overwrite=overwrite,
+                        template=source)
     return {"file": source, "output": output, "method": method, "max_gap": max_gap,
             "rate": take.rate, "first_frame": take.first_frame, "prior_used": prior is not None,
-            "notes": [note] if note else [],
+            "notes": ([note] if note else []) + list(result.notes) + written,
             "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
             "gaps": report_rows(take, result),
             "summary": {"gaps": len(result.reports), "filled_gaps": result.n_filled_gaps,
