@@ -13,7 +13,7 @@ so that it reaches the banded solver's minimum. It also handles the non-quadrati
 """
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -123,17 +123,29 @@ def coarsen(problem: Problem, stride: int, velocity: np.ndarray, acceleration: n
                    pose_weight=None if problem.pose_weight is None else problem.pose_weight[s])
 
 
+@dataclass(frozen=True)
+class Descent:
+    """Stopping rules of the gradient descent: relative improvement below ``level_tol`` ends a
+    coarse level and below ``tol`` the finest; ``schedule`` is the fraction of unknown frames
+    updated per step (None: all)."""
+
+    level_tol: float = 0.01
+    tol: float = 1e-9
+    max_iter: int = 5000
+    schedule: float | None = 0.25
+
+
 def solve_gradient(problem: Problem, coarse_targets: Callable[[int], tuple[np.ndarray, np.ndarray]] | None = None,
-                   levels: int = 3, level_tol: float = 0.01, tol: float = 1e-9, max_iter: int = 5000,
-                   schedule: float | None = 0.25, x0: np.ndarray | None = None,
+                   levels: int = 3, descent: Descent = Descent(), x0: np.ndarray | None = None,
                    energy_fn=energy, history: list | None = None) -> np.ndarray:
     """The paper's multi-resolution, scheduled gradient descent.
 
     coarse_targets(stride) -> (velocity, acceleration) full-window targets at resolution rate/stride
         (from the prior at that level); None uses the fine targets (no pyramid).
-    levels: resolutions r / 2^i, i < levels. schedule: fraction of unknown frames updated per step
-        (None: all). history: if given, receives the energy after every step (all levels).
+    levels: resolutions r / 2^i, i < levels. history: if given, receives the energy after every
+    step (all levels).
     """
+    level_tol, tol, max_iter, schedule = descent.level_tol, descent.tol, descent.max_iter, descent.schedule
     history = [] if history is None else history
     strides = [2 ** i for i in range(levels - 1, 0, -1)] if coarse_targets is not None else []
     x = None if x0 is None else np.array(x0, dtype=np.float64)
