@@ -17,6 +17,7 @@ import re
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -183,13 +184,24 @@ def run_blender_ext(blender_ext: Path, *args: str) -> None:
         raise BuildError(f"blender_ext.py {args[0]} failed:\n{(proc.stdout + proc.stderr).strip()}")
 
 
-def build(platforms: list[str], pythons: list[str], *, source: Path = ROOT, wheels_dir: Path | None = None,
-          dist: Path | None = None, stage: Path | None = None, update_manifest: bool | None = None,
-          blender_ext: str | None = None, log=print) -> list[Path]:
-    """Download the wheels, build one zip per platform into `dist`; returns the zip paths."""
-    wheels_dir = wheels_dir or source / "wheels"
-    dist = dist or source / "dist"
-    stage = stage or source / "out" / "extension-stage" / "mocap_gapfill"
+@dataclass(frozen=True)
+class BuildPaths:
+    """Where a build reads and writes: the add-on `source`, downloaded `wheels`, the zips' `dist`
+    and the `stage` copy (defaults under `source`: wheels/, dist/, out/extension-stage/)."""
+
+    source: Path = ROOT
+    wheels: Path | None = None
+    dist: Path | None = None
+    stage: Path | None = None
+
+
+def build(platforms: list[str], pythons: list[str], *, paths: BuildPaths = BuildPaths(),
+          update_manifest: bool | None = None, blender_ext: str | None = None, log=print) -> list[Path]:
+    """Download the wheels, build one zip per platform into `paths.dist`; returns the zip paths."""
+    source = paths.source
+    wheels_dir = paths.wheels or source / "wheels"
+    dist = paths.dist or source / "dist"
+    stage = paths.stage or source / "out" / "extension-stage" / "mocap_gapfill"
     unknown = [p for p in platforms if p not in PLATFORMS]
     if unknown:
         raise BuildError(f"unknown platform {', '.join(unknown)} (choose from {', '.join(PLATFORMS)})")
@@ -244,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         build(args.platform or list(PLATFORMS), args.python or list(PYTHONS),
-              wheels_dir=args.wheels, dist=args.dist, blender_ext=args.blender_ext)
+              paths=BuildPaths(wheels=args.wheels, dist=args.dist), blender_ext=args.blender_ext)
     except (BuildError, OSError) as exc:
         print(f"build_extension: {exc}", file=sys.stderr)
         return 1

@@ -62,19 +62,24 @@ def test_manifest_fields():
         assert pattern in m["build"]["paths_exclude_pattern"]
 
 
-def test_only_scipy_is_packed():
+def test_only_scipy_and_threadpoolctl_are_packed():
     # core does its own C3D I/O: ezc3d stays pinned in requirements.txt (the tests' reference reader)
     # but its native wheel must not go into the extension.
-    assert bx.PACKAGES == ("scipy",)
+    assert bx.PACKAGES == ("scipy",) and bx.PURE_PACKAGES == ("threadpoolctl",)
     assert bx.pinned_versions(ROOT / "requirements.txt", ("scipy", "ezc3d"))["ezc3d"], "ezc3d pin for the tests"
     assert list(bx.pinned_versions(ROOT / "requirements.txt")) == ["scipy"]
     names = {Path(w).name.split("-")[0] for w in tomllib.loads(MANIFEST.read_text())["wheels"]}
-    assert names == {"scipy"}, f"packed wheels other than scipy: {sorted(names - {'scipy'})}"
+    assert names == {"scipy", "threadpoolctl"}, f"other packed wheels: {sorted(names - {'scipy', 'threadpoolctl'})}"
 
 
 def test_manifest_lists_one_wheel_per_package_python_and_platform():
-    # What `make extension` downloads: the scipy pinned in requirements.txt, for every Python and platform.
+    # What `make extension` downloads: the scipy pinned in requirements.txt, for every Python and
+    # platform, and one pure-Python threadpoolctl wheel for all of them.
     wheels = tomllib.loads(MANIFEST.read_text())["wheels"]
+    pure = [w for w in wheels if w.endswith("-py3-none-any.whl")]
+    pure_pins = bx.pinned_versions(ROOT / "requirements.txt", bx.PURE_PACKAGES)
+    assert pure == [f"./wheels/{n}-{v}-py3-none-any.whl" for n, v in pure_pins.items()]
+    wheels = [w for w in wheels if w not in pure]
     pins = bx.pinned_versions(ROOT / "requirements.txt")
     assert not any(name.startswith("numpy") for name in wheels), "numpy ships with Blender"
     assert len(wheels) == len(bx.PYTHONS) * len(bx.PLATFORMS) == 8

@@ -72,8 +72,9 @@ def extension_zip(app, tmp_path_factory) -> Path:
     if app.python not in bx.PYTHONS:
         pytest.fail(f"Blender {app.version} runs Python {app.python}; the zip packs wheels for {bx.PYTHONS}")
     tmp = tmp_path_factory.mktemp("extension")
-    (zip_path,) = bx.build(["linux-x64"], [app.python], wheels_dir=ROOT / "wheels", dist=tmp / "dist",
-                           stage=tmp / "stage" / "mocap_gapfill", update_manifest=False, log=lambda *_: None)
+    (zip_path,) = bx.build(["linux-x64"], [app.python], update_manifest=False, log=lambda *_: None,
+                           paths=bx.BuildPaths(wheels=ROOT / "wheels", dist=tmp / "dist",
+                                               stage=tmp / "stage" / "mocap_gapfill"))
     return zip_path
 
 

@@ -57,8 +57,9 @@ def linux_zip(tmp_path_factory) -> Path:
     if bx.importlib.util.find_spec("bpy") is None:
         pytest.skip("the bpy module is not installed")
     tmp = tmp_path_factory.mktemp("extension")
-    (zip_path,) = bx.build(["linux-x64"], [PYTHON], wheels_dir=ROOT / "wheels", dist=tmp / "dist",
-                           stage=tmp / "stage" / "mocap_gapfill", update_manifest=False, log=lambda *_: None)
+    (zip_path,) = bx.build(["linux-x64"], [PYTHON], update_manifest=False, log=lambda *_: None,
+                           paths=bx.BuildPaths(wheels=ROOT / "wheels", dist=tmp / "dist",
+                                               stage=tmp / "stage" / "mocap_gapfill"))
     return zip_path
 
 
