@@ -75,11 +75,13 @@ def _spread(points: np.ndarray) -> float:
 
 
 def choose_donors(take: Take, gap: Gap, count: int = DONORS, max_std: float = MAX_STD,
-                  visible: np.ndarray | None = None) -> list[int]:
-    """Up to ``count`` ranked donors visible throughout the gap, skipping ones collinear with those chosen."""
+                  visible: np.ndarray | None = None, candidates: list[int] | None = None) -> list[int]:
+    """Up to ``count`` ranked donors (or of ``candidates``, in order) visible throughout the gap,
+    skipping ones collinear with those chosen."""
     visible = ~take.missing if visible is None else visible
     chosen: list[int] = []
-    for j in rank_donors(take, gap.marker, max_std):
+    ranked = rank_donors(take, gap.marker, max_std) if candidates is None else [j for j in candidates if j != gap.marker]
+    for j in ranked:
         if not visible[gap.start:gap.stop, j].all():
             continue
         trial = chosen + [j]
@@ -114,14 +116,28 @@ def _carry(take: Take, marker: int, donors: list[int], references: np.ndarray, f
 
 @register_method("rigid")
 def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, max_std: float = MAX_STD,
-               references: int = REFERENCES, **options) -> EventFill:
-    """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
+               references: int = REFERENCES, donor_labels=None, **options) -> EventFill:
+    """Fill each gap from the rigid motion of its donor markers (see module docstring).
+
+    donor_labels: the donors to use, chosen by hand (labels of the take, best first); then only
+    these are tried, all of them at most (the ``donors`` count does not cut them)."""
+    candidates = None
+    if donor_labels is not None:
+        unknown = [label for label in donor_labels if label not in take.labels]
+        if unknown:
+            raise ValueError(f"rigid: donor marker(s) {', '.join(unknown)} are not in the take")
+        candidates = take.indices(donor_labels)
     out = empty_answer(event)
     confidence = np.zeros(out.shape[:2])
     reasons: dict[int, str] = {}
     visible = ~take.missing
     for column, gap in event_gaps(event):
-        chosen = choose_donors(take, gap, max(3, int(donors)), max_std, visible)
+        wanted = max(3, int(donors)) if candidates is None else len(candidates)
+        chosen = choose_donors(take, gap, wanted, max_std, visible, candidates)
+        if len(chosen) < 3 and candidates is not None:
+            reasons[gap.marker] = (f"rigid: only {len(chosen)} of the chosen donor markers are visible throughout "
+                                   "the gap and not in a line (need 3)")
+            continue
         if len(chosen) < 3:
             reasons[gap.marker] = (f"rigid: only {len(chosen)} usable donor marker(s) visible throughout the "
                                    f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
