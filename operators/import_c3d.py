@@ -1,14 +1,23 @@
-"""File > Import > C3D: parse the file with core, then build the take in the scene."""
+"""File > Import > C3D: parse the file with core, then build the take in the scene.
+
+Several files at once (the file browser's multi-selection) give one collection per take. The root
+empty carries the up-axis mapping as its rotation (``core.axes``: detected, or chosen), so the marker
+keys stay in the file's own axes and Export writes them back unchanged.
+"""
 from __future__ import annotations
 
 import os
 
 import bpy
-from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
+from mathutils import Matrix
 
+from ..core import axes
+from ..core.body_parts import body_parts
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
+from ..core.gaps import find_gaps
 from ..scene import gap_list, take_data
 from .guard import guarded, one_line
 
@@ -22,7 +31,20 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
 
     filename_ext = ".c3d"
     filter_glob: StringProperty(default="*.c3d;*.C3D", options={'HIDDEN'})
+    files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={'HIDDEN', 'SKIP_SAVE'})
+    directory: StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'})
 
+    up_axis: EnumProperty(
+        name="Up Axis", default='AUTO',
+        items=(
+            ('AUTO', "Auto", "Detect the vertical from the data: head above feet, the floor level, "
+                             "POINT:Y_SCREEN, the body's spread"),
+            ('X', "X", "The file's +X points up"),
+            ('Y', "Y", "The file's +Y points up (OptiTrack, OpenSim, many game pipelines)"),
+            ('Z', "Z", "The file's +Z points up (Vicon, Qualisys): no rotation"),
+        ),
+        description="Which of the file's axes points up; the take's root empty rotates it to Blender's Z",
+    )
     scale: FloatProperty(
         name="Scale", default=1.0, min=1e-6, soft_max=100.0,
         description="Multiplier after converting the file's units to metres (1 = true size)",
@@ -49,6 +71,7 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
     def draw(self, context):
         layout = self.layout
         layout.use_property_split = True
+        layout.prop(self, "up_axis")
         layout.prop(self, "scale")
         layout.prop(self, "marker_size")
         layout.prop(self, "set_scene")
@@ -59,31 +82,69 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
 
     @guarded
     def execute(self, context):
-        path = self.filepath
-        try:
-            take = read_c3d(path)
-        except (C3DError, MarkerSetError, OSError, ValueError) as error:
-            self.report({'ERROR'}, one_line(error, path))
+        paths = [os.path.join(self.directory, f.name) for f in self.files if f.name] or [self.filepath]
+        roots, problems = [], []
+        for path in paths:
+            root = self._import_one(context, path, problems)
+            if root is not None:
+                roots.append(root)
+        for problem in problems:  # an error only when nothing could be imported
+            self.report({'WARNING'} if roots else {'ERROR'}, problem)
+        if not roots:
             return {'CANCELLED'}
-        if take.n_markers == 0 or take.n_frames == 0:
-            self.report({'ERROR'}, f"{os.path.basename(path)}: no marker data to import")
-            return {'CANCELLED'}
-        name = os.path.splitext(os.path.basename(path))[0]
-        start = None if self.use_file_frames else self.start_frame
-        root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
+        root = roots[-1]
         if self.set_scene:
             set_scene_from_take(context.scene, root)
-        settings = context.scene.mocap_gapfill
-        settings.take = root
+        context.scene.mocap_gapfill.take = root
         for obj in context.view_layer.objects:
             obj.select_set(False)
         if context.view_layer.objects.get(root.name) is not None:
             context.view_layer.objects.active = root
             root.select_set(True)
-        summary = gap_list.refresh(context.scene, root)
-        self.report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at "
-                              f"{take.rate:g} Hz, {summary.n_gaps} gaps ({summary.missing_percent:.1f} % missing)")
+        gap_list.refresh(context.scene, root)
+        if len(paths) > 1:
+            self.report({'INFO'}, f"Imported {len(roots)} of {len(paths)} files, one collection each")
         return {'FINISHED'}
+
+    def _import_one(self, context, path, problems: list):
+        """Build one file's take (its own collection); None, the reason added to ``problems``, when it cannot."""
+        try:
+            take = read_c3d(path)
+        except (C3DError, MarkerSetError, OSError, ValueError) as error:
+            problems.append(one_line(error, path))
+            return None
+        if take.n_markers == 0 or take.n_frames == 0:
+            problems.append(f"{os.path.basename(path)}: no marker data to import")
+            return None
+        name = os.path.splitext(os.path.basename(path))[0]
+        start = None if self.use_file_frames else self.start_frame
+        root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
+        up = up_axis_of(take, path, self.up_axis)
+        set_up_axis(root, up)
+        root["mocap_body_parts"] = body_parts(take.labels, take.positions)
+        n_gaps = len(find_gaps(take.missing))
+        guess = "" if up.sure else " (a guess: set Up Axis if the take lies tilted)"
+        self.report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at "
+                              f"{take.rate:g} Hz, {n_gaps} gaps ({100 * take.missing.mean():.1f} % missing), "
+                              f"up axis {up.axis} from {up.cue}{guess}")
+        return root
+
+
+def up_axis_of(take, path: str, choice: str) -> axes.UpAxis:
+    """The up axis the option gives: detected from the labelled markers for AUTO, else +choice."""
+    if choice != 'AUTO':
+        return axes.UpAxis("+" + choice, "given")
+    keep = ~take.unlabelled
+    labels = [label for label, k in zip(take.labels, keep) if k]
+    return axes.detect_up_axis(take.positions[:, keep], labels, axes.screen_hint(path))
+
+
+def set_up_axis(root, up: axes.UpAxis) -> None:
+    """Rotate the root so the file's up axis is Blender's Z; the markers' keys stay in file axes."""
+    root.rotation_mode = 'XYZ'
+    root.rotation_euler = Matrix(up.rotation.tolist()).to_euler('XYZ')
+    root["mocap_up_axis"] = up.axis
+    root["mocap_up_cue"] = up.cue
 
 
 def set_scene_from_take(scene, root) -> None:

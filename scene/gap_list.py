@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.gaps import find_gaps
-from ..core.markerset import body_part
+from ..core.body_parts import named_part
 from . import take_data
 
 
@@ -41,6 +41,7 @@ def refresh(scene, root) -> Summary:
     rate = float(root["mocap_rate"])
     start = take_data.frame_start(root)
     records = take_data.fill_records(root)
+    parts = take_data.body_parts(root)
     n_filled = 0
     settings.is_refreshing = True  # keep gap_index's update (select + jump) quiet while rebuilding
     try:
@@ -48,7 +49,7 @@ def refresh(scene, root) -> Summary:
             item = items.add()
             label = labels[gap.marker]
             item.marker = label
-            item.body_part = body_part(label) or "other"
+            item.body_part = parts[gap.marker] if parts else named_part(label) or "other"
             item.marker_index = gap.marker
             item.start = gap.start
             item.stop = gap.stop

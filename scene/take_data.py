@@ -308,6 +308,12 @@ def tag_update(root) -> None:
         obj.update_tag(refresh={'OBJECT', 'TIME'})
 
 
+def body_parts(root) -> list[str]:
+    """The body part of every marker, computed on import (``core.body_parts``); [] for older takes."""
+    parts = root.get("mocap_body_parts")
+    return [str(p) for p in parts] if parts is not None and len(parts) == len(root["mocap_labels"]) else []
+
+
 def gap_key(label: str, start: int, stop: int) -> str:
     return f"{label}|{start}|{stop}"
 
