@@ -39,6 +39,10 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
         row.label(text=f"{item.frame_start}-{item.frame_end}")
         row.label(text=f"{item.seconds:.2f} s")
         row.label(text=status_text(item))
+        op = row.operator("mocap_gapfill.fill_gap", text="", icon='MOD_SMOOTH', emboss=False)
+        op.index = index
+        if item.status != 'UNFILLED':
+            row.operator("mocap_gapfill.remove_gap_fill", text="", icon='X', emboss=False).index = index
 
     def draw_filter(self, context, layout):
         row = layout.row(align=True)
@@ -103,6 +107,13 @@ class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
         col.label(text=f"Rate: {float(root['mocap_rate']):g} Hz")
         col.label(text=f"Missing: {settings.observed_missing_percent:.1f} % in the file, "
                        f"{settings.missing_percent:.1f} % now")
+        if root.get("mocap_up_axis"):
+            col.label(text=f"Up axis: file {root['mocap_up_axis']} ({root.get('mocap_up_cue', '')})")
+        row = layout.row(align=True)
+        row.prop(settings, "show_overlay", icon='CURVE_PATH')
+        sub = row.row(align=True)
+        sub.active = settings.show_overlay
+        sub.prop(settings, "overlay_window", text="")
         row = layout.row(align=True)
         row.operator("mocap_gapfill.import_c3d", text="Import", icon='IMPORT')
         row.operator("mocap_gapfill.export_c3d", text="Export", icon='EXPORT')
@@ -133,6 +144,20 @@ class MOCAP_GAPFILL_PT_gaps(TakePanel, bpy.types.Panel):
             col.label(text=f"{item.marker} ({item.body_part}): frames {item.frame_start}-{item.frame_end}, "
                            f"{item.seconds:.2f} s{', edge gap' if item.edge else ''}")
             col.label(text=f"Status: {status_text(item)}")
+            row = layout.row(align=True)
+            row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_LEFT').direction = 'PREVIOUS'
+            row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_RIGHT').direction = 'NEXT'
+            row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap With", icon='MOD_SMOOTH')
+            op = layout.operator("mocap_gapfill.fill_gap", text="Rigid Body from Selected Markers", icon='CON_CHILDOF')
+            op.method = 'RIGID'
+            op.selected_donors = True
+
+
+class MOCAP_GAPFILL_PT_gaps_graph(MOCAP_GAPFILL_PT_gaps):
+    """The Gaps panel in the Graph Editor's sidebar (Mocap tab): the list beside the curves."""
+
+    bl_space_type = 'GRAPH_EDITOR'
+    bl_idname = "MOCAP_GAPFILL_PT_gaps_graph"
 
 
 class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
@@ -163,7 +188,8 @@ def menu_export(self, context):
     self.layout.operator("mocap_gapfill.export_c3d", text="C3D Markers (.c3d)")
 
 
-classes = (MOCAP_GAPFILL_UL_gaps, MOCAP_GAPFILL_PT_take, MOCAP_GAPFILL_PT_gaps, MOCAP_GAPFILL_PT_fill)
+classes = (MOCAP_GAPFILL_UL_gaps, MOCAP_GAPFILL_PT_take, MOCAP_GAPFILL_PT_gaps, MOCAP_GAPFILL_PT_gaps_graph,
+           MOCAP_GAPFILL_PT_fill)
 
 _register, _unregister = bpy.utils.register_classes_factory(classes)
 

@@ -40,6 +40,12 @@ def _gap_index_update(self, context):
         gap_list.select_gap(context, self.gap_index)
 
 
+def _redraw_viewports(self, context):
+    for area in getattr(context.screen, "areas", ()):
+        if area.type == 'VIEW_3D':
+            area.tag_redraw()
+
+
 class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     take: PointerProperty(name="Take", type=bpy.types.Object, poll=_take_poll,
                           description="Root empty of the take the panel shows")
@@ -57,6 +63,13 @@ class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     max_gap: FloatProperty(name="Max Gap", default=0.0, min=0.0, soft_max=10.0, unit='TIME_ABSOLUTE',
                            description="Leave gaps longer than this many seconds unfilled (0: no limit)")
     prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE')
+    # The viewport overlay (ui.overlay) of the selected markers' trajectories.
+    show_overlay: BoolProperty(name="Show Fills", default=False, update=_redraw_viewports,
+                               description="Draw the selected markers' trajectories around the current frame: "
+                                           "observed white, filled in the method's colour, low confidence red, "
+                                           "unfilled gaps dashed magenta")
+    overlay_window: IntProperty(name="Frames Around", default=60, min=1, soft_max=1000, update=_redraw_viewports,
+                                description="How many frames before and after the current one the overlay draws")
 
 
 classes = (MOCAP_GAPFILL_PG_gap, MOCAP_GAPFILL_PG_settings)

@@ -59,6 +59,11 @@ class Layout:
         self.records.append(("operator", idname, text, props))
         return props
 
+    def operator_menu_enum(self, idname, property, text=None, icon='NONE', **_):
+        props = OperatorProps()
+        self.records.append(("operator", idname, text, props))
+        return props
+
     def prop(self, data, name, text=None, icon='NONE', expand=False, **_):
         self.records.append(("prop", name, text, data))
 
