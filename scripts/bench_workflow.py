@@ -1,0 +1,113 @@
+"""Speed of the workflow handlers (issue 10 item 4): does keeping the gap list true slow playback?
+
+    .venv/bin/python scripts/bench_workflow.py [--repeats 7] [--source ../shared/data/real_gaps/squat.c3d]
+
+Printed as medians of ``--repeats`` runs, each figure beside its baseline measured in the same run:
+1. playback: 250 consecutive ``scene.frame_set`` calls over the take, with the add-on's handlers
+   (``ui.list_watch``) registered and with them removed;
+2. a hand edit: deleting one key of one marker and ``view_layer.update()``, with the handlers (they
+   notice the change and rebuild the list) and without (the list stays stale);
+3. the overlay: ``ui.overlay.geometry`` for 5 selected markers, 60 frames either side, per redraw
+   (tracks cached) and on the first redraw after a key change (tracks read again).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import bpy
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+from batch_fill import ensure_addon  # noqa: E402
+
+
+def timed(function, repeats: int) -> float:
+    """Median seconds of ``function()`` over ``repeats`` runs."""
+    times = []
+    for _ in range(repeats):
+        began = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - began)
+    return statistics.median(times)
+
+
+def without_handlers(watch, function):
+    watch.unregister()
+    try:
+        return function()
+    finally:
+        watch.register()
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--source", type=Path, default=ROOT.parent / "shared" / "data" / "real_gaps" / "squat.c3d")
+    args = parser.parse_args(argv)
+    if not args.source.is_file():
+        print(f"{args.source}: not found (the shared data folder beside the checkout)")
+        return 1
+    ensure_addon()
+    import mocap_gapfill
+
+    watch, overlay, td = mocap_gapfill.ui.list_watch, mocap_gapfill.ui.overlay, mocap_gapfill.scene.take_data
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(args.source))
+    scene = bpy.context.scene
+    root = scene.mocap_gapfill.take
+    first = scene.frame_start
+    print(f"bpy {bpy.app.version_string}; {args.source.name}: {td.n_frames(root)} frames, "
+          f"{len(td.labels(root))} markers; medians of {args.repeats} runs; load {os.getloadavg()[0]:.2f}")
+
+    def play():
+        for frame in range(first, first + 250):
+            scene.frame_set(frame)
+
+    with_h = timed(play, args.repeats)
+    without = without_handlers(watch, lambda: timed(play, args.repeats))
+    print(f"playback, 250 frames: {with_h * 1e3:.1f} ms with the handlers, {without * 1e3:.1f} ms without "
+          f"(ratio {with_h / without:.3f})")
+
+    markers = td.markers(root)
+    state = {"frame": first + 1000}
+
+    def edit():
+        obj = markers[5]
+        state["frame"] += 1
+        for axis in range(3):
+            points = mocap_gapfill.scene.anim_compat.find_fcurve(obj, "location", axis).keyframe_points
+            hit = [p for p in points if p.co[0] == state["frame"]]
+            if hit:
+                points.remove(hit[0])
+        bpy.context.view_layer.update()
+
+    edit_with = timed(edit, args.repeats)
+    edit_without = without_handlers(watch, lambda: timed(edit, args.repeats))
+    print(f"hand edit (1 key deleted + view layer update): {edit_with * 1e3:.1f} ms with the list rebuilt, "
+          f"{edit_without * 1e3:.1f} ms without handlers (ratio {edit_with / edit_without:.2f})")
+
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(False)
+    for obj in markers[:5]:
+        obj.select_set(True)
+    scene.mocap_gapfill.show_overlay = True
+    scene.frame_set(first + 500)
+    overlay.geometry(bpy.context)
+    cached = timed(lambda: overlay.geometry(bpy.context), args.repeats)
+
+    def fresh():
+        watch.generation += 1
+        overlay.geometry(bpy.context)
+
+    reread = timed(fresh, args.repeats)
+    print(f"overlay geometry, 5 markers x 121 frames: {cached * 1e3:.2f} ms per redraw, "
+          f"{reread * 1e3:.2f} ms after a key change (tracks read again)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]))
