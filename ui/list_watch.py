@@ -12,7 +12,7 @@ from __future__ import annotations
 import bpy
 from bpy.app.handlers import persistent
 
-from ..scene import gap_list, keys, take_data
+from ..scene import gap_list, key_cache, keys, take_data
 from ..scene.anim_compat import find_fcurve
 
 generation = 0
@@ -30,15 +30,21 @@ def marker_signature(obj) -> int:
 
 def _changed(root, objects) -> bool:
     """Update the stored signatures of ``objects`` (markers of ``root``); True when any differed
-    (or was not known yet: the list may predate it)."""
-    changed = False
+    (or was not known yet: the list may predate it). The key cache forgets the rows of those
+    markers, since its stamp (curve and key count) misses a key moved in time or retyped."""
+    changed = []
+    index = {label: m for m, label in enumerate(take_data.labels(root))}
     for obj in objects:
-        key = (root.name, str(obj.get(take_data.LABEL)))
+        label = str(obj.get(take_data.LABEL))
         signature = marker_signature(obj)
-        if _signatures.get(key) != signature:
-            changed = True
-            _signatures[key] = signature
-    return changed
+        if _signatures.get((root.name, label)) != signature:
+            _signatures[root.name, label] = signature
+            changed.append(index[label])
+    if changed:
+        masks = key_cache.get(root.session_uid, take_data.frame_start(root), len(index), take_data.n_frames(root))
+        for m in changed:
+            masks.stamps[m] = None
+    return bool(changed)
 
 
 def _list_take(scene):

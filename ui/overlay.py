@@ -54,14 +54,14 @@ def _read_tracks(root, indices: list[int]) -> tuple[np.ndarray, np.ndarray]:
     return positions, generated & ~missing
 
 
-def _fills(root, labels: list[str], indices: list[int]) -> list[FillRange]:
-    """The recorded fills of the chosen markers, by column."""
-    column = {labels[m]: c for c, m in enumerate(indices)}
+def _fills(root, indices: list[int]) -> list[FillRange]:
+    """The recorded fills of the chosen markers (records keyed "marker|start|stop"), by column."""
+    column = {m: c for c, m in enumerate(indices)}
     out = []
     for key, record in take_data.fill_records(root).items():
-        label, start, stop = key.rsplit("|", 2)
-        if label in column:
-            out.append(FillRange(column[label], int(start), int(stop), str(record.get("method", "")),
+        marker, start, stop = (int(part) for part in key.split("|"))
+        if marker in column:
+            out.append(FillRange(column[marker], start, stop, str(record.get("method", "")),
                                  float(record.get("confidence", 1.0))))
     return out
 
@@ -84,7 +84,7 @@ def geometry(context):
         local, generated = _read_tracks(root, indices)
         world = local @ matrix[:3, :3].T + matrix[:3, 3]
         _cache.clear()
-        _cache[key] = (world, generated, _fills(root, take_data.labels(root), indices))
+        _cache[key] = (world, generated, _fills(root, indices))
     world, generated, fills = _cache[key]
     centre = context.scene.frame_current - take_data.frame_start(root)
     return trajectory_overlay(world, generated, fills, range(len(indices)), centre, settings.overlay_window)
