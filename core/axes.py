@@ -151,6 +151,8 @@ def detect_up_axis(positions: np.ndarray, labels: list[str], hint: str | None = 
         raise ValueError(f"positions must be (frames, {len(labels)}, 3), got {positions.shape}")
     if hint is not None and hint not in AXES:
         raise ValueError(f"hint must be one of {', '.join(AXES)} or None, got {hint!r}")
+    if positions.shape[0] == 0 or positions.shape[1] == 0:
+        return UpAxis("+Z", "default", sure=False)
     by_labels = labels_cue(positions, labels)
     lowest, highest = _frame_extremes(positions)
     by_floor = floor_cue(lowest, highest)

@@ -84,16 +84,17 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
     def execute(self, context):
         paths = [os.path.join(self.directory, f.name) for f in self.files if f.name] or [self.filepath]
         roots, problems = [], []
-        for path in paths:
-            root = self._import_one(context, path, problems)
-            if root is not None:
-                roots.append(root)
-        for problem in problems:  # an error only when nothing could be imported
-            self.report({'WARNING'} if roots else {'ERROR'}, problem)
-        if not roots:
-            return {'CANCELLED'}
-        root = roots[-1]
+        # A failure part-way leaves nothing behind; files that cannot be read are only skipped.
         with transaction.unchanged_on_error(context):
+            for path in paths:
+                root = self._import_one(context, path, problems)
+                if root is not None:
+                    roots.append(root)
+            for problem in problems:  # an error only when nothing could be imported
+                self.report({'WARNING'} if roots else {'ERROR'}, problem)
+            if not roots:
+                return {'CANCELLED'}
+            root = roots[-1]
             if self.set_scene:
                 set_scene_from_take(context.scene, root)
             select_only(context, root)
@@ -117,10 +118,9 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
             return None
         name = os.path.splitext(os.path.basename(path))[0]
         up = up_axis_of(take, path, self.up_axis)
-        with transaction.unchanged_on_error(context):  # a failure part-way leaves nothing behind
-            root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
-            set_up_axis(root, up)
-            root["mocap_body_parts"] = body_parts(take.labels, take.positions)
+        root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
+        set_up_axis(root, up)
+        root["mocap_body_parts"] = body_parts(take.labels, take.positions)
         n_gaps = len(find_gaps(take.missing))
         guess = "" if up.sure else " (a guess: set Up Axis if the take lies tilted)"
         self.report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at "

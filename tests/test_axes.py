@@ -80,6 +80,8 @@ def test_bad_arguments_are_refused():
 def test_no_data_gives_z_not_sure():
     result = detect_up_axis(np.full((10, 3, 3), np.nan), ["a", "b", "c"])
     assert (result.axis, result.sure) == ("+Z", False)
+    for empty, labels in ((np.zeros((10, 0, 3)), []), (np.zeros((0, 2, 3)), ["LFHD", "LTOE"])):
+        assert detect_up_axis(empty, labels).cue == "default"
 
 
 # Independently known up axes: POINT:Y_SCREEN where the file has one that matches its floor, the
