@@ -10,7 +10,7 @@ from bpy_extras.io_utils import ExportHelper
 from ..core.c3d_io import read_c3d, write_c3d
 from ..core.errors import C3DError
 from ..core.take import restore_exact
-from ..scene import take_data
+from ..scene import marking, take_data
 from .guard import guarded, no_take_poll, one_line
 
 
@@ -65,6 +65,8 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
                 original = read_c3d(source)
                 if original.labels == take.labels and original.n_frames == take.n_frames:
                     take.positions = restore_exact(take.positions, original.positions, take_data.unit(root))
+            if marking.SUPPORTED:  # filled samples: residual 0, ranges in the add-on's parameter group
+                take.filled = marking.filled_ranges(root, take, generated)
             # ExportHelper already asked before replacing another existing file.
             write_c3d(take, path, overwrite=True)
         except (C3DError, OSError, ValueError) as error:

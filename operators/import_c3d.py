@@ -18,7 +18,7 @@ from ..core.body_parts import body_parts
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
 from ..core.gaps import find_gaps
-from ..scene import gap_list, take_data, transaction
+from ..scene import gap_list, marking, take_data, transaction
 from .guard import guarded, one_line
 
 
@@ -121,6 +121,10 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
         set_up_axis(root, up)
         root["mocap_body_parts"] = body_parts(take.labels, take.positions)
+        generated = take.generated if marking.SUPPORTED else None
+        if generated is not None and generated.any():  # the file marks samples as calculated
+            marking.mark_generated(root, generated)
+            root[take_data.FILLS] = marking.records_from_ranges(take, generated)
         n_gaps = len(find_gaps(take.missing))
         guess = "" if up.sure else " (a guess: set Up Axis if the take lies tilted)"
         self.report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at "
