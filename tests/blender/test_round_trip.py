@@ -47,11 +47,13 @@ def test_fill_export_reimport_gives_generated_keys_on_exactly_the_filled_samples
     back, back_generated = addon.scene.take_data.read(again)
     np.testing.assert_array_equal(back_generated, generated)
     np.testing.assert_array_equal(back.missing, take.missing)
-    rows = [g for g in scene.mocap_gapfill.gaps if g.status == 'FILLED']
-    assert len(rows) == len(records) and {g.method for g in rows} == {"spline"}
-    confidences = {addon.scene.take_data.gap_key(g.marker_index, g.start, g.stop): g.confidence for g in rows}
+    # Walking_Hybrid's own residual-0 samples came in as GENERATED ("file") and go back out as such.
+    rows = {addon.scene.take_data.gap_key(g.marker_index, g.start, g.stop): g
+            for g in scene.mocap_gapfill.gaps if g.status == 'FILLED'}
+    assert rows.keys() == records.keys() and "spline" in {g.method for g in rows.values()}
     for key, record in records.items():
-        assert confidences[key] == pytest.approx(record["confidence"], abs=1e-6)
+        assert rows[key].method == record["method"]
+        assert rows[key].confidence == pytest.approx(record.get("confidence", 0.0), abs=1e-6)
 
 
 def test_filled_ranges_carry_method_and_confidence(scene, addon, marking):
