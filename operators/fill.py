@@ -85,7 +85,10 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
             self.report({'ERROR'} if gaps else {'INFO'}, gaps or "no unfilled gaps in scope")
             return None
         try:
-            prior = prior_ops.prior_for_fill(context, take, self.prior_source, method)
+            notes = []
+            prior = prior_ops.prior_for_fill(context, take, self.prior_source, method, notes)
+            for note in notes:  # a library of another marker set is named, not an error
+                self.report({'WARNING'}, note)
         except (C3DError, MarkerSetError, OSError, ValueError) as error:
             self.report({'ERROR'}, f"prior: {one_line(error)}")
             return None

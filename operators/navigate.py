@@ -142,7 +142,10 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
             if isinstance(extra, str):
                 self.report({'ERROR'}, extra)
                 return {'CANCELLED'}
-            prior = prior_ops.prior_for_fill(context, take, settings.prior_source, method)
+            notes = []
+            prior = prior_ops.prior_for_fill(context, take, settings.prior_source, method, notes)
+            for note in notes:
+                self.report({'WARNING'}, note)
             result = core_fill(take, [gap], method=method, prior=prior, **extra)
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))

@@ -19,9 +19,12 @@ from .long_job import Job, LongJobMixin
 PRIOR_METHODS = {"datadriven", "auto"}  # methods whose result depends on a prior
 
 
-def prior_for_fill(context, take, source: str, method: str):
+def prior_for_fill(context, take, source: str, method: str, notes: list | None = None):
     """The prior to pass to ``core.fill``: None for "this take" or the library cache; either way the
-    data-driven method adds the take's own complete frames outside its gap events."""
+    data-driven method adds the take's own complete frames outside its gap events.
+
+    A library whose marker set does not fit the take is not used: with ``notes`` the reason is
+    appended there and the take's own frames are the prior (None); without, it is an error."""
     if method not in PRIOR_METHODS or source != 'LIBRARY':
         return None
     path = library.cache_path()
@@ -31,8 +34,13 @@ def prior_for_fill(context, take, source: str, method: str):
     library.refresh_summary()
     lacking = [label for label in prior.labels if label not in take.labels]
     if lacking:
-        raise MarkerSetError(f"{take.source_path or 'this take'}: marker set does not fit the library prior: "
-                             f"no {', '.join(lacking[:8])}{' ...' if len(lacking) > 8 else ''}")
+        name = os.path.basename(take.source_path) if take.source_path else "this take"
+        text = (f"{name}: marker set does not fit the library prior ({len(prior.labels)} markers): no "
+                f"{', '.join(lacking[:8])}{' ...' if len(lacking) > 8 else ''}")
+        if notes is None:
+            raise MarkerSetError(text)
+        notes.append(f"{text}; filled from this take's own frames instead")
+        return None
     return prior  # the data-driven method adds this take's own complete frames (with a margin) itself
 
 

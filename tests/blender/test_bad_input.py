@@ -48,7 +48,8 @@ def test_odd_files_load_or_are_refused_cleanly(scene, name):
 
 
 def test_unknown_marker_set_for_the_prior(scene, addon, prior_dir, tmp_path):
-    """A library prior of the 41-marker set cannot fill a take of another marker set: an error report."""
+    """A library prior of the 41-marker set does not fit a take of another marker set: it is named in
+    a warning and the take's own frames fill it (issue 10 item 6), not an error."""
     library = tmp_path / "library"
     library.mkdir()
     for name in ("02_01.c3d", "HDM_dg_06-03_03_120.c3d"):
@@ -62,11 +63,17 @@ def test_unknown_marker_set_for_the_prior(scene, addon, prior_dir, tmp_path):
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
     root = scene.mocap_gapfill.take
     method = next(m for m in ('DATADRIVEN', 'AUTO') if m.lower() in addon.core.METHODS)
-    with pytest.raises(RuntimeError) as excinfo:
-        bpy.ops.mocap_gapfill.fill_gaps(method=method, prior_source='LIBRARY')
-    assert_error_report(excinfo, "marker set")
-    assert all(g.status == 'UNFILLED' for g in scene.mocap_gapfill.gaps)
-    assert addon.scene.take_data.key_masks(root)[1].sum() == 0
+    gap = next(i for i, g in enumerate(scene.mocap_gapfill.gaps) if not g.edge)
+    scene.mocap_gapfill.gap_index = gap
+    assert bpy.ops.mocap_gapfill.fill_gaps(method=method, prior_source='LIBRARY', scope='SELECTED_GAP') == {'FINISHED'}
+    assert scene.mocap_gapfill.gaps[gap].status == 'FILLED'
+    assert addon.scene.take_data.key_masks(root)[1].sum() > 0
+    notes = []
+    take, _ = addon.scene.take_data.read(root, include_generated=False)
+    assert addon.operators.prior.prior_for_fill(bpy.context, take, 'LIBRARY', method.lower(), notes) is None
+    assert len(notes) == 1 and "squat.c3d" in notes[0] and "marker set" in notes[0] and "41 markers" in notes[0]
+    with pytest.raises(addon.core.MarkerSetError):
+        addon.operators.prior.prior_for_fill(bpy.context, take, 'LIBRARY', method.lower())
 
 
 def test_library_prior_not_built(scene, addon, prior_dir):
