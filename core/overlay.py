@@ -8,7 +8,7 @@ Colours (RGBA, the README lists them for users):
 - filled (GENERATED) samples: dots and lines in their method's colour (``METHOD_COLOURS``: Data-driven
   blue, Rigid Body green, PCA violet, Spline orange, Linear yellow; Auto by the method it chose;
   grey when the file says "generated" without naming a method) with alpha rising from 0.35 at
-  confidence 0 to 1 at confidence 1;
+  the low-confidence threshold to 1 at confidence 1;
 - low-confidence fills (below ``OverlayStyle.low_confidence``): red at full alpha, whatever the
   method, so they stand out rather than fade;
 - unfilled gaps: a dashed magenta line straight across the gap between the samples either side,
@@ -85,7 +85,9 @@ def sample_colours(generated: np.ndarray, fills: list[FillRange], style: Overlay
         if fill.confidence < style.low_confidence:
             rgba = style.low_confidence_colour
         else:
-            alpha = style.min_alpha + (1.0 - style.min_alpha) * float(np.clip(fill.confidence, 0.0, 1.0))
+            # The opacity spans [min_alpha, 1] over the confidences that are not low: [low_confidence, 1].
+            share = (fill.confidence - style.low_confidence) / max(1e-9, 1.0 - style.low_confidence)
+            alpha = style.min_alpha + (1.0 - style.min_alpha) * float(np.clip(share, 0.0, 1.0))
             rgba = method_colour(fill.method) + (alpha,)
         colours[rows, fill.marker][here] = rgba
     return colours

@@ -33,7 +33,7 @@ def test_every_sample_has_its_colour():
     positions, generated, fills = take()
     g = trajectory_overlay(positions, generated, fills, [0, 1], centre=15, window=15)
     white = tuple(np.float32(STYLE.observed))
-    spline = tuple(np.float32(METHOD_COLOURS["spline"] + (0.35 + 0.65 * 0.9,)))
+    spline = tuple(np.float32(METHOD_COLOURS["spline"] + (0.35 + 0.65 * (0.9 - 0.5) / 0.5,)))
     red = tuple(np.float32(STYLE.low_confidence_colour))
     for sample in range(30):
         expected0 = None if 12 <= sample < 15 else spline if 5 <= sample < 10 else white
