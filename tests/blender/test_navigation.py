@@ -218,3 +218,48 @@ def test_list_stays_true_after_undo_of_a_fill(squat, addon):
     assert sum(g.status == 'FILLED' for g in scene.mocap_gapfill.gaps) > 100  # stale
     addon.ui.list_watch.on_undo_redo(scene)
     assert sum(g.status != 'UNFILLED' for g in scene.mocap_gapfill.gaps) == 0
+
+
+def test_overlay_draw_hands_the_arrays_to_the_gpu(squat, addon, monkeypatch):
+    """Background Blender has no GPU: a recording stand-in for ``gpu`` checks what draw() sends."""
+    import types
+
+    calls = []
+
+    class Shader:
+        def __init__(self, name):
+            self.name = name
+
+        def uniform_float(self, name, value):
+            calls.append(("uniform", self.name, name))
+
+    class Batch:
+        def __init__(self, shader, kind, content):
+            self.args = (shader.name, kind, {k: np.asarray(v).shape for k, v in content.items()})
+
+        def draw(self, shader):
+            calls.append(("draw",) + self.args)
+
+    fake_gpu = types.SimpleNamespace(
+        shader=types.SimpleNamespace(from_builtin=lambda name: Shader(name)),
+        state=types.SimpleNamespace(blend_set=lambda mode: calls.append(("blend", mode)),
+                                    point_size_set=lambda size: None, viewport_get=lambda: (0, 0, 800, 600)))
+    batch_module = types.ModuleType("gpu_extras.batch")
+    batch_module.batch_for_shader = Batch
+    extras = types.ModuleType("gpu_extras")
+    extras.batch = batch_module
+    monkeypatch.setitem(sys.modules, "gpu", fake_gpu)
+    monkeypatch.setitem(sys.modules, "gpu_extras", extras)
+    monkeypatch.setitem(sys.modules, "gpu_extras.batch", batch_module)
+    scene = bpy.context.scene
+    _select(addon, squat, ["ROHAND"])
+    scene.frame_set(addon.scene.take_data.frame_start(squat) + 40)
+    addon.ui.overlay.draw()
+    assert calls == []  # Show Fills is off
+    scene.mocap_gapfill.show_overlay = True
+    addon.ui.overlay.draw()
+    shape = addon.ui.overlay.geometry(bpy.context)
+    draws = [c for c in calls if c[0] == "draw"]
+    assert draws == [("draw", "POLYLINE_SMOOTH_COLOR", 'LINES', {"pos": shape.lines.shape, "color": shape.line_colours.shape}),
+                     ("draw", "POINT_FLAT_COLOR", 'POINTS', {"pos": shape.points.shape, "color": shape.point_colours.shape})]
+    assert calls[0] == ("blend", 'ALPHA') and calls[-1] == ("blend", 'NONE')
