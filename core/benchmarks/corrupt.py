@@ -1,12 +1,14 @@
 """Corrupted C3D files: how read_c3d and bare ezc3d fare (loaded / refused / crashed / hung).
 
 Builds a corpus from real files (truncations at many offsets, byte flips in the first three blocks,
-random bytes, an empty file, a directory, a missing path), reads each one in a child process with a
-time limit and prints the counts. The corpus builder is also used by tests/test_c3d_corrupt.py.
+hostile parameters, random bytes, an empty file, a directory, a missing path), reads each one in a
+child process with a time limit and prints the counts. Then writes every file this reader loads back
+out with write_c3d and re-reads each output with read_c3d and with bare ezc3d (child processes: ezc3d
+can crash), printing how many fail (target 0). The corpus builder is also used by
+tests/test_c3d_corrupt.py.
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -79,6 +81,8 @@ def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 1
             for at in rng.integers(0, min(size, 3 * 512), size=int(rng.integers(1, 5))):
                 blob[at] = int(rng.integers(0, 256))
             emit(f"{stem}_flip{k}.c3d", bytes(blob))
+        if data[param_start + 3] == 84:
+            out.extend(hostile_parameter_files(source, folder))
     for k, n in enumerate((1000, 10_000, 100_000)):
         emit(f"random{k}.c3d", rng.integers(0, 256, n, dtype=np.uint8).tobytes())
     for k in range(3):  # random bytes behind a plausible header start: gets further into a parser
@@ -90,6 +94,42 @@ def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 1
     directory.mkdir(exist_ok=True)
     out.append(directory)
     out.append(folder / "does_not_exist.c3d")
+    return out
+
+
+def _set_param(group: str, param):
+    def edit(groups):
+        groups[group].params[param.name] = param
+    return edit
+
+
+HOSTILE_PARAMETERS = {  # name -> (edit of the parameter groups, header scale zeroed)
+    "scale0": (lambda fmt: _set_param("POINT", fmt.float_param("SCALE", [0.0])), True),
+    "scalenan": (lambda fmt: _set_param("POINT", fmt.float_param("SCALE", [float("nan")])), True),
+    "analog_used9": (lambda fmt: _set_param("ANALOG", fmt.int_param("USED", [9])), False),
+    "analog_ratenan": (lambda fmt: _set_param("ANALOG", fmt.float_param("RATE", [float("nan")])), False),
+}
+
+
+def hostile_parameter_files(source: Path, folder: Path) -> list[Path]:
+    """Copies of an Intel C3D file with one hostile parameter each (``HOSTILE_PARAMETERS``):
+    POINT:SCALE 0 or NaN with a zero header scale, ANALOG:USED disagreeing with the header,
+    ANALOG:RATE NaN. Named ``<stem>_<kind>.c3d``."""
+    from .. import c3d_format as fmt
+    from .io import _rewrite_parameters
+
+    out = []
+    for kind, (make_edit, zero_scale) in HOSTILE_PARAMETERS.items():
+        path = folder / f"{source.stem}_{kind}.c3d"
+        try:
+            _rewrite_parameters(str(source), str(path), make_edit(fmt))
+        except (KeyError, fmt.C3DError):
+            continue  # a group the source lacks (no ANALOG group)
+        if zero_scale:
+            blob = bytearray(path.read_bytes())
+            blob[12:16] = bytes(4)
+            path.write_bytes(bytes(blob))
+        out.append(path)
     return out
 
 
@@ -115,6 +155,46 @@ def classify(path: Path, script: str, timeout: float) -> tuple[str, str, float]:
 def run_corpus(paths: list[Path], script: str, timeout: float, workers: int = 2):
     with ThreadPoolExecutor(workers) as pool:
         return list(pool.map(lambda p: classify(p, script, timeout), paths))
+
+
+def write_outputs(paths: list[Path], folder: Path) -> tuple[list[Path], list[str], list[str]]:
+    """``write_c3d(read_c3d(p))`` for every corpus file this reader loads, in-process (this code
+    raises only C3DError): (outputs written, one-line refusals to write, unexpected errors)."""
+    from ..c3d_io import read_c3d, write_c3d
+    from ..errors import C3DError
+
+    folder.mkdir(parents=True, exist_ok=True)
+    written, refused, errors = [], [], []
+    for path in paths:
+        try:
+            take = read_c3d(path)
+        except C3DError:
+            continue
+        out = folder / f"out_{path.name}"
+        try:
+            write_c3d(take, out, overwrite=True)
+        except C3DError as error:
+            refused.append(str(error))
+            continue
+        except Exception as error:  # noqa: BLE001 -- counted and printed: a bug to fix
+            errors.append(f"{path.name}: {type(error).__name__}: {error}")
+            continue
+        written.append(out)
+    return written, refused, errors
+
+
+def _reread_outputs(paths: list[Path], tmp: Path, timeout: float, with_ezc3d: bool) -> None:
+    written, refused, errors = write_outputs(paths, tmp / "outputs")
+    print(f"outputs: {len(written)} written from the loaded files, {len(refused)} refused before writing "
+          f"(one line each), {len(errors)} other errors")
+    for line in errors:
+        print(f"  write error: {line}")
+    for name, script in (("read_c3d", OURS), ("bare ezc3d", BARE_EZC3D))[:2 if with_ezc3d else 1]:
+        results = run_corpus(written, script, timeout)
+        failed = [(p, r) for p, r in zip(written, results) if r[0] != "loaded"]
+        print(f"outputs re-read by {name:<10}: {len(failed)} of {len(written)} fail (target 0)")
+        for path, (kind, detail, _) in failed[:10]:
+            print(f"  {name} {kind}: {path.name}: {detail}")
 
 
 def add_arguments(parser) -> None:
@@ -149,4 +229,5 @@ def run(args) -> int:
             for path, (kind, detail, _) in zip(paths, bare):
                 if kind in ("crashed", "hung"):
                     print(f"  ezc3d {kind}: {path.name}: {detail}")
+        _reread_outputs(paths, Path(tmp), args.timeout, not args.no_ezc3d)
     return 0
