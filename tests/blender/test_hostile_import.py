@@ -170,7 +170,8 @@ def test_labels_blender_cannot_name_still_fill_and_round_trip(scene, addon, tmp_
     odd = [g for g in settings.gaps if g.marker_index < 3]
     assert len(odd) == 3 and all(g.status == 'FILLED' and g.method == "linear" for g in odd)
     root = settings.take
-    assert len(addon.scene.take_data.fill_records(root)) == 3
+    records = addon.scene.take_data.fill_records(root)
+    assert sum(r["method"] == "linear" for r in records.values()) == 3  # + 02_01's own residual-0 sample
     settings.is_refreshing = True
     settings.gap_index = next(k for k, g in enumerate(settings.gaps) if g.marker_index == 2)
     settings.is_refreshing = False

@@ -67,7 +67,7 @@ def test_options_scale_start_frame_and_keep_scene(scene, addon):
     assert co[0, 1] == pytest.approx(take.positions[first, 0, 2] * 0.002, rel=1e-6)
     # The take read back from the keys is the file, whatever the scale and start frame.
     back, generated = addon.scene.take_data.read(root)
-    assert not generated.any()
+    np.testing.assert_array_equal(generated, take.generated)  # RWRA 338: residual 0 in the file, "calculated"
     np.testing.assert_array_equal(np.isnan(back.positions), np.isnan(take.positions))
     np.testing.assert_allclose(back.positions, take.positions, atol=1e-3, equal_nan=True)
 

@@ -157,7 +157,8 @@ def test_two_takes_the_list_follows_the_active_one(squat, addon):
     _, gaps_panel, _ = panels(addon)
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("c3d41", "02_01.c3d")))
     walk = bpy.context.scene.mocap_gapfill.take
-    assert walk != squat and len(bpy.context.scene.mocap_gapfill.gaps) == 0
+    # 02_01's one residual-0 sample (RWRA, sample 338) is a fill the file marks: its only row, filled.
+    assert walk != squat and [(g.marker, g.status) for g in bpy.context.scene.mocap_gapfill.gaps] == [("RWRA", 'FILLED')]
     bpy.context.view_layer.objects.active = squat
     assert "The list shows another take: refresh it" in draw(gaps_panel).labels()
     bpy.ops.mocap_gapfill.refresh_gaps()
