@@ -17,6 +17,8 @@ PARTS = (
 
 
 def status_text(item) -> str:
+    if item.status == 'FILLED' and item.method == "file":
+        return "filled in the file"  # marked by the C3D file (residual 0 / add-on group), no confidence
     if item.status == 'FILLED':
         return f"{item.method} {item.confidence:.2f}"
     return "partly filled" if item.status == 'PARTIAL' else "unfilled"

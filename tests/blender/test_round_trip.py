@@ -66,3 +66,10 @@ def test_filled_ranges_carry_method_and_confidence(scene, addon, marking):
     gap = scene.mocap_gapfill.gaps[row]
     assert [(r.marker, r.start, r.stop, r.method) for r in ranges] == [(gap.marker, gap.start, gap.stop, "linear")]
     assert ranges[0].confidence == pytest.approx(gap.confidence, abs=1e-6)
+
+
+def test_a_files_own_calculated_sample_shows_as_filled_in_the_file(scene, addon, marking):
+    assert bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("c3d41", "02_01.c3d"))) == {'FINISHED'}
+    (row,) = scene.mocap_gapfill.gaps  # RWRA sample 338: residual 0 among measured samples
+    assert (row.marker, row.start, row.status, row.method) == ("RWRA", 338, 'FILLED', "file")
+    assert addon.ui.panels.status_text(row) == "filled in the file"
