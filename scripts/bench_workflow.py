@@ -3,7 +3,8 @@
     .venv/bin/python scripts/bench_workflow.py [--repeats 7] [--source ../shared/data/real_gaps/squat.c3d]
 
 Printed as medians of ``--repeats`` runs, each figure beside its baseline measured in the same run:
-1. playback: 250 consecutive ``scene.frame_set`` calls over the take, with the add-on's handlers
+1. playback: how often ``depsgraph_update_post`` (the list watcher's trigger) runs during 250
+   consecutive ``scene.frame_set`` calls, and their time with the add-on's handlers
    (``ui.list_watch``) registered and with them removed;
 2. a hand edit: deleting one key of one marker and ``view_layer.update()``, with the handlers (they
    notice the change and rebuild the list) and without (the list stays stale);
@@ -67,6 +68,15 @@ def main(argv: list[str]) -> int:
         for frame in range(first, first + 250):
             scene.frame_set(frame)
 
+    fired = []
+
+    def count(scene_, depsgraph):
+        fired.append(1)
+
+    bpy.app.handlers.depsgraph_update_post.append(count)
+    play()
+    bpy.app.handlers.depsgraph_update_post.remove(count)
+    print(f"depsgraph_update_post calls during those 250 frames: {len(fired)}")
     with_h = timed(play, args.repeats)
     without = without_handlers(watch, lambda: timed(play, args.repeats))
     print(f"playback, 250 frames: {with_h * 1e3:.1f} ms with the handlers, {without * 1e3:.1f} ms without "
