@@ -6,9 +6,15 @@ nothing tells). The parts are those of ``core.markerset.BODY_PARTS``.
 1. CMU41 labels: ``core.markerset.body_part``.
 2. Plug-in-Gait labels (Vicon's full-body model): the markers (``LASI``, ``LTIB``, ``LFRA`` ...) and
    the model's segment outputs (``HEDO``, ``LFEA``: segment code + Origin/Anterior/Lateral/Proximal).
-3. Other labels, when positions are given: the part of the nearest marker named by 1 or 2, if it
+3. Other labels not placed by 4, when positions are given: the part of the nearest marker with one, if it
    stays within ``NEAR_MM`` (200 mm) of it (median distance over the frames both are seen): squat.c3d's
    ``LIEL`` (inner elbow) sits 64 mm from ``LELB`` and becomes left_arm.
+4. (Tried before 3.) With the take's learned segments (``segments``: anything with ``clusters``, tuples of marker
+   indices that move rigidly together, as ``core.segments.find_segments`` returns): a marker still
+   without a part takes the most common part of its clusters' named members, and the markers of a
+   cluster with none named share a part of their own, ``segment_1``, ``segment_2`` ... (in cluster
+   order; clusters sharing a marker share the name), so a marker set without known names still
+   splits into its rigid segments.
 """
 from __future__ import annotations
 
@@ -62,18 +68,50 @@ def _median_distances(positions: np.ndarray, rows: list[int]) -> np.ndarray:
     return out
 
 
-def body_parts(labels: list[str], positions: np.ndarray | None = None, near_mm: float = NEAR_MM) -> list[str]:
-    """One of ``PARTS`` per label; see the module docstring for the rules.
+def body_parts(labels: list[str], positions: np.ndarray | None = None, near_mm: float = NEAR_MM,
+               segments=None) -> list[str]:
+    """One of ``PARTS`` (or ``segment_<k>``) per label; see the module docstring for the rules.
 
     Unnamed markers take the part of the closest marker that has one, closest pair first, so a
     chain of close markers (inner and outer wrist, then the hand) carries the part along."""
     parts = [named_part(label) for label in labels]
+    if segments is not None:  # rigid clusters first: they do not leak across joints as distance can
+        _from_segments(parts, segments.clusters)
+    if positions is not None:
+        _nearest_named(parts, positions, near_mm)
+    return [part or "other" for part in parts]
+
+
+def _from_segments(parts: list, clusters) -> None:
+    """Rule 4, in place: parts from the named members of each marker's clusters, else per cluster."""
+    named = list(parts)
+    for m, part in enumerate(named):
+        if part is not None:
+            continue
+        votes = [named[j] for cluster in clusters if m in cluster for j in cluster if named[j] is not None]
+        if votes:
+            parts[m] = max(sorted(set(votes)), key=votes.count)
+    count = 0
+    for cluster in clusters:  # clusters sharing a marker share the segment's name
+        if any(named[j] is not None for j in cluster) or all(parts[j] is not None for j in cluster):
+            continue
+        given = [parts[j] for j in cluster if parts[j] is not None]
+        if not given:
+            count += 1
+        name = given[0] if given else f"segment_{count}"
+        for j in cluster:
+            if parts[j] is None:
+                parts[j] = name
+
+
+def _nearest_named(parts: list, positions, near_mm: float) -> None:
+    """Rule 3, in place: unnamed markers take the part of the closest named one, closest pair first."""
     unknown = [i for i, part in enumerate(parts) if part is None]
-    if positions is None or not unknown or len(unknown) == len(labels):
-        return [part or "other" for part in parts]
     positions = np.asarray(positions, dtype=np.float64)
-    if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3):
-        raise ValueError(f"positions must be (frames, {len(labels)}, 3), got {positions.shape}")
+    if positions.ndim != 3 or positions.shape[1:] != (len(parts), 3):
+        raise ValueError(f"positions must be (frames, {len(parts)}, 3), got {positions.shape}")
+    if not unknown or len(unknown) == len(parts):
+        return
     import warnings
 
     with warnings.catch_warnings():
@@ -89,4 +127,3 @@ def body_parts(labels: list[str], positions: np.ndarray | None = None, near_mm: 
         parts[unknown[row]] = parts[col]
         named[unknown[row]] = True
         open_rows[row] = False
-    return [part or "other" for part in parts]

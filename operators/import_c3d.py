@@ -120,7 +120,7 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         up = up_axis_of(take, path, self.up_axis)
         root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
         set_up_axis(root, up)
-        root["mocap_body_parts"] = body_parts(take.labels, take.positions)
+        root["mocap_body_parts"] = body_parts(take.labels, take.positions, segments=learned_segments(take))
         generated = take.generated if marking.SUPPORTED else None
         if generated is not None and generated.any():  # the file marks samples as calculated
             marking.mark_generated(root, generated)
@@ -131,6 +131,16 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
                               f"{take.rate:g} Hz, {n_gaps} gaps ({100 * take.missing.mean():.1f} % missing), "
                               f"up axis {up.axis} from {up.cue}{guess}")
         return root
+
+
+def learned_segments(take):
+    """The take's rigid segments (``Take.segments``, core's segment model) when core has them, else None."""
+    if getattr(type(take), "segments", None) is None:
+        return None
+    try:
+        return take.segments
+    except (ValueError, FloatingPointError):  # too few frames or markers to learn from
+        return None
 
 
 def up_axis_of(take, path: str, choice: str) -> axes.UpAxis:

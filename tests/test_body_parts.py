@@ -44,3 +44,28 @@ def test_a_plug_in_gait_take_gets_its_markers_body_parts():
     markers = ["RFHD", "C7", "RBAK", "LASI", "RPSI", "LWRA", "RFIN", "LTHI", "LTIB", "RANK", "RHEE", "HEDO"]
     assert [parts[m] for m in markers] == ["head", "torso", "torso", "pelvis", "pelvis", "left_arm", "right_arm",
                                            "left_leg", "left_leg", "right_leg", "right_leg", "head"]
+
+
+class Clusters:
+    """Stands in for core.segments' model: only ``clusters`` is read."""
+
+    def __init__(self, clusters):
+        self.clusters = clusters
+
+
+def test_learned_segments_name_the_rest():
+    labels = ["LELB", "ARM2", "XA", "XB", "XC", "LONE"]
+    segments = Clusters(((0, 1), (2, 3), (3, 4), (5, 6), (6, 7)))
+    labels = ["LELB", "ARM2", "XA", "XB", "XC", "YA", "YB", "YC", "LONE"]
+    assert body_parts(labels, segments=segments) == ["left_arm", "left_arm", "segment_1", "segment_1",
+                                                     "segment_1", "segment_2", "segment_2", "segment_2", "other"]
+    # A marker in clusters of two named parts takes the more common one (ties: alphabetical).
+    labels = ["LELB", "LWRA", "RKNE", "M"]
+    assert body_parts(labels, segments=Clusters(((0, 1, 3), (2, 3))))[3] == "left_arm"
+
+
+def test_learned_segments_of_a_real_take():
+    segments_module = pytest.importorskip("core.segments", reason="core.segments (branch core) not merged yet")
+    take = read_c3d(data_dir("real_gaps") / "03_rolling.c3d")  # 68 markers, no known names
+    parts = body_parts(take.labels, take.positions, segments=segments_module.find_segments(take))
+    assert sum(p.startswith("segment_") for p in parts) > 34

@@ -24,10 +24,23 @@ def status_text(item) -> str:
     return "partly filled" if item.status == 'PARTIAL' else "unfilled"
 
 
+_part_items: list = []  # Blender needs the dynamic enum's items kept alive
+
+
+def part_items(self, context):
+    """PARTS plus the learned segments (``segment_<k>``) the current gap list holds."""
+    settings = getattr(context.scene, "mocap_gapfill", None) if context is not None else None
+    learned = sorted({g.body_part for g in settings.gaps if g.body_part.startswith("segment_")}
+                     if settings is not None else (), key=lambda p: int(p.rpartition("_")[2] or 0))
+    _part_items[:] = [*PARTS, *((p, p.replace("_", " ").capitalize(), "A rigid segment learned from the take")
+                                for p in learned)]
+    return _part_items
+
+
 class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
     """Gaps: marker, frames, seconds, status; filter by marker name and body part, sort by column."""
 
-    filter_part: EnumProperty(name="Body Part", items=PARTS, default='ALL')
+    filter_part: EnumProperty(name="Body Part", items=part_items)
     sort_key: EnumProperty(name="Sort By", default='MARKER', items=(
         ('MARKER', "Marker", "Marker name, then start frame"),
         ('START', "Start", "Start frame"),

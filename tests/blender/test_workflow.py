@@ -106,3 +106,13 @@ def test_squat_gap_rows_have_body_parts(scene, addon):
     _import(data_file("real_gaps", "squat.c3d"))
     gaps = scene.mocap_gapfill.gaps
     assert len(gaps) == 147 and sum(g.body_part == "other" for g in gaps) == 0
+
+
+def test_learned_segments_appear_in_the_body_part_filter(scene, addon):
+    _import(data_file("real_gaps", "squat.c3d"))
+    gaps = scene.mocap_gapfill.gaps
+    gaps[0].body_part, gaps[1].body_part = "segment_2", "segment_10"  # as core.segments would name them
+    ids = [item[0] for item in addon.ui.panels.part_items(None, bpy.context)]
+    assert ids[:len(addon.ui.panels.PARTS)] == [p[0] for p in addon.ui.panels.PARTS]
+    assert ids[len(addon.ui.panels.PARTS):] == ["segment_2", "segment_10"]
+    assert addon.core.body_parts.PARTS[-1] == "other"
