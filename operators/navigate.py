@@ -138,7 +138,7 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
                 self.report({'ERROR'}, "this gap is no longer in the take (the list was out of date)")
                 gap_list.refresh(context.scene, root)
                 return {'CANCELLED'}
-            extra = self._donors(context, root, method)
+            extra = self._donors(context, root, method, row.marker)
             if isinstance(extra, str):
                 self.report({'ERROR'}, extra)
                 return {'CANCELLED'}
@@ -163,14 +163,13 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
                               f"({written} samples) with {report.method}")
         return {'FINISHED'}
 
-    def _donors(self, context, root, method: str):
-        """core.fill options for hand-picked rigid donors, or why they cannot be used."""
+    def _donors(self, context, root, method: str, marker: str):
+        """core.fill options for hand-picked rigid donors of ``marker``'s gap, or why they cannot be used."""
         if not self.selected_donors:
             return {}
         if method != "rigid":
             return "selected markers as donors works with Rigid Body only"
-        donors = sorted(_selected_labels(context, root) - {context.scene.mocap_gapfill.gaps[
-            _row(context, self.index)].marker})
+        donors = sorted(_selected_labels(context, root) - {marker})
         if len(donors) < 3:
             return f"select at least 3 donor markers besides the gap's marker ({len(donors)} selected)"
         return {"donor_labels": donors}
