@@ -64,13 +64,36 @@ class Take:
     def n_markers(self) -> int:
         return self.positions.shape[1]
 
+    def __setattr__(self, name, value) -> None:
+        if name == "positions":  # a new positions array invalidates the cached mask and model
+            self.__dict__.pop("_missing", None)
+            self.__dict__.pop("_segments", None)
+        super().__setattr__(name, value)
+
     @property
     def missing(self) -> np.ndarray:
-        """(frames, markers) bool: True where a sample is missing."""
-        # One pass per coordinate: 4.5x faster than .any(axis=2) over the length-3 axis (72,000 x 41
-        # samples: 8.6 ms against 39.3 ms, medians); methods call this once per gap event.
-        p = self.positions
-        return np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
+        """(frames, markers) bool, read-only: True where a sample is missing.
+
+        Computed once per take (methods ask for it once per gap event) and recomputed when
+        ``positions`` is replaced; positions changed in place are not seen: use ``with_positions``.
+        """
+        cached = self.__dict__.get("_missing")
+        if cached is None:
+            p = self.positions  # one pass per coordinate: several times faster than .any(axis=2)
+            cached = np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
+            cached.flags.writeable = False
+            self.__dict__["_missing"] = cached
+        return cached
+
+    @property
+    def segments(self):
+        """The take's segment model (``core.segments.find_segments``), computed once per take."""
+        cached = self.__dict__.get("_segments")
+        if cached is None:
+            from .segments import find_segments
+
+            cached = self.__dict__["_segments"] = find_segments(self)
+        return cached
 
     @property
     def generated(self) -> np.ndarray:
@@ -92,10 +115,12 @@ class Take:
     def indices(self, labels) -> list[int]:
         return [self.labels.index(name) for name in labels]
 
-    def with_positions(self, positions: np.ndarray, filled: tuple[FilledRange, ...] | None = None) -> "Take":
+    def with_positions(self, positions: np.ndarray, filled: tuple[FilledRange, ...] | None = None,
+                       same_segments: bool = False) -> "Take":
         """A copy of this take with other positions (same markers and metadata); ``filled``
-        replaces the filled ranges (default: kept)."""
-        return Take(
+        replaces the filled ranges (default: kept); with ``same_segments`` it keeps this take's
+        segment model (e.g. a few samples hidden for a trial)."""
+        out = Take(
             labels=list(self.labels),
             positions=positions,
             rate=self.rate,
@@ -106,6 +131,9 @@ class Take:
             source_path=self.source_path,
             filled=tuple(self.filled if filled is None else filled),
         )
+        if same_segments and "_segments" in self.__dict__:
+            out.__dict__["_segments"] = self.__dict__["_segments"]
+        return out
 
 
 def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float) -> np.ndarray:
@@ -113,9 +141,7 @@ def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float
     wherever the key is still the one ``reference`` gave (``float32(reference * key_scale)``).
 
     Blender stores keys in float32 and in other units than the file, so key / key_scale is only
-    within an ulp of the file's value (measured on real_gaps/squat.c3d at 1 mm -> 0.001 m: 5.0 % of
-    the observed samples off by up to 6.1e-5 mm even with the division in float64). Samples whose key
-    was not edited get the file's value back bit-identically; edited keys, fills and missing samples
+    within an ulp of the file's value (docs/measurements.md). Samples whose key was not edited get the file's value back bit-identically; edited keys, fills and missing samples
     keep ``positions``.
     """
     positions = np.asarray(positions, dtype=np.float64)

@@ -30,7 +30,9 @@ def test_chosen_donors_are_the_ones_used(take):
     truth = take.positions[100:140, m]
     err = lambda r: float(np.linalg.norm(r.positions[100:140, m] - truth, axis=1).mean())
     assert mates.filled[100:140, m].all() and far.filled[100:140, m].all()
-    assert err(mates) < 10 < 30 < err(far)  # the right foot does not carry the left elbow (2.1 mm against 53 mm)
+    # The right foot does not carry the left elbow: 2.1 mm against 20.2 mm (53 mm before core's
+    # plausibility projection pulled the far fill back onto the learned distance ranges).
+    assert err(mates) < 10 and err(far) > 5 * err(mates)
 
 
 def test_too_few_or_unknown_donors(take):

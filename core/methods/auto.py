@@ -16,26 +16,26 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
   that marker (a candidate that left any of its trial samples unfilled ranks last);
 - ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
 Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
-marker's ranking. Measured on c3d41 at 30 Hz (one seeded placement per take, scenario and length,
-seed 0), the blend was better than picking one: geometric mean of auto / best single method over
-the 28 scenario x length cells 0.97 for the blend against 1.02 for ``marker`` and ``event``
-(seed 1: 1.06 against 1.11 and 1.05, before ``CALIBRATION``).
+marker's ranking; interior samples no candidate filled are interpolated linearly at the end (always
+possible with data on both sides). Validated candidates are ranked by their validation error plus
+``PLAUSIBILITY_WEIGHT`` times their fill's mean excess over the take's rigid-pair distance ranges
+on the event (``core.segments``).
 
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; such
 shortened trials only rule out candidates that fail them, and the others are used in the fixed
-fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker: measured better than
-extrapolating, see ``by_fallback``); when even that fails the candidates are used in that order.
+fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker); when even that fails the
+candidates are used in that order.
 
-Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a measured
-preference, see there); diagnostics and confidence use the errors as measured.
+Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a prior
+preference); diagnostics and confidence use the errors as measured. The measurements behind
+``FALLBACK``, ``GROWTH``, ``CALIBRATION``, ``BLEND_POWER``, the blend and the pooling:
+docs/measurements.md.
 
 Confidence per filled sample is ``exp(-e / confidence_scale)`` with ``e`` the chosen candidate's
 validation error in mm at the same position of the gap (averaged over the trials), so 2 cm of
 expected error gives 0.37 with the default 20 mm scale. Errors of shortened trials are extrapolated
-to the event's length as ``error * (event length / trial length) ** GROWTH[method]`` (growth rates
-measured on the evaluation: interpolators degrade faster with length than model-based methods);
-without any trial, ``fill``'s default distance-to-border confidence is halved.
+to the event's length as ``error * (event length / trial length) ** GROWTH[method]``; without any trial, ``fill``'s default distance-to-border confidence is halved.
 
 Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> methods holding its values, dominant
 first), ``auto_weights`` (marker -> blend weights), ``auto_validation_mm`` (method ->
@@ -44,20 +44,20 @@ mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..fill import METHODS, CannotFill, EventFill, default_confidence, register_method
+from ..arrays import window_starts
+from ..confidence import event_confidence
+from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import GapEvent, find_gaps, group_events
+from ..plausible import range_excess
 from ..take import Take
+from ._support import event_gaps
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
-# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz. Events
-# of several markers: mean error over its 28 cells datadriven 8.9, pca 13.8, spline 20.5, linear
-# 22.6 cm; rigid (7.5 cm over the samples it fills, but it leaves most body-part samples unfilled)
-# before the interpolators. One marker (the ``single`` row, 0.5/1/2/4 s): rigid 0.69/0.98/1.28/1.19,
-# pca 0.63/0.99/1.48/2.14, datadriven 1.22/1.41/1.80/2.00 cm.
+# Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
 FALLBACK = ("datadriven", "pca", "rigid", "spline", "linear")
 FALLBACK_SINGLE = ("rigid", "pca", "datadriven", "spline", "linear")
 TRIALS = 3
@@ -65,23 +65,18 @@ TRIAL_MARGIN_SECONDS = 0.25
 MIN_TRIAL_SECONDS = 0.25
 CONFIDENCE_SCALE_MM = 20.0
 # How each method's error grows with gap length, error ~ length**g, used only to extrapolate
-# shortened trials to the event's length: medians of log(true error / trial error) / log(length
-# ratio) over the c3d41 events (30 Hz, two seeds) whose trials had to be shortened. Interpolators
-# fall behind the model-based methods on long gaps; the data-driven fill does relatively better on
-# the event than in short trials squeezed into the rest of a short take (hence its negative rate).
+# shortened trials to the event's length.
 GROWTH = {"linear": 0.85, "spline": 1.3, "rigid": 0.7, "pca": 0.0, "datadriven": -0.2}
 DEFAULT_GROWTH = 0.5
-# Ranking and blend weights use validation errors multiplied by these: a measured prior preference.
-# With three short trials the errors are noisy, and on c3d41 (30 Hz, one placement per take,
-# scenario and length, seeds 0 and 1) auto chose the data-driven fill, the best single method for
-# body parts, too rarely: 0.65 (with GROWTH) moved the geometric mean of auto / best single method over the 28
-# cells from 0.98 to 0.94 (seed 0) and from 1.07 to 1.00 (seed 1); cells worse than 1.05 x best
-# from 8 to 2 and from 13 to 8. Re-measure when a candidate changes.
+# Ranking and blend weights use validation errors multiplied by these: a prior preference (three
+# short trials give noisy errors). Re-measure when a candidate changes.
 CALIBRATION = {"datadriven": 0.65}
 MODES = ("blend", "marker", "event")
-# blend weights error ** -BLEND_POWER: measured on c3d41 (30 Hz, seeded placements), power 4 beat 2
-# (ties too much weight to poor candidates) and 8 (close to picking one, which is noisier).
+# blend weights error ** -BLEND_POWER: the clearly best candidate dominates, close ones share.
 BLEND_POWER = 4.0
+# Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
+# distance ranges on the event: validation error and plausibility together.
+PLAUSIBILITY_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -91,23 +86,6 @@ class Trial:
     start: int
     lo: int
     hi: int
-
-
-def _pattern(event: GapEvent) -> np.ndarray:
-    """(event frames, event markers) bool: the event's missing samples."""
-    mask = np.zeros((event.stop - event.start, len(event.markers)), dtype=bool)
-    column = {m: c for c, m in enumerate(event.markers)}
-    for gap in event.gaps:
-        mask[gap.start - event.start:gap.stop - event.start, column[gap.marker]] = True
-    return mask
-
-
-def _all_observed_windows(observed: np.ndarray, width: int) -> np.ndarray:
-    """Starts b with observed[b:b + width] all True."""
-    if width > observed.size or width <= 0:
-        return np.zeros(0, dtype=int)
-    counts = np.concatenate([[0], np.cumsum(observed, dtype=np.int64)])
-    return np.flatnonzero(counts[width:] - counts[:-width] == width)
 
 
 def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
@@ -124,7 +102,7 @@ def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
     before = 0 if at_start else margin
     after = 0 if at_end else margin
     observed = ~take.missing[:, list(event.markers)].any(axis=1)
-    starts = _all_observed_windows(observed, before + span + after) + before
+    starts = window_starts(observed, before + span + after) + before
     if at_start:  # the crop starts at the trial; keep the real event out of it
         starts = starts[starts >= event.stop]
     if at_end:
@@ -144,7 +122,7 @@ def find_trials(take: Take, event: GapEvent, span: int, count: int = TRIALS,
 def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[np.ndarray | None, str]:
     """A candidate's positions for the event window (NaN where unfilled), or None and why."""
     try:
-        answer = METHODS[name](take, event, prior=prior, **options)
+        answer = METHODS[name](take, event, prior=prior, **for_method(name, options))
     except CannotFill as error:
         return None, str(error)
     except Exception as error:  # a candidate's failure must not stop auto; it is reported
@@ -167,7 +145,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
         hidden = np.zeros(positions.shape[:2], dtype=bool)
         hidden[a:a + span, markers] = pattern
         positions[hidden] = np.nan
-        trial_take = take.with_positions(positions)
+        trial_take = take.with_positions(positions, same_segments=True)
         # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
         trial_event = group_events(find_gaps(hidden))[0]
         for name in names:
@@ -222,7 +200,7 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
     """Find trial windows for the event (shortening them when none fits) and fill them with every
     candidate."""
     options = options or {}
-    pattern = _pattern(event)
+    pattern = event.mask()
     span = pattern.shape[0]
     notes: list[str] = []
     found = find_trials(take, event, span, trials)
@@ -247,11 +225,8 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
 
 
 def pooled(scores: np.ndarray) -> np.ndarray:
-    """Each candidate's mean error over the event's markers, kept per marker where it is infinite.
-
-    Measured on c3d41 (30 Hz, seeds 0 and 1, blend): geometric mean of auto / best single method
-    0.946 -> 0.941 and 1.003 -> 0.991, cells worse than 1.05 x best 2 -> 2 and 8 -> 4.
-    """
+    """Each candidate's mean error over the event's markers, kept per marker where it is infinite
+    (per-marker errors from a few short trials are noisy)."""
     mean = np.repeat(scores.mean(axis=1, keepdims=True), scores.shape[1], axis=1)
     return np.where(np.isfinite(mean), mean, scores)
 
@@ -265,10 +240,8 @@ def by_fallback(names: list[str], scores: np.ndarray, order: tuple[str, ...] = F
     """Scores that rank the candidates which filled their trials in ``FALLBACK`` order (each one
     100x the previous, so a blend is in effect a pick), keeping inf for those that failed.
 
-    Used when the trials had to be shortened: extrapolated from short trials the ranking was worse
-    than the fixed order on c3d41 (body-part events in short takes: auto 1.2-3.4x the data-driven
-    error), and on seeds 0 / 1 this rule moved the geometric mean of auto / best single method
-    0.941 -> 0.941 and 0.991 -> 0.987 (cells over 1.05 x best 2 -> 2, 4 -> 3).
+    Used when the trials had to be shortened: a ranking extrapolated from short trials is less
+    reliable than the fixed order.
     """
     place = np.array([order.index(n) if n in order else len(order) for n in names], dtype=float)
     return np.where(np.isfinite(scores), 100.0 ** place[:, None], np.inf)
@@ -327,39 +300,122 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
     return out, source, weights
 
 
-@register_method("auto")
-def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: int = TRIALS,
-              mode: str = "blend", confidence_scale: float = CONFIDENCE_SCALE_MM, **options) -> EventFill:
+@dataclass(frozen=True)
+class AutoOptions:
+    """candidates: method names (default ``CANDIDATES``); trials: validation windows; mode: one of
+    ``MODES``; confidence_scale: mm of validation error at which confidence is exp(-1); passed: the
+    candidates' own options, each handed the ones it accepts."""
+
+    candidates: tuple[str, ...] | None = None
+    trials: int = TRIALS
+    mode: str = "blend"
+    confidence_scale: float = CONFIDENCE_SCALE_MM
+    passed: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"unknown auto mode {self.mode!r}; known: {', '.join(MODES)}")
+
+
+@register_method("auto", AutoOptions, delegates=True)
+def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
-    if mode not in MODES:
-        raise ValueError(f"unknown auto mode {mode!r}; known: {', '.join(MODES)}")
-    names = [n for n in (candidates or CANDIDATES) if n in METHODS and n != "auto"]
+    names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
-    labels = [take.labels[m] for m in event.markers]
-    pattern = _pattern(event)
-    span, n_markers = pattern.shape
-    check = self_validate(take, event, names, trials, prior, options)
+    pattern = event.mask()
+    check = self_validate(take, event, names, opts.trials, prior, opts.passed)
     notes = check.notes
+    answers = Answers(take, event, prior, opts.passed, notes)
     scores = check.scores()
-    measured = check.scores(calibrated=False)  # for confidence and diagnostics
-    if mode == "blend":
+    if opts.mode == "blend":
         scores = pooled(scores)
     if check.trials and not check.matched:
         scores = by_fallback(names, scores, fallback_order(event))
         notes.append("shortened trials only rule out candidates; the others in fallback order")
-    ranking = rank(names, scores, mode, fallback_order(event))
-    answers: dict[str, np.ndarray | None] = {}
+    else:
+        scores = scores + PLAUSIBILITY_WEIGHT * implausibility(take, event, names, scores, answers)
+    ranking = rank(names, scores, opts.mode, fallback_order(event))
+    out, source, weights = combine(pattern, names, scores, ranking, answers, opts.mode)
+    closed = _interpolate_rest(take, event, out)
+    if closed:
+        notes.append(f"{closed} interior sample(s) no candidate filled: linear interpolation")
+    measured = check.scores(calibrated=False)  # for confidence and diagnostics
+    confidence = _confidence(take, event, check, names, measured, source, opts.confidence_scale)
+    interpolated = (source < 0) & pattern & np.isfinite(out).all(axis=2)
+    confidence[interpolated] = 0.5 * event_confidence(event, take.rate)[interpolated]
+    choice = _choice([take.labels[m] for m in event.markers], names, ranking, source, weights)
+    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
+    method = "auto:" + ("+".join(used_methods) if used_methods else ("linear" if closed else "none"))
+    info = _diagnostics(take, event, opts.mode, names, choice, weights, measured, check, notes)
+    reasons = {}
+    for j, m in enumerate(event.markers):
+        if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
+            reasons[m] = "no candidate could fill it: " + ("; ".join(notes) or "every candidate left it missing")
+    return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
 
-    def answer(name: str) -> np.ndarray | None:
-        if name not in answers:
-            answers[name], why = _run(name, take, event, prior, options)
-            if answers[name] is None and why:
-                notes.append(f"{name} on the event: {why}")
-        return answers[name]
 
-    out, source, weights = combine(pattern, names, scores, ranking, answer, mode)
-    confidence = np.zeros(pattern.shape)
+class Answers:
+    """Each candidate's positions for the event, computed once when first asked for."""
+
+    def __init__(self, take: Take, event: GapEvent, prior, options: dict, notes: list[str]):
+        self.take, self.event, self.prior, self.options, self.notes = take, event, prior, options, notes
+        self.done: dict[str, np.ndarray | None] = {}
+
+    def __call__(self, name: str) -> np.ndarray | None:
+        if name not in self.done:
+            self.done[name], why = _run(name, self.take, self.event, self.prior, self.options)
+            if self.done[name] is None and why:
+                self.notes.append(f"{name} on the event: {why}")
+        return self.done[name]
+
+
+def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.ndarray, answers) -> np.ndarray:
+    """(candidates, markers): the mean excess (mm) of each validated candidate's fill over the take's
+    rigid-pair distance ranges (``core.segments``) on the event; 0 where not validated."""
+    out = np.zeros(scores.shape)
+    segments = take.segments
+    markers = list(event.markers)
+    if len(segments.involving(markers)) == 0:
+        return out
+    window = take.positions[event.start:event.stop]
+    pattern = event.mask()
+    for c, name in enumerate(names):
+        if not np.isfinite(scores[c]).any() or answers(name) is None:
+            continue
+        z = window.copy()
+        z[:, markers] = np.where(pattern[..., None], answers(name), z[:, markers])
+        over = range_excess(z, segments, markers)[:, markers]
+        out[c] = np.where(pattern, over, 0.0).sum(axis=0) / np.maximum(pattern.sum(axis=0), 1)
+    return out
+
+
+def _interpolate_rest(take: Take, event: GapEvent, out: np.ndarray) -> int:
+    """Fill, in place, the interior gap samples still missing by linear interpolation (always possible
+    with data on both sides); returns how many."""
+    count = 0
+    for column, gap in event_gaps(event):
+        rows = slice(gap.start - event.start, gap.stop - event.start)
+        todo = ~np.isfinite(out[rows, column]).all(axis=1)
+        if gap.is_edge or not todo.any():
+            continue
+        before, after = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
+        if not (np.isfinite(before).all() and np.isfinite(after).all()):
+            continue
+        t = np.arange(1, gap.length + 1, dtype=np.float64) / (gap.length + 1)
+        line = before + t[:, None] * (after - before)
+        out[rows, column][todo] = line[todo]
+        count += int(todo.sum())
+    return count
+
+
+def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str], measured: np.ndarray,
+                source: np.ndarray, scale: float) -> np.ndarray:
+    """Per filled sample exp(-e / scale), e the validation error of the candidate that filled it (its
+    profile along the gap when the trials matched the event); half fill's default without trials."""
+    span, n_markers = source.shape
+    confidence = np.zeros(source.shape)
+    unvalidated = 0.5 * event_confidence(event, take.rate)
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
@@ -372,15 +428,14 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
                                        measured[c, j])
                 else:
                     profile = np.full(span, measured[c, j])
-                confidence[rows_c, j] = np.exp(-profile[rows_c] / confidence_scale)
-            else:
-                # No validation of this candidate here: fill's default shape, halved.
-                shape = np.zeros(span)
-                for gap in event.gaps:
-                    if gap.marker == event.markers[j]:
-                        shape[gap.start - event.start:gap.stop - event.start] = 0.5 * default_confidence(gap.length, take.rate)
-                confidence[rows_c, j] = shape[rows_c]
-    # Per marker: the methods whose values it holds, the dominant one first (blend weight >= 10 %).
+                confidence[rows_c, j] = np.exp(-profile[rows_c] / scale)
+            else:  # no validation of this candidate here
+                confidence[rows_c, j] = unvalidated[rows_c, j]
+    return confidence
+
+
+def _choice(labels: list[str], names: list[str], ranking, source: np.ndarray, weights) -> dict:
+    """Per marker: the methods whose values it holds, the dominant one first (blend weight >= 10 %)."""
     choice = {}
     for j, label in enumerate(labels):
         used = [names[c] for c in ranking[j] if np.any(source[:, j] == c)
@@ -388,9 +443,12 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
         used += [names[c] for c in sorted(weights[j], key=lambda c: -weights[j][c])
                  if weights[j][c] >= 0.1 and names[c] not in used]
         choice[label] = "+".join(used) if used else None
-    used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
-    method = "auto:" + ("+".join(used_methods) if used_methods else "none")
-    info = {
+    return choice
+
+
+def _diagnostics(take, event, mode, names, choice, weights, measured, check, notes) -> dict:
+    labels = [take.labels[m] for m in event.markers]
+    return {
         "auto_mode": mode,
         "auto_choice": choice,
         "auto_weights": {label: {names[c]: round(w, 3) for c, w in weights[j].items()}
@@ -403,8 +461,3 @@ def fill_auto(take: Take, event: GapEvent, prior=None, candidates=None, trials: 
         "auto_trial_seconds": (check.pattern.shape[0] / take.rate) if check.trials else 0.0,
         "auto_note": "; ".join(notes),
     }
-    reasons = {}
-    for j, m in enumerate(event.markers):
-        if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
-            reasons[m] = "no candidate could fill it: " + ("; ".join(notes) or "every candidate left it missing")
-    return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)

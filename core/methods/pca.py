@@ -23,29 +23,31 @@ The transformation T: the published code uses ``T = V^T V0``, which is right onl
 V0 ~ V (hence the small weight on the missing marker) and which changes with the PCs' arbitrary
 signs (their SVD's conventions; this code keeps an SVD for it). The default ``transform="lstsq"``
 takes T as the least-squares map from zeroed-basis scores to full-basis scores on the training
-frames, ``argmin ||N0 V0 T - N V||``: exact for low-rank motion and sign-independent. Measured on the
-c3d41 takes at 30 Hz (5 seeded placements per take, mean cm at 0.5/1/2/4 s): single marker the same
-for both (0.52/0.53/1.44/2.06), left arm 7.3/10.2/22.9/26.9 with lstsq against 9.8/13.1/24.3/32.2
-published. ``transform="published"`` gives the paper's T.
+frames, ``argmin ||N0 V0 T - N V||``: exact for low-rank motion and sign-independent.
+``transform="published"`` gives the paper's T.
 
 The published code stops there, so its fill can jump where it meets the data. ``join`` ("tail"
 handling) reconstructs the observed samples bordering the gap as well and adds the reconstruction
 error found there, interpolated linearly across the gap (constant for an edge gap), so the fill
-joins the data continuously. Measured on c3d41 at 30 Hz (5 seeded placements per take, mean cm at
-0.5/1/2/4 s): single marker 0.52/0.53/1.44/2.07 with the join, 0.74/0.59/1.45/2.04 without; left arm
-7.3/10.2/22.9/26.9 with, 10.1/11.7/23.5/26.4 without.
+joins the data continuously.
 
-Confidence per sample: from the reconstruction's error on the bordering observed samples (below);
-``EventFill.info["pca_border_error_mm"]`` reports that error per marker.
+Confidence per sample: ``exp(-1.5 * border error / 20 mm)`` from the reconstruction's error on the
+bordering observed samples, which predicts the error inside; ``EventFill.info["pca_border_error_mm"]``
+reports that error per marker. Measurements behind the transform, the join and the confidence:
+docs/measurements.md.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..fill import EventFill, default_confidence, register_method
+from ..arrays import distance_statistics
+from ..confidence import event_confidence
+from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..take import Take
-from ._support import empty_answer, statistic_frames
+from ._support import empty_answer
 
 SIGMA = 200.0  # mm, the paper's weight scale
 MM_WEIGHT = 0.02  # weight of the missing marker's own columns
@@ -53,21 +55,15 @@ DISTAL_THRESHOLD = 0.5  # R2: drop gapped donors farther than this times the mea
 MIN_CUM_SV = 0.99
 MIN_TRAINING_FRAMES = 3
 TRANSFORMS = ("lstsq", "published")
-# Confidence: the reconstruction's error on the observed samples bordering the gap predicts its error
-# inside (c3d41 at 30 Hz, single markers: Spearman 0.61 over 120 gaps of 0.5-2 s; the error inside was
-# a median 1.2-1.7x the border error), so a sample's confidence is exp(-1.5 * border error / 20 mm).
+# Confidence: exp(-ERROR_PER_BORDER_ERROR * border error / CONFIDENCE_SCALE_MM).
 ERROR_PER_BORDER_ERROR = 1.5
 CONFIDENCE_SCALE_MM = 20.0
 
 
 def mean_distances(positions: np.ndarray, marker: int) -> np.ndarray:
     """Mean distance (mm) over frames from ``marker`` to every marker, NaN where never both visible."""
-    positions = positions[statistic_frames(len(positions))]
-    d = np.sqrt(np.square(positions - positions[:, marker:marker + 1]).sum(axis=2))
-    seen = np.isfinite(d)
-    count = seen.sum(axis=0)
-    total = np.where(seen, d, 0.0).sum(axis=0)
-    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    mean, _, count = distance_statistics(positions, marker)
+    return np.where(count > 0, mean, np.nan)
 
 
 def principal_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,17 +159,35 @@ def _donors(take: Take, visible: np.ndarray, marker: int, frames: np.ndarray, di
     return np.flatnonzero(keep)
 
 
-@register_method("pca")
-def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_weight: float = MM_WEIGHT,
-             distal_threshold: float = DISTAL_THRESHOLD, min_cum_sv: float = MIN_CUM_SV, join: bool = True,
-             transform: str = "lstsq", **options) -> EventFill:
+@dataclass(frozen=True)
+class PcaOptions:
+    """The published parameters (module docstring), ``join`` the continuous join to the data and
+    ``transform`` "lstsq" or "published"."""
+
+    sigma: float = SIGMA
+    mm_weight: float = MM_WEIGHT
+    distal_threshold: float = DISTAL_THRESHOLD
+    min_cum_sv: float = MIN_CUM_SV
+    join: bool = True
+    transform: str = "lstsq"
+
+    def __post_init__(self) -> None:
+        if self.transform not in TRANSFORMS:
+            raise ValueError(f"pca transform must be one of {', '.join(TRANSFORMS)}, got {self.transform!r}")
+
+
+@register_method("pca", PcaOptions)
+def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFill:
     """Fill each marker of the event from the other markers by the take's own PCA (see module docstring)."""
+    sigma, mm_weight, distal_threshold = options.sigma, options.mm_weight, options.distal_threshold
+    min_cum_sv, join, transform = options.min_cum_sv, options.join, options.transform
     positions = take.positions
     visible = ~take.missing
     out = empty_answer(event)
     reasons: dict[int, str] = {}
     border_error: dict[str, float] = {}
     confidence = np.zeros(out.shape[:2])
+    fallback_confidence = event_confidence(event, take.rate)
     window = np.arange(event.start, event.stop)
     for column, marker in enumerate(event.markers):
         frames = window[~visible[window, marker]]  # this marker's missing frames in the event
@@ -209,10 +223,7 @@ def fill_pca(take: Take, event: GapEvent, prior=None, sigma: float = SIGMA, mm_w
             expected = ERROR_PER_BORDER_ERROR * np.linalg.norm(error, axis=1).mean()
             confidence[frames - event.start, column] = np.exp(-expected / CONFIDENCE_SCALE_MM)
         else:
-            for gap in event.gaps:
-                if gap.marker == marker:
-                    confidence[gap.start - event.start:gap.stop - event.start, column] = \
-                        default_confidence(gap.length, take.rate)
+            confidence[:, column] = fallback_confidence[:, column]
         if join and len(borders):
             # Linear in time between the nearest border on each side (constant beyond the last one).
             correction = np.stack([np.interp(frames, borders, error[:, axis]) for axis in range(3)], axis=1)

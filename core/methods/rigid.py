@@ -13,22 +13,25 @@ donors at a reference frame onto the donors at the gap frame and carries the mis
 the predictions from the two sides are blended linearly across the gap. Edge gaps use the one side
 there is, so rigid fills them too.
 
-Defaults measured on c3d41 at 30 Hz (single-marker gaps, 5 seeded placements per take, mean cm at
-0.5/1/2/4 s): 3 donors 0.53/0.88/1.70/2.20, 4 donors 0.70/1.19/2.02/2.37 (the 4th is less rigid);
-references 1 as above, 3: 0.63/0.92/1.78/2.23, 6: 0.73/0.93/1.88/2.24 (skin motion outweighs noise).
+The defaults (3 donors, 1 reference per side) were the most accurate measured
+(docs/measurements.md): a 4th donor is less rigid, and skin motion outweighs the noise that more
+references would average.
 
 Confidence per sample: ``exp(-rms / 10 mm)`` of the donors' fit residual, so clusters that are not
 really rigid report lower confidence.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from ..arrays import distance_statistics, kabsch
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..markerset import SEGMENTS
 from ..take import Take
-from ._support import empty_answer, event_gaps, kabsch, rows, statistic_frames
+from ._support import empty_answer, event_gaps, rows
 
 DONORS = 3
 MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
@@ -44,14 +47,7 @@ def segment_mates(label: str) -> set[str]:
 
 def distance_std(positions: np.ndarray, marker: int) -> np.ndarray:
     """Std (mm) over frames of the distance from ``marker`` to every marker; inf if seen together < 3 times."""
-    positions = positions[statistic_frames(len(positions))]
-    d = np.sqrt((np.square(positions - positions[:, marker:marker + 1])).sum(axis=2))
-    seen = np.isfinite(d)
-    count = seen.sum(axis=0)
-    d0 = np.where(seen, d, 0.0)
-    mean = d0.sum(axis=0) / np.maximum(count, 1)
-    var = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
-    std = np.sqrt(var)
+    _, std, count = distance_statistics(positions, marker)
     std[count < 3] = np.inf
     std[marker] = np.inf
     return std
@@ -114,19 +110,29 @@ def _carry(take: Take, marker: int, donors: list[int], references: np.ndarray, f
     return np.mean(values, axis=0), np.mean(residuals, axis=0)
 
 
-@register_method("rigid")
-def fill_rigid(take: Take, event: GapEvent, prior=None, donors: int = DONORS, max_std: float = MAX_STD,
-               references: int = REFERENCES, donor_labels=None, **options) -> EventFill:
-    """Fill each gap from the rigid motion of its donor markers (see module docstring).
+@dataclass(frozen=True)
+class RigidOptions:
+    """donors: markers per fit (at least 3); max_std: mm, distance std above which a marker is no
+    donor (segment mates excepted); references: reference frames per side; donor_labels: the
+    donors chosen by hand (labels of the take, best first): then only these are tried, all of
+    them at most (the ``donors`` count does not cut them)."""
 
-    donor_labels: the donors to use, chosen by hand (labels of the take, best first); then only
-    these are tried, all of them at most (the ``donors`` count does not cut them)."""
+    donors: int = DONORS
+    max_std: float = MAX_STD
+    references: int = REFERENCES
+    donor_labels: tuple[str, ...] | None = None
+
+
+@register_method("rigid", RigidOptions)
+def fill_rigid(take: Take, event: GapEvent, prior, options: RigidOptions) -> EventFill:
+    """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
+    donors, max_std, references = options.donors, options.max_std, options.references
     candidates = None
-    if donor_labels is not None:
-        unknown = [label for label in donor_labels if label not in take.labels]
+    if options.donor_labels is not None:
+        unknown = [label for label in options.donor_labels if label not in take.labels]
         if unknown:
             raise ValueError(f"rigid: donor marker(s) {', '.join(unknown)} are not in the take")
-        candidates = take.indices(donor_labels)
+        candidates = take.indices(options.donor_labels)
     out = empty_answer(event)
     confidence = np.zeros(out.shape[:2])
     reasons: dict[int, str] = {}
