@@ -14,7 +14,7 @@ from bpy_extras.io_utils import ImportHelper
 from mathutils import Matrix
 
 from ..core import axes
-from ..core.body_parts import body_parts
+from ..core.body_parts import body_parts, named_part
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
 from ..core.gaps import find_gaps
@@ -137,6 +137,8 @@ def learned_segments(take):
     """The take's rigid segments (``Take.segments``, core's segment model) when core has them, else None."""
     if getattr(type(take), "segments", None) is None:
         return None
+    if all(named_part(label) for label, u in zip(take.labels, take.unlabelled) if not u):
+        return None  # every marker has a name-given part: no need to learn the segments (~1 s)
     try:
         return take.segments
     except (ValueError, FloatingPointError):  # too few frames or markers to learn from

@@ -48,12 +48,15 @@ def test_fill_export_reimport_gives_generated_keys_on_exactly_the_filled_samples
     np.testing.assert_array_equal(back_generated, generated)
     np.testing.assert_array_equal(back.missing, take.missing)
     # Walking_Hybrid's own residual-0 samples came in as GENERATED ("file") and go back out as such.
+    # Edge gaps may be filled only next to the data (PARTIAL rows): every row with a fill has its record.
     rows = {addon.scene.take_data.gap_key(g.marker_index, g.start, g.stop): g
-            for g in scene.mocap_gapfill.gaps if g.status == 'FILLED'}
-    assert rows.keys() == records.keys() and "spline" in {g.method for g in rows.values()}
+            for g in scene.mocap_gapfill.gaps if g.status != 'UNFILLED'}
+    assert rows.keys() == records.keys()
+    assert "spline" in {g.method for g in rows.values() if g.status == 'FILLED'}
+    back_records = addon.scene.take_data.fill_records(again)
     for key, record in records.items():
-        assert rows[key].method == record["method"]
-        assert rows[key].confidence == pytest.approx(record.get("confidence", 0.0), abs=1e-6)
+        assert back_records[key]["method"] == record["method"]
+        assert back_records[key].get("confidence", 0.0) == pytest.approx(record.get("confidence", 0.0), abs=1e-6)
 
 
 def test_filled_ranges_carry_method_and_confidence(scene, addon, marking):
