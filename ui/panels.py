@@ -17,15 +17,30 @@ PARTS = (
 
 
 def status_text(item) -> str:
+    if item.status == 'FILLED' and item.method == "file":
+        return "filled in the file"  # marked by the C3D file (residual 0 / add-on group), no confidence
     if item.status == 'FILLED':
         return f"{item.method} {item.confidence:.2f}"
     return "partly filled" if item.status == 'PARTIAL' else "unfilled"
 
 
+_part_items: list = []  # Blender needs the dynamic enum's items kept alive
+
+
+def part_items(self, context):
+    """PARTS plus the learned segments (``segment_<k>``) the current gap list holds."""
+    settings = getattr(context.scene, "mocap_gapfill", None) if context is not None else None
+    learned = sorted({g.body_part for g in settings.gaps if g.body_part.startswith("segment_")}
+                     if settings is not None else (), key=lambda p: int(p.rpartition("_")[2] or 0))
+    _part_items[:] = [*PARTS, *((p, p.replace("_", " ").capitalize(), "A rigid segment learned from the take")
+                                for p in learned)]
+    return _part_items
+
+
 class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
     """Gaps: marker, frames, seconds, status; filter by marker name and body part, sort by column."""
 
-    filter_part: EnumProperty(name="Body Part", items=PARTS, default='ALL')
+    filter_part: EnumProperty(name="Body Part", items=part_items)
     sort_key: EnumProperty(name="Sort By", default='MARKER', items=(
         ('MARKER', "Marker", "Marker name, then start frame"),
         ('START', "Start", "Start frame"),
@@ -39,6 +54,10 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
         row.label(text=f"{item.frame_start}-{item.frame_end}")
         row.label(text=f"{item.seconds:.2f} s")
         row.label(text=status_text(item))
+        op = row.operator("mocap_gapfill.fill_gap", text="", icon='MOD_SMOOTH', emboss=False)
+        op.index = index
+        if item.status != 'UNFILLED':
+            row.operator("mocap_gapfill.remove_gap_fill", text="", icon='X', emboss=False).index = index
 
     def draw_filter(self, context, layout):
         row = layout.row(align=True)
@@ -103,6 +122,13 @@ class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
         col.label(text=f"Rate: {float(root['mocap_rate']):g} Hz")
         col.label(text=f"Missing: {settings.observed_missing_percent:.1f} % in the file, "
                        f"{settings.missing_percent:.1f} % now")
+        if root.get("mocap_up_axis"):
+            col.label(text=f"Up axis: file {root['mocap_up_axis']} ({root.get('mocap_up_cue', '')})")
+        row = layout.row(align=True)
+        row.prop(settings, "show_overlay", icon='CURVE_PATH')
+        sub = row.row(align=True)
+        sub.active = settings.show_overlay
+        sub.prop(settings, "overlay_window", text="")
         row = layout.row(align=True)
         row.operator("mocap_gapfill.import_c3d", text="Import", icon='IMPORT')
         row.operator("mocap_gapfill.export_c3d", text="Export", icon='EXPORT')
@@ -133,6 +159,20 @@ class MOCAP_GAPFILL_PT_gaps(TakePanel, bpy.types.Panel):
             col.label(text=f"{item.marker} ({item.body_part}): frames {item.frame_start}-{item.frame_end}, "
                            f"{item.seconds:.2f} s{', edge gap' if item.edge else ''}")
             col.label(text=f"Status: {status_text(item)}")
+            row = layout.row(align=True)
+            row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_LEFT').direction = 'PREVIOUS'
+            row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_RIGHT').direction = 'NEXT'
+            row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap With", icon='MOD_SMOOTH')
+            op = layout.operator("mocap_gapfill.fill_gap", text="Rigid Body from Selected Markers", icon='CON_CHILDOF')
+            op.method = 'RIGID'
+            op.selected_donors = True
+
+
+class MOCAP_GAPFILL_PT_gaps_graph(MOCAP_GAPFILL_PT_gaps):
+    """The Gaps panel in the Graph Editor's sidebar (Mocap tab): the list beside the curves."""
+
+    bl_space_type = 'GRAPH_EDITOR'
+    bl_idname = "MOCAP_GAPFILL_PT_gaps_graph"
 
 
 class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
@@ -163,7 +203,8 @@ def menu_export(self, context):
     self.layout.operator("mocap_gapfill.export_c3d", text="C3D Markers (.c3d)")
 
 
-classes = (MOCAP_GAPFILL_UL_gaps, MOCAP_GAPFILL_PT_take, MOCAP_GAPFILL_PT_gaps, MOCAP_GAPFILL_PT_fill)
+classes = (MOCAP_GAPFILL_UL_gaps, MOCAP_GAPFILL_PT_take, MOCAP_GAPFILL_PT_gaps, MOCAP_GAPFILL_PT_gaps_graph,
+           MOCAP_GAPFILL_PT_fill)
 
 _register, _unregister = bpy.utils.register_classes_factory(classes)
 
