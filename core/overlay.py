@@ -16,7 +16,7 @@ Colours (RGBA, the README lists them for users):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

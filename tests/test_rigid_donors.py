@@ -7,7 +7,7 @@ import pytest
 from conftest import data_dir
 from core.c3d_io import read_c3d
 from core.fill import fill
-from core.gaps import Gap, find_gaps
+from core.gaps import find_gaps
 
 
 @pytest.fixture(scope="module")
