@@ -144,3 +144,33 @@ def test_filled_samples_are_marked_in_the_output_with_method_and_confidence(tmp_
     assert sum(r.stop - r.start for r in new) == filled.sum()
     residuals = np.asarray(ezc3d.c3d(str(out))["data"]["meta_points"]["residuals"][0]).T
     np.testing.assert_array_equal(residuals[:, :before.n_markers] == 0, before.generated | filled)
+
+
+def test_time_limit_falls_back_to_the_cheap_fill_with_a_note(tmp_path, capsys):
+    source = _need(DATA / "real_gaps" / "Walking_Hybrid_1_1.c3d")
+    out, report = tmp_path / "out.c3d", tmp_path / "r.json"
+    assert main(["fill", str(source), "-o", str(out), "--time-limit", "0", "--report", str(report)]) == 0
+    err = capsys.readouterr().err
+    assert "note: time limit of 0 s reached" in err and "Traceback" not in err
+    rows = json.loads(report.read_text())["gaps"]
+    assert {r["method"] for r in rows if r["filled"]} <= {"rigid", "linear"}
+
+
+@pytest.mark.parametrize("value", ["nan", "-1", "inf"])
+def test_time_limit_must_be_a_number_of_seconds(tmp_path, capsys, value):
+    source = _need(CMU)
+    assert main(["fill", str(source), "-o", str(tmp_path / "o.c3d"), "--time-limit", value]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--time-limit" in err[0]
+    assert not (tmp_path / "o.c3d").exists()
+
+
+def test_progress_lines_are_spaced_and_estimate_the_rest(capsys):
+    from core.cli.fill import ProgressLines
+
+    times = iter([0.0, 1.0, 2.5, 3.0, 6.0, 7.0])
+    progress = ProgressLines(interval=2.0, clock=lambda: next(times))
+    assert all(progress(done, 10) for done in (1, 2, 3, 6, 10))
+    assert capsys.readouterr().err.splitlines() == [
+        "  fill: 2 of 10 gap events, 2.5 s elapsed, about 10 s left",
+        "  fill: 6 of 10 gap events, 6.0 s elapsed, about 4 s left"]

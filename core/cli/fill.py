@@ -45,6 +45,9 @@ def add_parser(subparsers) -> None:
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="gap events filled at once (default: all cores but one); same result for any N")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                        help="after this many seconds the remaining gap events get the cheap rigid / "
+                             "linear fill, with a note (default 600)")
     parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
                         help="leave gaps whose mean confidence is below X (0-1) unfilled")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
@@ -67,7 +70,34 @@ def fill_options(args) -> dict:
         if args.workers < 1:
             raise ValueError(f"--workers must be at least 1, got {args.workers}")
         options["workers"] = args.workers
+    if getattr(args, "time_limit", None) is not None:
+        if not (math.isfinite(args.time_limit) and args.time_limit >= 0):
+            raise ValueError(f"--time-limit must be a finite number of seconds, got {args.time_limit:g}")
+        options["time_limit"] = args.time_limit
     return options
+
+
+class ProgressLines:
+    """``core.fill``'s progress callback for a terminal: a line on stderr every ``interval``
+    seconds (events done, time so far, an estimate of the rest); a fill quicker than that prints
+    nothing."""
+
+    def __init__(self, interval: float = 2.0, clock=None):
+        import time
+
+        self.clock = clock or time.perf_counter
+        self.interval, self.began = interval, self.clock()
+        self.shown = self.began
+
+    def __call__(self, done: int, total: int) -> bool:
+        now = self.clock()
+        if now - self.shown >= self.interval and 0 < done < total:
+            elapsed = now - self.began
+            left = elapsed * (total - done) / done
+            print(f"  fill: {done} of {total} gap events, {elapsed:.1f} s elapsed, about {left:.0f} s left",
+                  file=sys.stderr, flush=True)
+            self.shown = now
+        return True
 
 
 def check_max_gap(value: float | None) -> None:
@@ -182,6 +212,7 @@ def run(args) -> int:
     check_max_gap(args.max_gap)
     check_paths(args.file, args.output, args.report, args.overwrite)
     options = fill_options(args)
+    options["progress"] = ProgressLines()
     method, prior, max_gap = options.pop("method"), options.pop("prior", None), options.pop("max_gap")
     payload = fill_file(args.file, args.output, method=method, prior=prior, max_gap=max_gap,
                         overwrite=args.overwrite, options=options)
