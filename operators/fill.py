@@ -77,7 +77,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
                         else f"fill method {self.method!r} is not available")
             return None
         try:
-            take, generated = take_data.read(root, include_generated=False)
+            take, generated = take_data.read_for_fill(root)
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
             return None

@@ -76,7 +76,8 @@ def records_from_ranges(take: Take, generated: np.ndarray) -> dict:
             continue
         inside = [r for r in ranges.get(gap.marker, ()) if r.start < gap.stop and r.stop > gap.start]
         known = [r.confidence for r in inside if not math.isnan(r.confidence)]
-        record = {"method": inside[0].method if inside and inside[0].method else "file"}
+        # from_file: another fill of this session keeps these samples (they came with the take)
+        record = {"method": inside[0].method if inside and inside[0].method else "file", "from_file": True}
         if known:  # another tool's fill (residual 0) says nothing about confidence
             record["confidence"] = float(np.mean(known))
         records[take_data.gap_key(gap.marker, gap.start, gap.stop)] = record

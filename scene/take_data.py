@@ -248,6 +248,25 @@ def read(root, include_generated: bool = True) -> tuple[Take, np.ndarray]:
     return take, generated
 
 
+def read_for_fill(root) -> tuple[Take, np.ndarray]:
+    """The take a fill starts from, and the mask of GENERATED samples it may replace.
+
+    Filled samples are NaN (a new fill replaces this session's fills), except those the file
+    itself marked as calculated (records ``from_file``): like ``python -m core fill`` on the file,
+    a fill keeps them as data; Remove Fill deletes them on request.
+    """
+    take, generated = read(root, include_generated=True)
+    kept = np.zeros_like(generated)
+    for key, record in fill_records(root).items():
+        if record.get("from_file"):
+            marker, start, stop = (int(part) for part in key.split("|"))
+            if marker < kept.shape[1]:
+                kept[start:stop, marker] = generated[start:stop, marker]
+    replaceable = generated & ~kept
+    positions = np.where(replaceable[..., None], np.nan, take.positions)
+    return take.with_positions(positions), replaceable
+
+
 # ---- writing fills back ----------------------------------------------------------------------------
 
 def rewrite(root, marker: int, drop: np.ndarray, add: np.ndarray | None = None,

@@ -128,7 +128,24 @@ def install_and_setup():
                            "selected": [o.name for o in bpy.context.selected_objects]}
     view3d.spaces.active.show_region_ui = True
     view3d.spaces.active.overlay.show_relationship_lines = False   # marker -> root lines hide the body
+    settings.show_overlay = True              # the Show Fills toggle of the Take panel
+    bpy.types.SpaceView3D.draw_handler_add(probe_overlay, (addon.ui.overlay,), 'WINDOW', 'POST_VIEW')
     LOG["steps"].append("setup")
+
+
+def probe_overlay(overlay):
+    """The add-on's overlay drawn once more from a draw handler of our own, on the real GPU
+    (Mesa llvmpipe here): logs what it drew and any error (the add-on's handler only prints one)."""
+    record = LOG.setdefault("overlay", {"draws": 0, "points": 0, "lines": 0, "errors": []})
+    try:
+        shape = overlay.geometry(bpy.context)
+        overlay.draw()
+    except Exception as error:  # logged for the test, which fails on it
+        record["errors"].append(f"{type(error).__name__}: {error}")
+        return
+    record["draws"] += 1
+    if shape is not None:
+        record["points"], record["lines"] = len(shape.points), len(shape.lines)
 
 
 def capture(name, area_):

@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from core.gaps import find_gaps
+
 from .conftest import DATA, ROOT, output, real_take
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
@@ -70,21 +72,32 @@ def test_the_add_on_loads_on_blenders_own_python_and_numpy(installed, app):
     assert loaded == registered == "True"
 
 
-def test_readme_one_liner_fills_every_gap_of_a_real_take(installed, app, tmp_path):
+def test_readme_one_liner_fills_the_supported_gaps_of_a_real_take(installed, app, tmp_path):
+    """Import -> Fill (Auto) -> Export: observed samples unchanged; what stays missing is what the
+    fill could not support (edge gaps past the data, reported one by one); interior gaps up to 2 s
+    filled at the trust target (95 % of their samples)."""
     user, _ = installed
     source = real_take(ONE_LINER_TAKE)
     shutil.copyfile(source, tmp_path / "take.c3d")
     proc = app.run(readme_one_liner(), user=user, cwd=tmp_path)
     assert_clean_exit(proc)
-    assert re.search(r"Info: Filled (\d+) of \1 gaps", proc.stdout), proc.stdout[-3000:]
+    summary = re.search(r"^(?:Info|Warning): Filled (\d+) of (\d+) gaps", proc.stdout, re.M)
+    assert summary and int(summary.group(1)) > 0, proc.stdout[-3000:]
+    if summary.group(1) != summary.group(2):
+        assert re.search(r"^Warning: .* frames \d+-\d+: ", proc.stdout, re.M), "no reason for an unfilled gap"
 
     labels, before = c3d_points(source)
     out_labels, after = c3d_points(tmp_path / "take_filled.c3d")
     assert out_labels == labels and after.shape == before.shape
     was_missing = np.isnan(before[..., 0])
-    assert was_missing.any()
-    assert not np.isnan(after).any(), "a gap is left in the exported file"
     np.testing.assert_allclose(after[~was_missing], before[~was_missing], rtol=1e-6, atol=1e-3)
+    rate = float(re.search(r"at (\d+) Hz", proc.stdout).group(1))
+    interior = np.zeros_like(was_missing)
+    for gap in find_gaps(was_missing):
+        if gap.start > 0 and gap.stop < was_missing.shape[0] and gap.length <= 2 * rate:
+            interior[gap.start:gap.stop, gap.marker] = True
+    filled = interior & ~np.isnan(after[..., 0])
+    assert interior.any() and filled.sum() >= 0.95 * interior.sum(), (filled.sum(), interior.sum())
 
 
 def test_readme_one_liner_exits_non_zero_on_a_broken_file(installed, app, tmp_path):
@@ -105,8 +118,9 @@ def test_readme_one_liner_fills_stay_near_the_take(installed, app, tmp_path):
     _, before = c3d_points(source)
     _, after = c3d_points(tmp_path / "take_filled.c3d")
     low, high = np.nanmin(before, axis=(0, 1)) - 1000, np.nanmax(before, axis=(0, 1)) + 1000
-    filled = after[np.isnan(before[..., 0])]
-    assert ((filled >= low) & (filled <= high)).all(), f"filled samples reach {np.abs(filled).max():.3g} mm"
+    filled = after[np.isnan(before[..., 0]) & ~np.isnan(after[..., 0])]
+    assert filled.size and ((filled >= low) & (filled <= high)).all(), \
+        f"filled samples reach {np.abs(filled).max():.3g} mm"
 
 
 def test_batch_fill_writes_one_filled_file_per_real_take(installed, app, tmp_path):

@@ -2,7 +2,7 @@
 Mocap sidebar and a Graph Editor (gui_session.py drives it). Checks what the window drew: the panels'
 own text, logged from their draw calls into the real UILayout, and screenshots that are not blank.
 
-The trajectory overlay of the workflow issue does not exist yet, so it is not turned on here.
+The trajectory overlay (Show Fills) is on: its draw code runs on the real GPU (Mesa llvmpipe).
 With MOCAP_GAPFILL_SCREENSHOTS=DIR the two pictures are also saved there, scaled for the README.
 """
 from __future__ import annotations
@@ -71,6 +71,12 @@ def test_the_window_ran_the_installed_extension(session, app):
     assert "/extensions/user_default/mocap_gapfill/" in session["addon_file"]
     gap = session["selected_gap"]
     assert gap["status"] == "FILLED" and gap["selected"] == [gap["marker"]]
+
+
+def test_the_trajectory_overlay_drew_on_the_gpu(session):
+    overlay = session["overlay"]
+    assert overlay["errors"] == [] and overlay["draws"] > 0, overlay
+    assert overlay["points"] > 0 and overlay["lines"] > 0, overlay  # the selected marker's track
 
 
 def test_the_mocap_panels_drew_their_text_in_the_sidebar(session):
