@@ -9,26 +9,35 @@ scene's Fill settings (the panel), so the panel's button passes none.
 from __future__ import annotations
 
 import bpy
-import numpy as np
 from bpy.props import EnumProperty, FloatProperty
 
 from ..core.errors import C3DError, MarkerSetError
 from ..core.fill import METHODS, fill as core_fill
 from ..core.gaps import find_gaps
-from ..scene import gap_list, options, take_data
+from ..scene import gap_list, library, options, take_data
 from . import prior as prior_ops
 from .guard import guarded, no_take_poll, one_line
 from .long_job import Job, LongJobMixin
 
-SETTINGS = ("method", "scope", "max_gap", "prior_source")  # operator options the scene settings supply
+# Operator options the scene settings supply.
+SETTINGS = ("method", "scope", "max_gap", "prior_source", "min_confidence")
 
 
-def fill_job(take, gaps, method: str, prior, max_gap: float | None) -> Job:
-    """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled."""
+def fill_job(take, gaps, method: str, prior, max_gap: float | None, **fill_options) -> Job:
+    """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled.
+    ``fill_options`` (``min_confidence``, ``workers``) go to ``core.fill`` as they are."""
     def work(progress):
-        return core_fill(take, gaps, method=method, prior=prior, max_gap=max_gap, progress=progress)
+        return core_fill(take, gaps, method=method, prior=prior, max_gap=max_gap, progress=progress,
+                         **fill_options)
 
     return Job(work, name="mocap_gapfill fill")
+
+
+def fill_options(context, min_confidence: float) -> dict:
+    """``core.fill``'s ``min_confidence`` (the Fill setting, 0: off) and ``workers`` (the preference)."""
+    prefs = library.preferences(context)
+    return {"min_confidence": min_confidence or None,
+            "workers": prefs.workers if prefs is not None else None}
 
 
 def take_settings(operator, context, names) -> None:
@@ -56,6 +65,9 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
                            options={'SKIP_SAVE'})
     prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE',
                                description="Poses the data-driven method searches", options={'SKIP_SAVE'})
+    min_confidence: FloatProperty(name="Min Confidence", default=0.0, min=0.0, max=1.0, precision=2,
+                                  description="Leave gaps whose fill has a lower mean confidence unfilled "
+                                              "(0: off)", options={'SKIP_SAVE'})
 
     job_status = "Filling gaps... (Esc to stop)"
     job_steps = "gap events"
@@ -94,7 +106,8 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
             self.report({'ERROR'}, f"prior: {one_line(error)}")
             return None
         self._state = (root, take, gaps)
-        return fill_job(take, gaps, method, prior, self.max_gap or None)
+        return fill_job(take, gaps, method, prior, self.max_gap or None,
+                        **fill_options(context, self.min_confidence))
 
     def job_finish(self, context, job: Job):
         root, take, gaps = self._state
@@ -107,13 +120,17 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
         gap_list.refresh(context.scene, root)
         filled = [r for r in result.reports if r.filled]
         not_filled = result.unfilled
+        low = [r for r in filled if r.low_confidence]
         summary = (f"Filled {len(filled)} of {len(result.reports)} gaps ({written} samples) "
                    f"with {self.method.lower()} in {job.seconds:.2f} s")
+        if low:
+            summary += f"; {len(low)} low confidence"
         if not_filled:
             summary += f"; {len(not_filled)} not filled"
         root["mocap_last_fill"] = {"gaps": len(result.reports), "filled": len(filled), "samples": written,
-                                   "seconds": job.seconds, "not_filled": len(not_filled)}
-        self.report({'WARNING'} if not_filled else {'INFO'}, summary)
+                                   "seconds": job.seconds, "not_filled": len(not_filled),
+                                   "low_confidence": len(low)}
+        self.report({'WARNING'} if not_filled or low else {'INFO'}, summary)
         self._report_unfilled(root, not_filled)
         return {'FINISHED'}
 
@@ -159,17 +176,20 @@ def _gap_keys(gaps) -> set[str]:
 
 
 def fill_records_after(records: dict, take, gaps, result) -> dict:
-    """``records`` with those of ``gaps`` replaced by ``result``'s: method and mean confidence of
-    the filled samples of every gap that got any (a gap core filled only in part included, so
-    Remove Fill finds its keys), nothing for a gap left wholly unfilled."""
+    """``records`` with those of ``gaps`` replaced by ``result``'s: method, mean confidence of the
+    filled samples (core's ``confidence_mean``) and the low-confidence flag of every gap that got
+    any (a gap core filled only in part included, so Remove Fill finds its keys), nothing for a gap
+    left wholly unfilled."""
     reports = {(r.marker, r.start, r.stop): r for r in result.reports}
     for gap in gaps:
         report = reports.get((take.labels[gap.marker], gap.start, gap.stop))
         key = take_data.gap_key(gap.marker, gap.start, gap.stop)
         filled = result.filled[gap.start:gap.stop, gap.marker]
         if report is not None and filled.any():
-            confidence = float(np.mean(result.confidence[gap.start:gap.stop, gap.marker][filled]))
-            records[key] = {"method": report.method or "?", "confidence": confidence}
+            record = {"method": report.method or "?", "low_confidence": bool(report.low_confidence)}
+            if "confidence_mean" in report.info:  # core.fill gives it for every gap with a filled sample
+                record["confidence"] = float(report.info["confidence_mean"])
+            records[key] = record
         else:
             records.pop(key, None)
     return records

@@ -146,6 +146,7 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
             prior = prior_ops.prior_for_fill(context, take, settings.prior_source, method, notes)
             for note in notes:
                 self.report({'WARNING'}, note)
+            extra.update(fill_ops.fill_options(context, settings.min_confidence))
             result = core_fill(take, [gap], method=method, prior=prior, **extra)
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
@@ -158,6 +159,11 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
         report = result.reports[0] if result.reports else None
         if report is None or not report.filled:
             self.report({'WARNING'}, f"{row.marker} not filled: {report.reason if report else 'nothing to fill'}")
+            return {'FINISHED'}
+        if report.low_confidence:
+            self.report({'WARNING'}, f"Filled {row.marker} frames {row.frame_start}-{row.frame_end} "
+                                     f"({written} samples) with {report.method}, low confidence "
+                                     f"{report.info.get('confidence_mean', 0.0):.2f}")
             return {'FINISHED'}
         self.report({'INFO'}, f"Filled {row.marker} frames {row.frame_start}-{row.frame_end} "
                               f"({written} samples) with {report.method}")

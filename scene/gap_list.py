@@ -2,7 +2,8 @@
 
 ``refresh`` reads the keys with ``foreach_get`` (x channel only), lets ``core.gaps`` find the runs,
 and rebuilds the scene's ``mocap_gapfill.gaps`` collection. A gap whose samples all carry GENERATED
-keys is shown as filled, with the method and confidence the fill stored on the take root.
+keys is shown as filled (or low confidence, when core said so), with the method and confidence the
+fill stored on the take root; a gap with only some is partly filled, with how many samples remain.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.fill import LOW_CONFIDENCE
 from ..core.gaps import find_gaps
 from ..core.body_parts import named_part
 from . import take_data
@@ -58,16 +60,12 @@ def refresh(scene, root) -> Summary:
             item.seconds = gap.length / rate
             item.edge = gap.is_edge
             span = generated[gap.start:gap.stop, gap.marker]
-            if span.all():
-                record = records.get(take_data.gap_key(gap.marker, gap.start, gap.stop), {})
-                item.status = 'FILLED'
-                item.method = str(record.get("method", "?"))
-                item.confidence = float(record.get("confidence", 0.0))
-                n_filled += 1
-            else:
-                item.status = 'PARTIAL' if span.any() else 'UNFILLED'
-                item.method = ""
-                item.confidence = 0.0
+            record = records.get(take_data.gap_key(gap.marker, gap.start, gap.stop), {}) if span.any() else {}
+            item.status = row_status(span, record)
+            item.method = str(record.get("method", "?")) if span.any() else ""
+            item.confidence = float(record.get("confidence", 0.0))
+            item.missing = int(span.size - span.sum())
+            n_filled += bool(span.all())
         settings.missing_percent = 100.0 * float((~keyed).mean()) if keyed.size else 0.0
         settings.observed_missing_percent = 100.0 * float((~keyed | generated).mean()) if keyed.size else 0.0
         if settings.gap_index >= len(items):
@@ -76,6 +74,19 @@ def refresh(scene, root) -> Summary:
         settings.is_refreshing = False
     settings.take = root
     return Summary(len(gaps), n_filled, settings.missing_percent)
+
+
+def row_status(span: np.ndarray, record: dict) -> str:
+    """UNFILLED, PARTIAL, LOW_CONFIDENCE or FILLED for a gap whose samples ``span`` marks GENERATED.
+
+    A record written before core flagged low confidence (or read from a C3D file) has no flag: its
+    confidence, when it has one, is compared with core's threshold."""
+    if not span.all():
+        return 'PARTIAL' if span.any() else 'UNFILLED'
+    low = record.get("low_confidence")
+    if low is None:
+        low = "confidence" in record and float(record["confidence"]) < LOW_CONFIDENCE
+    return 'LOW_CONFIDENCE' if low else 'FILLED'
 
 
 def select_gap(context, index: int) -> None:

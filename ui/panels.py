@@ -16,12 +16,52 @@ PARTS = (
 )
 
 
+STATUS_ICONS = {'UNFILLED': 'CANCEL', 'PARTIAL': 'ERROR', 'LOW_CONFIDENCE': 'ERROR', 'FILLED': 'CHECKMARK'}
+STATUS_ORDER = ('UNFILLED', 'PARTIAL', 'LOW_CONFIDENCE', 'FILLED')  # sort by status: most to do first
+STATUS_FILTERS = (
+    ('ALL', "All Statuses", "Gaps of any status"),
+    ('TODO', "Needs Work", "Unfilled, partly filled and low-confidence gaps"),
+    ('UNFILLED', "Unfilled", "No sample of the gap has a key"),
+    ('PARTIAL', "Partly Filled", "Some samples of the gap are still missing"),
+    ('LOW_CONFIDENCE', "Low Confidence", "Filled, but the fill's mean confidence is low"),
+    ('FILLED', "Filled", "Filled with a confident fill (or by the file)"),
+)
+# Shares of a gap-list row's width: marker, frame range, seconds; the status and the row's buttons get
+# the rest. Fixed columns keep each readable at the default sidebar width.
+ROW_SHARES = (0.2, 0.27, 0.14)
+
+
 def status_text(item) -> str:
-    if item.status == 'FILLED' and item.method == "file":
+    """The status in words (below the list, for the selected gap)."""
+    if item.status in ('FILLED', 'LOW_CONFIDENCE') and item.method == "file":
         return "filled in the file"  # marked by the C3D file (residual 0 / add-on group), no confidence
     if item.status == 'FILLED':
         return f"{item.method} {item.confidence:.2f}"
-    return "partly filled" if item.status == 'PARTIAL' else "unfilled"
+    if item.status == 'LOW_CONFIDENCE':
+        return f"{item.method} {item.confidence:.2f}, low confidence: check the fill"
+    if item.status == 'PARTIAL':
+        return f"partly filled, {item.missing} of {item.stop - item.start} samples still missing"
+    return "unfilled"
+
+
+def short_status(item) -> str:
+    """The status in a few characters (the list row): method and confidence, or samples left."""
+    if item.status in ('FILLED', 'LOW_CONFIDENCE'):
+        return "file" if item.method == "file" else f"{item.method} {item.confidence:.2f}"
+    if item.status == 'PARTIAL':
+        return f"{item.missing} left"
+    return "unfilled"
+
+
+def row_columns(layout, shares=ROW_SHARES):
+    """Nested splits giving each of ``shares`` (parts of the row's width) a column; yields the
+    columns, then one row holding the rest of the width."""
+    left = 1.0
+    for share in shares:
+        split = layout.split(factor=share / left, align=True)
+        yield split.row(align=True)
+        layout, left = split, left - share
+    yield layout.row(align=True)
 
 
 _part_items: list = []  # Blender needs the dynamic enum's items kept alive
@@ -41,19 +81,21 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
     """Gaps: marker, frames, seconds, status; filter by marker name and body part, sort by column."""
 
     filter_part: EnumProperty(name="Body Part", items=part_items)
+    filter_status: EnumProperty(name="Status", items=STATUS_FILTERS, default='ALL')
     sort_key: EnumProperty(name="Sort By", default='MARKER', items=(
         ('MARKER', "Marker", "Marker name, then start frame"),
         ('START', "Start", "Start frame"),
         ('LENGTH', "Length", "Gap length"),
-        ('STATUS', "Status", "Unfilled first"),
+        ('STATUS', "Status", "Unfilled, partly filled, low confidence, filled"),
     ))
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        row = layout.row(align=True)
-        row.label(text=item.marker, icon='CHECKMARK' if item.status == 'FILLED' else 'ERROR')
-        row.label(text=f"{item.frame_start}-{item.frame_end}")
-        row.label(text=f"{item.seconds:.2f} s")
-        row.label(text=status_text(item))
+        marker, frames, seconds, row = row_columns(layout)
+        marker.label(text=item.marker)
+        frames.label(text=f"{item.frame_start}\u2013{item.frame_end}")
+        seconds.label(text=f"{item.seconds:.2f} s")
+        row.alert = item.status == 'LOW_CONFIDENCE'
+        row.label(text=short_status(item), icon=STATUS_ICONS[item.status])
         op = row.operator("mocap_gapfill.fill_gap", text="", icon='MOD_SMOOTH', emboss=False)
         op.index = index
         if item.status != 'UNFILLED':
@@ -65,6 +107,7 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
         row.prop(self, "use_filter_invert", text="", icon='ARROW_LEFTRIGHT')
         row = layout.row(align=True)
         row.prop(self, "filter_part", text="")
+        row.prop(self, "filter_status", text="")
         row.prop(self, "sort_key", text="")
         row.prop(self, "use_filter_sort_reverse", text="", icon='SORT_DESC')
 
@@ -75,11 +118,14 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
             if self.filter_name else [self.bitflag_filter_item] * len(items)
         if self.filter_part != 'ALL':
             flags = [f if item.body_part == self.filter_part else 0 for f, item in zip(flags, items)]
+        if self.filter_status != 'ALL':
+            wanted = set(STATUS_ORDER[:3]) if self.filter_status == 'TODO' else {self.filter_status}
+            flags = [f if item.status in wanted else 0 for f, item in zip(flags, items)]
         keys = {
             'MARKER': lambda i: (items[i].marker, items[i].start),
             'START': lambda i: (items[i].start, items[i].marker),
             'LENGTH': lambda i: (-(items[i].stop - items[i].start), items[i].start),
-            'STATUS': lambda i: (items[i].status != 'UNFILLED', items[i].start),
+            'STATUS': lambda i: (STATUS_ORDER.index(items[i].status), items[i].start),
         }
         order = sorted(range(len(items)), key=keys[self.sort_key])
         new_order = [0] * len(items)
@@ -145,9 +191,11 @@ class MOCAP_GAPFILL_PT_gaps(TakePanel, bpy.types.Panel):
             layout.operator("mocap_gapfill.refresh_gaps", icon='FILE_REFRESH')
             return
         gaps = settings.gaps
-        unfilled = sum(1 for g in gaps if g.status != 'FILLED')
+        unfilled = sum(1 for g in gaps if g.status in ('UNFILLED', 'PARTIAL'))
+        low = sum(1 for g in gaps if g.status == 'LOW_CONFIDENCE')
         row = layout.row()
-        row.label(text=f"{len(gaps)} gaps, {unfilled} unfilled")
+        row.label(text=f"{len(gaps)} gaps, {unfilled} unfilled" + (f", {low} low confidence" if low else ""),
+                  icon='ERROR' if low else 'NONE')
         row.operator("mocap_gapfill.refresh_gaps", text="", icon='FILE_REFRESH')
         if not gaps:
             layout.label(text="No gaps: every sample has a key", icon='CHECKMARK')
@@ -186,6 +234,7 @@ class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
         col.prop(settings, "method")
         col.prop(settings, "scope")
         col.prop(settings, "max_gap")
+        col.prop(settings, "min_confidence")
         col.prop(settings, "prior_source", expand=True)
         if settings.prior_source == 'LIBRARY':
             layout.label(text=library.summary(), icon='ASSET_MANAGER')

@@ -1,8 +1,11 @@
-"""Add-on preferences: the prior library folders, building the prior, and where its cache lives."""
+"""Add-on preferences: the prior library folders, building the prior, where its cache lives, and how
+many gap events a fill runs at once."""
 from __future__ import annotations
 
+import os
+
 import bpy
-from bpy.props import CollectionProperty, StringProperty
+from bpy.props import CollectionProperty, IntProperty, StringProperty
 
 from ..scene import library
 
@@ -15,6 +18,10 @@ class MOCAP_GAPFILL_AP_preferences(bpy.types.AddonPreferences):
     bl_idname = library.ADDON
 
     library_folders: CollectionProperty(type=MOCAP_GAPFILL_PG_folder)
+    # Blender keeps a changed value in the user preferences; the default follows the machine.
+    workers: IntProperty(name="Workers", default=max(1, (os.cpu_count() or 2) - 1), min=1, soft_max=64,
+                         description="Gap events a fill works on at once (threads); the result is the same "
+                                     "for any number. Default: all cores but one")
 
     def draw(self, context):
         layout = self.layout
@@ -32,6 +39,9 @@ class MOCAP_GAPFILL_AP_preferences(bpy.types.AddonPreferences):
         col = box.column(align=True)
         col.enabled = False
         col.label(text=f"Cache: {library.cache_path(create=False)}")
+        box = layout.box()
+        box.label(text="Fill", icon='MOD_SMOOTH')
+        box.prop(self, "workers")
 
 
 classes = (MOCAP_GAPFILL_PG_folder, MOCAP_GAPFILL_AP_preferences)

@@ -9,7 +9,9 @@ from ..scene import gap_list, options, take_data
 
 STATUS = (
     ('UNFILLED', "Unfilled", "No key on these samples"),
-    ('PARTIAL', "Partly Filled", "Some samples of the gap carry GENERATED keys"),
+    ('PARTIAL', "Partly Filled", "Some samples of the gap carry GENERATED keys, the rest are still missing"),
+    ('LOW_CONFIDENCE', "Low Confidence", "Every sample carries a GENERATED key, but the fill's mean confidence "
+                                         "is low: check it"),
     ('FILLED', "Filled", "Every sample carries a GENERATED key"),
 )
 
@@ -29,6 +31,7 @@ class MOCAP_GAPFILL_PG_gap(bpy.types.PropertyGroup):
     status: EnumProperty(name="Status", items=STATUS, default='UNFILLED')
     method: StringProperty(name="Method")
     confidence: FloatProperty(name="Confidence", min=0.0, max=1.0, precision=2)
+    missing: IntProperty(name="Missing", description="Samples of the gap that still have no key")
 
 
 def _take_poll(self, obj):
@@ -63,6 +66,9 @@ class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     max_gap: FloatProperty(name="Max Gap", default=0.0, min=0.0, soft_max=10.0, unit='TIME_ABSOLUTE',
                            description="Leave gaps longer than this many seconds unfilled (0: no limit)")
     prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE')
+    min_confidence: FloatProperty(name="Min Confidence", default=0.0, min=0.0, max=1.0, precision=2, step=5,
+                                  description="Leave gaps whose fill has a lower mean confidence unfilled "
+                                              "(0: fill every gap the method can)")
     # The viewport overlay (ui.overlay) of the selected markers' trajectories.
     show_overlay: BoolProperty(name="Show Fills", default=False, update=_redraw_viewports,
                                description="Draw the selected markers' trajectories around the current frame: "

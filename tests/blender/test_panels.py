@@ -118,11 +118,12 @@ def test_gap_list_rows_filter_and_sort(squat, addon):
     items = settings.gaps
     row = Layout()
     ul.draw_item(None, bpy.context, row, settings, items[0], 0, settings, "gap_index")
-    assert row.labels() == [items[0].marker, f"{items[0].frame_start}-{items[0].frame_end}",
+    assert row.labels() == [items[0].marker, f"{items[0].frame_start}\u2013{items[0].frame_end}",
                             f"{items[0].seconds:.2f} s", "unfilled"]
 
     def run(**state):
-        values = dict(filter_name="", filter_part='ALL', sort_key='MARKER', bitflag_filter_item=1 << 30)
+        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER',
+                      bitflag_filter_item=1 << 30)
         values.update(state)  # UIList.bitflag_filter_item is 1 << 30 in every Blender version
         stub = SimpleNamespace(**values)
         flags, order = ul.filter_items(stub, bpy.context, settings, "gaps")
@@ -142,6 +143,66 @@ def test_gap_list_rows_filter_and_sort(squat, addon):
     assert lengths == sorted(lengths, reverse=True)
 
 
+def _row(ul, settings, item):
+    layout = Layout()
+    ul.draw_item(None, bpy.context, layout, settings, item, 0, settings, "gap_index")
+    return layout.label_records()
+
+
+def test_gap_list_row_gives_marker_frames_seconds_and_status_their_own_columns(squat, addon):
+    """At the default sidebar width one row of labels cut the marker ("LI..."), ran the frames into
+    the seconds ("560-6060.39 s") and cut the status: each now has its own split column."""
+    ul = addon.ui.panels.MOCAP_GAPFILL_UL_gaps
+    settings = bpy.context.scene.mocap_gapfill
+    item = max(settings.gaps, key=lambda g: g.frame_end)
+    (marker, frames, seconds, status) = _row(ul, settings, item)
+    assert marker[0] == item.marker and frames[0] == f"{item.frame_start}\u2013{item.frame_end}"
+    assert seconds[0] == f"{item.seconds:.2f} s" and status[:2] == ("unfilled", 'CANCEL')
+    assert marker[2] >= 0.18 and frames[2] >= 0.25 and seconds[2] >= 0.12 and status[2] >= 0.3
+    assert abs(marker[2] + frames[2] + seconds[2] + status[2] - 1.0) < 1e-9  # four columns, the whole row
+
+
+def test_gap_list_statuses_low_confidence_and_partial(squat, addon):
+    ul = addon.ui.panels.MOCAP_GAPFILL_UL_gaps
+    settings = bpy.context.scene.mocap_gapfill
+    items = settings.gaps
+    statuses = ('FILLED', 'LOW_CONFIDENCE', 'PARTIAL', 'UNFILLED')
+    for item, status in zip(items, statuses):
+        item.status, item.method, item.confidence, item.missing = status, "auto", 0.21, 3
+    rows = [_row(ul, settings, item)[3] for item in items[:4]]
+    assert rows[0][:2] == ("auto 0.21", 'CHECKMARK') and not rows[0][3]
+    assert rows[1][:2] == ("auto 0.21", 'ERROR') and rows[1][3]  # drawn as an alert
+    assert rows[2][:2] == ("3 left", 'ERROR') and not rows[2][3]
+    settings.is_refreshing = True
+    settings.gap_index = 1
+    settings.is_refreshing = False
+    assert "Status: auto 0.21, low confidence: check the fill" in draw(panels(addon)[1]).labels()
+    settings.gap_index = 2
+    assert any("3 of" in label and "still missing" in label for label in draw(panels(addon)[1]).labels())
+    assert any(", 1 low confidence" in label for label in draw(panels(addon)[1]).labels())
+
+    def run(**state):
+        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER',
+                      bitflag_filter_item=1 << 30)
+        values.update(state)
+        flags, order = ul.filter_items(SimpleNamespace(**values), bpy.context, settings, "gaps")
+        return [i for i, f in enumerate(flags) if f], order
+
+    assert run(filter_status='LOW_CONFIDENCE')[0] == [1]
+    assert run(filter_status='PARTIAL')[0] == [2]
+    assert run(filter_status='FILLED')[0] == [0]
+    assert 0 not in run(filter_status='TODO')[0] and {1, 2, 3} <= set(run(filter_status='TODO')[0])
+    _, order = run(sort_key='STATUS')
+    by_position = sorted(range(len(items)), key=lambda i: order[i])
+    ranks = [('UNFILLED', 'PARTIAL', 'LOW_CONFIDENCE', 'FILLED').index(items[i].status) for i in by_position]
+    assert ranks == sorted(ranks) and by_position[-1] == 0
+
+
+def test_min_confidence_is_a_fill_setting(squat, addon):
+    layout = draw(panels(addon)[2])
+    assert "min_confidence" in layout.props()
+
+
 def test_preferences(scene, addon, prior_dir):
     prefs = bpy.context.preferences.addons[addon.__name__].preferences
     prefs.library_folders.clear()
@@ -150,6 +211,10 @@ def test_preferences(scene, addon, prior_dir):
     type(prefs).draw(SimpleNamespace(layout=layout, library_folders=prefs.library_folders), bpy.context)
     assert "mocap_gapfill.library_folder_add" in layout.operators()
     assert "no library prior built" in layout.labels()
+    assert "workers" in layout.props()
+    import os
+    assert type(prefs).bl_rna.properties["workers"].default == max(1, os.cpu_count() - 1)
+    assert type(prefs).bl_rna.properties["workers"].hard_min == 1
     assert any(str(prior_dir) in label for label in layout.labels())
 
 
