@@ -303,6 +303,94 @@ def test_a_gap_core_fills_in_part_can_be_removed(squat, addon, monkeypatch):
     assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR', scope='SELECTED_GAP') == {'FINISHED'}
     row = next(g for g in settings.gaps if (g.marker_index, g.start, g.stop) == key)
     assert row.status == 'PARTIAL'
+    assert row.missing == key[2] - (key[1] + key[2]) // 2
     assert bpy.ops.mocap_gapfill.remove_fill.poll()
     assert bpy.ops.mocap_gapfill.remove_fill(scope='ALL') == {'FINISHED'}
     assert addon.scene.take_data.key_masks(root)[1].sum() == 0
+
+
+def _spy(monkeypatch, module, change=None):
+    """Wrap ``module.core_fill``: record each call's options and result, optionally ``change`` it."""
+    calls = []
+    real_fill = module.core_fill
+
+    def spy(take, gaps, **kwargs):
+        result = real_fill(take, gaps, **kwargs)
+        if change is not None:
+            change(take, result)
+        calls.append((kwargs, result))
+        return result
+
+    monkeypatch.setattr(module, "core_fill", spy)
+    return calls
+
+
+def test_min_confidence_and_workers_reach_core(squat, addon, monkeypatch):
+    """The Min Confidence setting (0: off) and the Workers preference go to every fill; gaps the
+    minimum leaves unfilled stay unfilled in the list, with core's reason."""
+    _, root = squat
+    settings = bpy.context.scene.mocap_gapfill
+    prefs = bpy.context.preferences.addons[addon.__name__].preferences
+    calls = _spy(monkeypatch, addon.operators.fill)
+    prefs.workers = 1
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    assert calls[-1][0]["min_confidence"] is None and calls[-1][0]["workers"] == 1
+    bpy.ops.mocap_gapfill.remove_fill()
+    settings.min_confidence = 0.99
+    prefs.workers = 2
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    kwargs, result = calls[-1]
+    assert kwargs["min_confidence"] == pytest.approx(0.99) and kwargs["workers"] == 2
+    below = [r for r in result.reports if "below the minimum" in r.reason]
+    assert below and all(not r.filled for r in below)
+    rows = {(g.marker, g.start, g.stop): g for g in settings.gaps}
+    assert all(rows[r.marker, r.start, r.stop].status == 'UNFILLED' for r in below)
+    assert root["mocap_last_fill"]["not_filled"] >= len(below)
+    calls = _spy(monkeypatch, addon.operators.navigate)
+    settings.is_refreshing = True
+    settings.gap_index = next(k for k, g in enumerate(settings.gaps) if g.status == 'UNFILLED' and not g.edge)
+    settings.is_refreshing = False
+    bpy.ops.mocap_gapfill.fill_gap(method='LINEAR')
+    assert calls[-1][0]["min_confidence"] == pytest.approx(0.99) and calls[-1][0]["workers"] == 2
+    settings.min_confidence = 0.0
+    bpy.ops.mocap_gapfill.fill_gap(method='LINEAR')
+    assert calls[-1][0]["min_confidence"] is None
+    assert settings.gaps[settings.gap_index].status in ('FILLED', 'LOW_CONFIDENCE')
+
+
+def test_a_low_confidence_fill_is_counted_and_listed(squat, addon, monkeypatch):
+    """core flags a fill low confidence: the record keeps core's confidence_mean and the flag, the
+    list shows LOW_CONFIDENCE, the summary counts it."""
+    _, root = squat
+    flagged = []
+
+    def flag_one(take, result):
+        report = next(r for r in result.reports if r.filled)
+        report.low_confidence = True  # what core does below its threshold (simulated on a real fill)
+        report.info["confidence_mean"] = 0.1234
+        flagged.append(report)
+
+    _spy(monkeypatch, addon.operators.fill, flag_one)
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    report = flagged[0]
+    assert root["mocap_last_fill"]["low_confidence"] == 1
+    row = next(g for g in bpy.context.scene.mocap_gapfill.gaps
+               if (g.marker, g.start, g.stop) == (report.marker, report.start, report.stop))
+    assert row.status == 'LOW_CONFIDENCE' and row.confidence == pytest.approx(0.1234)
+    others = [g for g in bpy.context.scene.mocap_gapfill.gaps if g.status == 'FILLED']
+    assert others and all(g.confidence > 0 for g in others)
+
+
+def test_an_older_record_without_the_flag_is_judged_by_its_confidence(squat, addon):
+    _, root = squat
+    take_data = addon.scene.take_data
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    records = take_data.fill_records(root)
+    key = next(iter(records))
+    records[key] = {"method": "linear", "confidence": 0.05}  # as written before the flag existed
+    root[take_data.FILLS] = records
+    addon.scene.gap_list.refresh(bpy.context.scene, root)
+    marker, start, stop = (int(p) for p in key.split("|"))
+    row = next(g for g in bpy.context.scene.mocap_gapfill.gaps
+               if (g.marker_index, g.start, g.stop) == (marker, start, stop))
+    assert row.status == 'LOW_CONFIDENCE'
