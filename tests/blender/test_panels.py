@@ -170,6 +170,10 @@ def test_gap_list_statuses_low_confidence_and_partial(squat, addon):
     for item, status in zip(items, statuses):
         item.status, item.method, item.confidence, item.missing = status, "auto", 0.21, 3
     rows = [_row(ul, settings, item)[3] for item in items[:4]]
+    icons = {i.identifier for i in bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items}
+    assert set(addon.ui.panels.STATUS_ICONS.values()) <= icons  # Blender would refuse an unknown icon
+    assert set(addon.ui.panels.STATUS_ICONS) == {i.identifier for i in
+                                                 type(items[0]).bl_rna.properties["status"].enum_items}
     assert rows[0][:2] == ("auto 0.21", 'CHECKMARK') and not rows[0][3]
     assert rows[1][:2] == ("auto 0.21", 'ERROR') and rows[1][3]  # drawn as an alert
     assert rows[2][:2] == ("3 left", 'ERROR') and not rows[2][3]
