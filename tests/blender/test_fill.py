@@ -394,3 +394,22 @@ def test_an_older_record_without_the_flag_is_judged_by_its_confidence(squat, add
     row = next(g for g in bpy.context.scene.mocap_gapfill.gaps
                if (g.marker_index, g.start, g.stop) == (marker, start, stop))
     assert row.status == 'LOW_CONFIDENCE'
+
+
+def test_gaps_core_fills_in_part_show_how_many_samples_are_left(squat, addon, monkeypatch):
+    """On squat.c3d core leaves the unsupported samples of a few gaps missing (a real partial fill)."""
+    calls = _spy(monkeypatch, addon.operators.fill)
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    result = calls[-1][1]
+    labels = addon.scene.take_data.labels(bpy.context.scene.mocap_gapfill.take)
+    rows = {(g.marker, g.start, g.stop): g for g in bpy.context.scene.mocap_gapfill.gaps}
+    partial = 0
+    for report in result.reports:
+        filled = result.filled[report.start:report.stop, labels.index(report.marker)]
+        row = rows[report.marker, report.start, report.stop]
+        if filled.any() and not filled.all():
+            partial += 1
+            assert row.status == 'PARTIAL' and row.missing == int((~filled).sum()) and not report.filled
+        elif filled.all():
+            assert row.status == 'FILLED' and row.missing == 0
+    assert partial > 0
