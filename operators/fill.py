@@ -23,12 +23,12 @@ from .long_job import Job, LongJobMixin
 SETTINGS = ("method", "scope", "max_gap", "prior_source", "min_confidence")
 
 
-def fill_job(take, gaps, method: str, prior, max_gap: float | None, **fill_options) -> Job:
+def fill_job(take, gaps, method: str, prior, max_gap: float | None, **core_options) -> Job:
     """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled.
-    ``fill_options`` (``min_confidence``, ``workers``) go to ``core.fill`` as they are."""
+    ``core_options`` (``min_confidence``, ``workers``) go to ``core.fill`` as they are."""
     def work(progress):
         return core_fill(take, gaps, method=method, prior=prior, max_gap=max_gap, progress=progress,
-                         **fill_options)
+                         **core_options)
 
     return Job(work, name="mocap_gapfill fill")
 
