@@ -180,7 +180,11 @@ class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
         row.operator("mocap_gapfill.export_c3d", text="Export", icon='EXPORT')
 
 
-class MOCAP_GAPFILL_PT_gaps(TakePanel, bpy.types.Panel):
+class GapsPanel(TakePanel):
+    """The gap list; drawn in the 3D Viewport's and the Graph Editor's sidebars. A mixin, not a
+    registered panel: registering a subclass of a registered panel class hid the 3D Viewport's
+    Gaps panel in Blender 4.3 (seen in the window test)."""
+
     bl_label = "Gaps"
 
     def draw(self, context):
@@ -216,11 +220,14 @@ class MOCAP_GAPFILL_PT_gaps(TakePanel, bpy.types.Panel):
             op.selected_donors = True
 
 
-class MOCAP_GAPFILL_PT_gaps_graph(MOCAP_GAPFILL_PT_gaps):
+class MOCAP_GAPFILL_PT_gaps(GapsPanel, bpy.types.Panel):
+    pass
+
+
+class MOCAP_GAPFILL_PT_gaps_graph(GapsPanel, bpy.types.Panel):
     """The Gaps panel in the Graph Editor's sidebar (Mocap tab): the list beside the curves."""
 
     bl_space_type = 'GRAPH_EDITOR'
-    bl_idname = "MOCAP_GAPFILL_PT_gaps_graph"
 
 
 class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):

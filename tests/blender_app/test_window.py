@@ -95,7 +95,7 @@ def test_the_mocap_panels_drew_their_text_in_the_sidebar(session):
                for line in gaps), gaps
     assert f"Status: {gap['method']}" in " ".join(gaps)
     rows = [d["text"] for d in session["draws"] if d["class"] == "MOCAP_GAPFILL_UL_gaps"]
-    assert any(row[0] == gap["marker"] and row[1] == f"{gap['frame_start']}-{gap['frame_end']}" for row in rows)
+    assert any(row[0] == gap["marker"] and row[1] == f"{gap['frame_start']}\u2013{gap['frame_end']}" for row in rows)
 
 
 @pytest.mark.parametrize("name", ["viewport", "graph"])
