@@ -88,9 +88,22 @@ def project(window: np.ndarray, editable: np.ndarray, segments: Segments, marker
     frames = np.flatnonzero(editable.any(axis=1))
     if len(rows) == 0 or len(frames) == 0:
         return window
+    frames = frames[_violated(window[frames], editable[frames], segments, rows)]
+    if len(frames) == 0:  # every range holds already: the sweeps would move nothing
+        return window
     out = window.copy()
     out[frames] = _project_frames(window[frames], editable[frames], segments, rows, steps)
     return out
+
+
+def _violated(window: np.ndarray, editable: np.ndarray, segments: Segments, rows: np.ndarray) -> np.ndarray:
+    """Per frame, whether a pair with an editable sample there is out of its range. The other frames
+    are fixed points of the sweeps (nothing moves on them), so they are left out of them."""
+    pairs = segments.pairs[rows]
+    length = pair_distances(window, pairs)
+    out = np.clip(length, segments.low[rows], segments.high[rows]) != length
+    out &= np.isfinite(length) & (editable[:, pairs[:, 0]] | editable[:, pairs[:, 1]])
+    return out.any(axis=1)
 
 
 def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments, rows: np.ndarray,

@@ -195,3 +195,19 @@ def test_projection_ignores_missing_partners():
     out = project(window, editable, take.segments, [0])
     assert np.isfinite(out[:, 0]).all() and np.isnan(out[:25, 1]).all()
     assert np.abs(out[:, 0] - take.positions[:50, 0]).max() < np.abs(window[:, 0] - take.positions[:50, 0]).max()
+
+
+def test_projection_sweeps_only_the_frames_out_of_range_with_the_same_result():
+    from core.plausible import _project_frames, project
+
+    take = two_bodies()
+    segments = take.segments
+    window = take.positions[:80].copy()
+    editable = np.zeros(window.shape[:2], dtype=bool)
+    editable[:, 0] = True
+    assert project(window, editable, segments, [0]) is window  # every range holds: nothing to sweep
+    window[20:40, 0] += 30.0  # A out of its ranges on 20 frames only
+    out = project(window, editable, segments, [0])
+    everywhere = _project_frames(window, editable, segments, segments.involving([0]), 300)
+    np.testing.assert_array_equal(out, everywhere)  # the frames in range are fixed points of the sweeps
+    np.testing.assert_array_equal(out[:20], window[:20])

@@ -85,10 +85,10 @@ class DataDrivenOptions:
 def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
     """The take's own complete frames (over ``labels``) at least ``margin`` samples from any missing one."""
     cols = take.indices(labels)
-    near = dilate(np.isnan(take.positions[:, cols]).any(axis=(1, 2)), margin)
+    near = dilate(take.missing[:, cols].any(axis=1), margin)  # the cached mask: no copy of positions
     if near.all():
         return None
-    masked = take.positions[:, cols].copy()
+    masked = take.positions[:, cols]  # fancy indexing copies: the take is not changed
     masked[near] = np.nan
     prior = build_prior([Take(list(labels), masked, take.rate)], labels=labels, up=up)
     return prior if prior.n_frames else None
