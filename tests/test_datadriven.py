@@ -99,3 +99,22 @@ def test_marker_with_nothing_to_learn_from_is_left_missing_and_the_rest_filled(t
     x_gaps = [r for r in result.reports if r.marker == "X"]
     assert x_gaps and not any(r.filled for r in x_gaps)
     assert all("no prior frames" in r.reason for r in x_gaps)
+
+
+def test_own_take_prior_is_made_once_per_take_and_marker_set():
+    from core.methods import datadriven
+    from core.take import Take
+
+    rng = np.random.default_rng(0)
+    positions = rng.normal(0, 100, (300, 4, 3))
+    positions[100:110, 0] = np.nan
+    take = Take(list("ABCD"), positions, 120.0)
+    first = datadriven._own_prior(take, list("ABC"), 2, 5)
+    assert datadriven._own_prior(take, list("ABC"), 2, 5) is first  # the next event reuses it (and its trees)
+    assert first.n_frames == datadriven._self_prior(take, list("ABC"), 2, 5).n_frames
+    for n in range(datadriven.TAKE_CACHE):  # the least recently used marker sets are let go
+        datadriven._own_prior(take, list("ABC"), 2, 6 + n)
+    assert datadriven._own_prior(take, list("ABC"), 2, 5) is not first
+    latest = datadriven._own_prior(take, list("ABC"), 2, 5)
+    take.positions = positions.copy()  # new positions: nothing cached from the old ones is used
+    assert datadriven._own_prior(take, list("ABC"), 2, 5) is not latest

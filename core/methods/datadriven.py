@@ -22,6 +22,7 @@ measurements behind each default: docs/measurements.md.
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -45,6 +46,7 @@ MIN_OWN_FRAMES = 100  # own prior frames worth searching; fewer visible markers 
 # The soft segment-distance term: weight relative to the pose term, and majorise-minimise steps.
 SEGMENT_WEIGHT = 10.0
 SEGMENT_STEPS = 3
+TAKE_CACHE = 8  # own-take priors (with their kd-trees) kept per take for the next events
 ALIGNS = ("local", "heading")
 SOLVERS = ("banded", "gradient")
 
@@ -80,6 +82,28 @@ class DataDrivenOptions:
             raise ValueError(f"unknown align {self.align!r}; known: {', '.join(ALIGNS)}")
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
+
+
+def _taken(take: Take, key, make):
+    """``make()``, computed once per take and ``key`` while the take keeps its positions array (the
+    events of one fill share the take: a visible set seen before reuses its prior and kd-trees).
+    Only the ``TAKE_CACHE`` keys used last are kept (an own-take prior is a copy of the take)."""
+    held = take.__dict__.get("_datadriven_cache")
+    if held is None or held[0] is not take.positions:
+        held = take.__dict__["_datadriven_cache"] = (take.positions, OrderedDict())
+    cache = held[1]
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    value = cache[key] = make()
+    while len(cache) > TAKE_CACHE:
+        cache.popitem(last=False)
+    return value
+
+
+def _own_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
+    """``_self_prior``, once per take and marker set."""
+    return _taken(take, ("self prior", tuple(labels), up, margin), lambda: _self_prior(take, labels, up, margin))
 
 
 def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
@@ -161,7 +185,7 @@ def find_sources(take: Take, event: GapEvent, prior: Prior | None, options: Data
     labels = list(take.labels)
     markers = list(event.markers)
     event_labels = [labels[m] for m in markers]
-    up = vertical_axis(take.positions, labels)
+    up = _taken(take, "up", lambda: vertical_axis(take.positions, labels))
     window = to_z_up(take.positions[w0:w1], up)
     library = prior if (prior is not None and all(n in prior.labels for n in event_labels)) else None
     observed = np.isfinite(window).all(axis=(0, 2))
@@ -179,7 +203,7 @@ def find_sources(take: Take, event: GapEvent, prior: Prior | None, options: Data
     if library is not None and library.n_frames:
         sources.append(library)
     if options.include_self:
-        own = _self_prior(take, event_labels + visible, up, margin)
+        own = _own_prior(take, event_labels + visible, up, margin)
         if own is not None:
             sources.append(own)
     if not sources:
