@@ -150,8 +150,8 @@ def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> 
 
 def _find_anchors(prior_positions: np.ndarray, target: int, candidates: list[int], n: int) -> list[int]:
     step = max(1, len(prior_positions) // 1000)
-    sample = prior_positions[::step].astype(np.float64)
-    dist = np.linalg.norm(sample[:, candidates] - sample[:, [target]], axis=2)
+    sample = prior_positions[::step][:, list(candidates) + [target]].astype(np.float64)  # only these markers
+    dist = np.linalg.norm(sample[:, :-1] - sample[:, -1:], axis=2)
     spread = dist.std(axis=0) + 0.02 * dist.mean(axis=0)  # prefer near markers when equally rigid
     return [candidates[i] for i in np.argsort(spread)[:n]]
 

@@ -226,7 +226,7 @@ def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFi
         markers = np.concatenate([[marker], donors])
         # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
         used = np.concatenate([np.flatnonzero(training), query_frames])
-        data = positions[used][:, markers]
+        data = positions[np.ix_(used, markers)]  # no copy of the other markers' samples
         moving = data[:, 1:].mean(axis=1, keepdims=True)
         weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
         weights = np.concatenate([[mm_weight], weights])
