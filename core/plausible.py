@@ -109,21 +109,23 @@ def _violated(window: np.ndarray, editable: np.ndarray, segments: Segments, rows
 def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments, rows: np.ndarray,
                     steps: int) -> np.ndarray:
     """Gauss-Seidel sweeps over the pairs (vectorised over frames): each pair's distance is put back
-    into its range at once, so chains of constraints (a whole limb) converge in a few sweeps."""
-    z = window.copy()
+    into its range at once, so chains of constraints (a whole limb) converge in a few sweeps. A frame
+    on which a sweep moved nothing is a fixed point: the next sweeps leave it out. The sweeps work
+    marker-major (each marker's frames contiguous), which makes each pair's update several times faster."""
     pairs, low, high = segments.pairs[rows], segments.low[rows], segments.high[rows]
     move = editable[:, pairs[:, 0]], editable[:, pairs[:, 1]]
-    useful = (move[0] | move[1]).any(axis=0)
-    order = np.flatnonzero(useful)
+    order = np.flatnonzero((move[0] | move[1]).any(axis=0))
     both = move[0] & move[1]
-    share_a = np.where(both, 0.5, move[0].astype(float))
-    share_b = np.where(both, 0.5, move[1].astype(float))
+    share_a = np.ascontiguousarray(np.where(both, 0.5, move[0].astype(float)).T)  # (pairs, frames)
+    share_b = np.ascontiguousarray(np.where(both, 0.5, move[1].astype(float)).T)
+    out = np.ascontiguousarray(window.transpose(1, 0, 2))  # (markers, frames, 3), a copy
+    alive, z = np.arange(len(window)), out
     history: list[float] = []
     for _ in range(steps):
-        worst = 0.0
+        worst, moved = 0.0, np.zeros(len(alive), dtype=bool)
         for i in order:
             a, b = pairs[i]
-            diff = z[:, a] - z[:, b]
+            diff = z[a] - z[b]
             length = np.sqrt(np.einsum("fc,fc->f", diff, diff))
             delta = np.clip(length, low[i], high[i]) - length
             seen = np.isfinite(delta)  # a partner missing on a frame: no pull there
@@ -132,14 +134,21 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
                 continue
             step = diff * (delta / np.maximum(length, 1e-9))[:, None]
             step[~seen] = 0.0
-            z[:, a] += share_a[:, i, None] * step
-            z[:, b] -= share_b[:, i, None] * step
-            worst = max(worst, float(np.abs(delta * (share_a[:, i] + share_b[:, i] > 0)).max()))
+            z[a] += share_a[i, :, None] * step
+            z[b] -= share_b[i, :, None] * step
+            pulled = (delta != 0.0) & (share_a[i] + share_b[i] > 0)
+            moved |= pulled
+            worst = max(worst, float(np.abs(delta * pulled).max()))
         history.append(worst)
         # Done, or as far as it gets (10 sweeps gained less than 10 %: the ranges conflict there).
         if worst < PROJECTION_TOLERANCE_MM or (len(history) > 10 and worst > 0.9 * history[-11]):
             break
-    return z
+        if not moved.all():
+            out[:, alive] = z
+            alive, z = alive[moved], np.ascontiguousarray(z[:, moved])
+            share_a, share_b = share_a[:, moved], share_b[:, moved]
+    out[:, alive] = z
+    return out.transpose(1, 0, 2)
 
 
 def _per_marker(values: np.ndarray, columns: np.ndarray, n_markers: int) -> np.ndarray:
