@@ -109,13 +109,10 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
 
 def _hinted(labels, labelled: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Candidate pairs whose labels share a CMU41 segment."""
-    segment_of: dict[str, set[str]] = {}
-    for name, members in SEGMENTS.items():
-        for label in members:
-            segment_of.setdefault(label, set()).add(name)
     names = [labels[i] for i in labelled]
-    return np.array([bool(segment_of.get(names[i], set()) & segment_of.get(names[j], set()))
-                     for i, j in zip(a, b)], dtype=bool)
+    member = np.array([[name in members for members in SEGMENTS.values()] for name in names],
+                      dtype=bool).reshape(len(names), len(SEGMENTS))  # (labelled markers, segments)
+    return (member[a] & member[b]).any(axis=1)
 
 
 def _clusters(pairs: np.ndarray, std: np.ndarray, n_markers: int) -> tuple[tuple[int, ...], ...]:
@@ -130,8 +127,9 @@ def _clusters(pairs: np.ndarray, std: np.ndarray, n_markers: int) -> tuple[tuple
         if not rigid[m].any():
             continue
         members = [m]
-        for j in np.argsort(order[m], kind="stable"):
-            if np.isfinite(order[m, j]) and rigid[j, members].all():
+        ranked = np.argsort(order[m], kind="stable")[:int(rigid[m].sum())]  # the partners (inf sorts last)
+        for j in ranked:
+            if rigid[j, members].all():
                 members.append(int(j))
         found.add(tuple(sorted(members)))
     return tuple(sorted(found))
