@@ -15,7 +15,7 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -162,8 +162,12 @@ def spread_choice(starts: np.ndarray, count: int, rng: np.random.Generator) -> l
 
 def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_NAMES,
                     lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
-                    margin_seconds: float = MARGIN_SECONDS) -> tuple[list[Placement], list[str]]:
+                    margin_seconds: float = MARGIN_SECONDS,
+                    groups: Mapping[str, Sequence[str]] = SCENARIOS) -> tuple[list[Placement], list[str]]:
     """Seeded placements for every take, scenario and length, and a message per skipped combination.
+
+    Scenarios are "single" (one marker) or a name of ``groups`` (marker labels removed together;
+    default the CMU41 body parts).
 
     Each (take, scenario, length) draws from its own generator seeded by (seed, take name,
     scenario, length), so a cell's placements do not depend on which other takes, scenarios or
@@ -174,12 +178,12 @@ def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_N
     for t, take in enumerate(takes):
         observed = ~take.missing
         for scenario in scenarios:
-            if scenario != "single" and scenario not in SCENARIOS:
-                raise ValueError(f"unknown scenario {scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
+            if scenario != "single" and scenario not in groups:
+                raise ValueError(f"unknown scenario {scenario!r}; known: single, {', '.join(groups)}")
             for length in lengths:
                 n = int(round(length * take.rate))
                 margin = int(np.ceil(margin_seconds * take.rate))
-                key = [seed, zlib.crc32(take_name(take, t).encode()), SCENARIO_NAMES.index(scenario),
+                key = [seed, zlib.crc32(take_name(take, t).encode()), _scenario_key(scenario),
                        int(round(length * 1000))]
                 rng = np.random.default_rng(key)
                 found = []
@@ -195,7 +199,7 @@ def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_N
                         a = int(rng.choice(stratum))
                         found.append(Placement(t, scenario, float(length), a, a + n, (marker,)))
                 else:
-                    markers = tuple(take.indices(SCENARIOS[scenario]))
+                    markers = tuple(take.indices(groups[scenario]))
                     starts = valid_starts(observed[:, list(markers)].all(axis=1), n, margin)
                     found = [Placement(t, scenario, float(length), a, a + n, markers)
                              for a in spread_choice(starts, per_take, rng)]
@@ -207,6 +211,11 @@ def make_placements(takes: Sequence[Take], scenarios: Sequence[str] = SCENARIO_N
         skipped.append(f"{take_name(takes[t], t)} ({takes[t].duration:.1f} s): {length:g} s gaps skipped for "
                        f"{what} (needs {length + 2 * margin_seconds:g} s of observed data)")
     return placements, skipped
+
+
+def _scenario_key(scenario: str) -> int:
+    """Seed component of a scenario: its index for the CMU41 scenarios (as before), else a hash."""
+    return SCENARIO_NAMES.index(scenario) if scenario in SCENARIO_NAMES else zlib.crc32(scenario.encode())
 
 
 def punch(take: Take, placement: Placement) -> tuple[Take, list[Gap]]:
@@ -250,31 +259,36 @@ class Cell:
 def score(truth: Take, punched: Take, placement: Placement, positions: np.ndarray) -> tuple[np.ndarray, int, int]:
     """Errors (mm) at the removed samples that got a value, the count left unfilled, and the count of
     other samples that differ from the input (observed ones must be bit-identical, others stay NaN)."""
-    window = slice(placement.start, placement.stop)
-    markers = list(placement.markers)
-    got = positions[window][:, markers]
-    want = truth.positions[window][:, markers]
-    done = np.isfinite(got).all(axis=2)
-    errors = np.linalg.norm(got[done] - want[done], axis=1)
-    untouched = np.ones(positions.shape[:2], dtype=bool)
-    untouched[window, markers] = False
+    removed = np.zeros(positions.shape[:2], dtype=bool)
+    removed[placement.start:placement.stop, list(placement.markers)] = True
+    return score_mask(truth, punched, removed, positions)
+
+
+def score_mask(truth: Take, punched: Take, removed: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``score`` for any (frames, markers) mask of removed samples (all observed in ``truth``)."""
+    got = positions[removed]
+    done = np.isfinite(got).all(axis=1)
+    errors = np.linalg.norm(got[done] - truth.positions[removed][done], axis=1)
     same = (positions == punched.positions) | (np.isnan(positions) & np.isnan(punched.positions))
-    changed = int((~same.all(axis=2) & untouched).sum())
+    changed = int((~same.all(axis=2) & ~removed).sum())
     return errors, int((~done).sum()), changed
 
 
 def leave_one_out_priors(takes: Sequence[Take], build_prior: Callable | None = None,
                          progress: Callable[[str], None] | None = None,
-                         tested: Sequence[int] | None = None) -> tuple[list, list[float]]:
+                         tested: Sequence[int] | None = None,
+                         subjects: Sequence[str] | None = None) -> tuple[list, list[float]]:
     """For each take (or each index in ``tested``; None for the others), a prior built from every
-    other take; and the build time of each (s)."""
+    other take (with ``subjects``, one name per take: every take of another subject); and the build
+    time of each (s)."""
     if build_prior is None:
         from .prior import build_prior
     priors, seconds = [None] * len(takes), []
     for t, take in enumerate(takes):
         if tested is not None and t not in tested:
             continue
-        others = [other for o, other in enumerate(takes) if o != t]
+        others = [other for o, other in enumerate(takes)
+                  if (o != t if subjects is None else subjects[o] != subjects[t])]
         began = time.perf_counter()
         priors[t] = build_prior(others)
         seconds.append(time.perf_counter() - began)
@@ -288,6 +302,7 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
              lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
              build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
              prior_methods: Sequence[str] = USES_PRIOR, tested: Sequence[int] | None = None,
+             groups: Mapping[str, Sequence[str]] = SCENARIOS, subjects: Sequence[str] | None = None,
              **options) -> dict:
     """Run the protocol; returns a JSON-ready dict (``cells``, ``placements``, ``skipped``, timings).
 
@@ -296,6 +311,8 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
     build_prior: ``build_prior(takes) -> prior`` for methods in ``prior_methods`` (default
         ``core.prior.build_prior``); called once per tested take with every other take, and the
         result reused for all its placements (so search structures cached in it are reused too).
+    groups: the marker groups the scenarios name (``make_placements``).
+    subjects: one name per take; priors then leave out every take of the tested take's subject.
     options: passed to every ``fill`` call.
     """
     unknown = [m for m in methods if m not in METHODS]
@@ -303,12 +320,12 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
         raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
     began = time.perf_counter()
     tested = list(range(len(takes))) if tested is None else sorted(set(tested))
-    placements, skipped = make_placements(takes, scenarios, lengths, per_take, seed)
+    placements, skipped = make_placements(takes, scenarios, lengths, per_take, seed, groups=groups)
     placements = [p for p in placements if p.take in tested]
     skipped = [s for s in skipped if any(s.startswith(take_name(takes[t], t) + " (") for t in tested)]
     priors, prior_seconds = [None] * len(takes), []
     if any(m in prior_methods for m in methods) and len(takes) > 1:
-        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested)
+        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested, subjects)
     cells = {(m, s, float(l)): Cell([]) for m in methods for s in scenarios for l in lengths}
     records = []
     for t in tested:
@@ -473,3 +490,196 @@ def plausibility_table(results: dict) -> str:
                      f"{fmt(r['filled_percent'], '.1f')} | {fmt(r['short_interior_filled_percent'], '.1f')} | "
                      f"{r['seconds']:.1f} |")
     return "\n".join(lines)
+
+
+# --- real occlusion masks -----------------------------------------------------------------------
+
+MASK_FOLDER = "../shared/data/real_gaps"
+DEFAULT_MASKS = ("squat.c3d", "nick_freeform_001.c3d")
+
+
+def mask_by_label(path: str | Path) -> tuple[dict[str, np.ndarray], float]:
+    """Per label, the missing-sample mask (frames,) of a real take, and its rate."""
+    from .c3d_io import read_c3d
+
+    take = read_c3d(str(path))
+    missing = take.missing
+    return {label: missing[:, j] for j, label in enumerate(take.labels)}, take.rate
+
+
+def lay_mask(take: Take, mask: Mapping[str, np.ndarray]) -> Take:
+    """The first frames of ``take`` (as many as the mask has) with the mask's missing samples
+    removed from the markers of the same label (other markers untouched)."""
+    frames = len(next(iter(mask.values())))
+    if take.n_frames < frames:
+        raise ValueError(f"take of {take.n_frames} frames is shorter than the {frames}-frame mask")
+    positions = take.positions[:frames].copy()
+    for j, label in enumerate(take.labels):
+        if label in mask:
+            positions[mask[label], j] = np.nan
+    return take.with_positions(positions)
+
+
+def fit_mask(mask: Mapping[str, np.ndarray], frames: int) -> dict[str, np.ndarray]:
+    """The mask cropped to ``frames``, or tiled (repeated end to end) when shorter."""
+    return {label: np.resize(m, frames) for label, m in mask.items()}
+
+
+def masked(take: Take, mask: Mapping[str, np.ndarray]) -> tuple[Take, np.ndarray]:
+    """The whole take with ``mask`` (cropped or tiled to its length) laid by label, and the removed
+    samples: masked there and observed in the take (the only ones scored)."""
+    gapped = lay_mask(take, fit_mask(mask, take.n_frames))
+    return gapped, gapped.missing & ~take.missing
+
+
+def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.ndarray]], methods: Sequence[str],
+                   build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
+                   tested: Sequence[int] | None = None, **options) -> dict:
+    """Each named mask laid over each tested take (``masked``), filled by every method, scored at the
+    removed samples; priors leave the tested take out. Cells pool (method, mask) over the takes."""
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
+    began = time.perf_counter()
+    tested = list(range(len(takes))) if tested is None else sorted(set(tested))
+    priors, prior_seconds = [None] * len(takes), []
+    if any(m in USES_PRIOR for m in methods) and len(takes) > 1:
+        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested)
+    cells = {(m, name): Cell([]) for m in methods for name in masks}
+    for t in tested:
+        take = takes[t]
+        for name, mask in masks.items():
+            gapped, removed = masked(take, mask)
+            gaps = find_gaps(removed)
+            for method in methods:
+                tic = time.perf_counter()
+                result = fill(gapped, gaps=gaps, method=method,
+                              prior=priors[t] if method in USES_PRIOR else None, **options)
+                seconds = time.perf_counter() - tic
+                errors, failures, changed = score_mask(take, gapped, removed, result.positions)
+                cell = cells[(method, name)]
+                cell.errors.append(errors)
+                cell.seconds += seconds
+                cell.gap_seconds += removed.sum() / take.rate
+                cell.placements += 1
+                cell.removed += errors.size + failures
+                cell.failures += failures
+                cell.changed_observed += changed
+            if progress:
+                progress(f"{take_name(take, t)} + {name}: {int(removed.sum())} samples in {len(gaps)} gaps "
+                         f"({time.perf_counter() - began:.0f} s)")
+    return {
+        "config": {"methods": list(methods), "masks": list(masks), "rate": takes[tested[0]].rate if tested else None,
+                   "options": {k: repr(v) for k, v in options.items()}},
+        "takes": [{"name": take_name(tk, i), "frames": tk.n_frames, "tested": i in tested} for i, tk in enumerate(takes)],
+        "prior_build_seconds": prior_seconds,
+        "cells": [{"method": m, "mask": n, **cell.summary()} for (m, n), cell in cells.items()],
+        "seconds": time.perf_counter() - began,
+    }
+
+
+def mask_table(results: dict) -> str:
+    """Rows mask × method: mean error in cm (p95), share of removed samples filled, ms per marker-gap-second."""
+    lines = ["| mask | method | mean cm (p95) | filled % | ms per marker-gap-second | observed changed |",
+             "|---|---|---|---|---|---|"]
+    for c in results["cells"]:
+        filled = 100.0 * (1 - c["failures"] / c["removed_samples"]) if c["removed_samples"] else None
+        error = "—" if c["mean_cm"] is None else f"{c['mean_cm']:.2f} ({c['p95_cm']:.1f})"
+        lines.append(f"| {Path(c['mask']).stem} | {c['method']} | {error} | "
+                     f"{'—' if filled is None else format(filled, '.1f')} | "
+                     f"{c['ms_per_gap_second']:.1f} | {c['changed_observed']} |")
+    return "\n".join(lines)
+
+
+# --- a second marker set: Plug-in-Gait + Oxford foot model (gait_pig) -----------------------------
+
+GAIT_FOLDER = "../shared/data/gait_pig"
+GAIT_FIRST_MARKER = "LFHD"  # the labels before it are Plug-in-Gait model outputs (bone origins, axes)
+# Model outputs after the markers: the first of them ends the marker run, as do the labels listed
+# under POINT:ANGLES / FORCES / MOMENTS / POWERS.
+GAIT_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS")
+GAIT_FIRST_OUTPUTS = ("CentreOfMass",)
+GAIT_STATIC_FRAMES = 300  # static calibrations: exactly 300 frames, or fewer than GAIT_MIN_FRAMES
+GAIT_MIN_FRAMES = 100
+GAIT_LENGTHS = (0.5, 1.0, 2.0)
+GAIT_LIMBS: dict[str, tuple[str, ...]] = {
+    "left_leg": ("LTHI", "LKNE", "LTIB", "LANK", "LHEE", "LTOE"),
+    "right_leg": ("RTHI", "RKNE", "RTIB", "RANK", "RHEE", "RTOE"),
+    "left_arm": ("LELB", "LWRA", "LWRB", "LFIN"),
+    "right_arm": ("RELB", "RWRA", "RWRB", "RFIN"),
+}
+GAIT_METHODS = ("spline", "rigid", "pca", "datadriven", "auto")
+
+
+def gait_markers(labels: Sequence[str], outputs: Sequence[str] = ()) -> list[str]:
+    """The marker labels of a Plug-in-Gait take: from ``GAIT_FIRST_MARKER`` up to the first model
+    output (``GAIT_FIRST_OUTPUTS`` or a label in ``outputs``, the POINT:ANGLES... lists)."""
+    if GAIT_FIRST_MARKER not in labels:
+        return []
+    stop = set(GAIT_FIRST_OUTPUTS) | set(outputs)
+    markers = []
+    for label in labels[list(labels).index(GAIT_FIRST_MARKER):]:
+        if label in stop:
+            break
+        markers.append(label)
+    return markers
+
+
+def _gait_outputs(path: Path) -> list[str]:
+    from . import c3d_format as fmt
+
+    c3d = fmt.parse(str(path))
+    names = []
+    for group in GAIT_OUTPUT_GROUPS:
+        param = c3d.param("POINT", group)
+        names += [n.strip() for n in param.strings()] if param is not None else []
+    return names
+
+
+def subject_of(path: str | Path) -> str:
+    """The subject of a gait_pig file name (``HC002D25.c3d`` -> ``HC002``)."""
+    return Path(path).stem[:5]
+
+
+def load_gait(folder: str | Path = GAIT_FOLDER) -> tuple[list[Take], list[str], list[str]]:
+    """The walking trials of ``folder`` restricted to the markers every one of them has (in the
+    first trial's order); their subjects; one message per skipped file (static trials, no markers)."""
+    from .c3d_io import read_c3d
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise OSError(f"{folder}: no such folder (point --gait at the gait_pig folder)")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".c3d")
+    loaded, skipped = [], []
+    for path in files:
+        take = read_c3d(path)
+        if take.n_frames == GAIT_STATIC_FRAMES or take.n_frames < GAIT_MIN_FRAMES:
+            skipped.append(f"{path.name}: skipped (static trial, {take.n_frames} frames)")
+            continue
+        markers = gait_markers(take.labels, _gait_outputs(path))
+        if not markers:
+            skipped.append(f"{path.name}: skipped (no {GAIT_FIRST_MARKER} label)")
+            continue
+        loaded.append((path, take, markers))
+    if not loaded:
+        raise OSError(f"{folder}: no walking trials with Plug-in-Gait markers")
+    common = majority_markers([markers for _, _, markers in loaded])
+    takes, subjects = [], []
+    for path, take, markers in loaded:
+        absent = [m for m in common if m not in markers]
+        if absent:
+            skipped.append(f"{path.name}: skipped (lacks {', '.join(absent)} of the {len(common)} markers)")
+            continue
+        takes.append(restrict(take, common))
+        subjects.append(subject_of(path))
+    return takes, subjects, skipped
+
+
+def majority_markers(marker_lists: Sequence[Sequence[str]]) -> list[str]:
+    """Labels in more than half of the lists, in order of first appearance: the marker set of the
+    trials (a few lack a marker; a few label runs carry extra model outputs)."""
+    counts: dict[str, int] = {}
+    for markers in marker_lists:
+        for m in dict.fromkeys(markers):
+            counts[m] = counts.get(m, 0) + 1
+    return [m for m, n in counts.items() if 2 * n > len(marker_lists)]

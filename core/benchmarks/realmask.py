@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from ..evaluate import lay_mask, mask_by_label  # noqa: F401  (shared with evaluate --masks)
+
 DEFAULT_DATA = "../shared/data"
 MASKS = ("squat.c3d", "nick_freeform_001.c3d")
 TAKES = ("135_02.c3d", "HDM_dg_01-03_02_120.c3d")
@@ -25,27 +27,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--masks", default=",".join(MASKS), help="real_gaps files whose masks are laid")
     parser.add_argument("--takes", default=",".join(TAKES), help="c3d41 takes that get the masks")
     parser.add_argument("--repeats", type=int, default=3, help="runs per timing (median)")
-
-
-def mask_by_label(path: str) -> tuple[dict[str, np.ndarray], float]:
-    """Per label, the missing-sample mask of a real take, and its rate."""
-    from ..c3d_io import read_c3d
-
-    take = read_c3d(path)
-    missing = take.missing
-    return {label: missing[:, j] for j, label in enumerate(take.labels)}, take.rate
-
-
-def lay_mask(take, mask: dict[str, np.ndarray]):
-    """The first frames of ``take`` (as many as the mask has) with the mask's missing samples removed."""
-    frames = len(next(iter(mask.values())))
-    if take.n_frames < frames:
-        raise ValueError(f"take of {take.n_frames} frames is shorter than the {frames}-frame mask")
-    positions = take.positions[:frames].copy()
-    for j, label in enumerate(take.labels):
-        if label in mask:
-            positions[mask[label], j] = np.nan
-    return take.with_positions(positions)
 
 
 def _median_seconds(function, repeats: int) -> tuple[float, object]:

@@ -18,8 +18,8 @@ def _list(text: str) -> list[str]:
 
 
 def add_parser(subparsers) -> None:
-    from ..evaluate import (DEFAULT_FOLDER, DEFAULT_LENGTHS, DEFAULT_RATE, MARGIN_SECONDS, REAL_GAPS_FOLDER,
-                            SCENARIO_NAMES)
+    from ..evaluate import (DEFAULT_FOLDER, DEFAULT_LENGTHS, DEFAULT_RATE, GAIT_FOLDER, GAIT_METHODS, MARGIN_SECONDS,
+                            REAL_GAPS_FOLDER, SCENARIO_NAMES)
 
     parser = subparsers.add_parser(
         "evaluate", help="remove known data from real takes, fill with each method, print the error table",
@@ -34,10 +34,10 @@ def add_parser(subparsers) -> None:
                         help=f"evaluation rate in Hz (default {DEFAULT_RATE:g}, as in the paper; 120 -> 30 Hz "
                              "by keeping every 4th sample, other ratios by linear interpolation)")
     parser.add_argument("--methods", type=_list, default=None, help="comma-separated (default: every registered method)")
-    parser.add_argument("--scenarios", type=_list, default=list(SCENARIO_NAMES),
-                        help="comma-separated from " + ",".join(SCENARIO_NAMES))
-    parser.add_argument("--lengths", type=lambda t: [float(x) for x in _list(t)], default=list(DEFAULT_LENGTHS),
-                        help="gap lengths in seconds, comma-separated (default 0.5,1,2,4)")
+    parser.add_argument("--scenarios", type=_list, default=None,
+                        help="comma-separated from " + ",".join(SCENARIO_NAMES) + " (--gait: single and its limbs)")
+    parser.add_argument("--lengths", type=lambda t: [float(x) for x in _list(t)], default=None,
+                        help="gap lengths in seconds, comma-separated (default 0.5,1,2,4; --gait 0.5,1,2)")
     parser.add_argument("--placements", type=int, default=None,
                         help=f"placements per take, scenario and length (default {PLACEMENTS}; --quick {QUICK_PLACEMENTS})")
     parser.add_argument("--seed", type=int, default=0)
@@ -49,6 +49,15 @@ def add_parser(subparsers) -> None:
                              f"{REAL_GAPS_FOLDER}) with each method, no prior, and report the 95th "
                              "percentile rigid-pair deviation of the filled samples and the share of "
                              "missing samples filled (overall, interior gaps <= 2 s)")
+    parser.add_argument("--masks", nargs="+", default=None, metavar="FILE",
+                        help="instead of the protocol: lay the missing-sample masks of these real takes "
+                             f"(e.g. {REAL_GAPS_FOLDER}/squat.c3d) by label over every take of --data at the "
+                             "masks' rate (cropped, or tiled when shorter), fill each with every method "
+                             "(leave-one-take-out priors) and score the masked samples")
+    parser.add_argument("--gait", nargs="?", const=GAIT_FOLDER, default=None, metavar="FOLDER",
+                        help=f"instead of the protocol: the Plug-in-Gait trials of FOLDER (default {GAIT_FOLDER}; "
+                             "static trials skipped), limb gaps (default 0.5,1,2 s), leave-one-subject-out "
+                             f"priors, methods {','.join(GAIT_METHODS)} unless --methods")
     parser.add_argument("--json", default="out/evaluation.json", help="results file (default out/evaluation.json)")
     parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file")
     parser.set_defaults(run=run)
@@ -58,8 +67,16 @@ def run(args) -> int:
     from .. import evaluate as ev
 
     began = time.perf_counter()
+    if sum(bool(x) for x in (args.plausibility, args.masks, args.gait)) > 1:
+        raise ValueError("--plausibility, --masks and --gait are separate runs: give one")
     if args.plausibility:
         return _run_plausibility(ev, args, began)
+    if args.masks:
+        return _run_masks(ev, args, began)
+    if args.gait:
+        return _run_gait(ev, args, began)
+    args.scenarios = args.scenarios or list(ev.SCENARIO_NAMES)
+    args.lengths = args.lengths or list(ev.DEFAULT_LENGTHS)
     takes, skipped, notes = ev.load_takes(args.data, args.rate)
     tested = None
     if args.quick:
@@ -147,3 +164,75 @@ def _report(ev, results, count, total, notes, per_take, elapsed) -> str:
         lines += ["", "Skipped:"] + [f"- {s}" for s in results["skipped"]]
     lines += ["", f"Run time {elapsed:.0f} s."]
     return "\n".join(lines)
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _quick_takes(takes, count: int, shortest: float = 0.0) -> list[int]:
+    """The ``count`` shortest takes of at least ``shortest`` seconds (all takes if none is)."""
+    fits = sorted((i for i, t in enumerate(takes) if t.duration >= shortest), key=lambda i: takes[i].duration)
+    return sorted(fits[:count] or range(min(count, len(takes))))
+
+
+def _run_masks(ev, args, began: float) -> int:
+    masks, rates = {}, set()
+    for name in args.masks:
+        path = Path(name)
+        if not path.is_file():
+            raise OSError(f"{path}: no such file (--masks takes real C3D files)")
+        masks[path.name], rate = ev.mask_by_label(path)
+        rates.add(rate)
+    if len(rates) > 1:
+        raise ValueError(f"--masks: the files have different rates ({', '.join(f'{r:g}' for r in sorted(rates))} Hz)")
+    rate = rates.pop()
+    takes, skipped, notes = ev.load_takes(args.data, rate)
+    for message in skipped:
+        _log(message)
+    tested = _quick_takes(takes, QUICK_TAKES) if args.quick else None
+    methods = ev.ordered_methods(args.methods or ["spline", "pca", "datadriven", "auto"])
+    results = ev.evaluate_masks(takes, masks, methods, progress=_log, tested=tested)
+    elapsed = time.perf_counter() - began
+    results.update(seconds=elapsed, skipped=skipped)
+    results["config"].update(data=str(args.data), resampling=notes)
+    count = len(takes) if tested is None else len(tested)
+    text = "\n".join([
+        f"Real occlusion masks ({', '.join(masks)}, {rate:g} Hz) laid by label over {count} of {len(takes)} takes "
+        f"of {args.data} at {rate:g} Hz (mask cropped to each take, or tiled when shorter), leave-one-take-out "
+        "priors; scored at the masked samples the take observed. Mean error in cm (95th percentile), share of "
+        "masked samples filled:", "", ev.mask_table(results), "", f"Run time {elapsed:.0f} s."])
+    print(text)
+    _write(args, results, text)
+    return 0
+
+
+def _run_gait(ev, args, began: float) -> int:
+    takes, subjects, skipped = ev.load_gait(args.gait)
+    for message in skipped:
+        _log(message)
+    lengths = args.lengths or list(ev.GAIT_LENGTHS)
+    scenarios = args.scenarios or list(ev.GAIT_LIMBS)
+    tested = _quick_takes(takes, QUICK_TAKES, max(lengths) + 2 * ev.MARGIN_SECONDS) if args.quick else None
+    per_take = args.placements or (QUICK_PLACEMENTS if args.quick else PLACEMENTS)
+    methods = ev.ordered_methods(args.methods or list(ev.GAIT_METHODS))
+    count = len(takes) if tested is None else len(tested)
+    _log(f"{count} of {len(takes)} trials of {len(set(subjects))} subjects tested, methods {', '.join(methods)}")
+    results = ev.evaluate(takes, methods, scenarios, lengths, per_take, args.seed, progress=_log, tested=tested,
+                          groups=ev.GAIT_LIMBS, subjects=subjects)
+    elapsed = time.perf_counter() - began
+    results["skipped"] = skipped + results["skipped"]
+    results["config"]["data"] = str(args.gait)
+    results["seconds"] = elapsed
+    removed = sum(c["removed_samples"] for c in results["cells"]) // max(1, len(methods))
+    text = "\n".join([
+        f"gait_pig (Plug-in-Gait + Oxford foot, {takes[0].n_markers} markers, {takes[0].rate:g} Hz): {count} of "
+        f"{len(takes)} walking trials, {per_take} seeded placement(s) per trial, limb and length (seed {args.seed}), "
+        f">= {ev.MARGIN_SECONDS:g} s of data each side, leave-one-subject-out priors; {removed} removed samples "
+        "per method.", "", "Mean error in cm over removed samples (95th percentile in brackets):", "",
+        ev.markdown_table(results), "", "Fill time in ms per second of gap, unfilled, observed changed:", "",
+        ev.timing_table(results)] + (["", "Skipped:"] + [f"- {m}" for m in results["skipped"]]) +
+        ["", f"Run time {elapsed:.0f} s."])
+    print(text)
+    _write(args, results, text)
+    return 0
