@@ -536,7 +536,10 @@ def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.nd
                    build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
                    tested: Sequence[int] | None = None, **options) -> dict:
     """Each named mask laid over each tested take (``masked``), filled by every method, scored at the
-    removed samples; priors leave the tested take out. Cells pool (method, mask) over the takes."""
+    removed samples; priors leave the tested take out. Cells pool (method, mask) over the takes.
+
+    Methods leave different samples unfilled, so each cell also has ``common_mean_cm``: the mean
+    error over the removed samples that every method filled (the same samples for all methods)."""
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
@@ -546,11 +549,13 @@ def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.nd
     if any(m in USES_PRIOR for m in methods) and len(takes) > 1:
         priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested)
     cells = {(m, name): Cell([]) for m in methods for name in masks}
+    common: dict[tuple[str, str], list[np.ndarray]] = {key: [] for key in cells}
     for t in tested:
         take = takes[t]
         for name, mask in masks.items():
             gapped, removed = masked(take, mask)
             gaps = find_gaps(removed)
+            every: dict[str, np.ndarray] = {}
             for method in methods:
                 tic = time.perf_counter()
                 result = fill(gapped, gaps=gaps, method=method,
@@ -565,6 +570,10 @@ def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.nd
                 cell.removed += errors.size + failures
                 cell.failures += failures
                 cell.changed_observed += changed
+                every[method] = np.linalg.norm(result.positions[removed] - take.positions[removed], axis=1)
+            shared = np.all([np.isfinite(e) for e in every.values()], axis=0)
+            for method, e in every.items():
+                common[(method, name)].append(e[shared])
             if progress:
                 progress(f"{take_name(take, t)} + {name}: {int(removed.sum())} samples in {len(gaps)} gaps "
                          f"({time.perf_counter() - began:.0f} s)")
@@ -573,19 +582,30 @@ def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.nd
                    "options": {k: repr(v) for k, v in options.items()}},
         "takes": [{"name": take_name(tk, i), "frames": tk.n_frames, "tested": i in tested} for i, tk in enumerate(takes)],
         "prior_build_seconds": prior_seconds,
-        "cells": [{"method": m, "mask": n, **cell.summary()} for (m, n), cell in cells.items()],
+        "cells": [{"method": m, "mask": n, **cell.summary(), **_common_summary(common[(m, n)])}
+                  for (m, n), cell in cells.items()],
         "seconds": time.perf_counter() - began,
     }
 
 
+def _common_summary(errors: list[np.ndarray]) -> dict:
+    errors = np.concatenate(errors) if errors else np.zeros(0)
+    return {"common_mean_cm": float(errors.mean() / 10.0) if errors.size else None,
+            "common_p95_cm": float(np.percentile(errors, 95) / 10.0) if errors.size else None,
+            "common_samples": int(errors.size)}
+
+
 def mask_table(results: dict) -> str:
-    """Rows mask × method: mean error in cm (p95), share of removed samples filled, ms per marker-gap-second."""
-    lines = ["| mask | method | mean cm (p95) | filled % | ms per marker-gap-second | observed changed |",
-             "|---|---|---|---|---|---|"]
+    """Rows mask × method: mean error in cm (p95) over what the method filled and over the samples
+    every method filled, share of removed samples filled, ms per marker-gap-second."""
+    lines = ["| mask | method | mean cm (p95) | on samples all filled: mean cm (p95) | filled % "
+             "| ms per marker-gap-second | observed changed |",
+             "|---|---|---|---|---|---|---|"]
     for c in results["cells"]:
         filled = 100.0 * (1 - c["failures"] / c["removed_samples"]) if c["removed_samples"] else None
         error = "—" if c["mean_cm"] is None else f"{c['mean_cm']:.2f} ({c['p95_cm']:.1f})"
-        lines.append(f"| {Path(c['mask']).stem} | {c['method']} | {error} | "
+        shared = "—" if c["common_mean_cm"] is None else f"{c['common_mean_cm']:.2f} ({c['common_p95_cm']:.1f})"
+        lines.append(f"| {Path(c['mask']).stem} | {c['method']} | {error} | {shared} | "
                      f"{'—' if filled is None else format(filled, '.1f')} | "
                      f"{c['ms_per_gap_second']:.1f} | {c['changed_observed']} |")
     return "\n".join(lines)

@@ -50,8 +50,11 @@ def test_mask_scoring(fake_methods):  # noqa: F811
     assert cells["offset5"]["mean_cm"] == pytest.approx(0.5) and cells["offset5"]["p95_cm"] == pytest.approx(0.5)
     assert cells["half"]["failures"] > 0 and cells["half"]["mean_cm"] < 1e-9
     assert all(c["changed_observed"] == 0 for c in results["cells"])
+    # On the samples every method filled (half's first halves), the exact method scores 0 and offset5 0.5 cm.
+    assert cells["linear"]["common_samples"] == cells["half"]["removed_samples"] - cells["half"]["failures"]
+    assert cells["linear"]["common_mean_cm"] < 1e-9 and cells["offset5"]["common_mean_cm"] == pytest.approx(0.5)
     table = ev.mask_table(results)
-    assert "| m | offset5 | 0.50 (0.5) |" in table
+    assert "| m | offset5 | 0.50 (0.5) | 0.50 (0.5) |" in table
 
 
 def test_score_mask_of_the_truth_is_zero():
