@@ -18,7 +18,7 @@ def _list(text: str) -> list[str]:
 
 
 def add_parser(subparsers) -> None:
-    from ..evaluate import (DEFAULT_FOLDER, DEFAULT_LENGTHS, DEFAULT_RATE, GAIT_FOLDER, GAIT_METHODS, MARGIN_SECONDS,
+    from ..evaluate import (DEFAULT_FOLDER, DEFAULT_RATE, GAIT_FOLDER, GAIT_METHODS, MARGIN_SECONDS,
                             REAL_GAPS_FOLDER, SCENARIO_NAMES)
 
     parser = subparsers.add_parser(
