@@ -127,3 +127,31 @@ def test_cli_masks_writes_json(tmp_path, capsys):
     results = json.loads(out.read_text())
     assert results["config"]["rate"] == 120.0 and results["cells"][0]["removed_samples"] > 0
     assert "| nick_freeform_001 | linear |" in capsys.readouterr().out
+
+
+def test_cli_gait_quick_subset(tmp_path, capsys):
+    from core.__main__ import main
+
+    folder = data_dir("gait_pig")
+    out = tmp_path / "g.json"
+    code = main(["evaluate", "--gait", str(folder), "--quick", "--methods", "linear", "--scenarios", "left_leg",
+                 "--lengths", "0.5", "--json", str(out)])
+    assert code == 0
+    results = json.loads(out.read_text())
+    cell = results["cells"][0]
+    assert (cell["scenario"], cell["placements"]) == ("left_leg", 2) and cell["removed_samples"] == 2 * 50 * 6
+    assert any("static trial" in s for s in results["skipped"])
+    assert "| left_leg | linear |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--masks", "nosuch.c3d"], "nosuch.c3d: no such file"),
+    (["--gait", "/nonexistent"], "/nonexistent: no such folder"),
+    (["--gait", "--masks", "x.c3d"], "separate runs"),
+])
+def test_cli_yardstick_bad_input_is_one_line(argv, message, capsys):
+    from core.__main__ import main
+
+    assert main(["evaluate", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
