@@ -8,6 +8,9 @@ from pathlib import Path
 
 QUICK_TAKES = 2
 QUICK_PLACEMENTS = 1
+# --masks --quick: the shortest takes (on c3d41 about 15 s of the 310 s at 120 Hz; the full run takes
+# over half an hour on a loaded 2-core machine).
+QUICK_MASK_TAKES = 4
 # Placements per take, scenario and length by default: the whole grid stays well within 15 minutes
 # on a 2-core machine (docs/measurements.md).
 PLACEMENTS = 3
@@ -53,7 +56,8 @@ def add_parser(subparsers) -> None:
                         help="instead of the protocol: lay the missing-sample masks of these real takes "
                              f"(e.g. {REAL_GAPS_FOLDER}/squat.c3d) by label over every take of --data at the "
                              "masks' rate (cropped, or tiled when shorter), fill each with every method "
-                             "(leave-one-take-out priors) and score the masked samples")
+                             "(leave-one-take-out priors) and score the masked samples; with --quick "
+                             f"only the {QUICK_MASK_TAKES} shortest takes are tested")
     parser.add_argument("--gait", nargs="?", const=GAIT_FOLDER, default=None, metavar="FOLDER",
                         help=f"instead of the protocol: the Plug-in-Gait trials of FOLDER (default {GAIT_FOLDER}; "
                              "static trials skipped), limb gaps (default 0.5,1,2 s), leave-one-subject-out "
@@ -190,7 +194,7 @@ def _run_masks(ev, args, began: float) -> int:
     takes, skipped, notes = ev.load_takes(args.data, rate)
     for message in skipped:
         _log(message)
-    tested = _quick_takes(takes, QUICK_TAKES) if args.quick else None
+    tested = _quick_takes(takes, QUICK_MASK_TAKES) if args.quick else None
     methods = ev.ordered_methods(args.methods or ["spline", "pca", "datadriven", "auto"])
     results = ev.evaluate_masks(takes, masks, methods, progress=_log, tested=tested)
     elapsed = time.perf_counter() - began
