@@ -161,9 +161,17 @@ def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarra
     return trial_take, group_events(find_gaps(hidden))[0], truth
 
 
+@dataclass(frozen=True)
+class Shortcuts:
+    """When validation may stop early (``validate``): ``rule_out`` x the best error, and a cheap
+    candidate within ``good_enough`` mm; None turns either off."""
+
+    rule_out: float | None = None
+    good_enough: float | None = None
+
+
 def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
-             options: dict, rule_out: float | None = None, good_enough: float | None = None
-             ) -> tuple[dict[str, np.ndarray], list[str]]:
+             options: dict, shortcuts: Shortcuts = Shortcuts()) -> tuple[dict[str, np.ndarray], list[str]]:
     """Per candidate, errors (trials, pattern frames, markers) in mm at the hidden samples (NaN
     elsewhere and in trials it did not run, inf where it left a hidden sample unfilled); and notes.
 
@@ -174,6 +182,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     calibrated mean error so far) exceeds ``rule_out`` times the best for every marker skip the later
     trials (see ``RULE_OUT``); validation stops when one candidate is left.
     """
+    rule_out, good_enough = shortcuts.rule_out, shortcuts.good_enough
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
     notes: list[str] = []
     made = [_trial_take(take, trial, list(event.markers), pattern) for trial in trials]
@@ -279,7 +288,7 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
         # Shortened trials rank by the fixed order, not by error: there only failures rule out.
         matched = trial_pattern is pattern
         errors, failures = validate(take, event, names, found, trial_pattern, prior, options,
-                                    RULE_OUT if matched else None, GOOD_ENOUGH_MM if matched else None)
+                                    Shortcuts(RULE_OUT, GOOD_ENOUGH_MM) if matched else Shortcuts())
         notes += failures
     else:
         notes.append("no window for validation; fallback order "
@@ -320,9 +329,19 @@ def rank(names: list[str], scores: np.ndarray, mode: str = "marker",
             for j in range(scores.shape[1])]
 
 
+@dataclass(frozen=True)
+class BlendRule:
+    """How ``combine`` blends: weights error ** -power over the ``top`` best candidates (None: all),
+    leaving out those above ``rule_out`` times the best error."""
+
+    power: float = BLEND_POWER
+    top: int | None = None
+    rule_out: float | None = RULE_OUT
+
+
 def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: list[list[int]], answer,
-            mode: str = "blend", power: float = BLEND_POWER, top: int | None = None,
-            rule_out: float | None = RULE_OUT) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
+            mode: str = "blend", rule: BlendRule = BlendRule()
+            ) -> tuple[np.ndarray, np.ndarray, list[dict[int, float]]]:
     """The event's positions (frames, markers, 3) from the candidates' answers (``answer(name)`` ->
     array or None), the candidate index that filled each sample (-1 where none did; for a blend,
     its best candidate) and per marker the blend weights {candidate: weight}.
@@ -331,6 +350,7 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
     candidates weighted by error ** -power, leaving out those above ``rule_out`` times the best
     error, which are not run), then any samples still missing from the next candidates in its ranking.
     """
+    power, top, rule_out = rule.power, rule.top, rule.rule_out
     n_markers = pattern.shape[1]
     out = np.full(pattern.shape + (3,), np.nan)
     source = np.full(pattern.shape, -1)
@@ -471,7 +491,7 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
     choice = _choice([take.labels[m] for m in event.markers], names, ranking, source, weights)
     used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
     method = "auto:" + ("+".join(used_methods) if used_methods else ("linear" if closed else "none"))
-    info = _diagnostics(take, event, opts.mode, names, choice, weights, measured, check, notes)
+    info = _diagnostics(take, event, opts.mode, names, (choice, weights), measured, check, notes)
     reasons = {}
     for j, m in enumerate(event.markers):
         if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
@@ -583,7 +603,9 @@ def _choice(labels: list[str], names: list[str], ranking, source: np.ndarray, we
     return choice
 
 
-def _diagnostics(take, event, mode, names, choice, weights, measured, check, notes) -> dict:
+def _diagnostics(take, event, mode, names, chosen, measured, check, notes) -> dict:
+    """The event's ``auto_*`` info; ``chosen`` is ``(choice, weights)`` of ``_choice`` / ``combine``."""
+    choice, weights = chosen
     labels = [take.labels[m] for m in event.markers]
     return {
         "auto_mode": mode,
