@@ -76,29 +76,31 @@ def run(args) -> int:
     if args.long:
         return run_long(args)
     from ..c3d_io import read_c3d
-    from ..energy import energy
     from ..evaluate import restrict
-    from ..fill import fill
-    from ..gaps import find_gaps, group_events
-    from ..markerset import CMU41, SCENARIOS
-    from ..methods.datadriven import event_problem
-    from ..prior import build_prior, load_prior, save_prior
-    from ..solvers import solve_banded, solve_gradient
+    from ..markerset import CMU41
 
     files = sorted(f for f in os.listdir(args.data) if f.lower().endswith(".c3d"))
     takes = [restrict(read_c3d(os.path.join(args.data, f)), CMU41) for f in files]
     target = takes[files.index(args.take)]
     others = [t for f, t in zip(files, takes) if f != args.take]  # the gapped take is not in the prior
-    arm = SCENARIOS["left_arm"]
-    rate = target.rate
     print(f"kd-tree query threads: {args.workers}")
-    print(f"takes: {len(takes)} ({sum(t.n_frames for t in takes)} frames at {rate:g} Hz); gaps in {args.take}")
+    print(f"takes: {len(takes)} ({sum(t.n_frames for t in takes)} frames at {target.rate:g} Hz); gaps in {args.take}")
+    big = _bench_prior(others, args)
+    _bench_one_fill(target, big, args)
+    _bench_solvers(target, big, args)
+    _bench_sizes(target, big, args)
+    print("\n(the paper's anchor: about 10 s of compute per 1 s of gap)")
+    return 0
+
+
+def _bench_prior(others, args):
+    """The augmented prior: build time, memory, cache save and load; returns it."""
+    from ..prior import build_prior, load_prior, save_prior
 
     began = time.perf_counter()
     big_takes = augment(others, args.frames)
     print(f"augmented prior takes: {len(big_takes)} takes, {sum(t.n_frames for t in big_takes)} frames "
           f"({time.perf_counter() - began:.1f} s to make, not timed below)")
-
     build_s = _median(lambda: build_prior(big_takes), max(1, min(3, args.repeats)))
     big = build_prior(big_takes)
     per_million = build_s / (big.n_frames / 1e6)
@@ -112,25 +114,44 @@ def run(args) -> int:
         size = os.path.getsize(path)
         load_s = _median(lambda: load_prior(path), args.repeats)
     print(f"cache: {size / 2 ** 20:.0f} MiB on disk, save {save_s:.2f} s, load {load_s:.2f} s (median)")
+    return big
 
-    # Fill a 4 s left-arm gap at the take's rate with the large prior: cold, then trees cached.
-    length = int(round(4 * rate))
-    start = target.n_frames // 2
-    gapped = _gap_take(target, arm, start, length)
+
+def _timed_fill(gapped, prior, args) -> tuple[float, float]:
+    """(cold, median of the cached) seconds of a datadriven fill of ``gapped`` with ``prior``."""
+    from ..fill import fill
+
+    def once():
+        fill(gapped, method="datadriven", prior=prior, search_workers=args.workers, workers=1)
+
     began = time.perf_counter()
-    fill(gapped, method="datadriven", prior=big, search_workers=args.workers, workers=1)
-    cold = time.perf_counter() - began
-    warm = _median(lambda: fill(gapped, method="datadriven", prior=big, search_workers=args.workers, workers=1), args.repeats)
-    print(f"fill 4 s left-arm gap at {rate:g} Hz, prior {big.n_frames} frames: cold {cold:.2f} s "
+    once()
+    return time.perf_counter() - began, _median(once, args.repeats)
+
+
+def _bench_one_fill(target, big, args) -> None:
+    """A 4 s left-arm gap at the take's rate with the large prior: cold, then trees cached."""
+    from ..markerset import SCENARIOS
+
+    gapped = _gap_take(target, SCENARIOS["left_arm"], target.n_frames // 2, int(round(4 * target.rate)))
+    cold, warm = _timed_fill(gapped, big, args)
+    print(f"fill 4 s left-arm gap at {target.rate:g} Hz, prior {big.n_frames} frames: cold {cold:.2f} s "
           f"(builds the kd-tree), cached trees {warm:.3f} s = {1000 * warm / 4:.0f} ms per gap-second (median)")
 
-    # Banded vs gradient on the same problems: time and energy.
+
+def _bench_solvers(target, big, args) -> None:
+    """Banded vs gradient on the same problems (1 / 2 / 4 s left-arm gaps): time and energy."""
+    from ..energy import energy
+    from ..gaps import find_gaps, group_events
+    from ..markerset import SCENARIOS
+    from ..methods.datadriven import event_problem
+    from ..solvers import solve_banded, solve_gradient
+
     print("\nsolver comparison (same neighbours, 1 / 2 / 4 s left-arm gaps):")
     print("| gap | banded ms | gradient ms | ratio | energy rel. diff |")
     print("|---|---|---|---|---|")
     for seconds in (1, 2, 4):
-        n = int(round(seconds * rate))
-        punched = _gap_take(target, arm, start, n)
+        punched = _gap_take(target, SCENARIOS["left_arm"], target.n_frames // 2, int(round(seconds * target.rate)))
         event = group_events(find_gaps(punched.missing))[0]
         setup = event_problem(punched, event, big)
         p = setup.problem
@@ -141,7 +162,11 @@ def run(args) -> int:
         print(f"| {seconds} s | {1000 * t_band:.1f} | {1000 * t_grad:.0f} | {t_grad / t_band:.0f}x "
               f"| {abs(e_grad - e_band) / e_band:.1e} |")
 
-    # Fill time against prior size and gap length (trees cached: second call).
+
+def _bench_sizes(target, big, args) -> None:
+    """Fill time against prior size and gap length (trees cached: second call; cold in brackets)."""
+    from ..markerset import SCENARIOS
+
     sizes = [int(s) for s in args.sizes.split(",")]
     lengths = [float(s) for s in args.lengths.split(",")]
     print("\nfill time (s, median, trees cached; cold in brackets) against prior size and gap length:")
@@ -151,15 +176,10 @@ def run(args) -> int:
         prior = big if size >= big.n_frames else _prefix(big, size)
         cells = []
         for seconds in lengths:
-            punched = _gap_take(target, arm, start, int(round(seconds * rate)))
-            began = time.perf_counter()
-            fill(punched, method="datadriven", prior=prior, search_workers=args.workers, workers=1)
-            cold = time.perf_counter() - began
-            warm = _median(lambda: fill(punched, method="datadriven", prior=prior, search_workers=args.workers, workers=1), args.repeats)
+            punched = _gap_take(target, SCENARIOS["left_arm"], target.n_frames // 2, int(round(seconds * target.rate)))
+            cold, warm = _timed_fill(punched, prior, args)
             cells.append(f"{warm:.3f} ({cold:.2f})")
         print(f"| {prior.n_frames} | " + " | ".join(cells) + " |")
-    print("\n(the paper's anchor: about 10 s of compute per 1 s of gap)")
-    return 0
 
 
 def _prefix(prior, frames: int):
