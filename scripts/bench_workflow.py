@@ -56,13 +56,22 @@ def main(argv: list[str]) -> int:
     ensure_addon()
     import mocap_gapfill
 
-    watch, overlay, td = mocap_gapfill.ui.list_watch, mocap_gapfill.ui.overlay, mocap_gapfill.scene.take_data
+    td = mocap_gapfill.scene.take_data
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(args.source))
-    scene = bpy.context.scene
-    root = scene.mocap_gapfill.take
-    first = scene.frame_start
+    root = bpy.context.scene.mocap_gapfill.take
     print(f"bpy {bpy.app.version_string}; {args.source.name}: {td.n_frames(root)} frames, "
           f"{len(td.labels(root))} markers; medians of {args.repeats} runs; load {os.getloadavg()[0]:.2f}")
+    bench_playback(mocap_gapfill, args.repeats)
+    bench_hand_edit(mocap_gapfill, td.markers(root), args.repeats)
+    bench_overlay(mocap_gapfill, td.markers(root), args.repeats)
+    return 0
+
+
+def bench_playback(addon, repeats: int) -> None:
+    """250 frames of playback: how often the list watcher's trigger fires, and the time with and
+    without the add-on's handlers."""
+    scene = bpy.context.scene
+    first = scene.frame_start
 
     def play():
         for frame in range(first, first + 250):
@@ -77,46 +86,51 @@ def main(argv: list[str]) -> int:
     play()
     bpy.app.handlers.depsgraph_update_post.remove(count)
     print(f"depsgraph_update_post calls during those 250 frames: {len(fired)}")
-    with_h = timed(play, args.repeats)
-    without = without_handlers(watch, lambda: timed(play, args.repeats))
+    with_h = timed(play, repeats)
+    without = without_handlers(addon.ui.list_watch, lambda: timed(play, repeats))
     print(f"playback, 250 frames: {with_h * 1e3:.1f} ms with the handlers, {without * 1e3:.1f} ms without "
           f"(ratio {with_h / without:.3f})")
 
-    markers = td.markers(root)
-    state = {"frame": first + 1000}
+
+def bench_hand_edit(addon, markers, repeats: int) -> None:
+    """One key deleted by hand and the view layer updated, with and without the list rebuild."""
+    state = {"frame": bpy.context.scene.frame_start + 1000}
 
     def edit():
         obj = markers[5]
         state["frame"] += 1
         for axis in range(3):
-            points = mocap_gapfill.scene.anim_compat.find_fcurve(obj, "location", axis).keyframe_points
+            points = addon.scene.anim_compat.find_fcurve(obj, "location", axis).keyframe_points
             hit = [p for p in points if p.co[0] == state["frame"]]
             if hit:
                 points.remove(hit[0])
         bpy.context.view_layer.update()
 
-    edit_with = timed(edit, args.repeats)
-    edit_without = without_handlers(watch, lambda: timed(edit, args.repeats))
+    edit_with = timed(edit, repeats)
+    edit_without = without_handlers(addon.ui.list_watch, lambda: timed(edit, repeats))
     print(f"hand edit (1 key deleted + view layer update): {edit_with * 1e3:.1f} ms with the list rebuilt, "
           f"{edit_without * 1e3:.1f} ms without handlers (ratio {edit_with / edit_without:.2f})")
 
+
+def bench_overlay(addon, markers, repeats: int) -> None:
+    """The overlay's geometry for 5 selected markers: per redraw, and right after a key change."""
+    overlay, watch, scene = addon.ui.overlay, addon.ui.list_watch, bpy.context.scene
     for obj in bpy.context.view_layer.objects:
         obj.select_set(False)
     for obj in markers[:5]:
         obj.select_set(True)
     scene.mocap_gapfill.show_overlay = True
-    scene.frame_set(first + 500)
+    scene.frame_set(scene.frame_start + 500)
     overlay.geometry(bpy.context)
-    cached = timed(lambda: overlay.geometry(bpy.context), args.repeats)
+    cached = timed(lambda: overlay.geometry(bpy.context), repeats)
 
     def fresh():
         watch.generation += 1
         overlay.geometry(bpy.context)
 
-    reread = timed(fresh, args.repeats)
+    reread = timed(fresh, repeats)
     print(f"overlay geometry, 5 markers x 121 frames: {cached * 1e3:.2f} ms per redraw, "
           f"{reread * 1e3:.2f} ms after a key change (tracks read again)")
-    return 0
 
 
 if __name__ == "__main__":
