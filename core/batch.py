@@ -93,6 +93,7 @@ def _one_line(error: BaseException) -> str:
 def fill_task(job: Job, method: str, prior=None, max_gap: float | None = None) -> dict:
     """Fill one file (on a worker): its summary row. Never raises for the file's own errors."""
     from .cli.fill import fill_file, write_report
+    from .fill import FillSettings
 
     began = time.perf_counter()
     row = {"file": job.relative, "output": job.output, "worker": _worker_name()}
@@ -102,8 +103,8 @@ def fill_task(job: Job, method: str, prior=None, max_gap: float | None = None) -
             os.makedirs(os.path.dirname(path), exist_ok=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numerical warnings are not a user's concern (issue 15)
-            payload = fill_file(job.source, job.output, method=method, prior=prior, max_gap=max_gap,
-                                overwrite=True)
+            payload = fill_file(job.source, job.output, method=method, prior=prior,
+                                settings=FillSettings(max_gap=max_gap), overwrite=True)
         summary = payload["summary"]
         row.update(status="filled", gaps=summary["gaps"], filled_gaps=summary["filled_gaps"],
                    filled_samples=summary["filled_samples"], notes=payload["notes"])

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -241,6 +241,16 @@ class Cell:
     failures: int = 0
     changed_observed: int = 0
 
+    def add(self, errors: np.ndarray, failures: int, changed: int, seconds: float, gap_seconds: float) -> None:
+        """Pool one fill's scores (``score`` / ``score_mask``) and its time."""
+        self.errors.append(errors)
+        self.seconds += seconds
+        self.gap_seconds += gap_seconds
+        self.placements += 1
+        self.removed += errors.size + failures
+        self.failures += failures
+        self.changed_observed += changed
+
     def summary(self) -> dict:
         errors = np.concatenate(self.errors) if self.errors else np.zeros(0)
         return {
@@ -298,69 +308,68 @@ def leave_one_out_priors(takes: Sequence[Take], build_prior: Callable | None = N
     return priors, seconds
 
 
-def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[str] = SCENARIO_NAMES,
-             lengths: Sequence[float] = DEFAULT_LENGTHS, per_take: int = 4, seed: int = 0,
+@dataclass(frozen=True)
+class Protocol:
+    """What one evaluation run removes, from which takes, and how its priors are made.
+
+    scenarios, lengths, per_take, seed, groups: the placements (``make_placements``).
+    tested: indices of the takes to test (None: all); every take still serves in the priors of the
+        others (``--quick`` tests a few takes against priors of all the rest).
+    subjects: one name per take; priors then leave out every take of the tested take's subject.
+    prior_methods: the methods that get a prior.
+    """
+
+    scenarios: tuple[str, ...] = SCENARIO_NAMES
+    lengths: tuple[float, ...] = DEFAULT_LENGTHS
+    per_take: int = 4
+    seed: int = 0
+    groups: Mapping[str, Sequence[str]] = field(default_factory=lambda: SCENARIOS)
+    tested: tuple[int, ...] | None = None
+    subjects: tuple[str, ...] | None = None
+    prior_methods: frozenset[str] = USES_PRIOR
+
+    def __post_init__(self) -> None:
+        for name in ("scenarios", "lengths", "tested", "subjects"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, tuple):
+                object.__setattr__(self, name, tuple(value))
+        object.__setattr__(self, "prior_methods", frozenset(self.prior_methods))
+        if self.per_take < 1:
+            raise ValueError(f"placements per take must be at least 1, got {self.per_take!r}")
+
+
+def evaluate(takes: Sequence[Take], methods: Sequence[str], protocol: Protocol = Protocol(),
              build_prior: Callable | None = None, progress: Callable[[str], None] | None = None,
-             prior_methods: Sequence[str] = USES_PRIOR, tested: Sequence[int] | None = None,
-             groups: Mapping[str, Sequence[str]] = SCENARIOS, subjects: Sequence[str] | None = None,
              **options) -> dict:
     """Run the protocol; returns a JSON-ready dict (``cells``, ``placements``, ``skipped``, timings).
 
-    tested: indices of the takes to test (default all); every take still serves in the priors of
-        the others (``--quick`` tests a few takes against priors of all the rest).
-    build_prior: ``build_prior(takes) -> prior`` for methods in ``prior_methods`` (default
+    build_prior: ``build_prior(takes) -> prior`` for the protocol's ``prior_methods`` (default
         ``core.prior.build_prior``); called once per tested take with every other take, and the
         result reused for all its placements (so search structures cached in it are reused too).
-    groups: the marker groups the scenarios name (``make_placements``).
-    subjects: one name per take; priors then leave out every take of the tested take's subject.
     options: passed to every ``fill`` call.
     """
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
+    _check_methods(methods)
     began = time.perf_counter()
-    tested = list(range(len(takes))) if tested is None else sorted(set(tested))
-    placements, skipped = make_placements(takes, scenarios, lengths, per_take, seed, groups=groups)
-    placements = [p for p in placements if p.take in tested]
+    p = protocol
+    tested = list(range(len(takes))) if p.tested is None else sorted(set(p.tested))
+    placements, skipped = make_placements(takes, p.scenarios, p.lengths, p.per_take, p.seed, groups=p.groups)
+    placements = [pl for pl in placements if pl.take in tested]
     skipped = [s for s in skipped if any(s.startswith(take_name(takes[t], t) + " (") for t in tested)]
     priors, prior_seconds = [None] * len(takes), []
-    if any(m in prior_methods for m in methods) and len(takes) > 1:
-        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested, subjects)
-    cells = {(m, s, float(l)): Cell([]) for m in methods for s in scenarios for l in lengths}
+    if any(m in p.prior_methods for m in methods) and len(takes) > 1:
+        priors, prior_seconds = leave_one_out_priors(takes, build_prior, progress, tested, p.subjects)
+    cells = {(m, s, float(l)): Cell([]) for m in methods for s in p.scenarios for l in p.lengths}
     records = []
     for t in tested:
-        take = takes[t]
-        mine = [p for p in placements if p.take == t]
-        for placement in mine:
-            punched, gaps = punch(take, placement)
-            record = {"take": take_name(take, t), "scenario": placement.scenario, "length": placement.length,
-                      "start": placement.start, "stop": placement.stop,
-                      "markers": [take.labels[m] for m in placement.markers], "mean_cm": {}, "methods": {}}
-            for method in methods:
-                prior = priors[t] if method in prior_methods else None
-                tic = time.perf_counter()
-                result = fill(punched, gaps=gaps, method=method, prior=prior, **options)
-                seconds = time.perf_counter() - tic
-                errors, failures, changed = score(take, punched, placement, result.positions)
-                cell = cells[(method, placement.scenario, placement.length)]
-                cell.errors.append(errors)
-                cell.seconds += seconds
-                cell.gap_seconds += (placement.stop - placement.start) / take.rate
-                cell.placements += 1
-                cell.removed += errors.size + failures
-                cell.failures += failures
-                cell.changed_observed += changed
-                record["mean_cm"][method] = float(errors.mean() / 10.0) if errors.size else None
-                chosen = sorted({r.method for r in result.reports})
-                if chosen != [method]:
-                    record["methods"][method] = chosen
-            records.append(record)
+        mine = [pl for pl in placements if pl.take == t]
+        given = {m: priors[t] if m in p.prior_methods else None for m in methods}
+        records.extend(_run_placement(takes[t], t, placement, given, cells, options) for placement in mine)
         if progress:
-            progress(f"{take_name(take, t)}: {len(mine)} placements done ({time.perf_counter() - began:.0f} s)")
+            progress(f"{take_name(takes[t], t)}: {len(mine)} placements done ({time.perf_counter() - began:.0f} s)")
     rates = sorted({t.rate for t in takes})
     return {
-        "config": {"methods": list(methods), "scenarios": list(scenarios), "lengths": [float(l) for l in lengths],
-                   "placements_per_take": per_take, "seed": seed, "rate": rates[0] if len(rates) == 1 else rates,
+        "config": {"methods": list(methods), "scenarios": list(p.scenarios), "lengths": [float(l) for l in p.lengths],
+                   "placements_per_take": p.per_take, "seed": p.seed, "rate": rates[0] if len(rates) == 1 else rates,
                    "margin_seconds": MARGIN_SECONDS, "options": {k: repr(v) for k, v in options.items()}},
         "takes": [{"name": take_name(tk, i), "frames": tk.n_frames, "seconds": round(tk.duration, 3),
                    "tested": i in tested} for i, tk in enumerate(takes)],
@@ -370,6 +379,34 @@ def evaluate(takes: Sequence[Take], methods: Sequence[str], scenarios: Sequence[
         "placements": records,
         "seconds": time.perf_counter() - began,
     }
+
+
+def _check_methods(methods: Sequence[str]) -> None:
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
+
+
+def _run_placement(take: Take, index: int, placement: Placement, priors: Mapping[str, object],
+                   cells: dict, options: dict) -> dict:
+    """Fill one placement with every method of ``priors`` (method -> its prior or None), add the
+    scores to ``cells``; the placement's record."""
+    punched, gaps = punch(take, placement)
+    record = {"take": take_name(take, index), "scenario": placement.scenario, "length": placement.length,
+              "start": placement.start, "stop": placement.stop,
+              "markers": [take.labels[m] for m in placement.markers], "mean_cm": {}, "methods": {}}
+    for method, prior in priors.items():
+        tic = time.perf_counter()
+        result = fill(punched, gaps=gaps, method=method, prior=prior, **options)
+        seconds = time.perf_counter() - tic
+        errors, failures, changed = score(take, punched, placement, result.positions)
+        cells[(method, placement.scenario, placement.length)].add(
+            errors, failures, changed, seconds, (placement.stop - placement.start) / take.rate)
+        record["mean_cm"][method] = float(errors.mean() / 10.0) if errors.size else None
+        chosen = sorted({r.method for r in result.reports})
+        if chosen != [method]:
+            record["methods"][method] = chosen
+    return record
 
 
 # --- reporting ----------------------------------------------------------------------------------
@@ -540,9 +577,7 @@ def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.nd
 
     Methods leave different samples unfilled, so each cell also has ``common_mean_cm``: the mean
     error over the removed samples that every method filled (the same samples for all methods)."""
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
+    _check_methods(methods)
     began = time.perf_counter()
     tested = list(range(len(takes))) if tested is None else sorted(set(tested))
     priors, prior_seconds = [None] * len(takes), []
@@ -562,14 +597,7 @@ def evaluate_masks(takes: Sequence[Take], masks: Mapping[str, Mapping[str, np.nd
                               prior=priors[t] if method in USES_PRIOR else None, **options)
                 seconds = time.perf_counter() - tic
                 errors, failures, changed = score_mask(take, gapped, removed, result.positions)
-                cell = cells[(method, name)]
-                cell.errors.append(errors)
-                cell.seconds += seconds
-                cell.gap_seconds += removed.sum() / take.rate
-                cell.placements += 1
-                cell.removed += errors.size + failures
-                cell.failures += failures
-                cell.changed_observed += changed
+                cells[(method, name)].add(errors, failures, changed, seconds, removed.sum() / take.rate)
                 every[method] = np.linalg.norm(result.positions[removed] - take.positions[removed], axis=1)
             shared = np.all([np.isfinite(e) for e in every.values()], axis=0)
             for method, e in every.items():

@@ -1,4 +1,4 @@
-"""One interface for every fill method: ``fill(take, gaps, method, prior, **options) -> FillResult``.
+"""One interface for every fill method: ``fill(take, gaps, method, prior, settings, **options) -> FillResult``.
 
 A method is a function registered by name, with a frozen dataclass of its options, that fills one
 gap event::
@@ -37,7 +37,7 @@ from .plausible import allowed, confidence_factor, partner_counts, project, rang
 from .take import Take
 from .threads import blas_limited
 
-__all__ = ["CannotFill", "EventFill", "FillResult", "GapReport", "METHODS", "Method", "default_confidence",
+__all__ = ["CannotFill", "EventFill", "FillResult", "FillSettings", "GapReport", "METHODS", "Method", "default_confidence",
            "fill", "register_method"]
 
 
@@ -189,20 +189,46 @@ BREAK_MM = 10.0  # filled samples still this far outside a rigid-pair range afte
 CONTEXT_SECONDS = 60.0
 
 
+@dataclass(frozen=True)
+class FillSettings:
+    """How one ``fill`` runs, whatever the method (validated here, before any work).
+
+    max_gap: seconds; longer gaps stay missing with a reason (None: no limit).
+    time_limit: seconds; events started after it get the cheap ``LATE_METHODS`` (noted in the
+        reports and ``FillResult.notes``). None: no limit.
+    min_confidence: gaps whose mean confidence is below it stay unfilled (with the numbers).
+    workers: gap events filled at once on a thread pool (None: ``default_workers()``, all cores but
+        one); the result is identical to ``workers=1`` (see ``_answers``).
+    context: seconds of take each side of an event that its method sees (None: the whole take);
+        bounds the cost per event on long takes (see ``CONTEXT_SECONDS``).
+    """
+
+    max_gap: float | None = None
+    time_limit: float | None = DEFAULT_TIME_LIMIT
+    min_confidence: float | None = None
+    workers: int | None = None
+    context: float | None = CONTEXT_SECONDS
+
+    def __post_init__(self) -> None:
+        if self.max_gap is not None and not (self.max_gap > 0 and math.isfinite(self.max_gap)):
+            raise ValueError(f"max gap must be a positive number of seconds, got {self.max_gap!r}")
+        if self.time_limit is not None and not (self.time_limit >= 0 and not math.isnan(self.time_limit)):
+            raise ValueError(f"time limit must be a non-negative number of seconds, got {self.time_limit!r}")
+        if self.min_confidence is not None and not 0.0 <= self.min_confidence <= 1.0:
+            raise ValueError(f"min confidence must be between 0 and 1, got {self.min_confidence!r}")
+        if self.workers is not None and not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"workers must be a whole number >= 1, got {self.workers!r}")
+        if self.context is not None and not self.context > 0:
+            raise ValueError(f"context must be a positive number of seconds or None, got {self.context!r}")
+
+    def context_frames(self, rate: float) -> int | None:
+        return None if self.context is None else int(math.ceil(self.context * rate))
+
+
 @blas_limited  # one BLAS thread per fill: see core.threads
-def fill(
-    take: Take,
-    gaps: list[Gap] | None = None,
-    method: str = "auto",
-    prior=None,
-    max_gap: float | None = None,
-    progress: Callable[[int, int], bool] | None = None,
-    time_limit: float | None = DEFAULT_TIME_LIMIT,
-    min_confidence: float | None = None,
-    workers: int | None = None,
-    context: float | None = CONTEXT_SECONDS,
-    **options,
-) -> FillResult:
+def fill(take: Take, gaps: list[Gap] | None = None, method: str = "auto", prior=None,
+         settings: FillSettings | None = None, progress: Callable[[int, int], bool] | None = None,
+         **options) -> FillResult:
     """Fill ``gaps`` (default: every gap of the take) with ``method``.
 
     Only the samples the segment model supports are given to the method (``core.plausible``: no
@@ -212,60 +238,51 @@ def fill(
     sample's confidence falls with the remaining range excess and, in edge gaps, the distance from
     support.
 
-    max_gap: seconds; longer gaps stay missing with a reason.
+    settings: gap length limit, time limit, minimum confidence, workers, context (``FillSettings``;
+        None: the defaults).
     progress: called as ``progress(done_events, total_events)``; returning False stops early,
         leaving the remaining gaps unfilled with reason "cancelled".
-    time_limit: seconds; events started after it get the cheap ``LATE_METHODS`` (noted in the
-        reports and ``FillResult.notes``). None: no limit.
-    min_confidence: gaps whose mean confidence is below it stay unfilled (with the numbers).
-    workers: gap events filled at once on a thread pool (default ``default_workers()``: all cores
-        but one); the result is identical to ``workers=1`` (see ``_answers``).
-    context: seconds of take each side of an event that its method sees (None: the whole take);
-        bounds the cost per event on long takes (see ``CONTEXT_SECONDS``).
     options: the method's options (see its options class); unknown ones raise ValueError.
     """
     if method not in METHODS:
         raise ValueError(f"unknown fill method {method!r}; known: {', '.join(sorted(METHODS))}")
-    if max_gap is not None and not (max_gap > 0 and math.isfinite(max_gap)):
-        raise ValueError(f"max gap must be a positive number of seconds, got {max_gap!r}")
-    if time_limit is not None and not (time_limit >= 0 and not math.isnan(time_limit)):
-        raise ValueError(f"time limit must be a non-negative number of seconds, got {time_limit!r}")
-    if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
-        raise ValueError(f"min confidence must be between 0 and 1, got {min_confidence!r}")
-    workers = default_workers() if workers is None else workers
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
-    if context is not None and not context > 0:
-        raise ValueError(f"context must be a positive number of seconds or None, got {context!r}")
+    settings = FillSettings() if settings is None else settings
+    if not isinstance(settings, FillSettings):
+        raise TypeError(f"settings must be a FillSettings, got {type(settings).__name__}")
     spec = METHODS[method]
     parsed = spec.parse(options)
     canvas = Canvas(take, method)
     if gaps is None:
         gaps = find_gaps(canvas.missing)
-    for gap in gaps:
-        if max_gap is not None and gap.length > max_gap * take.rate:
-            canvas.skip(gap, f"longer than max gap {max_gap:g} s ({gap.length / take.rate:.2f} s)")
+    if settings.max_gap is not None:
+        for gap in gaps:
+            if gap.length > settings.max_gap * take.rate:
+                canvas.skip(gap, f"longer than max gap {settings.max_gap:g} s ({gap.length / take.rate:.2f} s)")
     events = group_events(canvas.plan(gaps), min_overlap=EVENT_OVERLAP)
     per_event = spec.prepare(take, events, parsed) if spec.prepare is not None else [parsed] * len(events)
-    clock = _Clock(time_limit, len(events))
-    frames = None if context is None else int(math.ceil(context * take.rate))
-    answers = _answers(spec, canvas, events, prior, per_event, workers, frames, clock)
+    clock = _Clock(settings.time_limit, len(events))
+    workers = default_workers() if settings.workers is None else settings.workers
+    answers = _answers(spec, canvas, events, prior, per_event, workers, settings.context_frames(take.rate), clock)
+    _record_answers(canvas, events, answers, progress)
+    return FillResult(*canvas.finish(settings.min_confidence), notes=clock.notes)
+
+
+def _record_answers(canvas: "Canvas", events: list[GapEvent], answers: Iterator, progress) -> None:
+    """Record each event's answer in order, asking ``progress`` before each; a False answer cancels
+    the events not started."""
     try:
         for done, event in enumerate(events):
             if progress is not None and progress(done, len(events)) is False:
                 answers.close()  # cancels the events not started
                 for rest in events[done:]:
                     canvas.record(rest, None, 0.0, "cancelled")
-                break
+                return
             answer, reason, seconds = next(answers)
             canvas.record(event, answer, seconds, reason)
-        else:
-            if progress is not None:
-                progress(len(events), len(events))
+        if progress is not None:
+            progress(len(events), len(events))
     finally:
         answers.close()
-    notes = clock.notes
-    return FillResult(*canvas.finish(min_confidence), notes=notes)
 
 
 def default_workers() -> int:

@@ -12,7 +12,7 @@ import bpy
 from bpy.props import EnumProperty, FloatProperty
 
 from ..core.errors import C3DError, MarkerSetError
-from ..core.fill import METHODS, fill as core_fill
+from ..core.fill import METHODS, FillSettings, fill as core_fill
 from ..core.gaps import find_gaps
 from ..scene import gap_list, library, options, take_data
 from . import prior as prior_ops
@@ -23,21 +23,20 @@ from .long_job import Job, LongJobMixin
 SETTINGS = ("method", "scope", "max_gap", "prior_source", "min_confidence")
 
 
-def fill_job(take, gaps, method: str, prior, max_gap: float | None, **core_options) -> Job:
-    """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled.
-    ``core_options`` (``min_confidence``, ``workers``) go to ``core.fill`` as they are."""
+def fill_job(take, gaps, method: str, prior, settings: FillSettings) -> Job:
+    """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled."""
     def work(progress):
-        return core_fill(take, gaps, method=method, prior=prior, max_gap=max_gap, progress=progress,
-                         **core_options)
+        return core_fill(take, gaps, method=method, prior=prior, settings=settings, progress=progress)
 
     return Job(work, name="mocap_gapfill fill")
 
 
-def fill_options(context, min_confidence: float) -> dict:
-    """``core.fill``'s ``min_confidence`` (the Fill setting, 0: off) and ``workers`` (the preference)."""
+def fill_settings(context, max_gap: float | None, min_confidence: float) -> FillSettings:
+    """``core.fill``'s settings: the Max Gap and Min Confidence of the Fill panel (0: off) and the
+    Workers preference."""
     prefs = library.preferences(context)
-    return {"min_confidence": min_confidence or None,
-            "workers": prefs.workers if prefs is not None else None}
+    return FillSettings(max_gap=max_gap or None, min_confidence=min_confidence or None,
+                        workers=prefs.workers if prefs is not None else None)
 
 
 def take_settings(operator, context, names) -> None:
@@ -106,8 +105,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
             self.report({'ERROR'}, f"prior: {one_line(error)}")
             return None
         self._state = (root, take, gaps)
-        return fill_job(take, gaps, method, prior, self.max_gap or None,
-                        **fill_options(context, self.min_confidence))
+        return fill_job(take, gaps, method, prior, fill_settings(context, self.max_gap, self.min_confidence))
 
     def job_finish(self, context, job: Job):
         root, take, gaps = self._state

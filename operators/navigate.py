@@ -146,8 +146,8 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
             prior = prior_ops.prior_for_fill(context, take, settings.prior_source, method, notes)
             for note in notes:
                 self.report({'WARNING'}, note)
-            extra.update(fill_ops.fill_options(context, settings.min_confidence))
-            result = core_fill(take, [gap], method=method, prior=prior, **extra)
+            result = core_fill(take, [gap], method=method, prior=prior,
+                               settings=fill_ops.fill_settings(context, None, settings.min_confidence), **extra)
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}

@@ -98,7 +98,7 @@ def test_default_method_is_auto():
     cli.add_parser(parser.add_subparsers())
     args = parser.parse_args(["fill", "a.c3d", "-o", "b.c3d"])
     options = cli.fill_options(args)
-    assert args.method == "auto" and options["method"] == "auto" and options["max_gap"] is None
+    assert args.method == "auto" and options["method"] == "auto" and options["settings"].max_gap is None
 
 
 def test_report_never_replaces_the_input_or_the_output(tmp_path, capsys):

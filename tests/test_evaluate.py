@@ -126,8 +126,8 @@ def test_too_short_takes_are_skipped_with_a_message():
 def test_errors_are_over_removed_samples_only(fake_methods):
     take = linear_take()
     take.positions[10:20, take.index("C7")] = np.nan  # a real gap elsewhere: never scored, never filled
-    results = ev.evaluate([take], ["linear", "offset5", "half"], scenarios=["single", "left_arm"],
-                          lengths=[0.5, 1.0], per_take=2, seed=0)
+    results = ev.evaluate([take], ["linear", "offset5", "half"],
+                          ev.Protocol(scenarios=["single", "left_arm"], lengths=[0.5, 1.0], per_take=2, seed=0))
     cells = {(c["method"], c["scenario"], c["length"]): c for c in results["cells"]}
     for scenario, markers in (("single", 1), ("left_arm", 6)):
         for length in (0.5, 1.0):
@@ -174,16 +174,18 @@ def test_leave_one_out_prior_never_contains_the_tested_take(monkeypatch):
         built.append([t.source_path for t in others])
         return tuple(t.source_path for t in others)
 
-    ev.evaluate(takes, ["spy", "linear"], scenarios=["single"], lengths=[0.5], per_take=2,
-                build_prior=fake_build, prior_methods={"spy"})
+    ev.evaluate(takes, ["spy", "linear"],
+                ev.Protocol(scenarios=["single"], lengths=[0.5], per_take=2, prior_methods={"spy"}),
+                build_prior=fake_build)
     assert len(built) == 3  # once per tested take, reused for all its placements
     assert len(seen) == 6
     for path, prior in seen:
         assert path not in prior and len(prior) == 2
     # Testing a subset: its priors still hold every other take, tested or not.
     built.clear(), seen.clear()
-    results = ev.evaluate(takes, ["spy"], scenarios=["single"], lengths=[0.5], per_take=2,
-                          build_prior=fake_build, prior_methods={"spy"}, tested=[1])
+    results = ev.evaluate(takes, ["spy"],
+                          ev.Protocol(scenarios=["single"], lengths=[0.5], per_take=2, prior_methods={"spy"},
+                                      tested=[1]), build_prior=fake_build)
     assert built == [["/nowhere/take0.c3d", "/nowhere/take2.c3d"]]
     assert {path for path, _ in seen} == {"/nowhere/take1.c3d"}
     assert [t["tested"] for t in results["takes"]] == [False, True, False]
@@ -199,8 +201,9 @@ def test_leave_one_out_with_the_real_prior_builder(monkeypatch):
         return offset_linear(take, event)
 
     monkeypatch.setitem(METHODS, "spy", Method("spy", spy))
-    ev.evaluate(takes, ["spy"], scenarios=["left_arm"], lengths=[1.0], per_take=1,
-                build_prior=prior_module.build_prior, prior_methods={"spy"})
+    ev.evaluate(takes, ["spy"],
+                ev.Protocol(scenarios=["left_arm"], lengths=[1.0], per_take=1, prior_methods={"spy"}),
+                build_prior=prior_module.build_prior)
     assert len(seen) == 3
     for path, sources, frames in seen:
         assert path not in sources and len(sources) == 2 and frames == 600
@@ -211,7 +214,7 @@ def test_real_subset(c3d41_dir):
     assert len(takes) >= 2 and all(t.labels == list(CMU41) and t.rate == 30.0 for t in takes)
     assert notes == ["120 -> 30 Hz by keeping every 4th sample"]
     subset = [t for t in takes if t.duration > 5][:2]
-    results = ev.evaluate(subset, ["linear"], scenarios=["single", "left_arm"], lengths=[0.5], per_take=2)
+    results = ev.evaluate(subset, ["linear"], ev.Protocol(scenarios=["single", "left_arm"], lengths=[0.5], per_take=2))
     for cell in results["cells"]:
         assert cell["failures"] == 0 and cell["changed_observed"] == 0
         assert cell["removed_samples"] == 2 * 2 * 15 * (1 if cell["scenario"] == "single" else 6)
@@ -270,3 +273,10 @@ def test_plausibility_measures_rigid_pair_deviation_and_filled_shares():
     assert got["short_interior_filled_percent"] == 100.0
     assert got["filled_percent"] == pytest.approx(100.0 * 10 / 60)
     assert ev.plausibility(gappy, take.positions, filled)["p95_deviation_mm"] < 1e-6
+
+
+def test_protocol_keeps_its_sequences_immutable_and_checks_placements():
+    protocol = ev.Protocol(scenarios=["single"], lengths=[0.5], tested=[2, 0])
+    assert protocol.scenarios == ("single",) and protocol.lengths == (0.5,) and protocol.tested == (2, 0)
+    with pytest.raises(ValueError, match="placements per take"):
+        ev.Protocol(per_take=0)

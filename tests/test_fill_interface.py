@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from core.fill import METHODS, CannotFill, EventFill, default_confidence, fill, register_method
+from core.fill import METHODS, CannotFill, EventFill, FillSettings, default_confidence, fill, register_method
 from core.take import Take
 
 
@@ -84,7 +84,7 @@ def test_max_gap_leaves_long_gaps_missing():
     positions = _take().positions.copy()
     positions[5:8, 0] = np.nan  # 0.3 s
     positions[20:40, 1] = np.nan  # 2 s
-    result = fill(_take().with_positions(positions), method="linear", max_gap=1.0)
+    result = fill(_take().with_positions(positions), method="linear", settings=FillSettings(max_gap=1.0))
     by_marker = {r.marker: r for r in result.reports}
     assert by_marker["M0"].filled and not by_marker["M1"].filled
     assert "max gap" in by_marker["M1"].reason
@@ -127,7 +127,7 @@ def test_options_of_another_method_are_rejected_but_auto_passes_them_on():
 def test_max_gap_must_be_a_positive_number():
     for bad in (float("nan"), 0.0, -1.0, float("inf")):
         with pytest.raises(ValueError, match="max gap"):
-            fill(_take(), method="linear", max_gap=bad)
+            FillSettings(max_gap=bad)
 
 
 def test_gaps_over_observed_samples_never_overwrite_them():
@@ -161,3 +161,11 @@ def test_the_missing_mask_is_computed_once_not_per_event(monkeypatch):
     result = fill(take, method="linear")
     assert result.n_filled_gaps == len(result.reports) > 30
     assert len(calls) <= 2
+
+
+def test_settings_must_be_fill_settings():
+    """A dict of settings (the old keyword style) is refused before any work, naming the type."""
+    with pytest.raises(TypeError, match="FillSettings"):
+        fill(_take(), method="linear", settings={"max_gap": 1.0})
+    with pytest.raises(ValueError, match="unknown option.*max_gap"):
+        fill(_take(), method="linear", max_gap=1.0)  # a setting, not a method option

@@ -9,7 +9,7 @@ from threadpoolctl import threadpool_info
 
 from conftest import data_dir
 from tests_support_shift import counted_shift
-from core.fill import METHODS, EventFill, fill, register_method
+from core.fill import METHODS, EventFill, FillSettings, fill, register_method
 from core.take import Take
 
 
@@ -96,8 +96,8 @@ def test_parallel_events_give_the_serial_result_bit_for_bit(method):
     # The short events (auto: with validations shared between events of one gap pattern), to keep
     # the test short.
     gaps = [g for e in group_events(find_gaps(take.missing)) if e.stop - e.start <= 20 for g in e.gaps]
-    serial = fill(take, gaps=gaps, method=method, workers=1)
-    parallel = fill(take, gaps=gaps, method=method, workers=3)
+    serial = fill(take, gaps=gaps, method=method, settings=FillSettings(workers=1))
+    parallel = fill(take, gaps=gaps, method=method, settings=FillSettings(workers=3))
     assert len(serial.reports) > 5
     assert np.array_equal(serial.positions, parallel.positions, equal_nan=True)
     assert np.array_equal(serial.filled, parallel.filled)
@@ -133,9 +133,9 @@ def _many_gaps_take():
 
 def test_parallel_events_keep_event_order_and_cancel_the_rest(slow_method):
     take = _many_gaps_take()
-    serial = fill(take, method="_slow", workers=1)
+    serial = fill(take, method="_slow", settings=FillSettings(workers=1))
     assert slow_method == {threading.main_thread().name}
-    parallel = fill(take, method="_slow", workers=4)
+    parallel = fill(take, method="_slow", settings=FillSettings(workers=4))
     assert len(slow_method - {threading.main_thread().name}) == 4  # the pool's threads ran events
     assert np.array_equal(serial.positions, parallel.positions, equal_nan=True)
     calls = []
@@ -144,17 +144,16 @@ def test_parallel_events_keep_event_order_and_cancel_the_rest(slow_method):
         calls.append(done)
         return done < 5
 
-    cancelled = fill(take, method="_slow", workers=4, progress=stop_after_five)
+    cancelled = fill(take, method="_slow", settings=FillSettings(workers=4), progress=stop_after_five)
     assert calls == list(range(6))
     assert sum(r.filled for r in cancelled.reports) == 5
     assert {r.reason for r in cancelled.reports if not r.filled} == {"cancelled"}
 
 
 def test_workers_must_be_a_whole_number():
-    take = _many_gaps_take()
     for bad in (0, -1, 1.5, "2"):
         with pytest.raises(ValueError, match="workers"):
-            fill(take, method="linear", workers=bad)
+            FillSettings(workers=bad)
 
 
 def test_long_takes_are_filled_from_a_window_around_each_event(monkeypatch):
@@ -187,9 +186,9 @@ def test_long_takes_are_filled_from_a_window_around_each_event(monkeypatch):
         return original(take, event, prior, *rest)
 
     monkeypatch.setitem(METHODS, "linear", replace_function(METHODS["linear"], spy))
-    cropped = fill(take, method="linear", context=10.0)
+    cropped = fill(take, method="linear", settings=FillSettings(context=10.0))
     assert sizes == [110, 220, 110]
-    whole_fill = fill(take, method="linear", context=None)
+    whole_fill = fill(take, method="linear", settings=FillSettings(context=None))
     assert np.array_equal(cropped.positions, whole_fill.positions, equal_nan=True)
 
 
@@ -228,16 +227,16 @@ def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypat
     positions[600:630, 0] = np.nan  # the same pattern far away
     positions[400:420, 1] = np.nan  # another pattern
     take = Take(["a", "b"], positions, 100.0)
-    shared = fill(take, method="auto", candidates=candidates, workers=1)
+    shared = fill(take, method="auto", candidates=candidates, settings=FillSettings(workers=1))
     # Validated: the first 30-sample event and the 20-sample one, three trials each; every event filled.
     assert calls.count(30) == 2 * (auto.TRIALS + 2) and calls.count(20) == 2 * (auto.TRIALS + 1)
     notes = {r.start: r.info["auto_note"] for r in shared.reports}
     assert "validation shared with event 1 of the fill" in notes[600] and "shared" not in notes[200]
     calls.clear()
-    own = fill(take, method="auto", candidates=candidates, workers=1, share_trials=False)
+    own = fill(take, method="auto", candidates=candidates, settings=FillSettings(workers=1), share_trials=False)
     assert calls.count(30) == 2 * 2 * (auto.TRIALS + 1)
     assert np.allclose(shared.positions, own.positions)  # the same offsets, so the same blend
-    parallel = fill(take, method="auto", candidates=candidates, workers=3)
+    parallel = fill(take, method="auto", candidates=candidates, settings=FillSettings(workers=3))
     assert np.array_equal(shared.positions, parallel.positions) and _reports(shared) == _reports(parallel)
 
 
@@ -276,7 +275,7 @@ def test_auto_stops_trying_candidates_once_one_is_good_enough(monkeypatch):
     positions = np.concatenate([t * [1.0, 2.0, 0.5], t * [0.5, -1.0, 2.0] + 100.0], axis=1)
     positions[300:303, 0] = np.nan
     take = Take(["a", "b"], positions, 100.0)
-    result = fill(take, method="auto", candidates=("far", "near", "costly"), workers=1)
+    result = fill(take, method="auto", candidates=("far", "near", "costly"), settings=FillSettings(workers=1))
     info = result.reports[0].info
     # near (0.5 mm <= GOOD_ENOUGH_MM) ends the first trial and stays that good in every trial:
     # costly is never run; far (10x near) is left out of the blend, near fills the event alone.
@@ -305,7 +304,7 @@ def test_a_good_enough_candidate_that_fails_a_later_trial_brings_the_others_back
     positions = np.concatenate([t * [1.0, 2.0, 0.5], t * [0.5, -1.0, 2.0] + 100.0], axis=1)
     positions[300:303, 0] = np.nan
     take = Take(["a", "b"], positions, 100.0)
-    result = fill(take, method="auto", candidates=("flaky", "costly"), workers=1)
+    result = fill(take, method="auto", candidates=("flaky", "costly"), settings=FillSettings(workers=1))
     info = result.reports[0].info
     # flaky was 0.5 mm in trial 1, 20 mm in trial 2: costly ran on trials 1 and 2, then on trial 3
     # (flaky is ruled out after two trials at about 7x costly's error) and on the event.

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from core.fill import fill
+from core.fill import FillSettings, fill
 from core.segments import excess, find_segments, pair_distances
 from core.take import Take
 
@@ -145,7 +145,7 @@ def test_low_confidence_is_reported_with_its_numbers_and_min_confidence_leaves_i
         assert key in report.info
     assert report.info["low_confidence"] is True and report.info["unsupported_samples"] == 45
     assert result.low_confidence == [report]
-    kept = fill(gappy, method="pca", min_confidence=0.5)
+    kept = fill(gappy, method="pca", settings=FillSettings(min_confidence=0.5))
     assert not kept.reports[0].filled and "below the minimum 0.5" in kept.reports[0].reason
     assert not kept.filled.any() and np.isnan(kept.positions[-45:, 7]).all()
 
@@ -156,7 +156,7 @@ def test_time_limit_falls_back_to_the_cheap_methods_with_a_note():
     positions[100:120, 0] = np.nan
     positions[300:330, 5] = np.nan
     calls = []
-    result = fill(take.with_positions(positions), method="auto", time_limit=0.0,
+    result = fill(take.with_positions(positions), method="auto", settings=FillSettings(time_limit=0.0),
                   progress=lambda done, total: calls.append((done, total)) or True)
     assert all(r.filled for r in result.reports)
     assert result.notes and "time limit" in result.notes[0]
@@ -167,9 +167,9 @@ def test_time_limit_falls_back_to_the_cheap_methods_with_a_note():
 @pytest.mark.parametrize("bad", [float("nan"), -1.0])
 def test_bad_limits_are_refused(bad):
     with pytest.raises(ValueError, match="time limit"):
-        fill(two_bodies(), method="linear", time_limit=bad)
+        FillSettings(time_limit=bad)
     with pytest.raises(ValueError, match="min confidence"):
-        fill(two_bodies(), method="linear", min_confidence=bad)
+        FillSettings(min_confidence=bad)
 
 
 def test_low_confidence_reaches_the_report_json_rows():

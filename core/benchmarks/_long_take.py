@@ -4,7 +4,7 @@ The take: the complete c3d41 takes (restricted to the CMU41 markers) one after a
 until ``--minutes`` are reached, each shifted on the ground plane so that it starts where the one
 before ended. The gaps: the missing-sample masks of ``real_gaps/squat.c3d`` and
 ``nick_freeform_001.c3d`` (26 labels shared with the CMU41 set, 120 Hz), laid by label one after
-another over the whole take. Timed: ``fill(take, method="auto", time_limit=None)`` (auto on every
+another over the whole take. Timed: ``fill(take, method="auto", settings=FillSettings(time_limit=None))`` (auto on every
 event, no switch to cheap methods) with no library (the data-driven
 candidate learns from the take itself); peak memory is the process's peak resident set
 (``resource.getrusage``), printed before and after the fill.
@@ -75,7 +75,7 @@ def lay_masks(take, masks: list[dict[str, np.ndarray]]):
 def run_long(args) -> int:
     from ..c3d_io import read_c3d
     from ..evaluate import restrict
-    from ..fill import EVENT_OVERLAP, fill
+    from ..fill import EVENT_OVERLAP, FillSettings, fill
     from ..gaps import find_gaps, group_events
     from ..markerset import CMU41
 
@@ -100,7 +100,7 @@ def run_long(args) -> int:
           f"{len(events)} events ({mgs:.0f} marker-gap-seconds) from the squat / nick_freeform masks")
     print(f"load before: {os.getloadavg()[0]:.2f} (1-min average), {os.cpu_count()} cores")
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    options = {} if args.fill_workers is None else {"workers": args.fill_workers}
+    settings = FillSettings(time_limit=None, workers=args.fill_workers)  # auto throughout
     last = [time.perf_counter()]
 
     def progress(done: int, total: int) -> bool:
@@ -110,7 +110,7 @@ def run_long(args) -> int:
         return True
 
     began = time.perf_counter()
-    result = fill(gapped, method="auto", progress=progress, time_limit=None, **options)  # auto throughout
+    result = fill(gapped, method="auto", settings=settings, progress=progress)
     seconds = time.perf_counter() - began
     rss_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     hidden = gapped.missing

@@ -119,10 +119,11 @@ def _bench_prior(others, args):
 
 def _timed_fill(gapped, prior, args) -> tuple[float, float]:
     """(cold, median of the cached) seconds of a datadriven fill of ``gapped`` with ``prior``."""
-    from ..fill import fill
+    from ..fill import FillSettings, fill
 
     def once():
-        fill(gapped, method="datadriven", prior=prior, search_workers=args.workers, workers=1)
+        fill(gapped, method="datadriven", prior=prior, search_workers=args.workers,
+             settings=FillSettings(workers=1))
 
     began = time.perf_counter()
     once()

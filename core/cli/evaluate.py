@@ -99,8 +99,8 @@ def run(args) -> int:
     count = len(takes) if tested is None else len(tested)
     log(f"{count} of {len(takes)} takes tested ({', '.join(notes)}), methods {', '.join(methods)}, "
         f"{per_take} placement(s) per cell")
-    results = ev.evaluate(takes, methods, args.scenarios, args.lengths, per_take, args.seed, progress=log,
-                          tested=tested)
+    protocol = ev.Protocol(args.scenarios, args.lengths, per_take, args.seed, tested=tested)
+    results = ev.evaluate(takes, methods, protocol, progress=log)
     results["skipped"] = skipped + results["skipped"]
     results["config"]["resampling"] = notes
     results["config"]["data"] = str(args.data)
@@ -222,8 +222,9 @@ def _run_gait(ev, args, began: float) -> int:
     methods = ev.ordered_methods(args.methods or list(ev.GAIT_METHODS))
     count = len(takes) if tested is None else len(tested)
     _log(f"{count} of {len(takes)} trials of {len(set(subjects))} subjects tested, methods {', '.join(methods)}")
-    results = ev.evaluate(takes, methods, scenarios, lengths, per_take, args.seed, progress=_log, tested=tested,
-                          groups=ev.GAIT_LIMBS, subjects=subjects)
+    protocol = ev.Protocol(scenarios, lengths, per_take, args.seed, groups=ev.GAIT_LIMBS, tested=tested,
+                           subjects=subjects)
+    results = ev.evaluate(takes, methods, protocol, progress=_log)
     elapsed = time.perf_counter() - began
     results["skipped"] = skipped + results["skipped"]
     results["config"]["data"] = str(args.gait)

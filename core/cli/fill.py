@@ -57,23 +57,26 @@ def add_parser(subparsers) -> None:
 
 
 def fill_options(args) -> dict:
-    """Keyword arguments for ``core.fill`` from the command line: the one place options are built."""
-    options = {"method": args.method, "max_gap": args.max_gap,
-               "min_confidence": getattr(args, "min_confidence", None)}
+    """Keyword arguments for ``fill_file`` from the command line (``method``, ``settings``, and
+    ``prior`` / ``solver`` when given): the one place options are built."""
+    from ..fill import FillSettings
+
+    if getattr(args, "workers", None) is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    time_limit = getattr(args, "time_limit", None)
+    if time_limit is not None and not (math.isfinite(time_limit) and time_limit >= 0):
+        raise ValueError(f"--time-limit must be a finite number of seconds, got {time_limit:g}")
+    limits = {"max_gap": args.max_gap, "min_confidence": getattr(args, "min_confidence", None),
+              "workers": getattr(args, "workers", None)}
+    if time_limit is not None:
+        limits["time_limit"] = time_limit
+    options = {"method": args.method, "settings": FillSettings(**limits)}
     if getattr(args, "prior", None):
         from ..prior import prior_from_paths
 
         options["prior"] = prior_from_paths(args.prior)
     if getattr(args, "solver", None):
         options["solver"] = args.solver
-    if getattr(args, "workers", None) is not None:
-        if args.workers < 1:
-            raise ValueError(f"--workers must be at least 1, got {args.workers}")
-        options["workers"] = args.workers
-    if getattr(args, "time_limit", None) is not None:
-        if not (math.isfinite(args.time_limit) and args.time_limit >= 0):
-            raise ValueError(f"--time-limit must be a finite number of seconds, got {args.time_limit:g}")
-        options["time_limit"] = args.time_limit
     return options
 
 
@@ -180,22 +183,24 @@ def fill_ranges(take, result) -> tuple:
     return tuple(ranges)
 
 
-def fill_file(source: str, output: str, *, method: str, prior=None, max_gap: float | None = None,
+def fill_file(source: str, output: str, *, method: str, prior=None, settings=None,
               overwrite: bool = False, options: dict | None = None) -> dict:
-    """Read ``source``, fill it, write ``output`` (atomically); the report payload (``notes`` included).
+    """Read ``source``, fill it (``settings``: a ``FillSettings``, None for the defaults), write
+    ``output`` (atomically); the report payload (``notes`` included).
 
     ``prior`` is used only when it fits the take's marker set (``usable_prior``).
     """
     from ..c3d_io import read_c3d, write_c3d
-    from ..fill import fill
+    from ..fill import FillSettings, fill
 
+    settings = FillSettings() if settings is None else settings
     take = read_c3d(source)
     prior, note = usable_prior(prior, take, source)
-    result = fill(take, method=method, prior=prior, max_gap=max_gap, **(options or {}))
+    result = fill(take, method=method, prior=prior, settings=settings, **(options or {}))
     filled = take.filled + fill_ranges(take, result)
     written = write_c3d(take.with_positions(result.positions, filled=filled), output, overwrite=overwrite,
                         template=source)
-    return {"file": source, "output": output, "method": method, "max_gap": max_gap,
+    return {"file": source, "output": output, "method": method, "max_gap": settings.max_gap,
             "rate": take.rate, "first_frame": take.first_frame, "prior_used": prior is not None,
             "notes": ([note] if note else []) + list(result.notes) + written,
             "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
@@ -213,8 +218,8 @@ def run(args) -> int:
     check_paths(args.file, args.output, args.report, args.overwrite)
     options = fill_options(args)
     options["progress"] = ProgressLines()
-    method, prior, max_gap = options.pop("method"), options.pop("prior", None), options.pop("max_gap")
-    payload = fill_file(args.file, args.output, method=method, prior=prior, max_gap=max_gap,
+    method, prior, settings = options.pop("method"), options.pop("prior", None), options.pop("settings")
+    payload = fill_file(args.file, args.output, method=method, prior=prior, settings=settings,
                         overwrite=args.overwrite, options=options)
     for note in payload["notes"]:
         print(f"note: {note}", file=sys.stderr)

@@ -1,6 +1,7 @@
 """Fill, remove fill and export through the operators on a real take with real gaps."""
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import bpy
@@ -310,7 +311,8 @@ def test_a_gap_core_fills_in_part_can_be_removed(squat, addon, monkeypatch):
 
 
 def _spy(monkeypatch, module, change=None):
-    """Wrap ``module.core_fill``: record each call's options and result, optionally ``change`` it."""
+    """Wrap ``module.core_fill``: record each call's options (the fields of its ``settings``
+    included) and result, optionally ``change`` it."""
     calls = []
     real_fill = module.core_fill
 
@@ -318,7 +320,8 @@ def _spy(monkeypatch, module, change=None):
         result = real_fill(take, gaps, **kwargs)
         if change is not None:
             change(take, result)
-        calls.append((kwargs, result))
+        settings = kwargs.get("settings")
+        calls.append(({**kwargs, **(dataclasses.asdict(settings) if settings else {})}, result))
         return result
 
     monkeypatch.setattr(module, "core_fill", spy)
