@@ -30,15 +30,29 @@ class MOCAP_GAPFILL_OT_refresh_gaps(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_GAPFILL_OT_select_gap(bpy.types.Operator):
+class GapRowMixin:
+    """An operator acting on one row of the gap list: ``index``, -1 for the active row."""
+
+    bl_options = {'REGISTER', 'UNDO'}
+
+    index: IntProperty(name="Row", default=-1, options={'HIDDEN', 'SKIP_SAVE'},
+                       description="Row of the gap list (-1: the active row)")
+
+    def row_index(self, context) -> int | None:
+        """The row this call acts on; None (and an error report) when there is none."""
+        settings = context.scene.mocap_gapfill
+        index = settings.gap_index if self.index < 0 else self.index
+        if 0 <= index < len(settings.gaps):
+            return index
+        self.report({'ERROR'}, "no gap row selected")
+        return None
+
+
+class MOCAP_GAPFILL_OT_select_gap(GapRowMixin, bpy.types.Operator):
     """Select a gap's marker and move the playhead to the gap"""
 
     bl_idname = "mocap_gapfill.select_gap"
     bl_label = "Go to Gap"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    index: IntProperty(name="Index", default=-1, options={'HIDDEN', 'SKIP_SAVE'},
-                       description="Row of the gap list (-1: the active row)")
 
     @classmethod
     def poll(cls, context):
@@ -49,10 +63,8 @@ class MOCAP_GAPFILL_OT_select_gap(bpy.types.Operator):
 
     @guarded
     def execute(self, context):
-        settings = context.scene.mocap_gapfill
-        index = settings.gap_index if self.index < 0 else self.index
-        if not 0 <= index < len(settings.gaps):
-            self.report({'ERROR'}, "no gap selected")
+        index = self.row_index(context)
+        if index is None:
             return {'CANCELLED'}
         gap_list.select_gap(context, index)
         return {'FINISHED'}

@@ -9,13 +9,14 @@ selected markers as donors) or delete its fill.
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, IntProperty
+from bpy.props import BoolProperty, EnumProperty
 
 from ..core.errors import C3DError, MarkerSetError
 from ..core.fill import METHODS, fill as core_fill
 from ..core.gaps import find_gaps
 from ..scene import gap_list, options, take_data
 from . import fill as fill_ops, prior as prior_ops
+from .gaps import GapRowMixin
 from .guard import guarded, no_take_poll, one_line
 
 
@@ -88,24 +89,11 @@ class MOCAP_GAPFILL_OT_jump_to_gap(bpy.types.Operator):
         return {'FINISHED'}
 
 
-def _row(context, index: int):
-    """The gap row ``index`` (-1: the active row), or a string saying why there is none."""
-    settings = context.scene.mocap_gapfill
-    index = settings.gap_index if index < 0 else index
-    if not 0 <= index < len(settings.gaps):
-        return "no gap row selected"
-    return index
-
-
-class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
+class MOCAP_GAPFILL_OT_fill_gap(GapRowMixin, bpy.types.Operator):
     """Fill this gap only, with the chosen method"""
 
     bl_idname = "mocap_gapfill.fill_gap"
     bl_label = "Fill This Gap"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    index: IntProperty(name="Row", default=-1, options={'HIDDEN', 'SKIP_SAVE'},
-                       description="Row of the gap list (-1: the active row)")
     method: EnumProperty(name="Method", items=options.METHOD_ITEMS, options={'SKIP_SAVE'},
                          description="Fill method (default: the Fill panel's)")
     selected_donors: BoolProperty(
@@ -120,9 +108,8 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
         settings = context.scene.mocap_gapfill
         if not self.properties.is_property_set("method"):
             self.method = settings.method
-        index = _row(context, self.index)
-        if isinstance(index, str):
-            self.report({'ERROR'}, index)
+        index = self.row_index(context)
+        if index is None:
             return {'CANCELLED'}
         root = take_data.active_root(context)
         row = settings.gaps[index]
@@ -181,15 +168,11 @@ class MOCAP_GAPFILL_OT_fill_gap(bpy.types.Operator):
         return {"donor_labels": donors}
 
 
-class MOCAP_GAPFILL_OT_remove_gap_fill(bpy.types.Operator):
+class MOCAP_GAPFILL_OT_remove_gap_fill(GapRowMixin, bpy.types.Operator):
     """Delete the fill of this gap only, so it is missing again"""
 
     bl_idname = "mocap_gapfill.remove_gap_fill"
     bl_label = "Remove This Fill"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    index: IntProperty(name="Row", default=-1, options={'HIDDEN', 'SKIP_SAVE'},
-                       description="Row of the gap list (-1: the active row)")
 
     @classmethod
     def poll(cls, context):
@@ -202,9 +185,8 @@ class MOCAP_GAPFILL_OT_remove_gap_fill(bpy.types.Operator):
 
     @guarded
     def execute(self, context):
-        index = _row(context, self.index)
-        if isinstance(index, str):
-            self.report({'ERROR'}, index)
+        index = self.row_index(context)
+        if index is None:
             return {'CANCELLED'}
         settings = context.scene.mocap_gapfill
         if settings.gaps[index].status == 'UNFILLED':

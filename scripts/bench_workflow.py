@@ -15,26 +15,20 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import bpy
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
+sys.path[:0] = [str(ROOT / "scripts"), str(ROOT)]
 from batch_fill import ensure_addon  # noqa: E402
+from core.benchmarks import median_time  # noqa: E402
 
 
 def timed(function, repeats: int) -> float:
     """Median seconds of ``function()`` over ``repeats`` runs."""
-    times = []
-    for _ in range(repeats):
-        began = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - began)
-    return statistics.median(times)
+    return median_time(function, repeats)[0]
 
 
 def without_handlers(watch, function):

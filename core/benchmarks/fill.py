@@ -7,12 +7,12 @@ The million-frame prior is the c3d41 takes scaled up for this benchmark only: mi
 from __future__ import annotations
 
 import os
-import statistics
 import tempfile
 import time
 
 import numpy as np
 
+from . import median_time
 from ._long_take import add_long_arguments, run_long
 
 DEFAULT_DATA = "../shared/data/c3d41"
@@ -58,12 +58,7 @@ def augment(takes, frames: int, seed: int = 0):
 
 
 def _median(function, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        began = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - began)
-    return statistics.median(times)
+    return median_time(function, repeats)[0]
 
 
 def _gap_take(take, names, start, length):

@@ -8,14 +8,14 @@ The layout builder is also used by tests/test_c3d_long_layouts.py.
 from __future__ import annotations
 
 import os
-import statistics
 import struct
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from . import median_time
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,15 +26,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--frames", type=int, default=72_000)
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--no-ezc3d", action="store_true", help="skip the ezc3d comparison")
-
-
-def _median_time(fn, runs: int) -> tuple[float, list[float]]:
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), times
 
 
 def tiled_take(source: str, frames: int, gaps: bool = True):
@@ -151,7 +142,7 @@ def _time_layouts(take, tmp: str, runs: int, with_ezc3d: bool) -> None:
     from ..c3d_io import read_c3d
 
     for name, path in long_take_layouts(take, tmp, ezc3d=with_ezc3d).items():
-        median, _ = _median_time(lambda: read_c3d(path), runs)
+        median, _ = median_time(lambda: read_c3d(path), runs)
         back = read_c3d(path)
         same = np.array_equal(back.positions, take.positions, equal_nan=True)
         print(f"  read_c3d {name:<17} median {median:.3f} s of {runs} runs  {back.n_frames} frames, "
@@ -178,8 +169,8 @@ def run(args) -> int:
         write_c3d(long_take, path)  # warm-up (page cache, imports)
         size = os.path.getsize(path)
         read_c3d(path)
-        write_median, write_times = _median_time(lambda: write_c3d(long_take, path, overwrite=True), args.runs)
-        read_median, read_times = _median_time(lambda: read_c3d(path), args.runs)
+        write_median, write_times = median_time(lambda: write_c3d(long_take, path, overwrite=True), args.runs)
+        read_median, read_times = median_time(lambda: read_c3d(path), args.runs)
         back = read_c3d(path)
         assert back.n_frames == long_take.n_frames
         load = f"machine load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else "machine"
@@ -191,12 +182,12 @@ def run(args) -> int:
         print("long-take layouts (written by this project and by other tools):")
         _time_layouts(long_take, tmp, args.runs, with_ezc3d)
         if with_ezc3d:
-            ez_median, _ = _median_time(lambda: ezc3d.c3d(path), min(args.runs, 3))
+            ez_median, _ = median_time(lambda: ezc3d.c3d(path), min(args.runs, 3))
             c = ezc3d.c3d(path)
             frames = c["data"]["points"].shape[2]
             print(f"ezc3d read  median {ez_median:.3f} s of {min(args.runs, 3)} runs (for comparison; "
                   f"{frames} frames)")
             out = os.path.join(tmp, "ezc3d.c3d")
-            ez_write, _ = _median_time(lambda: c.write(out), min(args.runs, 3))
+            ez_write, _ = median_time(lambda: c.write(out), min(args.runs, 3))
             print(f"ezc3d write median {ez_write:.3f} s of {min(args.runs, 3)} runs (for comparison)")
     return 0

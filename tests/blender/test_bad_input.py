@@ -150,3 +150,18 @@ def test_an_unexpected_error_is_one_report(scene, addon, monkeypatch):
     with pytest.raises(RuntimeError) as excinfo:
         bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
     assert_error_report(excinfo, "Fill Gaps failed: simulated bug")
+
+
+@pytest.mark.parametrize("operator", ["select_gap", "fill_gap", "remove_gap_fill"])
+def test_a_row_past_the_gap_list_is_one_error_line(scene, operator):
+    """The operators on one row of the gap list share one check: a row that is not there is one
+    error line naming it, and nothing changes."""
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(data_file("real_gaps", "squat.c3d")))
+    if operator == "remove_gap_fill":  # greyed out until something is filled
+        bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR')
+    rows = len(scene.mocap_gapfill.gaps)
+    frame = scene.frame_current
+    with pytest.raises(RuntimeError) as excinfo:
+        getattr(bpy.ops.mocap_gapfill, operator)(index=rows + 5)
+    assert_error_report(excinfo, "no gap row selected")
+    assert len(scene.mocap_gapfill.gaps) == rows and scene.frame_current == frame
