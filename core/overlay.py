@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .fill import LOW_CONFIDENCE
+
 Colour = tuple[float, float, float, float]
 
 METHOD_COLOURS: dict[str, tuple[float, float, float]] = {
@@ -48,7 +50,7 @@ class OverlayStyle:
     observed: Colour = (1.0, 1.0, 1.0, 0.9)
     low_confidence_colour: Colour = (1.0, 0.12, 0.12, 1.0)
     gap: Colour = (1.0, 0.20, 0.85, 1.0)
-    low_confidence: float = 0.5
+    low_confidence: float = LOW_CONFIDENCE  # the threshold below which core reports a gap low confidence
     min_alpha: float = 0.35
     dash: int = 8  # dashes across an unfilled gap
 

@@ -33,7 +33,8 @@ def test_every_sample_has_its_colour():
     positions, generated, fills = take()
     g = trajectory_overlay(positions, generated, fills, [0, 1], centre=15, window=15)
     white = tuple(np.float32(STYLE.observed))
-    spline = tuple(np.float32(METHOD_COLOURS["spline"] + (0.35 + 0.65 * (0.9 - 0.5) / 0.5,)))
+    low = STYLE.low_confidence
+    spline = tuple(np.float32(METHOD_COLOURS["spline"] + (0.35 + 0.65 * (0.9 - low) / (1 - low),)))
     red = tuple(np.float32(STYLE.low_confidence_colour))
     for sample in range(30):
         expected0 = None if 12 <= sample < 15 else spline if 5 <= sample < 10 else white
@@ -111,3 +112,16 @@ def test_a_real_fill_colours_exactly_its_filled_samples():
     g = trajectory_overlay(result.positions, result.filled, ranges, [m], centre=120, window=40)
     filled = {s for s in range(80, 161) if colour_of(g, m, s) != tuple(np.round(np.float32(STYLE.observed), 4))}
     assert filled == set(range(100, 140))
+
+
+def test_red_marks_exactly_the_gaps_core_reports_low_confidence():
+    """One threshold: the overlay draws red below the confidence under which core's report and the
+    gap list say low confidence."""
+    from core.fill import LOW_CONFIDENCE
+
+    assert STYLE.low_confidence == LOW_CONFIDENCE
+    positions, generated, _ = take()
+    for confidence, red in ((LOW_CONFIDENCE - 0.01, True), (LOW_CONFIDENCE + 0.01, False)):
+        g = trajectory_overlay(positions, generated, [FillRange(1, 20, 25, "pca", confidence)], [1], 22, 5)
+        colour = colour_of(g, 1, 22)
+        assert (colour == tuple(np.round(np.float32(STYLE.low_confidence_colour), 4))) is red
