@@ -1,7 +1,8 @@
 """Fill every C3D file of a folder into an output folder, through the add-on's operators.
 
 In Blender (the extension installed and enabled):
-    blender -b --python scripts/batch_fill.py -- IN_DIR OUT_DIR [--method auto] [--max-gap 2] [--library]
+    blender -b --python scripts/batch_fill.py -- IN_DIR OUT_DIR [--method auto] [--max-gap 2]
+        [--min-confidence 0.3] [--library]
 With the bpy module (registers this checkout as the add-on):
     python scripts/batch_fill.py IN_DIR OUT_DIR [options]
 
@@ -58,18 +59,22 @@ def remove_take(root) -> None:
             bpy.data.collections.remove(collection)
 
 
-def fill_file(source: Path, target: Path, method: str, max_gap: float, prior: str) -> dict:
+COUNTS = ("gaps", "filled", "samples", "low_confidence", "not_filled")  # per file, from the fill's summary
+
+
+def fill_file(source: Path, target: Path, method: str, max_gap: float, prior: str, min_confidence: float) -> dict:
     """Import, fill, export one file; returns the fill's counts. Raises RuntimeError with the report."""
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(source), set_scene=True)
     root = bpy.context.scene.mocap_gapfill.take
     try:
         n_gaps = len(bpy.context.scene.mocap_gapfill.gaps)
-        counts = {"gaps": n_gaps, "filled": 0, "samples": 0, "not_filled": 0}
+        counts = dict.fromkeys(COUNTS, 0) | {"gaps": n_gaps}
         if n_gaps:
-            bpy.ops.mocap_gapfill.fill_gaps(method=method.upper(), scope='ALL', max_gap=max_gap, prior_source=prior)
+            bpy.ops.mocap_gapfill.fill_gaps(method=method.upper(), scope='ALL', max_gap=max_gap, prior_source=prior,
+                                            min_confidence=min_confidence)
             last = root.get("mocap_last_fill")
             if last is not None:
-                counts.update({k: int(last[k]) for k in ("filled", "samples", "not_filled")})
+                counts.update({k: int(last.get(k, 0)) for k in COUNTS if k != "gaps"})
         target.parent.mkdir(parents=True, exist_ok=True)
         bpy.ops.mocap_gapfill.export_c3d(filepath=str(target))
         return counts
@@ -81,6 +86,13 @@ def _error_text(error: Exception) -> str:
     text = str(error).strip().splitlines()
     lines = [line[len("Error: "):] if line.startswith("Error: ") else line for line in text]
     return lines[0] if lines else type(error).__name__
+
+
+def unit_interval(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text}: not a confidence between 0 and 1 (0: off)")
+    return value
 
 
 def seconds(text: str) -> float:
@@ -123,6 +135,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("output", type=Path, help="folder for the filled files")
     parser.add_argument("--method", default="auto", help="fill method (default: auto)")
     parser.add_argument("--max-gap", type=seconds, default=0.0, help="leave gaps longer than this many seconds (0: no limit)")
+    parser.add_argument("--min-confidence", type=unit_interval, default=0.0,
+                        help="leave gaps whose fill has a lower mean confidence unfilled (0: off, the default)")
     parser.add_argument("--library", action="store_true", help="use the prior library (Preferences) + each take")
     args = parser.parse_args(argv)
     ensure_addon()
@@ -137,7 +151,7 @@ def main(argv: list[str]) -> int:
     if not files:
         print(f"error: {args.input}: no C3D files", file=sys.stderr)
         return 2
-    total = {"gaps": 0, "filled": 0, "samples": 0, "not_filled": 0}
+    total = dict.fromkeys(COUNTS, 0)
     failed = 0
     began = time.perf_counter()
     for number, source in enumerate(files, 1):
@@ -145,7 +159,8 @@ def main(argv: list[str]) -> int:
         start = time.perf_counter()
         prefix = f"[{number}/{len(files)}] {source.relative_to(inputs)}"
         try:
-            counts = fill_file(source, target, args.method, args.max_gap, 'LIBRARY' if args.library else 'TAKE')
+            counts = fill_file(source, target, args.method, args.max_gap, 'LIBRARY' if args.library else 'TAKE',
+                               args.min_confidence)
         except (RuntimeError, TypeError) as error:  # operator error reports; a method not available
             failed += 1
             print(f"{prefix}: error: {_error_text(error)}", flush=True)
@@ -153,10 +168,11 @@ def main(argv: list[str]) -> int:
         for key in total:
             total[key] += counts[key]
         print(f"{prefix}: {counts['gaps']} gaps, {counts['filled']} filled ({counts['samples']} samples), "
-              f"{counts['not_filled']} not filled, {time.perf_counter() - start:.1f} s -> {target}", flush=True)
+              f"{counts['low_confidence']} low confidence, {counts['not_filled']} not filled, "
+              f"{time.perf_counter() - start:.1f} s -> {target}", flush=True)
     print(f"{len(files)} files: {len(files) - failed} written, {failed} failed; {total['gaps']} gaps, "
-          f"{total['filled']} filled ({total['samples']} samples), {total['not_filled']} not filled; "
-          f"{time.perf_counter() - began:.1f} s", flush=True)
+          f"{total['filled']} filled ({total['samples']} samples), {total['low_confidence']} low confidence, "
+          f"{total['not_filled']} not filled; {time.perf_counter() - began:.1f} s", flush=True)
     return 1 if failed else 0
 
 

@@ -113,3 +113,25 @@ def test_console_progress_lines_are_spaced_and_estimate_the_rest(addon):
         builtins.print = original
     assert printed == ["  Fill Gaps: 2 of 10 gap events, 2.5 s elapsed, about 10 s left",
                        "  Fill Gaps: 6 of 10 gap events, 6.0 s elapsed, about 4 s left"]
+
+
+def test_batch_min_confidence_leaves_low_confidence_gaps_unfilled(tmp_path):
+    """--min-confidence reaches the Fill operator: at 0.99 the fills below it stay missing, and
+    the lines count low-confidence gaps; a value outside [0, 1] is one error line."""
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    os.symlink(data_file("real_gaps", "squat.c3d"), inputs / "squat.c3d")
+    runs = {}
+    for minimum in ("0", "0.99"):
+        proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(tmp_path / f"out{minimum}"),
+                               "--method", "linear", "--min-confidence", minimum],
+                              capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        line = next(line for line in proc.stdout.splitlines() if line.startswith("[1/1]"))
+        runs[minimum] = [int(n) for n in re.findall(r"(\d+) (?:filled|low confidence|not filled)", line)]
+    (filled, low, unfilled), (strict_filled, strict_low, strict_unfilled) = runs["0"], runs["0.99"]
+    assert strict_filled < filled and strict_unfilled > unfilled and strict_low == 0, runs
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(tmp_path / "bad"), "--min-confidence", "2"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "not a confidence between 0 and 1" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -137,7 +137,7 @@ def test_batch_fill_writes_one_filled_file_per_real_take(installed, app, tmp_pat
     n = len(files)
     for k, path in enumerate(files, 1):
         assert re.search(rf"^\[{k}/{n}\] {re.escape(path.name)}: \d+ gaps, \d+ filled \(\d+ samples\), "
-                         rf"\d+ not filled, [\d.]+ s -> {re.escape(str(out / path.name))}$", proc.stdout, re.M), \
+                         rf"\d+ low confidence, \d+ not filled, [\d.]+ s -> {re.escape(str(out / path.name))}$", proc.stdout, re.M), \
             f"no progress line for {path.name}"
     assert re.search(rf"^{n} files: {n} written, 0 failed;", proc.stdout, re.M)
     assert sorted(p.name for p in out.iterdir()) == [p.name for p in files]
