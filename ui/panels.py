@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import bpy
 from bpy.props import EnumProperty
@@ -26,9 +27,51 @@ STATUS_FILTERS = (
     ('LOW_CONFIDENCE', "Low Confidence", "Filled, but the fill's mean confidence is low"),
     ('FILLED', "Filled", "Filled with a confident fill (or by the file)"),
 )
-# Shares of a gap-list row's width: marker, frame range, seconds; the status and the row's buttons get
-# the rest. Fixed columns keep each readable at the default sidebar width.
-ROW_SHARES = (0.2, 0.27, 0.14)
+# Widths in pixels at UI scale 1 (Blender's default UI font: about 7 px per digit or capital).
+CHAR_PX = 7
+ICON_PX = 22
+LIST_MARGIN_PX = 56  # sidebar tab strip, panel padding and the list's own border and scroll bar
+WIDE_LIST_PX = 1000.0
+
+
+@dataclass(frozen=True)
+class RowPlan:
+    """The columns of a gap-list row at one list width: ``shares`` of the width for the marker, the
+    frame range and (when ``seconds``) the length; the rest holds the status icon, its text (when
+    ``status_text``) and the row's Fill / Remove buttons (when ``buttons``)."""
+
+    shares: tuple[float, ...]
+    seconds: bool
+    status_text: bool
+    buttons: bool
+
+
+def row_plan(width: float, digits: int) -> RowPlan:
+    """What fits in a row ``width`` pixels wide (UI scale 1) whose frame numbers have up to
+    ``digits`` digits: the marker and the whole frame range always, then the row's buttons, the
+    length and the status text as room allows (a narrow sidebar shows them below the list)."""
+    marker, frames = 5 * CHAR_PX + 6, (2 * digits + 1) * CHAR_PX + 6
+    seconds, status, buttons = 6 * CHAR_PX + 6, 14 * CHAR_PX, 2 * ICON_PX
+    width = max(float(width), 1.0)
+    used = marker + frames + ICON_PX
+    show_buttons = used + buttons <= width
+    used += buttons * show_buttons
+    show_seconds = used + seconds <= width
+    used += seconds * show_seconds
+    show_status = used + status <= width
+    shares = (marker / width, frames / width) + ((seconds / width,) if show_seconds else ())
+    if sum(shares) >= 0.95:  # narrower than the columns: keep their proportions
+        shares = tuple(share / sum(shares) * 0.8 for share in shares)
+    return RowPlan(shares, show_seconds, show_status, show_buttons)
+
+
+def list_width(context) -> float:
+    """The gap list's width in pixels at UI scale 1, estimated from the region it is drawn in
+    (without a region, e.g. drawn from a script, wide enough for every column)."""
+    if getattr(context, "region", None) is None:
+        return WIDE_LIST_PX
+    scale = context.preferences.system.ui_scale or 1.0
+    return context.region.width / scale - LIST_MARGIN_PX
 
 
 def status_text(item) -> str:
@@ -53,7 +96,7 @@ def short_status(item) -> str:
     return "unfilled"
 
 
-def row_columns(layout, shares=ROW_SHARES):
+def row_columns(layout, shares):
     """Nested splits giving each of ``shares`` (parts of the row's width) a column; yields the
     columns, then one row holding the rest of the width."""
     left = 1.0
@@ -90,14 +133,18 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
     ))
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        marker, frames, seconds, row = row_columns(layout)
-        marker.label(text=item.marker)
-        frames.label(text=f"{item.frame_start}\u2013{item.frame_end}")
-        seconds.label(text=f"{item.seconds:.2f} s")
+        plan = row_plan(list_width(context), len(str(max(context.scene.frame_end, item.frame_end))))
+        columns = row_columns(layout, plan.shares)
+        next(columns).label(text=item.marker)
+        next(columns).label(text=f"{item.frame_start}\u2013{item.frame_end}")
+        if plan.seconds:
+            next(columns).label(text=f"{item.seconds:.2f} s")
+        row = next(columns)
         row.alert = item.status == 'LOW_CONFIDENCE'
-        row.label(text=short_status(item), icon=STATUS_ICONS[item.status])
-        op = row.operator("mocap_gapfill.fill_gap", text="", icon='MOD_SMOOTH', emboss=False)
-        op.index = index
+        row.label(text=short_status(item) if plan.status_text else "", icon=STATUS_ICONS[item.status])
+        if not plan.buttons:
+            return
+        row.operator("mocap_gapfill.fill_gap", text="", icon='MOD_SMOOTH', emboss=False).index = index
         if item.status != 'UNFILLED':
             row.operator("mocap_gapfill.remove_gap_fill", text="", icon='X', emboss=False).index = index
 

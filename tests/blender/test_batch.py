@@ -129,7 +129,7 @@ def test_batch_min_confidence_leaves_low_confidence_gaps_unfilled(tmp_path):
         assert proc.returncode == 0, proc.stdout + proc.stderr
         line = next(line for line in proc.stdout.splitlines() if line.startswith("[1/1]"))
         runs[minimum] = [int(n) for n in re.findall(r"(\d+) (?:filled|low confidence|not filled)", line)]
-    (filled, low, unfilled), (strict_filled, strict_low, strict_unfilled) = runs["0"], runs["0.99"]
+    (filled, _, unfilled), (strict_filled, strict_low, strict_unfilled) = runs["0"], runs["0.99"]
     assert strict_filled < filled and strict_unfilled > unfilled and strict_low == 0, runs
     proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(tmp_path / "bad"), "--min-confidence", "2"],
                           capture_output=True, text=True, timeout=120)

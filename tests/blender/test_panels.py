@@ -158,7 +158,9 @@ def test_gap_list_row_gives_marker_frames_seconds_and_status_their_own_columns(s
     (marker, frames, seconds, status) = _row(ul, settings, item)
     assert marker[0] == item.marker and frames[0] == f"{item.frame_start}\u2013{item.frame_end}"
     assert seconds[0] == f"{item.seconds:.2f} s" and status[:2] == ("unfilled", 'CANCEL')
-    assert marker[2] >= 0.18 and frames[2] >= 0.25 and seconds[2] >= 0.12 and status[2] >= 0.3
+    wide, char = addon.ui.panels.WIDE_LIST_PX, addon.ui.panels.CHAR_PX  # no region here: a wide list
+    assert marker[2] * wide >= 5 * char and frames[2] * wide >= len(frames[0]) * char
+    assert seconds[2] * wide >= len(seconds[0]) * char and status[2] * wide >= 14 * char
     assert abs(marker[2] + frames[2] + seconds[2] + status[2] - 1.0) < 1e-9  # four columns, the whole row
 
 
@@ -233,3 +235,35 @@ def test_two_takes_the_list_follows_the_active_one(squat, addon):
     bpy.ops.mocap_gapfill.refresh_gaps()
     assert bpy.context.scene.mocap_gapfill.take == squat and len(bpy.context.scene.mocap_gapfill.gaps) == 147
     assert "147 gaps, 147 unfilled" in draw(gaps_panel).labels()
+
+
+def test_gap_list_rows_fit_the_sidebar_they_are_drawn_in(squat, addon):
+    """Blender 4.3's default sidebar (279 px region, docs/blender_viewport.png) cut the frame range
+    ("413-4...") and the seconds: a narrow list now shows the marker, the whole frame range and the
+    status icon (the length and status text are below the list), a wider one adds the buttons,
+    the length and the status text in that order."""
+    panels_module = addon.ui.panels
+    ul = panels_module.MOCAP_GAPFILL_UL_gaps
+    settings = bpy.context.scene.mocap_gapfill
+    item = max(settings.gaps, key=lambda g: g.frame_end)
+    frames = f"{item.frame_start}\u2013{item.frame_end}"
+
+    def row_at(width):
+        context = SimpleNamespace(region=SimpleNamespace(width=width), preferences=bpy.context.preferences,
+                                  scene=bpy.context.scene)
+        layout = Layout()
+        ul.draw_item(None, context, layout, settings, item, 0, settings, "gap_index")
+        return layout.label_records()
+
+    narrow = row_at(200)
+    assert [r[0] for r in narrow] == [item.marker, frames, ""] and narrow[-1][1] == 'CANCEL', narrow
+    wide = row_at(600)
+    assert [r[0] for r in wide] == [item.marker, frames, f"{item.seconds:.2f} s", "unfilled"], wide
+    digits = len(str(bpy.context.scene.frame_end))
+    plans = [panels_module.row_plan(w, digits) for w in range(100, 700, 10)]
+    for before, after in zip(plans, plans[1:]):  # columns appear in order as the list widens
+        assert (before.buttons <= after.buttons and before.seconds <= after.seconds
+                and before.status_text <= after.status_text)
+    assert all(p.buttons for p in plans if p.seconds) and all(p.seconds for p in plans if p.status_text)
+    columns = panels_module.row_plan(229, 4)  # the list in the 4.3 window: the frame column holds 9 digits
+    assert columns.shares[1] * 229 >= 9 * panels_module.CHAR_PX
