@@ -18,7 +18,10 @@ gait_pig, other_sets; ``tests/test_axes.py`` lists the expected answers):
    give no answer. It is only a display setting: 03_rolling.c3d says ``-Z`` with its floor at
    z = 0 mm and the body above it.
 4. ``spread``: the axis of the largest median per-frame extent of the markers (a standing body is
-   taller than it is wide), sign from the floor side; ``sure`` is False for this cue.
+   taller than it is wide), sign from the side the head markers are on, else from the floor side
+   (the steadier end); ``sure`` is False for this cue. A wheelchair racer
+   (real_gaps/kinematics_racing_full.c3d: head, arms and chair markers, no feet, pelvis or floor)
+   gets +X, head up, where the floor side said -X.
 """
 from __future__ import annotations
 
@@ -39,6 +42,7 @@ MIN_SHARE = 0.8  # labels cue: fraction of the head-feet vector along one axis
 MIN_HEIGHT = 300.0  # mm, labels cue: shortest head-feet (or pelvis) difference
 FLOOR_LEVEL = 150.0  # mm, floor cue: |median per-frame minimum|
 FLOOR_SPREAD = 100.0  # mm, floor cue: 10-90 % range of the per-frame minimum
+HEAD_OFFSET = 100.0  # mm, spread cue: head markers this far along the axis from the body's mean give the sign
 
 
 @dataclass(frozen=True)
@@ -133,14 +137,31 @@ def floor_cue(lowest: np.ndarray, highest: np.ndarray) -> str | None:
     return found[0] if len(found) == 1 else None
 
 
-def spread_cue(lowest: np.ndarray, highest: np.ndarray) -> str | None:
-    """The axis of the largest median per-frame extent; up is the side away from the steadier end."""
+def spread_cue(lowest: np.ndarray, highest: np.ndarray, head_offset: np.ndarray | None = None) -> str | None:
+    """The axis of the largest median per-frame extent; up is the side the head markers are on
+    (``head_offset``: their median offset from the frame's mean marker, when at least
+    ``HEAD_OFFSET`` along that axis), else the side away from the steadier end."""
     if len(lowest) == 0:
         return None
     index = int(np.argmax(np.median(highest - lowest, axis=0)))
+    if head_offset is not None and abs(head_offset[index]) >= HEAD_OFFSET:
+        return _axis_name(index, head_offset[index])
     low_range = np.subtract(*np.percentile(lowest[:, index], [90, 10]))
     high_range = np.subtract(*np.percentile(highest[:, index], [90, 10]))
     return _axis_name(index, 1.0 if low_range <= high_range else -1.0)
+
+
+def head_offset(positions: np.ndarray, labels: list[str]) -> np.ndarray | None:
+    """The median over frames of the head markers' mean minus every marker's mean (mm, 3,), or None
+    without head markers seen (a seated body with no feet or pelvis markers still has its head on top)."""
+    head = _members([_clean(label) for label in labels], _HEAD)
+    if not head:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # frames with no head marker seen
+        diff = np.nanmean(positions[:, head], axis=1) - np.nanmean(positions, axis=1)
+    seen = ~np.isnan(diff).any(axis=1)
+    return np.median(diff[seen], axis=0) if seen.any() else None
 
 
 def detect_up_axis(positions: np.ndarray, labels: list[str], hint: str | None = None) -> UpAxis:
@@ -163,7 +184,7 @@ def detect_up_axis(positions: np.ndarray, labels: list[str], hint: str | None = 
         return UpAxis(by_floor, "floor")
     if hint is not None:
         return UpAxis(hint, "hint")
-    by_spread = spread_cue(lowest, highest)
+    by_spread = spread_cue(lowest, highest, head_offset(positions, labels))
     if by_spread is not None:
         return UpAxis(by_spread, "spread", sure=False)
     return UpAxis("+Z", "default", sure=False)

@@ -67,6 +67,23 @@ def test_without_body_labels_the_hint_decides_then_the_spread():
     assert (guess.axis, guess.cue, guess.sure) == ("-Y", "spread", False)
 
 
+def test_without_feet_pelvis_or_floor_the_head_gives_the_spread_its_sign():
+    """A body whose steadier end is its top (hands moving a lot below, head still) points up where
+    the head markers are, not away from the steadier end."""
+    rng = np.random.default_rng(0)
+    frames = 200
+    cloud = np.zeros((frames, 4, 3))
+    cloud[:, 0] = [0.0, 0.0, 900.0]  # head, still
+    cloud[:, 1] = [0.0, 0.0, 650.0]  # sternum
+    cloud[:, 2, 2] = rng.uniform(0.0, 300.0, frames)  # hands sweeping low, so the low end is the unsteady one
+    cloud[:, 3, 2] = rng.uniform(0.0, 300.0, frames)
+    cloud[..., :2] += rng.normal(0.0, 30.0, (frames, 4, 2))
+    cloud += 600.0 * unit_vector("-Z")  # floor far from the origin: no floor cue
+    labels = ["HEAD1", "STERNUM", "HANDL", "HANDR"]
+    assert detect_up_axis(cloud, labels).axis == "+Z"
+    assert detect_up_axis(cloud, ["M1", "M2", "M3", "M4"]).axis == "-Z"  # without names: the old guess
+
+
 def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="hint"):
         detect_up_axis(walking(), LABELS, hint="up")
@@ -91,7 +108,9 @@ KNOWN = {
     "other_sets/plugin_gait_fullbody/NexGen_test1.c3d": "+Y",
     "real_gaps/03_rolling.c3d": "+Z",  # Y_SCREEN says -Z, yet its floor is at z = 7 mm, body above
 }
-UNSURE = {"real_gaps/kinematics_racing_full.c3d"}  # seated in a wheelchair: no feet, pelvis or floor
+# Seated in a wheelchair: no feet, pelvis or floor; the spread axis X with the head markers on +X
+# (head 250 mm above the sternum, 410 mm above the chair markers along X).
+UNSURE = {"real_gaps/kinematics_racing_full.c3d": "+X"}
 
 
 def _real_files():
@@ -107,7 +126,7 @@ def test_every_real_take_gets_its_known_up_axis(path):
     keep = ~take.unlabelled
     result = detect_up_axis(take.positions[:, keep], [l for l, k in zip(take.labels, keep) if k], screen_hint(path))
     if key in UNSURE:
-        assert not result.sure
+        assert not result.sure and result.axis == UNSURE[key], result
         return
     assert result.sure, result
     assert result.axis == KNOWN.get(key, "+Z"), result
