@@ -23,7 +23,11 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Callable, Sequence
 
+from .fill import FillSettings
 from .prior import SourcePart, c3d_files, default_labels, source_part
+
+# Each worker process runs one task at a time on its core: its fill uses one thread.
+BATCH_SETTINGS = FillSettings(workers=1)
 
 
 @dataclass(frozen=True)
@@ -90,10 +94,12 @@ def _one_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {text}"  # an unexpected error: name its kind
 
 
-def fill_task(job: Job, method: str, prior=None, max_gap: float | None = None) -> dict:
-    """Fill one file (on a worker): its summary row. Never raises for the file's own errors."""
+def fill_task(job: Job, method: str, prior=None, settings=None) -> dict:
+    """Fill one file (on a worker): its summary row. Never raises for the file's own errors.
+
+    settings: ``core.fill.FillSettings`` (None: ``BATCH_SETTINGS``). A cluster runs one task per
+    worker process, so each fill should use one thread (``workers=1``)."""
     from .cli.fill import fill_file, write_report
-    from .fill import FillSettings
 
     began = time.perf_counter()
     row = {"file": job.relative, "output": job.output, "worker": _worker_name()}
@@ -104,7 +110,7 @@ def fill_task(job: Job, method: str, prior=None, max_gap: float | None = None) -
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numerical warnings are not a user's concern (issue 15)
             payload = fill_file(job.source, job.output, method=method, prior=prior,
-                                settings=FillSettings(max_gap=max_gap), overwrite=True)
+                                settings=BATCH_SETTINGS if settings is None else settings, overwrite=True)
         summary = payload["summary"]
         row.update(status="filled", gaps=summary["gaps"], filled_gaps=summary["filled_gaps"],
                    filled_samples=summary["filled_samples"], notes=payload["notes"])
@@ -161,9 +167,9 @@ def _suspicious(keys, dask_scheduler=None):
     return {key: dask_scheduler.tasks[key].suspicious for key in keys if key in dask_scheduler.tasks}
 
 
-def run_batch(client, jobs: Sequence[Job], *, method: str, prior=None, max_gap: float | None = None,
+def run_batch(client, jobs: Sequence[Job], *, method: str, prior=None, settings=None,
               task: Callable = fill_task, progress: Callable[[dict, int, int], None] | None = None) -> list[dict]:
-    """Run ``task(job, method=, prior=, max_gap=)`` for every job on the cluster; the rows in job order.
+    """Run ``task(job, method=, prior=, settings=)`` for every job on the cluster; the rows in job order.
 
     The prior is scattered to every worker once (a task gets a reference, not a copy). Each row gets
     ``retries``: how often its task was lost with a dying worker and run again.
@@ -173,7 +179,7 @@ def run_batch(client, jobs: Sequence[Job], *, method: str, prior=None, max_gap: 
     prior_ref = client.scatter(prior, broadcast=True) if prior is not None else None
     # One graph update for all tasks (``map``, not a ``submit`` each): the scheduler sees them as one
     # large group and queues them instead of handing the first ones out eagerly, two per worker.
-    futures = client.map(task, list(jobs), method=method, prior=prior_ref, max_gap=max_gap, pure=False,
+    futures = client.map(task, list(jobs), method=method, prior=prior_ref, settings=settings, pure=False,
                          key=[f"fill-{i}-{job.relative}" for i, job in enumerate(jobs)])
     index = {f.key: i for i, f in enumerate(futures)}
     rows: list[dict | None] = [None] * len(jobs)
@@ -194,10 +200,10 @@ def run_batch(client, jobs: Sequence[Job], *, method: str, prior=None, max_gap: 
     return rows
 
 
-def run_serial(jobs: Sequence[Job], *, method: str, prior=None, max_gap: float | None = None,
+def run_serial(jobs: Sequence[Job], *, method: str, prior=None, settings=None,
                task: Callable = fill_task) -> list[dict]:
     """The same tasks one after another in this process (the benchmark's baseline)."""
-    rows = [task(job, method=method, prior=prior, max_gap=max_gap) for job in jobs]
+    rows = [task(job, method=method, prior=prior, settings=settings) for job in jobs]
     for row in rows:
         row["retries"] = 0
     return rows

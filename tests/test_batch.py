@@ -156,3 +156,31 @@ def test_without_dask_the_batch_refuses_with_one_line(in_dir, tmp_path):
     assert run.returncode == 2, run.stderr
     assert run.stderr.strip().splitlines()[-1].startswith("error: the cluster needs Dask")
     assert "Traceback" not in run.stderr
+
+
+def test_batch_settings_reach_every_fill_with_one_thread_each(in_dir, tmp_path, monkeypatch):
+    """--max-gap and --min-confidence reach the fill of every file, which uses one thread (a
+    cluster already runs a task per core); a bad --min-confidence is one line before any work."""
+    import argparse
+
+    from core import batch
+    from core.cli import batch as cli_batch
+    from core.cli import fill as cli_fill
+
+    parser = argparse.ArgumentParser()
+    cli_batch.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["batch", str(in_dir), str(tmp_path / "out"), "--max-gap", "0.5",
+                              "--min-confidence", "0.4"])
+    settings = cli_batch.batch_settings(args)
+    assert (settings.max_gap, settings.min_confidence, settings.workers) == (0.5, 0.4, 1)
+    seen = []
+    real = cli_fill.fill_file
+    monkeypatch.setattr(cli_fill, "fill_file", lambda *a, **k: seen.append(k["settings"]) or real(*a, **k))
+    jobs = batch.plan_jobs(str(in_dir), str(tmp_path / "serial"))
+    rows = batch.run_serial(jobs, method="linear", settings=settings)
+    assert [r["status"] for r in rows] == ["filled"] * 3 and seen == [settings] * 3
+    rows = batch.run_serial(batch.plan_jobs(str(in_dir), str(tmp_path / "default")), method="linear")
+    assert seen[-1] == batch.BATCH_SETTINGS and seen[-1].workers == 1
+    run = _cli("batch", str(in_dir), str(tmp_path / "bad"), "--min-confidence", "2")
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert "min confidence" in run.stderr and not (tmp_path / "bad").exists()

@@ -10,11 +10,10 @@ import os
 import sys
 import time
 
-from .fill import DEFAULT_METHOD, _method_names, check_max_gap
+from .fill import DEFAULT_METHOD, add_fill_arguments, check_max_gap
 
 
 def add_parser(subparsers) -> None:
-    names = _method_names()
     parser = subparsers.add_parser(
         "batch", help="fill every C3D file of a folder on a Dask cluster (one task per file)",
         description="Fill every C3D file under IN_DIR (recursively) and write it to the same relative path "
@@ -22,10 +21,7 @@ def add_parser(subparsers) -> None:
                     "--workers processes, or the scheduler at --scheduler.")
     parser.add_argument("in_dir", metavar="IN_DIR")
     parser.add_argument("out_dir", metavar="OUT_DIR")
-    parser.add_argument("--method", choices=names, default=DEFAULT_METHOD if DEFAULT_METHOD in names else None,
-                        help=f"fill method (default {DEFAULT_METHOD})")
-    parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
-                        help="leave gaps longer than this missing")
+    add_fill_arguments(parser)
     parser.add_argument("--prior", action="append", default=[], metavar="CACHE",
                         help="prior database (a cache from 'prior build', a folder or C3D file), sent to "
                              "every worker once; skipped for takes of another marker set")
@@ -46,6 +42,15 @@ def _check_args(args) -> None:
     check_max_gap(args.max_gap)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
+
+
+def batch_settings(args):
+    """The fill settings of every task: --max-gap, --min-confidence, one fill thread per task."""
+    from dataclasses import replace
+
+    from ..batch import BATCH_SETTINGS
+
+    return replace(BATCH_SETTINGS, max_gap=args.max_gap, min_confidence=args.min_confidence)
 
 
 def _pending(jobs, resume: bool, overwrite: bool):
@@ -117,6 +122,7 @@ def run(args) -> int:
     from ..batch import plan_jobs, run_batch, start_client
 
     _check_args(args)
+    settings = batch_settings(args)  # checked before any file is read
     jobs = plan_jobs(args.in_dir, args.out_dir, args.report_dir)
     todo, skipped = _pending(jobs, args.resume, args.overwrite)
     prior = None
@@ -133,7 +139,7 @@ def run(args) -> int:
         client, cluster, description = start_client(args.workers, args.scheduler)
         log(description)
         try:
-            rows = run_batch(client, todo, method=args.method, prior=prior, max_gap=args.max_gap,
+            rows = run_batch(client, todo, method=args.method, prior=prior, settings=settings,
                              progress=Progress())
         finally:
             client.close()

@@ -27,17 +27,24 @@ def _method_names() -> list[str]:
     return sorted(name for name in METHODS if not name.startswith("_"))
 
 
-def add_parser(subparsers) -> None:
+def add_fill_arguments(parser) -> None:
+    """--method, --max-gap and --min-confidence, the same for ``fill`` and ``batch``."""
     names = _method_names()
+    parser.add_argument("--method", choices=names, default=DEFAULT_METHOD if DEFAULT_METHOD in names else None,
+                        help=f"fill method (default {DEFAULT_METHOD})")
+    parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
+                        help="leave gaps longer than this missing")
+    parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
+                        help="leave gaps whose mean confidence is below X (0-1) unfilled")
+
+
+def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("fill", help="fill the gaps of a C3D file and write a new file",
                                    description="Fill every gap of IN with one method and write OUT (the input "
                                                "file is the template: everything else in it is kept).")
     parser.add_argument("file", help="input C3D file")
     parser.add_argument("-o", "--output", required=True, help="output C3D file")
-    parser.add_argument("--method", choices=names, default=DEFAULT_METHOD if DEFAULT_METHOD in names else None,
-                        help=f"fill method (default {DEFAULT_METHOD})")
-    parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
-                        help="leave gaps longer than this missing")
+    add_fill_arguments(parser)
     parser.add_argument("--prior", action="append", default=[], metavar="DIR_OR_CACHE",
                         help="prior database for datadriven/auto: a folder of C3D files, a C3D file or a "
                              "cache from 'prior build' (repeatable)")
@@ -48,8 +55,6 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                         help="after this many seconds the remaining gap events get the cheap rigid / "
                              "linear fill, with a note (default 600)")
-    parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
-                        help="leave gaps whose mean confidence is below X (0-1) unfilled")
     parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
     parser.add_argument("--overwrite", action="store_true",
                         help="allow replacing an existing OUT or report (and the input itself)")
