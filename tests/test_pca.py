@@ -167,3 +167,74 @@ def test_unlabelled_points_are_not_donors():
     positions[100:200, 0] = np.nan
     result = fill(take.with_positions(positions), method="pca")
     assert not result.filled.any() and "no other marker" in result.reports[0].reason
+
+
+def _trial_setup(seed=11):
+    """A low-rank take with a real gap, and a trial window hiding the same marker elsewhere."""
+    take = _low_rank_take(frames=900, seed=seed)
+    positions = take.positions.copy()
+    positions[100:160, 3] = np.nan  # the event's own gap
+    source = take.with_positions(positions)
+    hidden = positions.copy()
+    hidden[500:560, [3, 4]] = np.nan  # a trial of the pattern, as auto hides it
+    return source, hidden
+
+
+def test_moments_from_source_give_the_trial_take_its_own_fill():
+    from core.methods.pca import moments_from
+
+    source, hidden = _trial_setup()
+    event = GapEvent((Gap(3, 500, 560, take_frames=source.n_frames), Gap(4, 500, 560, take_frames=source.n_frames)))
+    METHODS["pca"](source, GapEvent((Gap(3, 100, 160, take_frames=source.n_frames),)))  # the source's cache
+    alone = METHODS["pca"](source.with_positions(hidden), event).positions
+    linked = source.with_positions(hidden)
+    moments_from(linked, source, slice(500, 560))
+    shared = METHODS["pca"](linked, event).positions
+    assert np.isfinite(alone).all()
+    assert np.abs(shared - alone).max() < 1e-6
+
+
+def test_a_trial_never_sees_its_hidden_truth():
+    """The shared moments subtract the hidden rows: other values there give the same trial fill."""
+    from core.methods.pca import moments_from
+
+    source, hidden = _trial_setup()
+    event = GapEvent((Gap(3, 500, 560, take_frames=source.n_frames),))
+    fills = []
+    for offset in (0.0, 500.0):
+        changed = source.positions.copy()
+        changed[500:560, 3] += offset  # the hidden truth, different
+        base = source.with_positions(changed)
+        trial = base.with_positions(hidden)
+        moments_from(trial, base, slice(500, 560))
+        METHODS["pca"](base, GapEvent((Gap(3, 100, 160, take_frames=base.n_frames),)))
+        fills.append(METHODS["pca"](trial, event).positions)
+    assert np.abs(fills[0] - fills[1]).max() < 1e-6
+
+
+def test_moments_give_the_training_matrix_statistics():
+    """Mean, std and covariance from the sums (shifted against cancellation, a constant column
+    kept at 0), and ``minus`` equal to summing the remaining rows."""
+    from core.methods.pca import Moments, reconstruct_from_moments
+
+    rng = np.random.default_rng(3)
+    train = rng.normal(size=(400, 6, 3)) @ rng.normal(size=(3, 3)) + 500.0  # far from 0: cancellation
+    train[:, 2, 1] = 7.0  # a constant coordinate
+    query = rng.normal(size=(20, 6, 3)) + 500.0
+    query[:, 2, 1] = 7.0
+    weights = np.linspace(0.02, 1.0, 6)
+    n, k, _ = train.shape
+    full = train.reshape(n, -1)
+    std = full.std(axis=0)
+    std[std == 0] = 1.0
+    normalised = (full - full.mean(axis=0)) / std * np.repeat(weights, 3)
+    parts = Moments.of(full)
+    removed = parts.minus(full[300:])  # 300 rows: the moments of full[:300]
+    direct = Moments.of(full[:300], parts.shift)
+    assert removed.count == 300
+    assert np.allclose(removed.products, direct.products, rtol=1e-9, atol=1e-6)
+    assert np.isfinite(reconstruct_from_moments(parts, query, weights, 0)).all()
+    mean, sd, cov = parts.mean_std_covariance()
+    assert np.allclose(mean, full.mean(axis=0)) and np.allclose(sd, std)
+    assert np.allclose(cov * np.outer(np.repeat(weights, 3) / sd, np.repeat(weights, 3) / sd),
+                       normalised.T @ normalised / (n - 1), atol=1e-9)

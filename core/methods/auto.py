@@ -57,6 +57,7 @@ from ..gaps import GapEvent, find_gaps, group_events
 from ..plausible import range_excess
 from ..take import Take
 from ._support import event_gaps
+from .pca import moments_from
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
 # Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
@@ -157,6 +158,7 @@ def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarra
     trial_take = take.with_positions(positions, same_segments=True)
     if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
         statistics_from(trial_take, take)
+        moments_from(trial_take, take, slice(a, a + span))  # PCA training sums: the event's minus the trial
     # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
     return trial_take, group_events(find_gaps(hidden))[0], truth
 

@@ -38,6 +38,8 @@ docs/measurements.md.
 """
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,6 +107,8 @@ def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, targe
     """
     if transform not in TRANSFORMS:
         raise ValueError(f"pca transform must be one of {', '.join(TRANSFORMS)}, got {transform!r}")
+    if transform == "lstsq":
+        return reconstruct_from_moments(Moments.of(train.reshape(len(train), -1)), query, weights, target, min_cum_sv)
     n, k, _ = train.shape
     columns = slice(3 * target, 3 * target + 3)
     full = train.reshape(n, 3 * k)
@@ -113,43 +117,162 @@ def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, targe
     std = full.std(axis=0)
     std[std == 0] = 1.0
     n_full = (full - mean) / std * w
-    # The zeroed matrix (target columns 0) normalised the same way is n_full with those columns 0
-    # (its mean there is 0); for lstsq its covariance is n_full's with the target's rows and columns
-    # zeroed: one product instead of two, and no second training matrix.
+    m_zero = _zeroed_query(query, mean, std, w, columns)
+    # The paper's T depends on the PCs' arbitrary signs: keeps the paper's SVD.
+    n_zero = n_full.copy()
+    n_zero[:, columns] = 0.0
+    sv_full, v_full = _svd_components(n_full)
+    sv_zero, v_zero = _svd_components(n_zero)
+    count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
+    v, v0 = v_full[:, :count], v_zero[:, :count]
+    rebuilt = m_zero @ v0 @ (v.T @ v0) @ v.T
+    rebuilt = mean + rebuilt * std / w
+    return rebuilt[:, columns]
+
+
+def _zeroed_query(query: np.ndarray, mean: np.ndarray, std: np.ndarray, w: np.ndarray, columns: slice) -> np.ndarray:
+    """The query frames normalised like the training matrix with the target's columns 0 (the zeroed
+    matrix, whose mean there is 0)."""
     mean_zeroed = mean.copy()
     mean_zeroed[columns] = 0.0
-    m_zero = query.reshape(len(query), 3 * k).copy()
+    m_zero = query.reshape(len(query), -1).copy()
     m_zero[:, columns] = 0.0
-    m_zero = (m_zero - mean_zeroed) / std * w
-    if transform == "published":  # depends on the PCs' arbitrary signs: keeps the paper's SVD
-        n_zero = n_full.copy()
-        n_zero[:, columns] = 0.0
-        sv_full, v_full = _svd_components(n_full)
-        sv_zero, v_zero = _svd_components(n_zero)
-        count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
-        v, v0 = v_full[:, :count], v_zero[:, :count]
-        to_full = v.T @ v0
-    else:
-        covariance = n_full.T @ n_full / max(n - 1, 1)
-        sv_full, v_full = _eigen_components(covariance)
-        cross = covariance  # n_zero.T @ n_full / (n - 1): the target's rows zeroed
-        cross[columns, :] = 0.0
-        zeroed_cov = cross.copy()
-        zeroed_cov[:, columns] = 0.0
-        sv_zero, v_zero = _eigen_components(zeroed_cov)
-        count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
-        v, v0 = v_full[:, :count], v_zero[:, :count]
-        # The map from scores in the zeroed basis to scores in the full basis that fits the training
-        # frames best, argmin ||n_zero v0 T - n_full v||: exact for low-rank motion and independent of
-        # the PCs' signs. Its normal equations are diagonal (v0 are eigenvectors of zeroed_cov), so
-        # T = diag(1 / sv0²) v0^T cross v; like lstsq, directions with a negligible sv0 map to 0.
-        sv0 = sv_zero[:count]
-        usable = sv0 > np.finfo(float).eps * max(n, count) * max(sv_zero[0], 1e-300)
-        to_full = np.zeros((count, count))
-        to_full[usable] = (v0[:, usable].T @ cross @ v) / (sv0[usable, None] ** 2)
+    return (m_zero - mean_zeroed) / std * w
+
+
+@dataclass(frozen=True)
+class Moments:
+    """What the default (lstsq) reconstruction needs of the training frames: their count, and the
+    sum and sum of outer products of their rows (n, columns) after subtracting ``shift`` (a fixed
+    row, against cancellation). Sums can be taken apart: ``minus`` removes some rows exactly."""
+
+    count: int
+    shift: np.ndarray  # (columns,)
+    total: np.ndarray  # (columns,) sum of (row - shift)
+    products: np.ndarray  # (columns, columns) sum of (row - shift)(row - shift)^T
+
+    @classmethod
+    def of(cls, rows: np.ndarray, shift: np.ndarray | None = None) -> "Moments":
+        rows = np.asarray(rows, dtype=np.float64)
+        if shift is None:
+            shift = rows[0].copy() if len(rows) else np.zeros(rows.shape[1])
+        centred = rows - shift
+        return cls(len(rows), shift, centred.sum(axis=0), centred.T @ centred)
+
+    def minus(self, rows: np.ndarray) -> "Moments":
+        """The moments without ``rows`` (which must be among the rows summed)."""
+        if len(rows) == 0:
+            return self
+        gone = Moments.of(rows, self.shift)
+        return Moments(self.count - gone.count, self.shift, self.total - gone.total, self.products - gone.products)
+
+    def mean_std_covariance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Mean, standard deviation (ddof 0, 1 where a column is constant) and covariance (ddof 1)
+        of the rows, constant columns' covariance 0 (as centring them exactly gives)."""
+        n = self.count
+        centred_mean = self.total / n
+        scatter = self.products - n * np.outer(centred_mean, centred_mean)
+        variance = np.diag(scatter) / n
+        mean = self.shift + centred_mean
+        constant = variance <= 1e-12 * np.maximum(mean ** 2, 1.0)
+        scatter[constant, :] = 0.0
+        scatter[:, constant] = 0.0
+        std = np.where(constant, 1.0, np.sqrt(np.clip(variance, 0.0, None)))
+        return mean, std, scatter / max(n - 1, 1)
+
+
+def reconstruct_from_moments(moments: Moments, query: np.ndarray, weights: np.ndarray, target: int,
+                             min_cum_sv: float = MIN_CUM_SV) -> np.ndarray:
+    """``reconstruct`` with ``transform="lstsq"`` from the training frames' ``Moments`` (their
+    columns: markers x 3, flattened like ``train``)."""
+    k = query.shape[1]
+    columns = slice(3 * target, 3 * target + 3)
+    w = np.repeat(weights, 3)
+    mean, std, raw = moments.mean_std_covariance()
+    scale = w / std
+    # The normalised training matrix (x - mean) / std * w has covariance raw * scale scale^T.
+    covariance = raw * np.outer(scale, scale)
+    m_zero = _zeroed_query(query.reshape(len(query), 3 * k), mean, std, w, columns)
+    # The zeroed matrix (target columns 0) normalised the same way has the covariance with the
+    # target's rows and columns zeroed: one covariance for both bases.
+    sv_full, v_full = _eigen_components(covariance)
+    cross = covariance  # n_zero.T @ n_full / (n - 1): the target's rows zeroed
+    cross[columns, :] = 0.0
+    zeroed_cov = cross.copy()
+    zeroed_cov[:, columns] = 0.0
+    sv_zero, v_zero = _eigen_components(zeroed_cov)
+    count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
+    v, v0 = v_full[:, :count], v_zero[:, :count]
+    # The map from scores in the zeroed basis to scores in the full basis that fits the training
+    # frames best, argmin ||n_zero v0 T - n_full v||: exact for low-rank motion and independent of
+    # the PCs' signs. Its normal equations are diagonal (v0 are eigenvectors of zeroed_cov), so
+    # T = diag(1 / sv0²) v0^T cross v; like lstsq, directions with a negligible sv0 map to 0.
+    sv0 = sv_zero[:count]
+    usable = sv0 > np.finfo(float).eps * max(moments.count, count) * max(sv_zero[0], 1e-300)
+    to_full = np.zeros((count, count))
+    to_full[usable] = (v0[:, usable].T @ cross @ v) / (sv0[usable, None] ** 2)
     rebuilt = m_zero @ v0 @ to_full @ v.T
     rebuilt = mean + rebuilt * std / w
     return rebuilt[:, columns]
+
+
+# Training moments kept per take (the validation trials of ``auto`` and the event itself use the
+# same marker and donors); each is (3 * markers)² floats.
+MOMENTS_CACHE = 32
+_CACHE_LOCK = threading.Lock()  # events of one fill may run on a thread pool and share the take
+
+
+def moments_from(take: Take, source: Take, rows: slice) -> None:
+    """Let ``take`` (``source`` with samples hidden in ``rows`` only, same frames: ``auto``'s trial
+    takes) take its PCA training moments from ``source``'s: those minus the rows that are training
+    frames in ``source`` but not in ``take``. The hidden samples' values cancel out exactly (up to
+    rounding), so the fill is that of ``take`` alone."""
+    if take.n_frames != source.n_frames:
+        raise ValueError(f"PCA moments of a {source.n_frames}-frame take for a {take.n_frames}-frame one")
+    take.__dict__["_pca_moments_from"] = (source, rows)
+
+
+def _local_rows(take: Take, frames: np.ndarray, markers: np.ndarray) -> np.ndarray:
+    """(frames, 3 * markers): the markers' positions minus the mean of the donors (all but the first)."""
+    data = take.positions[np.ix_(frames, markers)]
+    return (data - data[:, 1:].mean(axis=1, keepdims=True)).reshape(len(frames), -1)
+
+
+def _training(visible: np.ndarray, markers: np.ndarray) -> np.ndarray:
+    return visible[:, markers].all(axis=1)
+
+
+def training_moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
+    """``Moments`` of the local rows (``_local_rows``) of the ``training`` frames of ``markers``
+    (the filled marker, then its donors), cached per take and marker set (``moments_from``)."""
+    key = tuple(int(m) for m in markers)
+    with _CACHE_LOCK:
+        held = take.__dict__.get("_pca_moments")
+        if held is None or held[0] is not take.positions:
+            held = take.__dict__["_pca_moments"] = (take.positions, OrderedDict())
+        if key in held[1]:
+            held[1].move_to_end(key)
+            return held[1][key]
+    value = _moments(take, markers, training)
+    with _CACHE_LOCK:
+        held[1][key] = value
+        while len(held[1]) > MOMENTS_CACHE:
+            held[1].popitem(last=False)
+    return value
+
+
+def _moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
+    link = take.__dict__.get("_pca_moments_from")
+    if link is not None:
+        source, rows = link
+        source_training = _training(~source.missing, markers)
+        base = training_moments(source, markers, source_training)
+        frames = np.arange(take.n_frames)[rows]
+        removed = frames[source_training[rows] & ~training[rows]]
+        # Only rows hidden in ``rows`` may differ; anything else is computed directly.
+        if base.count - len(removed) == int(training.sum()) and not (training[rows] & ~source_training[rows]).any():
+            return base.minus(_local_rows(source, removed, markers))
+    return Moments.of(_local_rows(take, np.flatnonzero(training), markers))
 
 
 def _donors(take: Take, visible: np.ndarray, marker: int, frames: np.ndarray, distal_threshold: float,
@@ -224,16 +347,19 @@ def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFi
         borders = borders[visible[borders, marker] & visible[borders][:, donors].all(axis=1)]
         query_frames = np.concatenate([frames, borders])
         markers = np.concatenate([[marker], donors])
-        # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
-        used = np.concatenate([np.flatnonzero(training), query_frames])
-        data = positions[np.ix_(used, markers)]  # no copy of the other markers' samples
-        moving = data[:, 1:].mean(axis=1, keepdims=True)
         weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
         weights = np.concatenate([[mm_weight], weights])
-        local = data - moving
-        n_train = int(training.sum())
-        rebuilt = reconstruct(local[:n_train], local[n_train:], weights, 0, min_cum_sv, transform)
-        rebuilt += moving[n_train:, 0]
+        # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
+        query = positions[np.ix_(query_frames, markers)]
+        moving = query[:, 1:].mean(axis=1, keepdims=True)
+        local = query - moving
+        if transform == "lstsq":
+            moments = training_moments(take, markers, training)
+            rebuilt = reconstruct_from_moments(moments, local, weights, 0, min_cum_sv)
+        else:
+            train = _local_rows(take, np.flatnonzero(training), markers).reshape(-1, len(markers), 3)
+            rebuilt = reconstruct(train, local, weights, 0, min_cum_sv, transform)
+        rebuilt += moving[:, 0]
         values = rebuilt[:len(frames)]
         if len(borders):
             error = positions[borders, marker] - rebuilt[len(frames):]
