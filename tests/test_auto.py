@@ -269,3 +269,21 @@ def test_unknown_mode_is_refused():
 def test_pooled_scores_use_the_event_mean_unless_a_candidate_failed_a_marker():
     scores = np.array([[1.0, 3.0], [2.0, np.inf]])
     assert np.array_equal(auto.pooled(scores), [[2.0, 2.0], [2.0, np.inf]])
+
+
+def test_trial_event_is_the_hidden_pattern_as_find_gaps_sees_it():
+    from core.gaps import group_events
+
+    rng = np.random.default_rng(4)
+    markers, checked = [1, 4, 6], 0
+    for _ in range(40):
+        pattern = rng.random((12, 3)) < 0.8
+        pattern[0, 0] = pattern[-1, 2] = True  # the pattern of an event spans its rows
+        hidden = np.zeros((60, 8), dtype=bool)
+        hidden[20:32, markers] = pattern
+        expected = group_events(find_gaps(hidden))
+        if len(expected) != 1:  # runs that do not chain into one event are no event's pattern
+            continue
+        assert auto._pattern_event(pattern, markers, 20, 60) == expected[0]
+        checked += 1
+    assert checked >= 10

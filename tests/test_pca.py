@@ -169,9 +169,9 @@ def test_unlabelled_points_are_not_donors():
     assert not result.filled.any() and "no other marker" in result.reports[0].reason
 
 
-def _trial_setup(seed=11):
+def _trial_setup(seed=11, frames=900):
     """A low-rank take with a real gap, and a trial window hiding the same marker elsewhere."""
-    take = _low_rank_take(frames=900, seed=seed)
+    take = _low_rank_take(frames=frames, seed=seed)
     positions = take.positions.copy()
     positions[100:160, 3] = np.nan  # the event's own gap
     source = take.with_positions(positions)
@@ -180,10 +180,11 @@ def _trial_setup(seed=11):
     return source, hidden
 
 
-def test_moments_from_source_give_the_trial_take_its_own_fill():
+@pytest.mark.parametrize("frames", [900, 13_000])  # 13,000: every 3rd frame trains (TRAINING_FRAMES)
+def test_moments_from_source_give_the_trial_take_its_own_fill(frames):
     from core.methods.pca import moments_from
 
-    source, hidden = _trial_setup()
+    source, hidden = _trial_setup(frames=frames)
     event = GapEvent((Gap(3, 500, 560, take_frames=source.n_frames), Gap(4, 500, 560, take_frames=source.n_frames)))
     METHODS["pca"](source, GapEvent((Gap(3, 100, 160, take_frames=source.n_frames),)))  # the source's cache
     alone = METHODS["pca"](source.with_positions(hidden), event).positions
@@ -238,3 +239,18 @@ def test_moments_give_the_training_matrix_statistics():
     assert np.allclose(mean, full.mean(axis=0)) and np.allclose(sd, std)
     assert np.allclose(cov * np.outer(np.repeat(weights, 3) / sd, np.repeat(weights, 3) / sd),
                        normalised.T @ normalised / (n - 1), atol=1e-9)
+
+
+def test_long_takes_train_on_every_sth_frame():
+    from core.methods.pca import TRAINING_FRAMES, _training
+
+    visible = np.ones((2 * TRAINING_FRAMES + 1, 4), dtype=bool)
+    visible[5, 1] = False
+    training = _training(visible, np.array([0, 1, 2]))
+    assert training.sum() == len(range(0, 2 * TRAINING_FRAMES + 1, 3))
+    assert _training(visible[:TRAINING_FRAMES], np.array([0, 2])).all()
+    take = _low_rank_take(frames=13_000, seed=9)  # still exact on low-rank motion
+    positions = take.positions.copy()
+    positions[6000:6300, 3] = np.nan
+    got = fill(take.with_positions(positions), method="pca").positions[6000:6300, 3]
+    assert np.abs(got - take.positions[6000:6300, 3]).max() < 1e-6 * np.ptp(take.positions[:, 3], axis=0).max()

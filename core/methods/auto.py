@@ -50,10 +50,10 @@ from typing import Callable
 
 import numpy as np
 
-from ..arrays import statistics_from, window_starts
+from ..arrays import column_runs, statistics_from, window_starts
 from ..confidence import event_confidence
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
-from ..gaps import GapEvent, find_gaps, group_events
+from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
 from ._support import event_gaps
@@ -93,6 +93,7 @@ GOOD_ENOUGH_MM = 1.0
 # Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
 # distance ranges on the event: validation error and plausibility together.
 PLAUSIBILITY_WEIGHT = 1.0
+TRIAL_OPTIONS: dict = {}  # experiment
 
 
 @dataclass(frozen=True)
@@ -152,15 +153,22 @@ def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarra
     positions = take.positions[trial.lo:trial.hi].copy()
     a = trial.start - trial.lo
     truth = positions[a:a + span][:, markers].copy()
-    hidden = np.zeros(positions.shape[:2], dtype=bool)
-    hidden[a:a + span, markers] = pattern
-    positions[hidden] = np.nan
+    block = positions[a:a + span]
+    block[:, markers] = np.where(pattern[..., None], np.nan, block[:, markers])
     trial_take = take.with_positions(positions, same_segments=True)
     if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
         statistics_from(trial_take, take)
         moments_from(trial_take, take, slice(a, a + span))  # PCA training sums: the event's minus the trial
-    # The pattern's first and last rows hold hidden samples, so the trial event spans it exactly.
-    return trial_take, group_events(find_gaps(hidden))[0], truth
+    return trial_take, _pattern_event(pattern, markers, a, trial_take.n_frames), truth
+
+
+def _pattern_event(pattern: np.ndarray, markers: list[int], start: int, n_frames: int) -> GapEvent:
+    """The gap event of ``pattern`` (frames, markers) hidden from frame ``start`` on: its runs as gaps
+    (what ``find_gaps`` finds in the trial take's hidden mask, without scanning the take). The
+    pattern's first and last rows hold hidden samples, so the event spans it exactly."""
+    columns, starts, stops = column_runs(pattern)
+    gaps = [Gap(markers[c], start + int(b), start + int(e), n_frames) for c, b, e in zip(columns, starts, stops)]
+    return group_events(sorted(gaps, key=lambda g: (g.marker, g.start)))[0]
 
 
 @dataclass(frozen=True)
@@ -192,7 +200,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     def run(name: str, k: int) -> bool:
         """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
         trial_take, trial_event, truth = made[k]
-        got, why = _run(name, trial_take, trial_event, prior, options)
+        got, why = _run(name, trial_take, trial_event, prior, {**options, **TRIAL_OPTIONS.get(name, {})})
         err = np.full(pattern.shape, np.inf)
         if got is not None:
             err = np.linalg.norm(got - truth, axis=2)

@@ -8,11 +8,14 @@ one gapped marker at a time, building on Federolf 2013, PLOS ONE 8(10) e78689):
 2. Donors: labelled markers visible on every frame of the marker's gap. A donor that has gaps elsewhere in the
    take is dropped if it is distal (mean distance to the missing marker above ``distal_threshold``
    times the mean distance to all markers), as in R2, because it costs training frames.
-3. Training frames: frames where the marker and all donors are visible. Each coordinate is centred and
+3. Training frames: frames where the marker and all donors are visible (of a take longer than
+   ``TRAINING_FRAMES``, every s-th frame only). Each coordinate is centred and
    divided by its standard deviation over them, then multiplied by the marker's weight
    ``exp(-d^2 / (2 sigma^2))`` (d the marker's mean distance to the missing one, ``sigma`` 200 mm);
    the missing marker itself gets the small weight ``mm_weight`` (0.02).
-4. PCA (SVD) of the training matrix and of the same matrix with the missing marker's columns zeroed;
+4. PCA (SVD) of the training matrix and of the same matrix with the missing marker's columns zeroed
+   (computed as eigen-decompositions of their covariance, from the training frames' sums, which
+   are kept per take and marker set: ``training_moments``);
    keep the first components whose singular values sum to ``min_cum_sv`` (99 %) of the total, the
    larger of the two counts (the published rule).
 5. Reconstruct the gap frames, whose missing columns are zero, by the Federolf transformation
@@ -56,6 +59,10 @@ MM_WEIGHT = 0.02  # weight of the missing marker's own columns
 DISTAL_THRESHOLD = 0.5  # R2: drop gapped donors farther than this times the mean distance
 MIN_CUM_SV = 0.99
 MIN_TRAINING_FRAMES = 3
+# Takes longer than this (frames) train on every s-th frame only, s = ceil(frames / TRAINING_FRAMES):
+# neighbouring frames at 120 Hz add little, and a long take's 2-minute context (``fill.CONTEXT_SECONDS``)
+# would cost every PCA fill 14,400 rows. Every take of the evaluation is shorter (at most 5,920 frames).
+TRAINING_FRAMES = 6000
 TRANSFORMS = ("lstsq", "published")
 # Confidence: exp(-ERROR_PER_BORDER_ERROR * border error / CONFIDENCE_SCALE_MM).
 ERROR_PER_BORDER_ERROR = 1.5
@@ -239,7 +246,14 @@ def _local_rows(take: Take, frames: np.ndarray, markers: np.ndarray) -> np.ndarr
 
 
 def _training(visible: np.ndarray, markers: np.ndarray) -> np.ndarray:
-    return visible[:, markers].all(axis=1)
+    """Training frames: all ``markers`` visible; of a take longer than ``TRAINING_FRAMES``, only
+    every s-th frame (by frame number, so a trial take and its source pick the same ones)."""
+    frames = visible.shape[0]
+    training = visible[:, markers].all(axis=1)
+    step = -(-frames // TRAINING_FRAMES)
+    if step > 1:
+        training[np.arange(frames) % step != 0] = False
+    return training
 
 
 def training_moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
@@ -336,7 +350,8 @@ def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFi
         if len(donors) == 0:
             reasons[marker] = "pca: no other marker is visible throughout the gap"
             continue
-        training = visible[:, donors].all(axis=1) & visible[:, marker]
+        markers = np.concatenate([[marker], donors])
+        training = _training(visible, markers)
         if training.sum() < MIN_TRAINING_FRAMES:
             reasons[marker] = (f"pca: only {int(training.sum())} frames show this marker with its "
                                f"{len(donors)} donor markers")
@@ -346,7 +361,6 @@ def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFi
         borders = borders[(borders >= 0) & (borders < take.n_frames)]
         borders = borders[visible[borders, marker] & visible[borders][:, donors].all(axis=1)]
         query_frames = np.concatenate([frames, borders])
-        markers = np.concatenate([[marker], donors])
         weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
         weights = np.concatenate([[mm_weight], weights])
         # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
