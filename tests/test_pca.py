@@ -252,5 +252,7 @@ def test_long_takes_train_on_every_sth_frame():
     take = _low_rank_take(frames=13_000, seed=9)  # still exact on low-rank motion
     positions = take.positions.copy()
     positions[6000:6300, 3] = np.nan
-    got = fill(take.with_positions(positions), method="pca").positions[6000:6300, 3]
+    event = GapEvent((Gap(3, 6000, 6300, take_frames=take.n_frames),))
+    got = METHODS["pca"](take.with_positions(positions), event).positions[:, 0]
+    assert np.isfinite(got).all()
     assert np.abs(got - take.positions[6000:6300, 3]).max() < 1e-6 * np.ptp(take.positions[:, 3], axis=0).max()
