@@ -93,7 +93,6 @@ GOOD_ENOUGH_MM = 1.0
 # Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
 # distance ranges on the event: validation error and plausibility together.
 PLAUSIBILITY_WEIGHT = 1.0
-TRIAL_OPTIONS: dict = {}  # experiment
 
 
 @dataclass(frozen=True)
@@ -200,7 +199,7 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     def run(name: str, k: int) -> bool:
         """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
         trial_take, trial_event, truth = made[k]
-        got, why = _run(name, trial_take, trial_event, prior, {**options, **TRIAL_OPTIONS.get(name, {})})
+        got, why = _run(name, trial_take, trial_event, prior, options)
         err = np.full(pattern.shape, np.inf)
         if got is not None:
             err = np.linalg.norm(got - truth, axis=2)
