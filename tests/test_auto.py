@@ -287,3 +287,23 @@ def test_trial_event_is_the_hidden_pattern_as_find_gaps_sees_it():
         assert auto._pattern_event(pattern, markers, 20, 60) == expected[0]
         checked += 1
     assert checked >= 10
+
+
+def test_trials_sharing_the_events_pca_sums_validate_as_trials_on_their_own(monkeypatch):
+    """Trial takes take their PCA training sums from the event's take minus the hidden rows
+    (``pca.moments_from``): the validation errors and the fill are those of unlinked trial takes."""
+    rng = np.random.default_rng(5)
+    t = np.arange(600)[:, None] / RATE
+    latent = np.sin(2 * np.pi * rng.uniform(0.2, 1.5, 3) * t + rng.uniform(0, 6, 3))  # low-rank motion
+    positions = (latent @ rng.normal(size=(3, 36)) * 100.0 + rng.normal(size=36) * 60.0).reshape(600, 12, 3)
+    truth = Take([f"M{i}" for i in range(12)], positions + rng.normal(0.0, 1.0, positions.shape), RATE)
+    punched, gaps = punch(truth, 3, 300, 330)
+    names = classic("linear", "pca")
+    shared = fill(punched, gaps=gaps, method="auto", candidates=tuple(names))
+    monkeypatch.setattr(auto, "moments_from", lambda *args: None)
+    alone = fill(punched, gaps=gaps, method="auto", candidates=tuple(names))
+    assert shared.reports[0].info["auto_trials"] == 3
+    got, want = shared.reports[0].info["auto_validation_mm"], alone.reports[0].info["auto_validation_mm"]
+    assert got.keys() == want.keys() and got["pca"] is not None
+    assert all(abs(got[n] - want[n]) < 1e-6 for n in names if want[n] is not None)
+    assert np.allclose(shared.positions, alone.positions, atol=1e-6, equal_nan=True)

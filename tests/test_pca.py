@@ -172,7 +172,8 @@ def test_unlabelled_points_are_not_donors():
 def _trial_setup(seed=11, frames=900):
     """A low-rank take with a real gap, and a trial window hiding the same marker elsewhere."""
     take = _low_rank_take(frames=frames, seed=seed)
-    positions = take.positions.copy()
+    # Noise: which rows train then matters (low-rank motion alone is rebuilt exactly from any).
+    positions = take.positions + np.random.default_rng(seed).normal(0.0, 2.0, take.positions.shape)
     positions[100:160, 3] = np.nan  # the event's own gap
     source = take.with_positions(positions)
     hidden = positions.copy()
