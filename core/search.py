@@ -68,8 +68,11 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     if project:
         sample = data[:: max(1, len(data) // 20_000)].astype(np.float64)
         mean = sample.mean(axis=0)
-        _, _, vt = np.linalg.svd(sample - mean, full_matrices=False)
-        basis = vt[:reduce].T
+        centred = sample - mean
+        # The principal axes from the (dims x dims) covariance: an eigendecomposition of it is many
+        # times cheaper than an SVD of the (sample x dims) data and gives the same axes.
+        _, vectors = np.linalg.eigh(centred.T @ centred)
+        basis = np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
         full = data
         data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here.

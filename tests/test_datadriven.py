@@ -118,3 +118,66 @@ def test_own_take_prior_is_made_once_per_take_and_marker_set():
     latest = datadriven._own_prior(take, list("ABC"), 2, 5)
     take.positions = positions.copy()  # new positions: nothing cached from the old ones is used
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is not latest
+
+
+def _smooth_take_and_event(markers=("LELB", "LWRA"), start=500, length=120):
+    """A 10 s, 120 Hz synthetic take of smooth motion with a gap on ``markers``."""
+    from core.gaps import find_gaps, group_events
+    from tests.test_prior import synthetic_take
+
+    take = synthetic_take(n=1200, seed=3)
+    t = np.arange(1200) / take.rate
+    take.positions += 40 * np.sin(2 * np.pi * 0.37 * t)[:, None, None] * np.random.default_rng(1).normal(0, 1, (1, 41, 3))
+    positions = take.positions.copy()
+    positions[start:start + length, take.indices(markers)] = np.nan
+    punched = take.with_positions(positions)
+    return take, punched, group_events(find_gaps(punched.missing))[0]
+
+
+def test_targets_at_the_search_rate_match_the_every_frame_targets_on_smooth_motion():
+    from core.methods.datadriven import DataDrivenOptions, event_problem
+
+    take, punched, event = _smooth_take_and_event()
+    prior = build_prior([take])  # every query frame finds itself: the every-frame targets are the motion
+    options = dict(k=1, include_self=False)
+    every = event_problem(punched, event, prior, DataDrivenOptions(search_rate=None, **options))
+    fast = event_problem(punched, event, prior, DataDrivenOptions(search_rate=30.0, **options))
+    L = len(every.query.window)
+    assert len(every.neighbours.rows) == L and np.array_equal(fast.neighbours.rows, np.r_[0:L:4, L - 1])
+    a, b = every.problem, fast.problem
+    u = a.unknown
+    assert np.abs(a.pose[u] - b.pose[u]).max() < 0.05  # mm, of positions up to ~1.2 m
+    assert np.abs(a.velocity[u] - b.velocity[u]).max() < 1e-3 * np.abs(a.velocity[u]).max()
+    assert np.abs(a.acceleration[u] - b.acceleration[u]).max() < 1e-2 * np.abs(a.acceleration[u]).max()
+    assert np.allclose(a.weight, b.weight)
+    # The observed samples of the window are the problem's fixed samples, untouched by the interpolation.
+    assert np.array_equal(np.isnan(a.known), np.isnan(b.known))
+    assert np.array_equal(a.known[~u], b.known[~u]) and np.array_equal(b.unknown, u)
+
+
+def test_to_window_interpolates_through_the_searched_rows():
+    from core.methods.datadriven import searched_rows, to_window
+
+    rows = searched_rows(23, 4)
+    assert list(rows) == [0, 4, 8, 12, 16, 20, 22]
+    frames = np.arange(23.0)
+    smooth = np.sin(frames / 10.0)[:, None, None] * np.ones((1, 2, 3))
+    variance = np.where(np.arange(23) % 8 == 0, 0.0, 50.0)[:, None] * np.ones((1, 2))
+    weight = 1.0 + np.cos(frames / 3.0) ** 2
+    pose, vel, acc, var, w = to_window(rows, 23, (smooth[rows], 2 * smooth[rows], 3 * smooth[rows], variance[rows]),
+                                       weight[rows])
+    assert np.allclose(pose[rows], smooth[rows], rtol=0, atol=1e-12) and np.abs(pose - smooth).max() < 1e-3
+    assert np.allclose(acc, 3 * pose) and var.shape == (23, 2) and w.shape == (23,)
+    assert var.min() >= 0.0 and np.array_equal(var[rows], variance[rows])  # linear: stays within its samples
+    assert np.allclose(w[rows], weight[rows]) and w.min() >= weight.min() - 1e-12
+    every = np.arange(23)
+    same = to_window(every, 23, (smooth, smooth, smooth, variance), weight)
+    assert all(x is y for x, y in zip(same, (smooth, smooth, smooth, variance, weight)))  # every frame: as searched
+
+
+def test_fill_at_the_search_rate_keeps_observed_samples_bit_identical():
+    take, punched, event = _smooth_take_and_event(markers=("LKNE",), start=300, length=61)
+    result = fill(punched, method="datadriven", search_rate=30.0)
+    observed = ~punched.missing
+    assert np.array_equal(result.positions[observed], punched.positions[observed])
+    assert result.filled[300:361, take.indices(["LKNE"])].all()

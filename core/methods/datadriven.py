@@ -5,20 +5,23 @@ For one gap event, in four stages driven by one ``DataDrivenOptions``:
    not event markers, present in every prior source) and its reliable features m~ ∧ m (paper
    Table 1); the library prior and, with ``include_self``, the take's own complete frames away from
    its gaps, so a take with no library still gets a data-driven fill;
-2. ``search``: every window frame is normalised (``core.normalise``) and its k nearest prior poses are
-   searched (``core.search``) in every source (library distances times ``library_penalty``);
+2. ``search``: the window frames at ``search_rate`` Hz (every frame when None; always the first and
+   last) are normalised (``core.normalise``) and their k nearest prior poses are searched
+   (``core.search``) in every source (library distances times ``library_penalty``);
 3. ``align``: the neighbours' positions, velocities and accelerations of the event markers are mapped
    into the query's world frame — ``align="local"``: per event marker a rigid fit of each neighbour
    to the query on the ``anchors`` visible markers most rigidly linked to that marker; ``"heading"``:
    the paper's body frame — and averaged into per-frame targets (Gaussian distance weights with
-   ``kernel``; ``spread`` trusts the pose term where the neighbours agree, factor s² / (s² + variance));
+   ``kernel``; ``spread`` trusts the pose term where the neighbours agree, factor s² / (s² + variance))
+   at the searched frames (``mean_targets``), then interpolated to every window frame (``to_window``:
+   cubic splines for the targets, linear for the variance and the weights);
 4. ``event_problem``: the energy (``core.energy``) with the observed border samples fixed, minimised
    exactly by the banded solver (default) or by the paper's multi-resolution gradient descent.
 
 The paper's configuration is ``align="heading", kernel=False, w_smooth=1, spread=None,
 library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space
-with exact re-ranking, at ``search_rate`` Hz with neighbour continuation in between. The
-measurements behind each default: docs/measurements.md.
+with exact re-ranking. The measurements behind each default: docs/measurements.md and the README's
+speed section (issue 9: targets at the search rate, ``reduce_above``).
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from ..arrays import dilate, kabsch
 from ..energy import Problem
@@ -35,7 +39,8 @@ from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
 from ..plausible import project
 from ..prior import Prior, build_prior
-from ..search import Index, get_index, query_window
+from ..search import Index, get_index
+from ..search import query as search_query
 from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
@@ -72,7 +77,7 @@ class DataDrivenOptions:
     reduce: int | None = 12
     oversample: int = 4
     search_rate: float | None = 30.0
-    reduce_above: int = 50_000
+    reduce_above: int = 10_000
     search_workers: int = 1  # threads of each kd-tree query (fill's ``workers`` runs events in parallel)
     solver: str = "banded"
     levels: int = 3
@@ -215,40 +220,49 @@ def find_sources(take: Take, event: GapEvent, prior: Prior | None, options: Data
 
 @dataclass(frozen=True)
 class SourcePick:
-    """The neighbour slots one source filled: window rows, slots and prior frames (all (n,))."""
+    """The neighbour slots one source filled: neighbour rows, slots and prior frames (all (n,)), and
+    the window frames of those rows."""
 
     source: Prior
     index: Index
     rows: np.ndarray
     slots: np.ndarray
     frames: np.ndarray
+    window_rows: np.ndarray
 
 
 @dataclass(frozen=True)
 class Neighbours:
-    """Stage 2 (search): per window frame, the k nearest prior frames over every source."""
+    """Stage 2 (search): the k nearest prior frames over every source of the searched window frames
+    ``rows`` (every ``search_rate`` stride, and the last frame)."""
 
-    distances: np.ndarray  # (L, k) feature distances, nearest first
+    rows: np.ndarray  # (n,) window frames searched, ascending, first and last included
+    distances: np.ndarray  # (n, k) feature distances, nearest first
     picks: tuple[SourcePick, ...]
-    weights: np.ndarray  # (L, k) normalised neighbour weights
-    total: np.ndarray  # (L,) total weight W_t of each frame
+    weights: np.ndarray  # (n, k) normalised neighbour weights
+    total: np.ndarray  # (n,) total weight W_t of each searched frame
 
     @property
     def k(self) -> int:
         return self.distances.shape[1]
 
 
+def searched_rows(n: int, stride: int) -> np.ndarray:
+    """Every ``stride``-th of ``n`` window frames and the last one."""
+    return np.unique(np.concatenate([np.arange(0, n, max(1, stride)), [n - 1]]))
+
+
 def search(query: Query, options: DataDrivenOptions) -> Neighbours:
-    """The k nearest prior frames of every window frame, merged over the sources."""
-    L = len(query.window)
-    fcols = [query.labels.index(f) for f in query.features]
-    qfeat = normalise(query.window[:, fcols], query.centres, query.rotations).reshape(L, -1)
+    """The k nearest prior frames of the searched window frames, merged over the sources."""
     stride = 1 if options.search_rate is None else max(1, int(round(query.rate / options.search_rate)))
+    rows = searched_rows(len(query.window), stride)
+    fcols = [query.labels.index(f) for f in query.features]
+    qfeat = normalise(query.window[rows][:, fcols], query.centres[rows], query.rotations[rows]).reshape(len(rows), -1)
     found = []
     for src in query.sources:
         index = get_index(src, query.features, query.visible, reduce=options.reduce,
                           reduce_above=options.reduce_above)
-        dist, idx = query_window(index, qfeat, options.k, src.clips, stride, workers=options.search_workers,
+        dist, idx = search_query(index, qfeat, options.k, workers=options.search_workers,
                                  oversample=options.oversample)
         if src is query.library:  # > 1 prefers the take's own frames (same actor and marker placement)
             dist = dist * options.library_penalty
@@ -260,8 +274,8 @@ def search(query: Query, options: DataDrivenOptions) -> Neighbours:
     for d, idx, src, index in found:
         width = d.shape[1]
         pick = (order >= offset) & (order < offset + width)  # slots filled from this source
-        rows, slots = np.nonzero(pick)
-        picks.append(SourcePick(src, index, rows, slots, idx[rows, order[rows, slots] - offset]))
+        at, slots = np.nonzero(pick)
+        picks.append(SourcePick(src, index, at, slots, idx[at, order[at, slots] - offset], rows[at]))
         offset += width
     if options.kernel:
         scale = np.maximum(dist.mean(axis=1, keepdims=True), 1e-6)
@@ -269,14 +283,14 @@ def search(query: Query, options: DataDrivenOptions) -> Neighbours:
     else:
         weights = np.ones_like(dist)
     total = weights.sum(axis=1)
-    return Neighbours(dist, tuple(picks), weights / total[:, None], total)
+    return Neighbours(rows, dist, tuple(picks), weights / total[:, None], total)
 
 
 def align(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
     """Stage 3: the neighbours' event-marker positions, velocities and accelerations at ``rate`` in the
-    query's world frame, each (L, k, event markers, 3)."""
-    L, q = len(query.window), len(query.markers)
-    out = [np.zeros((L, neighbours.k, q, 3)) for _ in range(3)]
+    query's world frame, each (searched rows, k, event markers, 3)."""
+    n, q = len(neighbours.rows), len(query.markers)
+    out = [np.zeros((n, neighbours.k, q, 3)) for _ in range(3)]
     for pick in neighbours.picks:
         if not len(pick.rows):
             continue
@@ -294,7 +308,7 @@ def align(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate
 def _heading_align(query: Query, pick: SourcePick, p, v, a):
     """The paper's alignment: prior body frame -> query body frame (translation, heading)."""
     c_j, r_j = pick.index.centres[pick.frames], pick.index.rotations[pick.frames]
-    rot, cen = query.rotations[pick.rows], query.centres[pick.rows]
+    rot, cen = query.rotations[pick.window_rows], query.centres[pick.window_rows]
     p = rotate(rotate(p - c_j[:, None, :], r_j), rot, inverse=True) + cen[:, None, :]
     v = rotate(rotate(v, r_j), rot, inverse=True)
     a = rotate(rotate(a, r_j), rot, inverse=True)
@@ -307,7 +321,7 @@ def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, 
     src = pick.source
     src_vis = src.indices(query.visible)
     vis_src = src.positions[pick.frames][:, src_vis].astype(np.float64)
-    vis_query = query.window[pick.rows][:, query.visible_columns]
+    vis_query = query.window[pick.window_rows][:, query.visible_columns]
     fits = {}
     for j, m in enumerate(query.markers):
         chosen = _rigid_anchors(src, src.labels.index(query.labels[m]), src_vis, max(3, options.anchors))
@@ -322,13 +336,38 @@ def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, 
 
 
 def mean_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
-    """Neighbour-weighted mean pose, velocity and acceleration targets (L, q, 3) at ``rate``, and the
-    weighted variance of the neighbours' positions per frame and marker (mm²)."""
+    """Neighbour-weighted mean pose, velocity and acceleration targets (searched rows, q, 3) at ``rate``,
+    and the weighted variance of the neighbours' positions per searched row and marker (mm²)."""
     p, v, a = align(query, neighbours, options, rate)
     wn = neighbours.weights
     means = tuple(np.einsum("tk,tkmc->tmc", wn, x) for x in (p, v, a))
     var = np.einsum("tk,tkm->tm", wn, ((p - means[0][:, None]) ** 2).sum(axis=3))
     return means + (var,)
+
+
+def to_window(rows: np.ndarray, length: int, targets, weight: np.ndarray):
+    """Targets of the searched ``rows`` at every one of ``length`` window frames: the pose, velocity
+    and acceleration targets through cubic splines (smooth like the motion they sample), the
+    variance and the total weight linearly (they stay non-negative). Returns (pose, velocity,
+    acceleration, variance, weight); unchanged when every frame was searched."""
+    if len(rows) == length:
+        return (*targets, weight)
+    frames = np.arange(length)
+    *motion, variance = targets
+    if len(rows) >= 3:
+        motion = [CubicSpline(rows, m, axis=0)(frames) for m in motion]
+    else:
+        motion = [_linear(rows, m, frames) for m in motion]
+    return (*motion, _linear(rows, variance, frames), _linear(rows, weight, frames))
+
+
+def _linear(rows: np.ndarray, values: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Piecewise-linear interpolation of ``values`` (len(rows), ...) from ``rows`` to ``frames``."""
+    right = np.clip(np.searchsorted(rows, frames, side="right"), 1, len(rows) - 1)
+    left = right - 1
+    span = np.maximum(rows[right] - rows[left], 1)
+    f = ((frames - rows[left]) / span).reshape((-1,) + (1,) * (values.ndim - 1))
+    return (1.0 - f) * values[left] + f * values[right]
 
 
 @dataclass(frozen=True)
@@ -351,7 +390,8 @@ class EventProblem:
 
     def coarse(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
         """Velocity and acceleration targets at resolution rate / stride (the gradient solver's pyramid)."""
-        _, v, a, _ = mean_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
+        targets = mean_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
+        _, v, a, _, _ = to_window(self.neighbours.rows, len(self.query.window), targets, self.neighbours.total)
         return v, a
 
 
@@ -360,7 +400,8 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None,
     """Sources, search, align and the energy of one gap event (see the module docstring)."""
     query = find_sources(take, event, prior, options)
     neighbours = search(query, options)
-    pose, vel, acc, var = mean_targets(query, neighbours, options, take.rate)
+    targets = mean_targets(query, neighbours, options, take.rate)  # at the searched rows
+    pose, vel, acc, var, total = to_window(neighbours.rows, len(query.window), targets, neighbours.total)
     markers = list(query.markers)
     known = query.window[:, markers]
     unknown = ~np.isfinite(known).all(axis=2)
@@ -369,7 +410,7 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None,
         w_smooth = 1.0 if len(markers) == 1 else 5.0
     spread = options.spread
     problem = Problem(known=np.where(unknown[..., None], np.nan, known), unknown=unknown, pose=pose,
-                      velocity=vel, acceleration=acc, weight=neighbours.total, dt=1.0 / take.rate,
+                      velocity=vel, acceleration=acc, weight=total, dt=1.0 / take.rate,
                       w_pose=options.w_pose, w_motion=options.w_motion, w_smooth=w_smooth,
                       # Trust the pose targets where the neighbours agree: factor s² / (s² + variance).
                       pose_weight=None if spread is None else spread ** 2 / (spread ** 2 + var))
