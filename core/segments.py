@@ -28,6 +28,7 @@ MIN_SHARE = 0.25  # ... and at least this share of the sampled frames showing ei
 TOLERANCE = 3.0  # mm added beyond the observed range (at least one std)
 QUANTILE = 0.005  # the range spans these quantiles of the observed distances
 SAMPLE_FRAMES = 400  # evenly spaced frames the statistics are taken over (keeps long takes fast)
+PRUNE_STEP = 4  # every 4th sampled frame first rules out the pairs that cannot be rigid (``_may_be_rigid``)
 
 
 @dataclass(frozen=True)
@@ -81,15 +82,16 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
     labelled = np.flatnonzero(~np.asarray(take.unlabelled, dtype=bool))
     sample = take.positions[statistic_frames(take.n_frames, SAMPLE_FRAMES)][:, labelled]
     a, b = np.triu_indices(len(labelled), k=1)
+    limit = np.full(len(a), float(max_std))
+    limit[_hinted(take.labels, labelled, a, b)] = max(max_std, hint_std)
+    keep = _may_be_rigid(sample, a, b, limit)
+    a, b, limit = a[keep], b[keep], limit[keep]
     d = np.linalg.norm(sample[:, a] - sample[:, b], axis=2)  # (frames, candidate pairs)
     seen = np.isfinite(d)
     count = seen.sum(axis=0)
     with np.errstate(invalid="ignore"):
         mean = np.where(seen, d, 0.0).sum(axis=0) / np.maximum(count, 1)
         std = np.sqrt((np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1))
-    limit = np.full(len(a), float(max_std))
-    mates = _hinted(take.labels, labelled, a, b)
-    limit[mates] = max(max_std, hint_std)
     # Seen together on a fair share of the frames showing either: a pair seen together only while
     # the subject holds still looks rigid without being so.
     either = (np.isfinite(sample[:, a, 0]) | np.isfinite(sample[:, b, 0])).sum(axis=0)
@@ -105,6 +107,25 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
     clusters = _clusters(pairs, std[idx], take.n_markers)
     return Segments(tuple(take.labels), pairs.astype(int), mean[idx], std[idx],
                     np.maximum(lo_q - margin, 0.0), hi_q + margin, clusters)
+
+
+def _may_be_rigid(sample: np.ndarray, a: np.ndarray, b: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """False for candidate pairs that cannot be rigid, judged on every ``PRUNE_STEP``-th sampled frame.
+
+    Exact, not a heuristic: the seen frames of the subsample are among the seen frames of the whole
+    sample, and a sum of squared deviations over a subset is smallest about the subset's own mean,
+    so count · var (whole sample) >= count_sub · var_sub. A pair with count_sub · var_sub >
+    count · limit² therefore has a whole-sample std above its limit (count <= the sample's length).
+    """
+    sub = sample[::PRUNE_STEP]
+    d = np.linalg.norm(sub[:, a] - sub[:, b], axis=2)
+    seen = np.isfinite(d)
+    count = seen.sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        mean = np.where(seen, d, 0.0).sum(axis=0) / np.maximum(count, 1)
+        spread = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0)  # count_sub · var_sub
+    # A margin of one part in a million keeps rounding from pruning a pair at its limit.
+    return spread <= len(sample) * limit ** 2 * (1.0 + 1e-6)
 
 
 def _hinted(labels, labelled: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

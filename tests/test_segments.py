@@ -44,6 +44,52 @@ def test_segments_of_a_synthetic_rigid_body():
     assert list(segments.partners(0)) and set(segments.partners(7)) == set()
 
 
+def _reference_rigid_pairs(take: Take, max_std: float = 8.0, hint_std: float = 20.0):
+    """Every candidate pair's statistics over the sampled frames, no pruning: the rigid pairs and their std."""
+    from core.arrays import statistic_frames
+    from core.segments import MIN_SHARE, MIN_TOGETHER, SAMPLE_FRAMES, _hinted
+
+    labelled = np.flatnonzero(~np.asarray(take.unlabelled, dtype=bool))
+    sample = take.positions[statistic_frames(take.n_frames, SAMPLE_FRAMES)][:, labelled]
+    a, b = np.triu_indices(len(labelled), k=1)
+    d = np.linalg.norm(sample[:, a] - sample[:, b], axis=2)
+    seen = np.isfinite(d)
+    count = seen.sum(axis=0)
+    std = np.array([np.std(d[seen[:, j], j]) if count[j] else np.nan for j in range(len(a))])
+    limit = np.where(_hinted(take.labels, labelled, a, b), hint_std, max_std)
+    either = (np.isfinite(sample[:, a, 0]) | np.isfinite(sample[:, b, 0])).sum(axis=0)
+    rigid = (count >= MIN_TOGETHER) & (std <= limit) & (count >= MIN_SHARE * either)
+    return np.stack([labelled[a[rigid]], labelled[b[rigid]]], axis=1), std[rigid]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pruned_pair_search_finds_every_rigid_pair(seed):
+    """Pairs ruled out on a frame subsample (``_may_be_rigid``) are never rigid: the same pairs as
+    computing every pair in full, also for pairs jittering around the std limit and with holes."""
+    take = two_bodies(frames=2000, seed=seed)
+    rng = np.random.default_rng(seed)
+    positions = take.positions + rng.normal(0, 1, take.positions.shape) * np.linspace(0, 9, 8)[None, :, None]
+    positions[rng.random(positions.shape[:2]) < 0.2] = np.nan
+    jittered = take.with_positions(positions)
+    segments = find_segments(jittered)
+    pairs, std = _reference_rigid_pairs(jittered)
+    assert len(pairs) >= 3 and np.array_equal(segments.pairs, pairs)
+    assert np.allclose(segments.std, std, rtol=1e-12, atol=1e-12)
+    for limit in np.linspace(1.0, 12.0, 45):  # limits falling among the pairs' spreads
+        assert np.array_equal(find_segments(jittered, max_std=limit).pairs,
+                              _reference_rigid_pairs(jittered, max_std=limit)[0])
+
+
+def test_pruned_pair_search_on_a_real_take(c3d41_dir):
+    from core.c3d_io import read_c3d
+
+    take = read_c3d(str(c3d41_dir / "85_02.c3d"))
+    segments = find_segments(take)
+    pairs, std = _reference_rigid_pairs(take)
+    assert len(pairs) > 20 and np.array_equal(segments.pairs, pairs)
+    assert np.allclose(segments.std, std, rtol=1e-12, atol=1e-12)
+
+
 def test_segments_in_any_marker_set_with_partial_visibility():
     take = two_bodies()
     positions = take.positions.copy()
