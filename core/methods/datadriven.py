@@ -147,18 +147,20 @@ def _own_visible(take: Take, markers: list[int], visible: list[str], margin: int
 
 def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> list[int]:
     """The ``n`` candidate markers whose distance to ``target`` varies least over the prior's frames."""
-    key = ("anchors", target, tuple(candidates), n)
-    if key not in prior.cache:
-        prior.cache[key] = _find_anchors(prior.positions, target, candidates, n)
-    return prior.cache[key]
-
-
-def _find_anchors(prior_positions: np.ndarray, target: int, candidates: list[int], n: int) -> list[int]:
-    step = max(1, len(prior_positions) // 1000)
-    sample = prior_positions[::step][:, list(candidates) + [target]].astype(np.float64)  # only these markers
-    dist = np.linalg.norm(sample[:, :-1] - sample[:, -1:], axis=2)
-    spread = dist.std(axis=0) + 0.02 * dist.mean(axis=0)  # prefer near markers when equally rigid
+    key = ("anchor spread", target)
+    if key not in prior.cache:  # per target, over every marker: any candidate set then only sorts
+        prior.cache[key] = _anchor_spread(prior.positions, target)
+    spread = prior.cache[key][list(candidates)]
     return [candidates[i] for i in np.argsort(spread)[:n]]
+
+
+def _anchor_spread(prior_positions: np.ndarray, target: int) -> np.ndarray:
+    """(markers,) how much each marker's distance to ``target`` varies over (a sample of) the frames:
+    std + 2 % of the mean (near markers preferred when equally rigid)."""
+    step = max(1, len(prior_positions) // 1000)
+    sample = prior_positions[::step].astype(np.float64)
+    dist = np.linalg.norm(sample - sample[:, target:target + 1], axis=2)
+    return dist.std(axis=0) + 0.02 * dist.mean(axis=0)
 
 
 @dataclass(frozen=True)
