@@ -170,8 +170,9 @@ def range_excess(window: np.ndarray, segments: Segments, markers) -> np.ndarray:
         return out
     pairs = segments.pairs[rows]
     over = np.nan_to_num(excess(pair_distances(window, pairs), segments.low[rows], segments.high[rows]))
+    frames, which = np.nonzero(over)  # usually few: zeros leave ``out`` as it is
     for column in (0, 1):
-        np.maximum.at(out, (slice(None), pairs[:, column]), over)
+        np.maximum.at(out, (frames, pairs[which, column]), over[frames, which])
     return out
 
 

@@ -75,8 +75,9 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
         basis = np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
         full = data
         data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)
-    # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here.
-    tree = cKDTree(data, leafsize=16, balanced_tree=False, compact_nodes=False)
+    # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
+    # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
+    tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
     index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, full)
     cache[key] = index
     while len(cache) > MAX_TREES:

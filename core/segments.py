@@ -68,7 +68,10 @@ def pair_distances(positions: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """(frames, pairs) distances between the pairs' markers, NaN where either is missing."""
     if len(pairs) == 0:
         return np.zeros((len(positions), 0))
-    return np.linalg.norm(positions[:, pairs[:, 0]] - positions[:, pairs[:, 1]], axis=2)
+    used, local = np.unique(pairs, return_inverse=True)
+    local = local.reshape(pairs.shape)
+    coords = np.ascontiguousarray(np.moveaxis(positions[:, used], -1, 0))
+    return _lengths(coords, local[:, 0], local[:, 1])
 
 
 def excess(distances: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -84,9 +87,10 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
     a, b = np.triu_indices(len(labelled), k=1)
     limit = np.full(len(a), float(max_std))
     limit[_hinted(take.labels, labelled, a, b)] = max(max_std, hint_std)
-    keep = _may_be_rigid(sample, a, b, limit)
+    coords = np.ascontiguousarray(sample.transpose(2, 0, 1))  # (3, frames, markers)
+    keep = _may_be_rigid(coords, a, b, limit)
     a, b, limit = a[keep], b[keep], limit[keep]
-    d = np.linalg.norm(sample[:, a] - sample[:, b], axis=2)  # (frames, candidate pairs)
+    d = _lengths(coords, a, b)  # (frames, candidate pairs)
     seen = np.isfinite(d)
     count = seen.sum(axis=0)
     with np.errstate(invalid="ignore"):
@@ -109,7 +113,18 @@ def find_segments(take: Take, max_std: float = MAX_STD, hint_std: float = HINT_S
                     np.maximum(lo_q - margin, 0.0), hi_q + margin, clusters)
 
 
-def _may_be_rigid(sample: np.ndarray, a: np.ndarray, b: np.ndarray, limit: np.ndarray) -> np.ndarray:
+def _lengths(coords: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(frames, pairs) distances between markers ``a`` and ``b`` of ``coords`` (3, frames, markers):
+    the same sums as ``np.linalg.norm`` over the last axis (x² + y² + z² in that order), a
+    coordinate at a time on contiguous rows, several times faster."""
+    total = None
+    for axis in coords:
+        diff = axis[:, a] - axis[:, b]
+        total = diff * diff if total is None else total + diff * diff
+    return np.sqrt(total)
+
+
+def _may_be_rigid(coords: np.ndarray, a: np.ndarray, b: np.ndarray, limit: np.ndarray) -> np.ndarray:
     """False for candidate pairs that cannot be rigid, judged on every ``PRUNE_STEP``-th sampled frame.
 
     Exact, not a heuristic: the seen frames of the subsample are among the seen frames of the whole
@@ -117,15 +132,14 @@ def _may_be_rigid(sample: np.ndarray, a: np.ndarray, b: np.ndarray, limit: np.nd
     so count · var (whole sample) >= count_sub · var_sub. A pair with count_sub · var_sub >
     count · limit² therefore has a whole-sample std above its limit (count <= the sample's length).
     """
-    sub = sample[::PRUNE_STEP]
-    d = np.linalg.norm(sub[:, a] - sub[:, b], axis=2)
+    d = _lengths(coords[:, ::PRUNE_STEP], a, b)
     seen = np.isfinite(d)
     count = seen.sum(axis=0)
     with np.errstate(invalid="ignore"):
         mean = np.where(seen, d, 0.0).sum(axis=0) / np.maximum(count, 1)
         spread = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0)  # count_sub · var_sub
     # A margin of one part in a million keeps rounding from pruning a pair at its limit.
-    return spread <= len(sample) * limit ** 2 * (1.0 + 1e-6)
+    return spread <= coords.shape[1] * limit ** 2 * (1.0 + 1e-6)
 
 
 def _hinted(labels, labelled: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

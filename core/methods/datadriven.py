@@ -149,16 +149,17 @@ def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> 
     """The ``n`` candidate markers whose distance to ``target`` varies least over the prior's frames."""
     key = ("anchor spread", target)
     if key not in prior.cache:  # per target, over every marker: any candidate set then only sorts
-        prior.cache[key] = _anchor_spread(prior.positions, target)
+        if "anchor sample" not in prior.cache:
+            step = max(1, prior.n_frames // 1000)
+            prior.cache["anchor sample"] = prior.positions[::step].astype(np.float64)
+        prior.cache[key] = _anchor_spread(prior.cache["anchor sample"], target)
     spread = prior.cache[key][list(candidates)]
     return [candidates[i] for i in np.argsort(spread)[:n]]
 
 
-def _anchor_spread(prior_positions: np.ndarray, target: int) -> np.ndarray:
-    """(markers,) how much each marker's distance to ``target`` varies over (a sample of) the frames:
-    std + 2 % of the mean (near markers preferred when equally rigid)."""
-    step = max(1, len(prior_positions) // 1000)
-    sample = prior_positions[::step].astype(np.float64)
+def _anchor_spread(sample: np.ndarray, target: int) -> np.ndarray:
+    """(markers,) how much each marker's distance to ``target`` varies over the sampled frames
+    (frames, markers, 3): std + 2 % of the mean (near markers preferred when equally rigid)."""
     dist = np.linalg.norm(sample - sample[:, target:target + 1], axis=2)
     return dist.std(axis=0) + 0.02 * dist.mean(axis=0)
 
