@@ -32,19 +32,41 @@ class Index:
     data: np.ndarray | None = None  # full features (float32) for re-ranking when projected
 
 
-def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000):
+def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
+                transforms: tuple[np.ndarray, np.ndarray] | None = None):
     """Normalised feature vectors (float32, the normalised positions of ``feature_cols`` in mm,
-    flattened) and the body frames of ``positions`` (frames, markers, 3)."""
+    flattened) and the body frames of ``positions`` (frames, markers, 3). ``transforms``: the body
+    frames (centres, rotations) of ``positions`` for ``nset`` when already known."""
     n = positions.shape[0]
-    out = np.empty((n, 3 * len(feature_cols)), dtype=np.float32)
-    centres = np.empty((n, 3))
-    rotations = np.empty((n, 2))
+    out = np.empty((n, len(feature_cols), 3), dtype=np.float32)
+    if transforms is None:
+        centres, rotations = np.empty((n, 3)), np.empty((n, 2))
+    else:
+        centres, rotations = transforms
     for a in range(0, n, chunk):  # chunks bound the float64 temporaries of a million-frame prior
         block = positions[a:a + chunk]
-        c, r = frame_transforms(block, nset)
-        out[a:a + chunk] = normalise(block[:, feature_cols], c, r).reshape(len(block), -1)
-        centres[a:a + chunk], rotations[a:a + chunk] = c, r
-    return out, centres, rotations
+        if transforms is None:
+            centres[a:a + chunk], rotations[a:a + chunk] = frame_transforms(block, nset)
+        c, r = centres[a:a + chunk], rotations[a:a + chunk]
+        if block.dtype == np.float32:
+            out[a:a + chunk] = _normalise_float32(block[:, feature_cols], c, r)
+        else:
+            out[a:a + chunk] = normalise(block[:, feature_cols], c, r)
+    return out.reshape(n, -1), centres, rotations
+
+
+def _normalise_float32(points: np.ndarray, centres: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """``normalise`` of float32 points, the same float32 values, a coordinate at a time (about twice
+    as fast on a prior's frames)."""
+    cen = centres.astype(np.float32)
+    x = points[..., 0] - cen[:, 0:1]
+    y = points[..., 1] - cen[:, 1:2]
+    c, s = rotations[:, 0:1], rotations[:, 1:2]
+    out = np.empty(points.shape, dtype=np.float32)
+    out[..., 0] = c * x + s * y
+    out[..., 1] = -s * x + c * y
+    out[..., 2] = points[..., 2] - cen[:, 2:3]
+    return out
 
 
 def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], reduce: int | None = None,
@@ -62,7 +84,9 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
-    data, centres, rotations = features_of(prior.positions, prior.indices(features), nset)
+    # Indexes of other features normalised from the same markers share the prior's body frames.
+    known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
+    data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
     basis = mean = None
     full = None
     if project:

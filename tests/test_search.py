@@ -66,3 +66,22 @@ def test_projected_index_and_strided_search_find_exact_frames():
     assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
     assert np.all(np.diff(dist, axis=1) >= 0)
     assert all(len(set(row)) == 4 for row in idx)  # no frame counted twice
+
+
+def test_indexes_sharing_body_frames_match_fresh_ones():
+    """A second feature set normalised from the same markers reuses the first index's body frames
+    (and the float32 normalisation): the same features and neighbours as an index built alone."""
+    prior = build_prior([synthetic_take(n=300, seed=s) for s in range(2)])
+    visible = tuple(CMU41)
+    first = tuple(n for n in visible if n in RELIABLE)
+    second = first[:8]
+    get_index(prior, first, visible)
+    shared = get_index(prior, second, visible)
+    assert shared.centres is prior.cache["trees"][next(iter(prior.cache["trees"]))].centres
+    prior.cache.clear()
+    alone = get_index(prior, second, visible)
+    assert np.array_equal(shared.tree.data, alone.tree.data)
+    assert np.array_equal(shared.rotations, alone.rotations)
+    points = prior.positions.astype(np.float64)
+    want = _features(points, list(CMU41), second, visible)
+    assert np.abs(alone.tree.data - want).max() < 1e-3  # float32 features of the float64 normalisation

@@ -149,18 +149,22 @@ def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> 
     """The ``n`` candidate markers whose distance to ``target`` varies least over the prior's frames."""
     key = ("anchor spread", target)
     if key not in prior.cache:  # per target, over every marker: any candidate set then only sorts
-        if "anchor sample" not in prior.cache:
+        if "anchor sample" not in prior.cache:  # (3, frames, markers): each coordinate contiguous
             step = max(1, prior.n_frames // 1000)
-            prior.cache["anchor sample"] = prior.positions[::step].astype(np.float64)
+            prior.cache["anchor sample"] = np.ascontiguousarray(prior.positions[::step].astype(np.float64).transpose(2, 0, 1))
         prior.cache[key] = _anchor_spread(prior.cache["anchor sample"], target)
     spread = prior.cache[key][list(candidates)]
     return [candidates[i] for i in np.argsort(spread)[:n]]
 
 
-def _anchor_spread(sample: np.ndarray, target: int) -> np.ndarray:
+def _anchor_spread(coords: np.ndarray, target: int) -> np.ndarray:
     """(markers,) how much each marker's distance to ``target`` varies over the sampled frames
-    (frames, markers, 3): std + 2 % of the mean (near markers preferred when equally rigid)."""
-    dist = np.linalg.norm(sample - sample[:, target:target + 1], axis=2)
+    ``coords`` (3, frames, markers): std + 2 % of the mean (near markers preferred when equally rigid)."""
+    squared = None
+    for axis in coords:  # x² + y² + z² in that order, as np.linalg.norm sums them
+        diff = axis - axis[:, target:target + 1]
+        squared = diff * diff if squared is None else squared + diff * diff
+    dist = np.sqrt(squared)
     return dist.std(axis=0) + 0.02 * dist.mean(axis=0)
 
 
