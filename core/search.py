@@ -2,8 +2,9 @@
 
 Features are the normalised positions of the reliable visible markers (m~ ∧ m), flattened. A scipy
 ``cKDTree`` over a prior's frames is built once per (feature markers, normalisation markers) and kept
-in ``prior.cache`` (least recently used first out), together with every prior frame's body frame, so
-that a second gap with the same visible markers costs only the queries.
+in ``prior.cache`` (least recently used first out, ``MAX_TREES`` at least and more within
+``TREE_BYTES``), together with every prior frame's body frame, so that a second gap with the same
+visible markers costs only the queries.
 """
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from scipy.spatial import cKDTree
 from .normalise import NormalisationSet, frame_transforms, normalisation_set, normalise
 from .prior import Prior
 
-MAX_TREES = 4  # trees kept per prior; each holds a float64 copy of its features
+MAX_TREES = 4  # trees always kept per prior (the last used); each holds a float64 copy of its features
+TREE_BYTES = 256 * 2 ** 20  # ... and more of them while all the prior's trees take at most this memory
 
 
 @dataclass
@@ -29,7 +31,29 @@ class Index:
     nset: NormalisationSet
     basis: np.ndarray | None = None  # (dims, reduced) PCA projection of the tree, None = full features
     mean: np.ndarray | None = None
-    data: np.ndarray | None = None  # full features (float32) for re-ranking when projected
+    data: np.ndarray | None = None  # full features (float32) for re-ranking when projected, if kept
+    positions: np.ndarray | None = None  # the prior's positions (not a copy): features computed when needed
+    columns: tuple[int, ...] = ()  # the feature markers' columns of ``positions``
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the index: the tree's data and order, the full features, the body frames."""
+        held = self.tree.data.nbytes + self.tree.indices.nbytes + self.centres.nbytes + self.rotations.nbytes
+        return int(held + (0 if self.data is None else self.data.nbytes))
+
+    def vectors(self, frames: np.ndarray) -> np.ndarray:
+        """The full feature vectors of prior ``frames`` (any shape of indices): frames.shape + (dims,),
+        the values the index was built from (a projected index recomputes them from the positions)."""
+        frames = np.asarray(frames)
+        if self.basis is None:
+            return self.tree.data[frames]
+        if self.data is not None:
+            return self.data[frames]
+        flat = frames.ravel()
+        points = self.positions[flat[:, None], list(self.columns)]
+        c, r = self.centres[flat], self.rotations[flat]
+        out = _normalise_float32(points, c, r) if points.dtype == np.float32 else normalise(points, c, r)
+        return out.reshape(frames.shape + (-1,))
 
 
 def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
@@ -88,7 +112,6 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
     data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
     basis = mean = None
-    full = None
     if project:
         sample = data[:: max(1, len(data) // 20_000)].astype(np.float64)
         mean = sample.mean(axis=0)
@@ -97,14 +120,16 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
         # times cheaper than an SVD of the (sample x dims) data and gives the same axes.
         _, vectors = np.linalg.eigh(centred.T @ centred)
         basis = np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
-        full = data
-        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)
+        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)  # the full features are let go
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
     # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
     tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
-    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, full)
+    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, None, prior.positions,
+                  tuple(prior.indices(features)))
     cache[key] = index
-    while len(cache) > MAX_TREES:
+    # A take's gap events search with many visible sets (a real occlusion mask: dozens): keeping
+    # every tree that fits the memory budget saves rebuilding them for the next events and fills.
+    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
         cache.popitem(last=False)
     return index
 
@@ -127,7 +152,7 @@ def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,
     wide = int(min(oversample * k, index.tree.n))
     _, cand = index.tree.query((points - index.mean) @ index.basis, k=wide, workers=workers)
     cand = cand.reshape(len(points), wide)
-    exact = np.sqrt(((index.data[cand].astype(np.float64) - points[:, None, :]) ** 2).sum(axis=2))
+    exact = np.sqrt(((index.vectors(cand).astype(np.float64) - points[:, None, :]) ** 2).sum(axis=2))
     order = np.argsort(exact, axis=1)[:, :k]
     return np.take_along_axis(exact, order, axis=1), np.take_along_axis(cand, order, axis=1)
 
@@ -154,8 +179,7 @@ def query_window(index: Index, feature_points: np.ndarray, k: int, clips: np.nda
     origin = np.concatenate([idx_s[left], idx_s[right]], axis=1)
     clip = np.searchsorted(clips, origin, side="right") - 1
     cand = np.clip(cand, clips[clip], clips[clip + 1] - 1)
-    data = index.data if index.data is not None else index.tree.data
-    exact = np.sqrt(((np.asarray(data[cand.ravel()], dtype=np.float64).reshape(n, 2 * kk, -1)
+    exact = np.sqrt(((np.asarray(index.vectors(cand.ravel()), dtype=np.float64).reshape(n, 2 * kk, -1)
                       - feature_points[:, None, :]) ** 2).sum(axis=2))
     # The same prior frame reached from both sides counts once.
     order = np.argsort(cand, axis=1, kind="stable")

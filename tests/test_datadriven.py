@@ -101,7 +101,7 @@ def test_marker_with_nothing_to_learn_from_is_left_missing_and_the_rest_filled(t
     assert all("no prior frames" in r.reason for r in x_gaps)
 
 
-def test_own_take_prior_is_made_once_per_take_and_marker_set():
+def test_own_take_prior_is_made_once_per_take_and_marker_set(monkeypatch):
     from core.methods import datadriven
     from core.take import Take
 
@@ -112,8 +112,12 @@ def test_own_take_prior_is_made_once_per_take_and_marker_set():
     first = datadriven._own_prior(take, list("ABC"), 2, 5)
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is first  # the next event reuses it (and its trees)
     assert first.n_frames == datadriven._self_prior(take, list("ABC"), 2, 5).n_frames
-    for n in range(datadriven.TAKE_CACHE):  # the least recently used marker sets are let go
+    for n in range(datadriven.TAKE_CACHE):  # small priors: kept within the memory budget
         datadriven._own_prior(take, list("ABC"), 2, 6 + n)
+    assert datadriven._own_prior(take, list("ABC"), 2, 5) is first
+    monkeypatch.setattr(datadriven, "TAKE_CACHE_BYTES", first.positions.nbytes)
+    for n in range(datadriven.TAKE_CACHE):  # over the budget: the least recently used sets are let go
+        datadriven._own_prior(take, list("ABC"), 2, 20 + n)
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is not first
     latest = datadriven._own_prior(take, list("ABC"), 2, 5)
     take.positions = positions.copy()  # new positions: nothing cached from the old ones is used

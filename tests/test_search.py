@@ -32,7 +32,9 @@ def test_prior_frames_find_themselves_wherever_the_query_stands():
     assert np.all(dist[:, 0] < 1e-2) and np.all(dist[:, 1] >= dist[:, 0])
 
 
-def test_trees_are_cached_per_subset():
+def test_trees_are_cached_per_subset(monkeypatch):
+    import core.search
+
     prior = build_prior([synthetic_take(n=200, seed=1)])
     visible = tuple(CMU41[:20])
     a = get_index(prior, visible[:5], visible)
@@ -41,7 +43,13 @@ def test_trees_are_cached_per_subset():
     assert b is not a
     for i in range(MAX_TREES + 1):
         get_index(prior, visible[:7 + i], visible)
-    assert len(prior.cache["trees"]) == MAX_TREES
+    assert len(prior.cache["trees"]) == MAX_TREES + 3  # small trees: all within the memory budget
+    assert get_index(prior, visible[:5], visible) is a
+    monkeypatch.setattr(core.search, "TREE_BYTES", 3 * a.nbytes)  # budget for three: the last four stay
+    get_index(prior, visible[:15], visible)
+    trees = prior.cache["trees"]
+    assert len(trees) == MAX_TREES and next(reversed(trees.values())).features == visible[:15]
+    assert a in trees.values()  # used last but one
 
 
 def test_projected_index_and_strided_search_find_exact_frames():
@@ -58,6 +66,11 @@ def test_projected_index_and_strided_search_find_exact_frames():
     features = tuple(n for n in visible if n in RELIABLE)
     index = get_index(prior, features, visible, reduce=8, reduce_above=100)
     assert index.basis is not None and index.tree.m == 8
+    from core.search import features_of
+
+    full, _, _ = features_of(prior.positions, prior.indices(features), index.nset)
+    some = np.array([[3, 700], [41, 41]])
+    assert index.data is None and np.array_equal(index.vectors(some), full[some])  # recomputed, same values
     frames = np.arange(410, 450)
     q = _features(prior.positions[frames].astype(np.float64), list(CMU41), features, visible)
     dist, idx = query(index, q, k=4)

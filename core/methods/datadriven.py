@@ -51,7 +51,8 @@ MIN_OWN_FRAMES = 100  # own prior frames worth searching; fewer visible markers 
 # The soft segment-distance term: weight relative to the pose term, and majorise-minimise steps.
 SEGMENT_WEIGHT = 10.0
 SEGMENT_STEPS = 3
-TAKE_CACHE = 8  # own-take priors (with their kd-trees) kept per take for the next events
+TAKE_CACHE = 8  # own-take priors (with their kd-trees) always kept per take for the next events ...
+TAKE_CACHE_BYTES = 256 * 2 ** 20  # ... and more of them while they take at most this memory
 ALIGNS = ("local", "heading")
 SOLVERS = ("banded", "gradient")
 
@@ -92,7 +93,8 @@ class DataDrivenOptions:
 def _taken(take: Take, key, make):
     """``make()``, computed once per take and ``key`` while the take keeps its positions array (the
     events of one fill share the take: a visible set seen before reuses its prior and kd-trees).
-    Only the ``TAKE_CACHE`` keys used last are kept (an own-take prior is a copy of the take)."""
+    The ``TAKE_CACHE`` keys used last are kept, and more within ``TAKE_CACHE_BYTES`` (an own-take
+    prior is a copy of the take's columns)."""
     held = take.__dict__.get("_datadriven_cache")
     if held is None or held[0] is not take.positions:
         held = take.__dict__["_datadriven_cache"] = (take.positions, OrderedDict())
@@ -101,9 +103,16 @@ def _taken(take: Take, key, make):
         cache.move_to_end(key)
         return cache[key]
     value = cache[key] = make()
-    while len(cache) > TAKE_CACHE:
+    while len(cache) > TAKE_CACHE and sum(_held_bytes(v) for v in cache.values()) > TAKE_CACHE_BYTES:
         cache.popitem(last=False)
     return value
+
+
+def _held_bytes(value) -> int:
+    """Memory of a cached own-take prior: its positions and search trees (0 for anything else)."""
+    if not isinstance(value, Prior):
+        return 0
+    return value.positions.nbytes + sum(index.nbytes for index in value.cache.get("trees", {}).values())
 
 
 def _own_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
