@@ -487,7 +487,7 @@ class Canvas:
         """Project every fill onto the distance ranges, lower the confidence, report every gap."""
         markers = np.flatnonzero(self.filled.any(axis=0))
         self.positions = project(self.positions, self.filled, self.segments, markers)
-        over = range_excess(self.positions, self.segments, markers)
+        over = range_excess(self.positions, self.segments, markers, frames=self.filled.any(axis=1))  # filled samples only matter
         broken = self.filled & (over > BREAK_MM)
         if broken.any():  # no fill of these samples keeps the learned distances: never output one
             self.positions[broken] = np.nan

@@ -161,18 +161,20 @@ def _per_marker(values: np.ndarray, columns: np.ndarray, n_markers: int) -> np.n
     return out.reshape((frames, n_markers) + values.shape[2:])
 
 
-def range_excess(window: np.ndarray, segments: Segments, markers) -> np.ndarray:
+def range_excess(window: np.ndarray, segments: Segments, markers, frames: np.ndarray | None = None) -> np.ndarray:
     """(frames, take markers): per sample of ``markers``, the largest excess (mm) of its rigid-pair
-    distances over their ranges; 0 elsewhere and where no pair can be measured."""
+    distances over their ranges; 0 elsewhere and where no pair can be measured. ``frames``: a
+    (frames,) mask; only those frames are measured (the others stay 0), e.g. the filled ones."""
     out = np.zeros(window.shape[:2])
     rows = segments.involving(markers)
     if len(rows) == 0:
         return out
     pairs = segments.pairs[rows]
-    over = np.nan_to_num(excess(pair_distances(window, pairs), segments.low[rows], segments.high[rows]))
-    frames, which = np.nonzero(over)  # usually few: zeros leave ``out`` as it is
+    at = np.arange(len(window)) if frames is None else np.flatnonzero(frames)
+    over = np.nan_to_num(excess(pair_distances(window[at], pairs), segments.low[rows], segments.high[rows]))
+    hit, which = np.nonzero(over)  # usually few: zeros leave ``out`` as it is
     for column in (0, 1):
-        np.maximum.at(out, (frames, pairs[which, column]), over[frames, which])
+        np.maximum.at(out, (at[hit], pairs[which, column]), over[hit, which])
     return out
 
 

@@ -257,3 +257,18 @@ def test_projection_sweeps_only_the_frames_out_of_range_with_the_same_result():
     everywhere = _project_frames(window, editable, segments, segments.involving([0]), 300)
     np.testing.assert_array_equal(out, everywhere)  # the frames in range are fixed points of the sweeps
     np.testing.assert_array_equal(out[:20], window[:20])
+
+
+def test_range_excess_on_chosen_frames_matches_the_whole_window():
+    from core.plausible import range_excess
+
+    take = two_bodies()
+    segments = find_segments(take)
+    bent = take.positions.copy()
+    bent[100:140, 0] += 30.0  # A pulled off its body on frames 100-139
+    whole = range_excess(bent, segments, [0, 1])
+    assert whole[100:140, 0].min() > 10.0
+    chosen = np.zeros(len(bent), dtype=bool)
+    chosen[90:120] = True
+    part = range_excess(bent, segments, [0, 1], frames=chosen)
+    assert np.array_equal(part[chosen], whole[chosen]) and not part[~chosen].any()
