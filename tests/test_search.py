@@ -32,7 +32,9 @@ def test_prior_frames_find_themselves_wherever_the_query_stands():
     assert np.all(dist[:, 0] < 1e-2) and np.all(dist[:, 1] >= dist[:, 0])
 
 
-def test_trees_are_cached_per_subset():
+def test_trees_are_cached_per_subset(monkeypatch):
+    import core.search
+
     prior = build_prior([synthetic_take(n=200, seed=1)])
     visible = tuple(CMU41[:20])
     a = get_index(prior, visible[:5], visible)
@@ -41,7 +43,13 @@ def test_trees_are_cached_per_subset():
     assert b is not a
     for i in range(MAX_TREES + 1):
         get_index(prior, visible[:7 + i], visible)
-    assert len(prior.cache["trees"]) == MAX_TREES
+    assert len(prior.cache["trees"]) == MAX_TREES + 3  # small trees: all within the memory budget
+    assert get_index(prior, visible[:5], visible) is a
+    monkeypatch.setattr(core.search, "TREE_BYTES", 3 * a.nbytes)  # budget for three: the last four stay
+    get_index(prior, visible[:15], visible)
+    trees = prior.cache["trees"]
+    assert len(trees) == MAX_TREES and next(reversed(trees.values())).features == visible[:15]
+    assert a in trees.values()  # used last but one
 
 
 def test_projected_index_and_strided_search_find_exact_frames():
@@ -58,6 +66,11 @@ def test_projected_index_and_strided_search_find_exact_frames():
     features = tuple(n for n in visible if n in RELIABLE)
     index = get_index(prior, features, visible, reduce=8, reduce_above=100)
     assert index.basis is not None and index.tree.m == 8
+    from core.search import features_of
+
+    full, _, _ = features_of(prior.positions, prior.indices(features), index.nset)
+    some = np.array([[3, 700], [41, 41]])
+    assert index.data is None and np.array_equal(index.vectors(some), full[some])  # recomputed, same values
     frames = np.arange(410, 450)
     q = _features(prior.positions[frames].astype(np.float64), list(CMU41), features, visible)
     dist, idx = query(index, q, k=4)
@@ -66,3 +79,22 @@ def test_projected_index_and_strided_search_find_exact_frames():
     assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
     assert np.all(np.diff(dist, axis=1) >= 0)
     assert all(len(set(row)) == 4 for row in idx)  # no frame counted twice
+
+
+def test_indexes_sharing_body_frames_match_fresh_ones():
+    """A second feature set normalised from the same markers reuses the first index's body frames
+    (and the float32 normalisation): the same features and neighbours as an index built alone."""
+    prior = build_prior([synthetic_take(n=300, seed=s) for s in range(2)])
+    visible = tuple(CMU41)
+    first = tuple(n for n in visible if n in RELIABLE)
+    second = first[:8]
+    get_index(prior, first, visible)
+    shared = get_index(prior, second, visible)
+    assert shared.centres is prior.cache["trees"][next(iter(prior.cache["trees"]))].centres
+    prior.cache.clear()
+    alone = get_index(prior, second, visible)
+    assert np.array_equal(shared.tree.data, alone.tree.data)
+    assert np.array_equal(shared.rotations, alone.rotations)
+    points = prior.positions.astype(np.float64)
+    want = _features(points, list(CMU41), second, visible)
+    assert np.abs(alone.tree.data - want).max() < 1e-3  # float32 features of the float64 normalisation
