@@ -39,6 +39,7 @@ from ..search import Index, get_index, query_window
 from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
+from . import regression
 
 PAD = 2  # observed samples each side of the event used by the finite differences
 MIN_OWN = 30  # observed frames a marker needs in the take to be learnt from its own frames
@@ -48,6 +49,7 @@ SEGMENT_WEIGHT = 10.0
 SEGMENT_STEPS = 3
 TAKE_CACHE = 8  # own-take priors (with their kd-trees) kept per take for the next events
 ALIGNS = ("local", "heading")
+POSE_MODELS = ("mean", "ridge")
 SOLVERS = ("banded", "gradient")
 
 
@@ -59,6 +61,7 @@ class DataDrivenOptions:
     include_self: bool = True
     self_margin: float = 0.05  # seconds kept between the take's own prior frames and its gaps
     align: str = "local"
+    pose_model: str = "mean"  # "ridge": local ridge regression on the features (core.methods.regression)
     anchors: int = 4
     kernel: bool = True
     spread: float | None = 80.0
@@ -80,6 +83,8 @@ class DataDrivenOptions:
     def __post_init__(self) -> None:
         if self.align not in ALIGNS:
             raise ValueError(f"unknown align {self.align!r}; known: {', '.join(ALIGNS)}")
+        if self.pose_model not in POSE_MODELS:
+            raise ValueError(f"unknown pose model {self.pose_model!r}; known: {', '.join(POSE_MODELS)}")
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
 
@@ -331,6 +336,18 @@ def mean_targets(query: Query, neighbours: Neighbours, options: DataDrivenOption
     return means + (var,)
 
 
+def pose_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
+    """``mean_targets``, or with ``pose_model="ridge"`` the same targets from the local ridge
+    regression of the event markers on the features (``core.methods.regression``); the variance
+    is then the regression's leave-one-out error."""
+    if options.pose_model == "mean":
+        return mean_targets(query, neighbours, options, rate)
+    p, v, a = align(query, neighbours, options, rate)
+    qfeat, nfeat = regression.neighbour_features(query, neighbours)
+    coefficients, var, _ = regression.ridge_coefficients(nfeat, qfeat, neighbours.weights, p)
+    return tuple(regression.combine(coefficients, x) for x in (p, v, a)) + (var,)
+
+
 @dataclass(frozen=True)
 class EventProblem:
     """Stage 4: one event's energy with the context needed to solve it and map the result back."""
@@ -351,7 +368,7 @@ class EventProblem:
 
     def coarse(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
         """Velocity and acceleration targets at resolution rate / stride (the gradient solver's pyramid)."""
-        _, v, a, _ = mean_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
+        _, v, a, _ = pose_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
         return v, a
 
 
@@ -360,7 +377,7 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None,
     """Sources, search, align and the energy of one gap event (see the module docstring)."""
     query = find_sources(take, event, prior, options)
     neighbours = search(query, options)
-    pose, vel, acc, var = mean_targets(query, neighbours, options, take.rate)
+    pose, vel, acc, var = pose_targets(query, neighbours, options, take.rate)
     markers = list(query.markers)
     known = query.window[:, markers]
     unknown = ~np.isfinite(known).all(axis=2)
