@@ -44,6 +44,65 @@ def mirror_prior(takes):
     return build_prior(list(takes) + [mirrored(t) for t in takes])
 
 
+WINDOW_SECONDS = 0.1
+
+
+def _stacked(data: np.ndarray, clips: np.ndarray, offset: int) -> np.ndarray:
+    """Features of frames j - offset, j, j + offset side by side (clamped to each frame's clip)."""
+    j = np.arange(len(data))
+    clip = np.searchsorted(clips, j, side="right") - 1
+    lo, hi = clips[clip], clips[clip + 1] - 1
+    return np.concatenate([data[np.clip(j - offset, lo, hi)], data, data[np.clip(j + offset, lo, hi)]], axis=1)
+
+
+def window_search(query, options):
+    """Measurement-only variant of ``datadriven.search``: the k nearest prior frames by the features
+    of the frames WINDOW_SECONDS before, at and after (short windows of visible-marker trajectories)."""
+    from scipy.spatial import cKDTree
+    from core.methods import datadriven as dd
+    from core.normalise import normalise
+    from core.search import get_index
+
+    L = len(query.window)
+    fcols = [query.labels.index(f) for f in query.features]
+    qfeat = normalise(query.window[:, fcols], query.centres, query.rotations).reshape(L, -1)
+    found = []
+    for src in query.sources:
+        index = get_index(src, query.features, query.visible, reduce=None)
+        offset = max(1, int(round(WINDOW_SECONDS * src.rates[0])))
+        key = ("window tree", query.features, index.nset, offset)
+        if key not in src.cache:
+            src.cache[key] = cKDTree(_stacked(np.asarray(index.tree.data), src.clips, offset))
+        qoff = max(1, int(round(WINDOW_SECONDS * query.rate)))
+        qs = _stacked(qfeat, np.array([0, L]), qoff)
+        dist, idx = src.cache[key].query(qs, k=min(options.k, src.n_frames))
+        dist = dist / np.sqrt(3.0)
+        if src is query.library:
+            dist = dist * options.library_penalty
+        found.append((dist, idx, src, index))
+    all_dist = np.concatenate([f[0] for f in found], axis=1)
+    order = np.argsort(all_dist, axis=1, kind="stable")[:, :options.k]
+    dist = np.take_along_axis(all_dist, order, axis=1)
+    picks, start = [], 0
+    for d, idx, src, index in found:
+        width = d.shape[1]
+        pick = (order >= start) & (order < start + width)
+        rows, slots = np.nonzero(pick)
+        picks.append(dd.SourcePick(src, index, rows, slots, idx[rows, order[rows, slots] - start]))
+        start += width
+    scale = np.maximum(dist.mean(axis=1, keepdims=True), 1e-6)
+    weights = np.exp(-0.5 * (dist / scale) ** 2) if options.kernel else np.ones_like(dist)
+    total = weights.sum(axis=1)
+    return dd.Neighbours(dist, tuple(picks), weights / total[:, None], total)
+
+
+def use_window_search(on: bool) -> None:
+    from core.methods import datadriven as dd
+    if not hasattr(dd, "_plain_search"):
+        dd._plain_search = dd.search
+    dd.search = window_search if on else dd._plain_search
+
+
 VARIANTS = {
     "default": ({}, None),
     "ridge": ({"pose_model": "ridge"}, None),
@@ -52,6 +111,7 @@ VARIANTS = {
     "marker": ({"mode": "marker"}, None),
     "ridge+marker": ({"pose_model": "ridge", "mode": "marker"}, None),
     "event": ({"mode": "event"}, None),
+    "window": ({}, None),
 }
 
 
@@ -157,6 +217,7 @@ def main() -> int:
         print(f"baselines {time.perf_counter() - began:.0f} s", file=sys.stderr, flush=True)
     for variant in args.variants.split(","):
         options, builder = VARIANTS[variant]
+        use_window_search(variant == "window")
         began = time.perf_counter()
         results = run_protocol(args.kind, args, args.methods.split(","), options, builder)
         (folder / f"{variant}_{tag}.json").write_text(json.dumps(results))

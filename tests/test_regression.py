@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from core.methods.datadriven import DataDrivenOptions
-from core.methods.regression import combine, ridge_coefficients
+from core.methods.regression import combine, near_duplicates, ridge_coefficients
 
 
 def _neighbours(rng, L=5, k=16, D=30, q=2, noise=0.0):
@@ -64,3 +64,39 @@ def test_pose_model_is_validated():
     assert DataDrivenOptions(pose_model="ridge").pose_model == "ridge"
     with pytest.raises(ValueError, match="pose model"):
         DataDrivenOptions(pose_model="median")
+
+
+def test_near_copies_are_held_out_together():
+    """Neighbours come in near-copies (consecutive prior frames): holding out one alone lets its copy
+    predict it, so noise looks fitted; holding out the copies together shows there is nothing to fit."""
+    rng = np.random.default_rng(3)
+    features, query, weights, _, _ = _neighbours(rng, L=8, k=8, D=30)
+    features = np.repeat(features[:, :8:2], 2, axis=1) + rng.normal(size=features.shape) * 0.01
+    noise = np.repeat(rng.normal(size=(8, 4, 2, 3)) * 100.0, 2, axis=1)
+    _, _, alone = ridge_coefficients(features, query, weights, noise)
+    source = np.zeros((8, 8), dtype=int)
+    frame = np.repeat(np.arange(0, 400, 100)[None, :], 2, axis=1).repeat(8, axis=0)  # pairs 0,0,100,100,...
+    frame = np.sort(frame, axis=1)
+    frame[:, 1::2] += 1
+    together = near_duplicates(source, frame, span=2)
+    assert together[0, 0, 1] and not together[0, 0, 2]
+    coefficients, _, grouped = ridge_coefficients(features, query, weights, noise, together=together)
+    assert np.isfinite(alone) and grouped == np.inf and np.allclose(coefficients, weights)
+
+
+def test_datadriven_ridge_fills_a_limb_gap(c3d41_dir):
+    from core import fill
+    from core.c3d_io import read_c3d
+    from core.markerset import SCENARIOS
+
+    take = read_c3d(str(c3d41_dir / "85_02.c3d"))
+    cols = take.indices(SCENARIOS["left_arm"])
+    positions = take.positions.copy()
+    positions[400:520, cols] = np.nan
+    punched = take.with_positions(positions)
+    result = fill(punched, method="datadriven", pose_model="ridge")
+    assert not result.unfilled and result.filled[400:520, cols].all()
+    observed = ~punched.missing
+    assert np.array_equal(result.positions[observed], punched.positions[observed])
+    error = lambda r: np.linalg.norm(r.positions[400:520, cols] - take.positions[400:520, cols], axis=2).mean()  # noqa: E731
+    assert error(result) < error(fill(punched, method="linear"))

@@ -343,8 +343,10 @@ def pose_targets(query: Query, neighbours: Neighbours, options: DataDrivenOption
     if options.pose_model == "mean":
         return mean_targets(query, neighbours, options, rate)
     p, v, a = align(query, neighbours, options, rate)
-    qfeat, nfeat = regression.neighbour_features(query, neighbours)
-    coefficients, var, _ = regression.ridge_coefficients(nfeat, qfeat, neighbours.weights, p)
+    qfeat, nfeat, source, frame = regression.neighbour_features(query, neighbours)
+    together = regression.near_duplicates(source, frame, int(round(regression.DUPLICATE_SECONDS * query.rate)))
+    coefficients, var, _ = regression.ridge_coefficients(nfeat, qfeat, neighbours.weights, p, together=together,
+                                                         sample=max(1, int(round(query.rate * regression.SAMPLE_SECONDS))))
     return tuple(regression.combine(coefficients, x) for x in (p, v, a)) + (var,)
 
 

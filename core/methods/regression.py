@@ -20,72 +20,80 @@ import numpy as np
 
 # Ridge parameter / mean Gram eigenvalue; np.inf is the weighted mean (no regression).
 RATIOS = (0.03, 0.1, 0.3, 1.0, 3.0, np.inf)
+DUPLICATE_SECONDS = 0.5  # neighbours of one source this close in time are held out together
+SAMPLE_SECONDS = 0.1  # the ridge ratio is judged on frames this far apart
 EPS = 1e-9
 
 
-def _centred(features: np.ndarray, query: np.ndarray, weights: np.ndarray):
-    """sqrt-weighted centred features A (L, k, D) and the query's offset b = A (f_q − f̄) (L, k)."""
-    f = np.asarray(features, dtype=np.float64)
-    mean = np.einsum("tk,tkd->td", weights, f)
+def _coefficients(gram: np.ndarray, cross: np.ndarray, weights: np.ndarray, ratio: float) -> np.ndarray:
+    """Neighbour coefficients (n, k) of the weighted ridge prediction from raw inner products:
+    ``gram`` (n, k, k) f_i·f_j, ``cross`` (n, k) f_i·f_q, ``weights`` (n, k) summing to 1 per row
+    (zero weight: the neighbour is left out). Ratio inf: the weights themselves (the mean)."""
+    if not np.isfinite(ratio):
+        return weights.copy()
+    kw = np.einsum("nij,nj->ni", gram, weights)
+    wkw = np.einsum("ni,ni->n", weights, kw)
+    centred = gram - kw[:, :, None] - kw[:, None, :] + wkw[:, None, None]  # (f_i − f̄)·(f_j − f̄)
     root = np.sqrt(np.maximum(weights, 0.0))
-    a = root[..., None] * (f - mean[:, None])
-    b = np.einsum("tkd,td->tk", a, np.asarray(query, dtype=np.float64) - mean)
-    return a, b, root
+    g = root[:, :, None] * centred * root[:, None, :]
+    b = root * (cross - kw - np.einsum("ni,ni->n", weights, cross)[:, None] + wkw[:, None])
+    scale = np.einsum("nii->n", g) / weights.shape[1]  # mean eigenvalue: λ is relative to the spread
+    posed = scale > EPS * max(float(scale.max(initial=0.0)), EPS)
+    lam = np.where(posed, ratio * scale, 1.0)
+    system = g + lam[:, None, None] * np.eye(g.shape[1])
+    v = root * np.linalg.solve(system, b[..., None])[..., 0]  # W^½ (G + λI)⁻¹ b
+    v[~posed] = 0.0
+    return weights + v - weights * v.sum(axis=1, keepdims=True)
 
 
 def ridge_coefficients(features: np.ndarray, query: np.ndarray, weights: np.ndarray, targets: np.ndarray,
-                       ratios: tuple[float, ...] = RATIOS) -> tuple[np.ndarray, np.ndarray, float]:
-    """Per-frame neighbour coefficients of the local ridge prediction, and its leave-one-out error.
+                       ratios: tuple[float, ...] = RATIOS, together: np.ndarray | None = None,
+                       sample: int = 1) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-frame neighbour coefficients of the local ridge prediction, and its held-out error.
 
     features: (L, k, D) neighbour feature vectors; query: (L, D) the query's; weights: (L, k)
     neighbour weights, each row summing to 1; targets: (L, k, q, 3) the neighbours' aligned
-    positions (used to choose the ratio). Returns coefficients (L, k), rows summing to 1 (the
-    prediction is ``einsum("tk,tk...->t...", c, targets)``); the weighted mean squared
-    leave-one-out residual per frame and target marker (L, q) in the targets' units squared; and
-    the chosen ratio (inf: the weighted mean).
+    positions (they choose the ratio); together: (L, k, k) bool, neighbour j is held out with
+    neighbour i (near-duplicates: consecutive frames of one clip), default each alone; sample:
+    every how many frames the ratio is judged on (the residuals returned cover every frame).
+
+    The ratio is the one of ``ratios`` with the lowest weighted squared error of each neighbour
+    predicted from the others (leave-one-group-out), summed over the frames. Returns the
+    coefficients (L, k), rows summing to 1 (the prediction is ``combine(c, targets)``); the
+    weighted mean squared held-out residual per frame and target marker (L, q) in the targets'
+    units squared; and the chosen ratio (inf: the weighted mean).
     """
+    # Relative to the query (the fit is translation invariant): better conditioned inner products.
+    f = np.asarray(features, dtype=np.float64) - np.asarray(query, dtype=np.float64)[:, None]
     w = np.asarray(weights, dtype=np.float64)
     L, k = w.shape
     y = np.asarray(targets, dtype=np.float64).reshape(L, k, -1, 3)
-    a, b, root = _centred(features, query, w)
-    gram = np.einsum("tkd,tjd->tkj", a, a)
-    s, u = np.linalg.eigh(gram)  # (L, k), (L, k, k)
-    s = np.maximum(s, 0.0)
-    scale = s.sum(axis=1) / k  # mean eigenvalue: λ is relative to the features' spread
-    posed = scale > EPS * max(float(scale.max(initial=0.0)), EPS)
-    yc = y - np.einsum("tk,tkmc->tmc", w, y)[:, None]
-    wy = root[:, :, None, None] * yc
-    uty = np.einsum("tkj,tkmc->tjmc", u, wy)
-    utb = np.einsum("tkj,tk->tj", u, b)
-    best, best_error, best_loo = np.inf, np.inf, None
+    gram = np.einsum("tid,tjd->tij", f, f)
+    cross = np.zeros((L, k))
+    if together is None:
+        together = np.broadcast_to(np.eye(k, dtype=bool), (L, k, k))
+    kept = w[:, None, :] * ~together  # (L, i, j): weights without i's group
+    total = kept.sum(axis=2, keepdims=True)
+    usable = total[..., 0] > 1e-12
+    kept = np.where(usable[..., None], kept / np.maximum(total, 1e-300), w[:, None, :])
+    chosen = np.arange(0, L, max(1, int(sample)))
+    best, best_error = np.inf, np.inf
     for ratio in ratios:
-        loo = _loo(s, u, uty, yc, w, root, scale, ratio, posed)
-        error = float(np.einsum("tk,tkm->", w, loo))
-        if best_loo is None or error < best_error * (1 - 1e-9):
-            best, best_error, best_loo = ratio, error, loo
-    coefficients = w.copy()
-    if np.isfinite(best):
-        lam = np.where(posed, best * scale, np.inf)[:, None]
-        shrink = np.where(posed[:, None], 1.0 / (s + lam), 0.0)
-        v = root * np.einsum("tkj,tj->tk", u, shrink * utb)  # W^½ (G + λI)⁻¹ b
-        coefficients = w + v - w * v.sum(axis=1, keepdims=True)
-    variance = np.einsum("tk,tkm->tm", w, best_loo)
-    return coefficients, variance, float(best)
+        residual = _held_out(gram[chosen], kept[chosen], usable[chosen], y[chosen], ratio)
+        error = float(np.einsum("ti,tim->", w[chosen], residual))
+        if error < best_error * (1 - 1e-9):
+            best, best_error = ratio, error
+    residual = _held_out(gram, kept, usable, y, best)
+    coefficients = _coefficients(gram, cross, w, best)
+    return coefficients, np.einsum("ti,tim->tm", w, residual), float(best)
 
 
-def _loo(s, u, uty, yc, w, root, scale, ratio, posed) -> np.ndarray:
-    """Squared leave-one-out residuals (L, k, q) of the ridge fit with λ = ratio × scale; the
-    intercept's leverage w_i is included, so ratio ∞ scores the weighted mean."""
-    if np.isfinite(ratio):
-        factor = np.where(posed[:, None], s / (s + ratio * scale[:, None] + EPS), 0.0)  # (L, k)
-    else:
-        factor = np.zeros_like(s)
-    fitted = np.einsum("tkj,tj,tjmc->tkmc", u, factor, uty)  # H W^½ yc
-    safe = np.where(root > 0, root, 1.0)[:, :, None, None]
-    residual = yc - np.where(root[:, :, None, None] > 0, fitted / safe, 0.0)
-    leverage = w + np.einsum("tkj,tj->tk", u ** 2, factor)
-    residual = residual / np.maximum(1.0 - leverage, 1e-6)[:, :, None, None]
-    return (residual ** 2).sum(axis=3)
+def _held_out(gram, kept, usable, y, ratio) -> np.ndarray:
+    """Squared residuals (L, k, q) of each neighbour predicted from the others (``kept`` weights)."""
+    L, k = kept.shape[:2]
+    c = _coefficients(np.repeat(gram, k, axis=0), gram.reshape(L * k, k), kept.reshape(L * k, k), ratio)
+    c = c.reshape(L, k, k)
+    return ((y - np.einsum("tij,tjmc->timc", c, y)) ** 2).sum(axis=3) * usable[..., None]
 
 
 def combine(coefficients: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -93,17 +101,29 @@ def combine(coefficients: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.einsum("tk,tk...->t...", coefficients, values)
 
 
-def neighbour_features(query, neighbours) -> tuple[np.ndarray, np.ndarray]:
+def near_duplicates(source: np.ndarray, frame: np.ndarray, span: int) -> np.ndarray:
+    """(L, k, k) bool: neighbours i and j of a frame come from the same source within ``span`` frames
+    (consecutive frames of one clip are near-copies; holding out one alone flatters a close fit)."""
+    same = source[:, :, None] == source[:, None, :]
+    return same & (np.abs(frame[:, :, None] - frame[:, None, :]) <= span)
+
+
+def neighbour_features(query, neighbours) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The query's normalised feature vectors (L, D) and its neighbours' (L, k, D), as the search
-    compared them (``core.methods.datadriven``'s ``Query`` and ``Neighbours``)."""
+    compared them (``core.methods.datadriven``'s ``Query`` and ``Neighbours``), and each
+    neighbour's source number and prior frame (L, k)."""
     from ..normalise import normalise
 
     L = len(query.window)
     cols = [query.labels.index(f) for f in query.features]
     qfeat = normalise(query.window[:, cols], query.centres, query.rotations).reshape(L, -1)
     out = np.zeros((L, neighbours.k, qfeat.shape[1]))
-    for pick in neighbours.picks:
+    source = np.zeros((L, neighbours.k), dtype=int)
+    frame = np.zeros((L, neighbours.k), dtype=np.int64)
+    for number, pick in enumerate(neighbours.picks):
         if len(pick.rows):
             data = pick.index.data if pick.index.data is not None else pick.index.tree.data
             out[pick.rows, pick.slots] = data[pick.frames]
-    return qfeat, out
+            source[pick.rows, pick.slots] = number
+            frame[pick.rows, pick.slots] = pick.frames
+    return qfeat, out, source, frame
