@@ -36,8 +36,17 @@ QUICK_TAKES, QUICK_MASK_TAKES, PLACEMENTS = 2, 4, 3
 def mirrored(take: Take) -> Take:
     """A left-handed copy: x reflected and left/right labels swapped (as the benchmark prior's)."""
     labels = list(take.labels)
-    pos = take.positions[:, [labels.index(mirror_label(n)) for n in labels]] * np.array([-1.0, 1.0, 1.0])
+    pos = take.positions[:, [labels.index(_counterpart(n, labels)) for n in labels]] * np.array([-1.0, 1.0, 1.0])
     return Take(labels, pos, take.rate)
+
+
+def _counterpart(label: str, labels) -> str:
+    """``mirror_label`` for CMU41; for other marker sets the L/R-prefixed label that exists."""
+    other = mirror_label(label)
+    if other == label and label[:1] in ("L", "R"):
+        swapped = ("R" if label[0] == "L" else "L") + label[1:]
+        other = swapped if swapped in labels else label
+    return other
 
 
 def mirror_prior(takes):

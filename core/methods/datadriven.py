@@ -339,15 +339,10 @@ def mean_targets(query: Query, neighbours: Neighbours, options: DataDrivenOption
 def pose_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
     """``mean_targets``, or with ``pose_model="ridge"`` the same targets from the local ridge
     regression of the event markers on the features (``core.methods.regression``); the variance
-    is then the regression's leave-one-out error."""
+    is then the regression's held-out error."""
     if options.pose_model == "mean":
         return mean_targets(query, neighbours, options, rate)
-    p, v, a = align(query, neighbours, options, rate)
-    qfeat, nfeat, source, frame = regression.neighbour_features(query, neighbours)
-    together = regression.near_duplicates(source, frame, int(round(regression.DUPLICATE_SECONDS * query.rate)))
-    coefficients, var, _ = regression.ridge_coefficients(nfeat, qfeat, neighbours.weights, p, together=together,
-                                                         sample=max(1, int(round(query.rate * regression.SAMPLE_SECONDS))))
-    return tuple(regression.combine(coefficients, x) for x in (p, v, a)) + (var,)
+    return regression.ridge_targets(query, neighbours, align(query, neighbours, options, rate))
 
 
 @dataclass(frozen=True)

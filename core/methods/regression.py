@@ -127,3 +127,16 @@ def neighbour_features(query, neighbours) -> tuple[np.ndarray, np.ndarray, np.nd
             source[pick.rows, pick.slots] = number
             frame[pick.rows, pick.slots] = pick.frames
     return qfeat, out, source, frame
+
+
+def ridge_targets(query, neighbours, aligned) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``datadriven.mean_targets``'s contract from the ridge fit: pose, velocity and acceleration
+    targets (L, q, 3) combining the ``aligned`` neighbour values (each (L, k, q, 3)) with the ridge
+    coefficients, and the held-out squared error per frame and marker (L, q) as their variance."""
+    p, v, a = aligned
+    qfeat, nfeat, source, frame = neighbour_features(query, neighbours)
+    together = near_duplicates(source, frame, int(round(DUPLICATE_SECONDS * query.rate)))
+    sample = max(1, int(round(query.rate * SAMPLE_SECONDS)))
+    coefficients, variance, _ = ridge_coefficients(nfeat, qfeat, neighbours.weights, p, together=together,
+                                                   sample=sample)
+    return tuple(combine(coefficients, x) for x in (p, v, a)) + (variance,)
