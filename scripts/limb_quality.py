@@ -112,6 +112,43 @@ def use_window_search(on: bool) -> None:
     dd.search = window_search if on else dd._plain_search
 
 
+CONTINUITY_GAIN = 1.0
+
+
+def continuity_weights(neighbours, tolerance: int = 1) -> np.ndarray:
+    """Neighbour weights times 1 + CONTINUITY_GAIN x (share of the adjacent query frames whose
+    neighbours hold this neighbour's continuation: same source, prior frame j ± 1 within tolerance)."""
+    from core.methods.regression import neighbour_features  # noqa: F401 (same slot layout)
+    L, k = neighbours.weights.shape
+    source = np.zeros((L, k), dtype=int)
+    frame = np.zeros((L, k), dtype=np.int64)
+    for number, pick in enumerate(neighbours.picks):
+        source[pick.rows, pick.slots] = number
+        frame[pick.rows, pick.slots] = pick.frames
+    score = np.zeros((L, k))
+    for step in (-1, 1):
+        lo, hi = max(0, -step), L - max(0, step)
+        a, b = slice(lo, hi), slice(lo + step, hi + step)
+        same = source[a][:, :, None] == source[b][:, None, :]
+        near = np.abs(frame[a][:, :, None] + step - frame[b][:, None, :]) <= tolerance
+        score[a] += 0.5 * (same & near).any(axis=2)
+    w = neighbours.weights * (1.0 + CONTINUITY_GAIN * score)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def use_continuity(on: bool) -> None:
+    from dataclasses import replace as _replace
+    from core.methods import datadriven as dd
+    if not hasattr(dd, "_plain_mean_targets"):
+        dd._plain_mean_targets = dd.mean_targets
+    plain = dd._plain_mean_targets
+
+    def reweighted(query, neighbours, options, rate):
+        return plain(query, _replace(neighbours, weights=continuity_weights(neighbours)), options, rate)
+
+    dd.mean_targets = reweighted if on else plain
+
+
 VARIANTS = {
     "default": ({}, None),
     "ridge": ({"pose_model": "ridge"}, None),
@@ -121,6 +158,7 @@ VARIANTS = {
     "ridge+marker": ({"pose_model": "ridge", "mode": "marker"}, None),
     "event": ({"mode": "event"}, None),
     "window": ({}, None),
+    "continuity": ({}, None),
 }
 
 
@@ -212,7 +250,8 @@ def main() -> int:
     parser.add_argument("--variants", default="default,ridge")
     parser.add_argument("--methods", default="datadriven,auto")
     args = parser.parse_args()
-    tag = f"{args.kind}_{args.rate:g}{'_quick' if args.quick else ''}{'_p' + str(args.placements) if args.placements else ''}"
+    rate = {"c3d41": f"_{args.rate:g}", "masks": "_120", "gait": "_100"}[args.kind]
+    tag = f"{args.kind}{rate}{'_quick' if args.quick else ''}{'_p' + str(args.placements) if args.placements else ''}"
     folder = Path("out/limbs")
     folder.mkdir(parents=True, exist_ok=True)
     base_file = folder / f"baselines_{tag}.json"
@@ -227,6 +266,7 @@ def main() -> int:
     for variant in args.variants.split(","):
         options, builder = VARIANTS[variant]
         use_window_search(variant == "window")
+        use_continuity(variant == "continuity")
         began = time.perf_counter()
         results = run_protocol(args.kind, args, args.methods.split(","), options, builder)
         (folder / f"{variant}_{tag}.json").write_text(json.dumps(results))
