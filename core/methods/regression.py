@@ -10,9 +10,14 @@ With k neighbours and D ≫ k feature dimensions the fit is solved in its dual (
 frames at once. The prediction is a reweighting of the neighbours: coefficients c_j summing to 1
 (possibly negative), so the same c also combine the neighbours' velocities and accelerations.
 The ridge parameter λ = ratio × mean eigenvalue of the weighted feature Gram matrix, with the ratio
-chosen from ``RATIOS`` (∞ = the weighted mean) by the closed-form leave-one-out error over the
-neighbours of every frame, one ratio for the whole event (per-frame choices jitter). Frames whose
+chosen from ``RATIOS`` (∞ = the weighted mean) by the held-out error of each neighbour predicted
+from the others, one ratio for the whole event (per-frame choices jitter). Near-copies (frames of
+one source within ``DUPLICATE_SECONDS``) are held out together: held out alone, a neighbour is
+predicted by its own clip's next frame and the smallest λ always looks best. Frames whose
 neighbours' features do not vary (an ill-posed fit) keep the weighted mean.
+
+Selected by ``DataDrivenOptions(pose_model="ridge")``; not the default (the measurements: README,
+"Limb quality").
 """
 from __future__ import annotations
 
