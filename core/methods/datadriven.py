@@ -44,6 +44,7 @@ from ..search import query as search_query
 from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
+from . import regression
 
 PAD = 2  # observed samples each side of the event used by the finite differences
 MIN_OWN = 30  # observed frames a marker needs in the take to be learnt from its own frames
@@ -54,6 +55,7 @@ SEGMENT_STEPS = 3
 TAKE_CACHE = 8  # own-take priors (with their kd-trees) always kept per take for the next events ...
 TAKE_CACHE_BYTES = 256 * 2 ** 20  # ... and more of them while they take at most this memory
 ALIGNS = ("local", "heading")
+POSE_MODELS = ("mean", "ridge")
 SOLVERS = ("banded", "gradient")
 
 
@@ -65,6 +67,7 @@ class DataDrivenOptions:
     include_self: bool = True
     self_margin: float = 0.05  # seconds kept between the take's own prior frames and its gaps
     align: str = "local"
+    pose_model: str = "mean"  # "ridge": local ridge regression on the features (core.methods.regression)
     anchors: int = 4
     kernel: bool = True
     spread: float | None = 80.0
@@ -86,6 +89,8 @@ class DataDrivenOptions:
     def __post_init__(self) -> None:
         if self.align not in ALIGNS:
             raise ValueError(f"unknown align {self.align!r}; known: {', '.join(ALIGNS)}")
+        if self.pose_model not in POSE_MODELS:
+            raise ValueError(f"unknown pose model {self.pose_model!r}; known: {', '.join(POSE_MODELS)}")
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
 
@@ -386,6 +391,15 @@ def _linear(rows: np.ndarray, values: np.ndarray, frames: np.ndarray) -> np.ndar
     return (1.0 - f) * values[left] + f * values[right]
 
 
+def pose_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
+    """``mean_targets``, or with ``pose_model="ridge"`` the same targets from the local ridge
+    regression of the event markers on the features (``core.methods.regression``); the variance
+    is then the regression's held-out error."""
+    if options.pose_model == "mean":
+        return mean_targets(query, neighbours, options, rate)
+    return regression.ridge_targets(query, neighbours, align(query, neighbours, options, rate))
+
+
 @dataclass(frozen=True)
 class EventProblem:
     """Stage 4: one event's energy with the context needed to solve it and map the result back."""
@@ -406,7 +420,7 @@ class EventProblem:
 
     def coarse(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
         """Velocity and acceleration targets at resolution rate / stride (the gradient solver's pyramid)."""
-        targets = mean_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
+        targets = pose_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
         _, v, a, _, _ = to_window(self.neighbours.rows, len(self.query.window), targets, self.neighbours.total)
         return v, a
 
@@ -416,7 +430,7 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None,
     """Sources, search, align and the energy of one gap event (see the module docstring)."""
     query = find_sources(take, event, prior, options)
     neighbours = search(query, options)
-    targets = mean_targets(query, neighbours, options, take.rate)  # at the searched rows
+    targets = pose_targets(query, neighbours, options, take.rate)  # at the searched rows
     pose, vel, acc, var, total = to_window(neighbours.rows, len(query.window), targets, neighbours.total)
     markers = list(query.markers)
     known = query.window[:, markers]
