@@ -97,12 +97,12 @@ def window_search(query, options):
         width = d.shape[1]
         pick = (order >= start) & (order < start + width)
         rows, slots = np.nonzero(pick)
-        picks.append(dd.SourcePick(src, index, rows, slots, idx[rows, order[rows, slots] - start]))
+        picks.append(dd.SourcePick(src, index, rows, slots, idx[rows, order[rows, slots] - start], rows))
         start += width
     scale = np.maximum(dist.mean(axis=1, keepdims=True), 1e-6)
     weights = np.exp(-0.5 * (dist / scale) ** 2) if options.kernel else np.ones_like(dist)
     total = weights.sum(axis=1)
-    return dd.Neighbours(dist, tuple(picks), weights / total[:, None], total)
+    return dd.Neighbours(np.arange(L), dist, tuple(picks), weights / total[:, None], total)  # every frame searched
 
 
 def use_window_search(on: bool) -> None:
@@ -193,14 +193,15 @@ def _one(kind, args, method, opts, builder):
         takes, subjects, _ = ev.load_gait(ev.GAIT_FOLDER)
         lengths = list(ev.GAIT_LENGTHS)
         tested = _quick(takes, QUICK_TAKES, max(lengths) + 2 * ev.MARGIN_SECONDS) if args.quick else None
-        return ev.evaluate(takes, [method], list(ev.GAIT_LIMBS), lengths, 1 if args.quick else PLACEMENTS, 0,
-                           build_prior=builder, tested=tested, groups=ev.GAIT_LIMBS, subjects=subjects, **opts)
+        protocol = ev.Protocol(list(ev.GAIT_LIMBS), lengths, 1 if args.quick else PLACEMENTS, 0,
+                               groups=ev.GAIT_LIMBS, tested=tested, subjects=subjects)
+        return ev.evaluate(takes, [method], protocol, build_prior=builder, **opts)
     takes, _, _ = ev.load_takes(ev.DEFAULT_FOLDER, args.rate)
     lengths = list(ev.DEFAULT_LENGTHS)
     tested = _quick(takes, QUICK_TAKES, max(lengths) + 2 * ev.MARGIN_SECONDS) if args.quick else None
     per_take = args.placements or (1 if args.quick else PLACEMENTS)
-    return ev.evaluate(takes, [method], list(ev.SCENARIO_NAMES), lengths, per_take, 0, build_prior=builder,
-                       tested=tested, **opts)
+    protocol = ev.Protocol(list(ev.SCENARIO_NAMES), lengths, per_take, 0, tested=tested)
+    return ev.evaluate(takes, [method], protocol, build_prior=builder, **opts)
 
 
 def cells_of(results) -> dict:
