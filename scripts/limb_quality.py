@@ -89,20 +89,7 @@ def window_search(query, options):
         if src is query.library:
             dist = dist * options.library_penalty
         found.append((dist, idx, src, index))
-    all_dist = np.concatenate([f[0] for f in found], axis=1)
-    order = np.argsort(all_dist, axis=1, kind="stable")[:, :options.k]
-    dist = np.take_along_axis(all_dist, order, axis=1)
-    picks, start = [], 0
-    for d, idx, src, index in found:
-        width = d.shape[1]
-        pick = (order >= start) & (order < start + width)
-        rows, slots = np.nonzero(pick)
-        picks.append(dd.SourcePick(src, index, rows, slots, idx[rows, order[rows, slots] - start], rows))
-        start += width
-    scale = np.maximum(dist.mean(axis=1, keepdims=True), 1e-6)
-    weights = np.exp(-0.5 * (dist / scale) ** 2) if options.kernel else np.ones_like(dist)
-    total = weights.sum(axis=1)
-    return dd.Neighbours(np.arange(L), dist, tuple(picks), weights / total[:, None], total)  # every frame searched
+    return dd.merge_sources(found, np.arange(L), options)  # every frame searched
 
 
 def use_window_search(on: bool) -> None:

@@ -288,6 +288,12 @@ def search(query: Query, options: DataDrivenOptions) -> Neighbours:
         if src is query.library:  # > 1 prefers the take's own frames (same actor and marker placement)
             dist = dist * options.library_penalty
         found.append((dist, idx, src, index))
+    return merge_sources(found, rows, options)
+
+
+def merge_sources(found: list, rows: np.ndarray, options: DataDrivenOptions) -> Neighbours:
+    """The k nearest over every source of ``found`` ((distances, prior frames, source, index) per
+    source, each (len(rows), k_source)) and their weights: the ``Neighbours`` of the searched ``rows``."""
     all_dist = np.concatenate([f[0] for f in found], axis=1)
     order = np.argsort(all_dist, axis=1, kind="stable")[:, :options.k]
     dist = np.take_along_axis(all_dist, order, axis=1)
