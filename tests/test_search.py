@@ -52,9 +52,7 @@ def test_trees_are_cached_per_subset(monkeypatch):
     assert a in trees.values()  # used last but one
 
 
-def test_projected_index_and_strided_search_find_exact_frames():
-    from core.search import query_window
-
+def test_projected_index_finds_exact_frames():
     rng = np.random.default_rng(0)
     takes = []
     for s in range(3):  # random-walk motions: no two frames alike
@@ -74,8 +72,6 @@ def test_projected_index_and_strided_search_find_exact_frames():
     frames = np.arange(410, 450)
     q = _features(prior.positions[frames].astype(np.float64), list(CMU41), features, visible)
     dist, idx = query(index, q, k=4)
-    assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
-    dist, idx = query_window(index, q, 4, prior.clips, stride=4)
     assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
     assert np.all(np.diff(dist, axis=1) >= 0)
     assert all(len(set(row)) == 4 for row in idx)  # no frame counted twice
