@@ -7,8 +7,8 @@ import pytest
 from core.fill import METHODS, CannotFill, EventFill, Method, fill
 from core.gaps import Gap, GapEvent, find_gaps
 from core.methods import auto
-from core.methods._support import empty_answer, event_gaps, rows
 from core.take import Take
+from tests_support_shift import shifted_values
 
 RATE = 30.0
 
@@ -16,14 +16,7 @@ RATE = 30.0
 def shifted_linear(offset_mm: float):
     """A fake candidate: linear interpolation shifted by ``offset_mm`` along x."""
     def method(take, event, prior=None, **options):
-        out = empty_answer(event)
-        for column, gap in event_gaps(event):
-            if gap.is_edge:
-                continue
-            a, b = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
-            f = np.arange(1, gap.length + 1)[:, None] / (gap.length + 1)
-            out[rows(event, gap), column] = a + f * (b - a) + np.array([offset_mm, 0.0, 0.0])
-        return EventFill(out, method=f"shift{offset_mm:g}")
+        return EventFill(shifted_values(take, event, offset_mm), method=f"shift{offset_mm:g}")
     return method
 
 
