@@ -124,6 +124,35 @@ def test_own_take_prior_is_made_once_per_take_and_marker_set(monkeypatch):
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is not latest
 
 
+def test_take_cache_is_safe_for_events_on_other_threads(monkeypatch):
+    """Events of one fill share the take on a thread pool: an event storing its prior while another
+    one evicts must wait for it (it changed the cache during the eviction's size count before)."""
+    import threading
+
+    from core.methods import datadriven
+    from core.prior import Prior
+    from core.take import Take
+
+    take = Take(list("AB"), np.zeros((10, 2, 3)), 120.0)
+    priors = [object.__new__(Prior) for _ in range(datadriven.TAKE_CACHE + 2)]
+    monkeypatch.setattr(datadriven, "TAKE_CACHE_BYTES", 0)
+    sizes, others = [], []
+
+    def size_while_another_event_stores(value):
+        if not sizes:  # the first eviction's count: another event finishes its prior meanwhile
+            others.append(threading.Thread(target=datadriven._taken, args=(take, "other", lambda: 0)))
+            others[0].start()
+            others[0].join(timeout=0.2)
+        sizes.append(value)
+        return 1
+
+    monkeypatch.setattr(datadriven, "_held_bytes", size_while_another_event_stores)
+    for n, prior in enumerate(priors):  # raised "OrderedDict mutated during iteration" before
+        assert datadriven._taken(take, n, lambda prior=prior: prior) is priors[n]
+    others[0].join()
+    assert datadriven._taken(take, "other", lambda: 1) == 0  # stored once the eviction was done
+
+
 def _smooth_take_and_event(markers=("LELB", "LWRA"), start=500, length=120):
     """A 10 s, 120 Hz synthetic take of smooth motion with a gap on ``markers``."""
     from core.gaps import find_gaps, group_events

@@ -25,6 +25,7 @@ speed section (issue 9: targets at the search rate, ``reduce_above``).
 """
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, replace
 
@@ -54,6 +55,7 @@ SEGMENT_WEIGHT = 10.0
 SEGMENT_STEPS = 3
 TAKE_CACHE = 8  # own-take priors (with their kd-trees) always kept per take for the next events ...
 TAKE_CACHE_BYTES = 256 * 2 ** 20  # ... and more of them while they take at most this memory
+_CACHE_LOCK = threading.Lock()  # events of one fill may run on a thread pool and share the take
 ALIGNS = ("local", "heading")
 POSE_MODELS = ("mean", "ridge")
 SOLVERS = ("banded", "gradient")
@@ -100,16 +102,19 @@ def _taken(take: Take, key, make):
     events of one fill share the take: a visible set seen before reuses its prior and kd-trees).
     The ``TAKE_CACHE`` keys used last are kept, and more within ``TAKE_CACHE_BYTES`` (an own-take
     prior is a copy of the take's columns)."""
-    held = take.__dict__.get("_datadriven_cache")
-    if held is None or held[0] is not take.positions:
-        held = take.__dict__["_datadriven_cache"] = (take.positions, OrderedDict())
-    cache = held[1]
-    if key in cache:
-        cache.move_to_end(key)
-        return cache[key]
-    value = cache[key] = make()
-    while len(cache) > TAKE_CACHE and sum(_held_bytes(v) for v in cache.values()) > TAKE_CACHE_BYTES:
-        cache.popitem(last=False)
+    with _CACHE_LOCK:
+        held = take.__dict__.get("_datadriven_cache")
+        if held is None or held[0] is not take.positions:
+            held = take.__dict__["_datadriven_cache"] = (take.positions, OrderedDict())
+        cache = held[1]
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+    value = make()  # outside the lock: events on other threads go on meanwhile
+    with _CACHE_LOCK:
+        value = cache.setdefault(key, value)
+        while len(cache) > TAKE_CACHE and sum(_held_bytes(v) for v in cache.values()) > TAKE_CACHE_BYTES:
+            cache.popitem(last=False)
     return value
 
 
