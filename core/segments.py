@@ -56,7 +56,9 @@ class Segments:
 
     def involving(self, markers) -> np.ndarray:
         """Indices of the pairs with at least one marker in ``markers``."""
-        return np.flatnonzero(np.isin(self.pairs, list(markers)).any(axis=1))
+        chosen = np.zeros(len(self.labels), dtype=bool)
+        chosen[list(markers)] = True
+        return np.flatnonzero(chosen[self.pairs].any(axis=1))
 
     def cluster_of(self, marker: int) -> tuple[int, ...]:
         """The largest cluster holding ``marker`` (just the marker when it has no rigid partner)."""

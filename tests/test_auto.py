@@ -300,3 +300,40 @@ def test_trials_sharing_the_events_pca_sums_validate_as_trials_on_their_own(monk
     assert got.keys() == want.keys() and got["pca"] is not None
     assert all(abs(got[n] - want[n]) < 1e-6 for n in names if want[n] is not None)
     assert np.allclose(shared.positions, alone.positions, atol=1e-6, equal_nan=True)
+
+
+def test_one_validated_candidate_is_not_judged_for_plausibility():
+    """With a single validated candidate the range excess could change no choice: nothing is run."""
+    take = rigid_case()
+    punched, gaps = punch(take, 0, 200, 230)
+    event = auto.group_events(gaps)[0]
+    asked = []
+
+    def answers(name):
+        asked.append(name)
+        return np.zeros((30, 1, 3))
+
+    scores = np.array([[1.0], [np.inf], [np.nan]])
+    assert np.array_equal(auto.implausibility(punched, event, ["a", "b", "c"], scores, answers), np.zeros((3, 1)))
+    assert asked == []
+    scores[1] = 2.0  # two to rank: both are judged (rigid partners of A hold it in place)
+    auto.implausibility(punched, event, ["a", "b", "c"], scores, answers)
+    assert asked == ["a", "a", "b", "b"]
+
+
+def test_trial_takes_are_made_only_for_the_trials_run(monkeypatch):
+    """One candidate left after the first trial ends validation: the later trial takes are never made."""
+    made = []
+    original = auto._trial_take
+
+    def counted(take, trial, markers, pattern):
+        made.append(trial.start)
+        return original(take, trial, markers, pattern)
+
+    monkeypatch.setattr(auto, "_trial_take", counted)
+    punched, gaps = punch(_exact_line_case(), 0, 200, 230)
+    result = fill(punched, gaps=gaps, method="auto", candidates=("linear",))
+    assert len(made) == 1 and result.reports[0].info["auto_trials"] >= 2
+    made.clear()
+    fill(punched, gaps=gaps, method="auto", candidates=("linear", "spline"))
+    assert len(made) == result.reports[0].info["auto_trials"]

@@ -272,3 +272,11 @@ def test_range_excess_on_chosen_frames_matches_the_whole_window():
     chosen[90:120] = True
     part = range_excess(bent, segments, [0, 1], frames=chosen)
     assert np.array_equal(part[chosen], whole[chosen]) and not part[~chosen].any()
+
+
+def test_pairs_involving_markers_are_those_with_either_end_among_them():
+    segments = find_segments(two_bodies())
+    for markers in ([0], [4, 7], [7], list(range(8)), []):
+        expected = np.flatnonzero(np.isin(segments.pairs, markers).any(axis=1))
+        assert np.array_equal(segments.involving(markers), expected)
+    assert len(segments.involving([7])) == 0  # the free marker has no rigid partner

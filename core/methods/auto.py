@@ -194,10 +194,12 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     rule_out, good_enough = shortcuts.rule_out, shortcuts.good_enough
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
     notes: list[str] = []
-    made = [_trial_take(take, trial, list(event.markers), pattern) for trial in trials]
+    made: dict[int, tuple] = {}  # trial takes are made when first used: validation may stop early
 
     def run(name: str, k: int) -> bool:
         """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
+        if k not in made:
+            made[k] = _trial_take(take, trials[k], list(event.markers), pattern)
         trial_take, trial_event, truth = made[k]
         got, why = _run(name, trial_take, trial_event, prior, options)
         err = np.full(pattern.shape, np.inf)
@@ -436,11 +438,14 @@ class SharedValidations:
         self.owner: dict[tuple, int] = {}  # pattern -> index of its first event
         for index, key in enumerate(self.keys):
             self.owner.setdefault(key, index)
-        self._results: dict[tuple, Future] = {key: Future() for key in self.owner}
+        shared = {key for index, key in enumerate(self.keys) if self.owner[key] != index}
+        self._results: dict[tuple, Future] = {key: Future() for key in shared}  # patterns of one event need none
 
     def validation(self, index: int, compute: Callable[[], "Validation"]) -> "Validation":
         key = self.keys[index]
-        owner, future = self.owner[key], self._results[key]
+        owner, future = self.owner[key], self._results.get(key)
+        if future is None:
+            return compute()
         if index != owner:
             shared = future.result()
             return replace(shared, notes=shared.notes + [f"validation shared with event {owner + 1} of the fill"])
@@ -528,11 +533,14 @@ def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.nda
     """(candidates, markers): the mean excess (mm) of each validated candidate's fill over the take's
     rigid-pair distance ranges (``core.segments``) on the event; 0 where not validated.
 
+    With fewer than two validated candidates there is nothing to rank: all 0, nothing run.
     With ``rule_out``, candidates are taken best score first, and one whose score is above
     ``rule_out`` times the lowest score plus excess so far for every marker is not run (0 kept):
     excess only adds, so ``combine`` would leave it out anyway.
     """
     out = np.zeros(scores.shape)
+    if np.isfinite(scores).any(axis=1).sum() < 2:  # nothing to rank against: excess changes no choice
+        return out
     segments = take.segments
     markers = list(event.markers)
     if len(segments.involving(markers)) == 0:
