@@ -60,12 +60,25 @@ def distance_statistics(positions: np.ndarray, marker: int) -> tuple[np.ndarray,
 
     Returns (mean, std, count), each (markers,); mean and std are 0 where count is 0.
     """
-    positions = positions[statistic_frames(len(positions))]
-    d = np.sqrt(np.square(positions - positions[:, marker:marker + 1]).sum(axis=2))
+    mean, std, count = distance_statistics_of(positions, [marker])
+    return mean[0], std[0], count[0]
+
+
+def distance_statistics_of(positions: np.ndarray, markers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``distance_statistics`` of several markers at once: (mean, std, count), each (len(markers),
+    markers). The same sums in the same order (x² + y² + z², then frame after frame), on contiguous
+    coordinate rows."""
+    coords = np.ascontiguousarray(positions[statistic_frames(len(positions))].transpose(2, 0, 1))
+    markers = np.asarray(markers, dtype=int)
+    total = None
+    for axis in coords:  # (frames, markers) each
+        diff = axis[None, :, :] - axis[:, markers].T[:, :, None]  # (len(markers), frames, markers)
+        total = diff * diff if total is None else total + diff * diff
+    d = np.sqrt(total)
     seen = np.isfinite(d)
-    count = seen.sum(axis=0)
-    mean = np.where(seen, d, 0.0).sum(axis=0) / np.maximum(count, 1)
-    var = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
+    count = seen.sum(axis=1)
+    mean = np.where(seen, d, 0.0).sum(axis=1) / np.maximum(count, 1)
+    var = (np.where(seen, d - mean[:, None], 0.0) ** 2).sum(axis=1) / np.maximum(count, 1)
     return mean, np.sqrt(var), count
 
 
@@ -78,11 +91,33 @@ def take_distance_statistics(take, marker: int) -> tuple[np.ndarray, np.ndarray,
         return take_distance_statistics(source, marker)
     cache = take.__dict__.setdefault("_distance_statistics", {})
     if marker not in cache:
-        stats = distance_statistics(take.positions, marker)
-        for array in stats:
-            array.flags.writeable = False
-        cache[marker] = stats
+        cache[marker] = _read_only(distance_statistics(take.positions, marker))
     return cache[marker]
+
+
+# Markers per batch of ``cache_distance_statistics``: (batch, frames, markers) arrays stay a few MB.
+STATISTIC_BATCH = 8
+
+
+def cache_distance_statistics(take, markers) -> None:
+    """Compute ``take_distance_statistics`` of all ``markers`` not cached yet in one batch
+    (``distance_statistics_of``): the fill methods ask for every marker of an event."""
+    while take.__dict__.get("_statistics_of") is not None:
+        take = take.__dict__["_statistics_of"]
+    cache = take.__dict__.setdefault("_distance_statistics", {})
+    wanted = list(dict.fromkeys(int(m) for m in markers if int(m) not in cache))
+    for first in range(0, len(wanted), STATISTIC_BATCH):
+        batch = wanted[first:first + STATISTIC_BATCH]
+        mean, std, count = distance_statistics_of(take.positions, batch)
+        for i, marker in enumerate(batch):
+            cache[marker] = _read_only((mean[i], std[i], count[i]))
+
+
+def _read_only(stats: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    stats = tuple(np.array(array) for array in stats)  # own copies, not views of a batch
+    for array in stats:
+        array.flags.writeable = False
+    return stats
 
 
 def statistics_from(take, source) -> None:

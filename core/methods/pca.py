@@ -46,8 +46,9 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
-from ..arrays import take_distance_statistics
+from ..arrays import cache_distance_statistics, take_distance_statistics
 from ..confidence import event_confidence
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
@@ -86,9 +87,23 @@ def principal_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _eigen_components(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``principal_components`` from the covariance matrix."""
-    eigenvalues, vectors = np.linalg.eigh(covariance)
+    # LAPACK's divide and conquer (syevd) like np.linalg.eigh, called directly: faster on these sizes.
+    eigenvalues, vectors = scipy.linalg.eigh(covariance, driver="evd", check_finite=False)
     order = np.argsort(eigenvalues)[::-1]
     return np.sqrt(np.clip(eigenvalues[order], 0.0, None)), vectors[:, order]
+
+
+def _zeroed_components(covariance: np.ndarray, columns: slice) -> tuple[np.ndarray, np.ndarray]:
+    """``_eigen_components`` of ``covariance`` with the rows and columns ``columns`` zeroed: those of
+    the other rows and columns' block, embedded, and a zero eigenvalue per zeroed column (last; its
+    vector is never used, ``_n_components`` counts leading ones only)."""
+    size = len(covariance)
+    kept = np.setdiff1d(np.arange(size), np.arange(size)[columns])
+    sv, block = _eigen_components(covariance[np.ix_(kept, kept)])
+    vectors = np.zeros((size, size))
+    vectors[kept, :len(kept)] = block
+    vectors[np.arange(size)[columns], np.arange(len(kept), size)] = 1.0
+    return np.concatenate([sv, np.zeros(size - len(kept))]), vectors
 
 
 def _svd_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -170,8 +185,16 @@ class Moments:
         """The moments without ``rows`` (which must be among the rows summed)."""
         if len(rows) == 0:
             return self
-        gone = Moments.of(rows, self.shift)
-        return Moments(self.count - gone.count, self.shift, self.total - gone.total, self.products - gone.products)
+        return self.combined(Moments.of(rows, self.shift), -1)
+
+    def combined(self, other: "Moments", sign: int = 1) -> "Moments":
+        """The moments with (``sign`` 1) or without (-1) the rows of ``other`` (same shift)."""
+        return Moments(self.count + sign * other.count, self.shift, self.total + sign * other.total,
+                       self.products + sign * other.products)
+
+    def block(self, columns: np.ndarray) -> "Moments":
+        """The moments of the rows restricted to ``columns``."""
+        return Moments(self.count, self.shift[columns], self.total[columns], self.products[np.ix_(columns, columns)])
 
     def mean_std_covariance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Mean, standard deviation (ddof 0, 1 where a column is constant) and covariance (ddof 1)
@@ -203,11 +226,9 @@ def reconstruct_from_moments(moments: Moments, query: np.ndarray, weights: np.nd
     # The zeroed matrix (target columns 0) normalised the same way has the covariance with the
     # target's rows and columns zeroed: one covariance for both bases.
     sv_full, v_full = _eigen_components(covariance)
+    sv_zero, v_zero = _zeroed_components(covariance, columns)
     cross = covariance  # n_zero.T @ n_full / (n - 1): the target's rows zeroed
     cross[columns, :] = 0.0
-    zeroed_cov = cross.copy()
-    zeroed_cov[:, columns] = 0.0
-    sv_zero, v_zero = _eigen_components(zeroed_cov)
     count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
     v, v0 = v_full[:, :count], v_zero[:, :count]
     # The map from scores in the zeroed basis to scores in the full basis that fits the training
@@ -239,10 +260,11 @@ def moments_from(take: Take, source: Take, rows: slice) -> None:
     take.__dict__["_pca_moments_from"] = (source, rows)
 
 
-def _local_rows(take: Take, frames: np.ndarray, markers: np.ndarray) -> np.ndarray:
-    """(frames, 3 * markers): the markers' positions minus the mean of the donors (all but the first)."""
+def _local_rows(take: Take, frames: np.ndarray, markers: np.ndarray, heads: int = 1) -> np.ndarray:
+    """(frames, 3 * markers): the markers' positions minus the mean of the donors (all but the first
+    ``heads``)."""
     data = take.positions[np.ix_(frames, markers)]
-    return (data - data[:, 1:].mean(axis=1, keepdims=True)).reshape(len(frames), -1)
+    return (data - data[:, heads:].mean(axis=1, keepdims=True)).reshape(len(frames), -1)
 
 
 def _training(visible: np.ndarray, markers: np.ndarray) -> np.ndarray:
@@ -256,37 +278,112 @@ def _training(visible: np.ndarray, markers: np.ndarray) -> np.ndarray:
     return training
 
 
+def _key(markers: np.ndarray) -> tuple[int, ...]:
+    return tuple(int(m) for m in markers)
+
+
 def training_moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
     """``Moments`` of the local rows (``_local_rows``) of the ``training`` frames of ``markers``
     (the filled marker, then its donors), cached per take and marker set (``moments_from``)."""
-    key = tuple(int(m) for m in markers)
+    return training_moments_of(take, [(markers, training)])[0]
+
+
+def training_moments_of(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[Moments]:
+    """``training_moments`` of several (markers, training) requests, e.g. the markers of one event:
+    requests with the same donors share one product (``_shared_moments``)."""
+    keys = [_key(markers) for markers, _ in requests]
     with _CACHE_LOCK:
         held = take.__dict__.get("_pca_moments")
         if held is None or held[0] is not take.positions:
             held = take.__dict__["_pca_moments"] = (take.positions, OrderedDict())
-        if key in held[1]:
-            held[1].move_to_end(key)
-            return held[1][key]
-    value = _moments(take, markers, training)
+        found = {}
+        for key in keys:
+            if key in held[1]:
+                held[1].move_to_end(key)
+                found[key] = held[1][key]
+    missing = list({key: i for i, key in reversed(list(enumerate(keys))) if key not in found}.values())
+    for group in _donor_groups([requests[i][0] for i in missing]):
+        chosen = [requests[missing[i]] for i in group]
+        for (markers, _), value in zip(chosen, _moments(take, chosen)):
+            found[_key(markers)] = value
     with _CACHE_LOCK:
-        held[1][key] = value
+        for i in missing:
+            held[1][keys[i]] = found[keys[i]]
         while len(held[1]) > MOMENTS_CACHE:
             held[1].popitem(last=False)
-    return value
+    return [found[key] for key in keys]
 
 
-def _moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
+def _donor_groups(marker_sets: list[np.ndarray]) -> list[list[int]]:
+    """Indices of ``marker_sets`` grouped by their donors (all but the first marker)."""
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for i, markers in enumerate(marker_sets):
+        groups.setdefault(_key(markers[1:]), []).append(i)
+    return list(groups.values())
+
+
+def _moments(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[Moments]:
+    """Training moments of requests with the same donors; those of a ``moments_from`` take from its
+    source's where only the hidden rows differ."""
+    heads = np.array([markers[0] for markers, _ in requests])
+    donors = requests[0][0][1:]
     link = take.__dict__.get("_pca_moments_from")
-    if link is not None:
-        source, rows = link
-        source_training = _training(~source.missing, markers)
-        base = training_moments(source, markers, source_training)
-        frames = np.arange(take.n_frames)[rows]
-        removed = frames[source_training[rows] & ~training[rows]]
+    if link is None:
+        return _shared_moments(take, heads, donors, [training for _, training in requests])
+    source, rows = link
+    source_training = [_training(~source.missing, markers) for markers, _ in requests]
+    bases = training_moments_of(source, list(zip((markers for markers, _ in requests), source_training)))
+    frames = np.arange(take.n_frames)[rows]
+    removed, derived = [], []
+    for (_, training), base, before in zip(requests, bases, source_training):
+        gone = np.zeros(take.n_frames, dtype=bool)
+        gone[frames[before[rows] & ~training[rows]]] = True
+        removed.append(gone)
         # Only rows hidden in ``rows`` may differ; anything else is computed directly.
-        if base.count - len(removed) == int(training.sum()) and not (training[rows] & ~source_training[rows]).any():
-            return base.minus(_local_rows(source, removed, markers))
+        derived.append(base.count - int(gone.sum()) == int(training.sum()) and not (training[rows] & ~before[rows]).any())
+    out = [None] * len(requests)
+    same_donor_shift = all(np.array_equal(b.shift[3:], bases[0].shift[3:]) for b in bases)
+    use = [i for i, ok in enumerate(derived) if ok and same_donor_shift]
+    if use:
+        shift = np.concatenate([bases[i].shift[:3] for i in use] + [bases[use[0]].shift[3:]])
+        gone = _shared_moments(source, heads[use], donors, [removed[i] for i in use], shift)
+        for i, part in zip(use, gone):
+            out[i] = bases[i].combined(part, -1)
+    for i in range(len(requests)):
+        if out[i] is None:
+            out[i] = _minus_or_direct(take, source, requests[i], bases[i], removed[i], derived[i])
+    return out
+
+
+def _minus_or_direct(take: Take, source: Take, request, base: Moments, removed: np.ndarray,
+                         derived: bool) -> Moments:
+    """One request's moments: ``base`` minus the ``removed`` rows of ``source``, or computed directly."""
+    markers, training = request
+    if derived:
+        return base.minus(_local_rows(source, np.flatnonzero(removed), markers))
     return Moments.of(_local_rows(take, np.flatnonzero(training), markers))
+
+
+def _shared_moments(take: Take, heads: np.ndarray, donors: np.ndarray, frame_sets: list[np.ndarray],
+                    shift: np.ndarray | None = None) -> list[Moments]:
+    """Per head, the moments of the local rows of [head, *donors] over its frames (a bool mask), all
+    from one product over [*heads, *donors] on the frames common to every head, plus each head's own
+    remaining frames. ``shift``: that of the [*heads, *donors] rows (default their first common row)."""
+    common = np.logical_and.reduce(frame_sets)
+    if shift is None and not common.any():
+        return [Moments.of(_local_rows(take, np.flatnonzero(frames), np.concatenate([[h], donors])))
+                for h, frames in zip(heads, frame_sets)]
+    union = np.concatenate([heads, donors])
+    together = Moments.of(_local_rows(take, np.flatnonzero(common), union, len(heads)), shift)
+    donor_columns = np.arange(3 * len(heads), 3 * len(union))
+    out = []
+    for i, (head, frames) in enumerate(zip(heads, frame_sets)):
+        part = together.block(np.concatenate([np.arange(3 * i, 3 * i + 3), donor_columns]))
+        extra = np.flatnonzero(frames & ~common)
+        if len(extra):
+            part = part.combined(Moments.of(_local_rows(take, extra, np.concatenate([[head], donors])), part.shift))
+        out.append(part)
+    return out
 
 
 def _donors(take: Take, visible: np.ndarray, marker: int, frames: np.ndarray, distal_threshold: float,
@@ -330,63 +427,97 @@ class PcaOptions:
             raise ValueError(f"pca transform must be one of {', '.join(TRANSFORMS)}, got {self.transform!r}")
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """What one marker's reconstruction uses: its missing frames in the event, donors (``markers``
+    is the marker, then its donors), training frames and weights."""
+
+    column: int
+    frames: np.ndarray
+    markers: np.ndarray
+    training: np.ndarray
+    weights: np.ndarray
+
+
+def _plan(take: Take, visible: np.ndarray, event: GapEvent, column: int, options: PcaOptions) -> _Plan | str:
+    """The marker's ``_Plan``, or why it cannot be filled."""
+    marker = event.markers[column]
+    window = np.arange(event.start, event.stop)
+    frames = window[~visible[window, marker]]  # this marker's missing frames in the event
+    distances = mean_distances(take, marker)
+    donors = _donors(take, visible, marker, frames, options.distal_threshold, distances)
+    if len(donors) == 0:
+        return "pca: no other marker is visible throughout the gap"
+    markers = np.concatenate([[marker], donors])
+    training = _training(visible, markers)
+    if training.sum() < MIN_TRAINING_FRAMES:
+        return f"pca: only {int(training.sum())} frames show this marker with its {len(donors)} donor markers"
+    weights = np.exp(-distances[donors] ** 2 / (2.0 * options.sigma ** 2))
+    return _Plan(column, frames, markers, training, np.concatenate([[options.mm_weight], weights]))
+
+
 @register_method("pca", PcaOptions)
 def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFill:
     """Fill each marker of the event from the other markers by the take's own PCA (see module docstring)."""
-    sigma, mm_weight, distal_threshold = options.sigma, options.mm_weight, options.distal_threshold
-    min_cum_sv, join, transform = options.min_cum_sv, options.join, options.transform
-    positions = take.positions
     visible = ~take.missing
     out = empty_answer(event)
     reasons: dict[int, str] = {}
     border_error: dict[str, float] = {}
     confidence = np.zeros(out.shape[:2])
     fallback_confidence = event_confidence(event, take.rate)
-    window = np.arange(event.start, event.stop)
+    cache_distance_statistics(take, event.markers)
+    plans = []
     for column, marker in enumerate(event.markers):
-        frames = window[~visible[window, marker]]  # this marker's missing frames in the event
-        distances = mean_distances(take, marker)
-        donors = _donors(take, visible, marker, frames, distal_threshold, distances)
-        if len(donors) == 0:
-            reasons[marker] = "pca: no other marker is visible throughout the gap"
-            continue
-        markers = np.concatenate([[marker], donors])
-        training = _training(visible, markers)
-        if training.sum() < MIN_TRAINING_FRAMES:
-            reasons[marker] = (f"pca: only {int(training.sum())} frames show this marker with its "
-                               f"{len(donors)} donor markers")
-            continue
-        # Observed samples bordering each gap, reconstructed too for the join.
-        borders = np.unique(np.concatenate([frames - 1, frames + 1]))
-        borders = borders[(borders >= 0) & (borders < take.n_frames)]
-        borders = borders[visible[borders, marker] & visible[borders][:, donors].all(axis=1)]
-        query_frames = np.concatenate([frames, borders])
-        weights = np.exp(-distances[donors] ** 2 / (2.0 * sigma ** 2))
-        weights = np.concatenate([[mm_weight], weights])
-        # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
-        query = positions[np.ix_(query_frames, markers)]
-        moving = query[:, 1:].mean(axis=1, keepdims=True)
-        local = query - moving
-        if transform == "lstsq":
-            moments = training_moments(take, markers, training)
-            rebuilt = reconstruct_from_moments(moments, local, weights, 0, min_cum_sv)
+        plan = _plan(take, visible, event, column, options)
+        if isinstance(plan, str):
+            reasons[marker] = plan
         else:
-            train = _local_rows(take, np.flatnonzero(training), markers).reshape(-1, len(markers), 3)
-            rebuilt = reconstruct(train, local, weights, 0, min_cum_sv, transform)
-        rebuilt += moving[:, 0]
-        values = rebuilt[:len(frames)]
-        if len(borders):
-            error = positions[borders, marker] - rebuilt[len(frames):]
+            plans.append(plan)
+    moments = [None] * len(plans)
+    if options.transform == "lstsq":  # the event's markers mostly share donors: one product for them
+        moments = training_moments_of(take, [(plan.markers, plan.training) for plan in plans])
+    for plan, moment in zip(plans, moments):
+        frames, column = plan.frames, plan.column
+        values, error = _reconstruct_marker(take, visible, plan, moment, options)
+        if error is not None:
             # How well the PCA explains this marker next to the gap: a diagnostic in the report.
-            border_error[take.labels[marker]] = round(float(np.linalg.norm(error, axis=1).mean()), 3)
+            border_error[take.labels[event.markers[column]]] = round(float(np.linalg.norm(error, axis=1).mean()), 3)
             expected = ERROR_PER_BORDER_ERROR * np.linalg.norm(error, axis=1).mean()
             confidence[frames - event.start, column] = np.exp(-expected / CONFIDENCE_SCALE_MM)
         else:
             confidence[:, column] = fallback_confidence[:, column]
-        if join and len(borders):
-            # Linear in time between the nearest border on each side (constant beyond the last one).
-            correction = np.stack([np.interp(frames, borders, error[:, axis]) for axis in range(3)], axis=1)
-            values = values + correction
         out[frames - event.start, column] = values
     return EventFill(out, confidence=confidence, reasons=reasons, method="pca",
                      info={"pca_border_error_mm": border_error})
+
+
+def _reconstruct_marker(take: Take, visible: np.ndarray, plan: _Plan, moments: Moments | None,
+                        options: PcaOptions) -> tuple[np.ndarray, np.ndarray | None]:
+    """One marker's values at its missing frames (joined to the data when ``options.join``), and the
+    reconstruction error at the observed samples bordering them (None without any)."""
+    positions, frames, markers = take.positions, plan.frames, plan.markers
+    marker, donors = markers[0], markers[1:]
+    # Observed samples bordering each gap, reconstructed too for the join.
+    borders = np.unique(np.concatenate([frames - 1, frames + 1]))
+    borders = borders[(borders >= 0) & (borders < take.n_frames)]
+    borders = borders[visible[borders, marker] & visible[borders][:, donors].all(axis=1)]
+    query_frames = np.concatenate([frames, borders])
+    # Mean donor trajectory: a coordinate system moving with the subject (only where needed).
+    query = positions[np.ix_(query_frames, markers)]
+    moving = query[:, 1:].mean(axis=1, keepdims=True)
+    local = query - moving
+    if moments is not None:
+        rebuilt = reconstruct_from_moments(moments, local, plan.weights, 0, options.min_cum_sv)
+    else:
+        train = _local_rows(take, np.flatnonzero(plan.training), markers).reshape(-1, len(markers), 3)
+        rebuilt = reconstruct(train, local, plan.weights, 0, options.min_cum_sv, options.transform)
+    rebuilt += moving[:, 0]
+    values = rebuilt[:len(frames)]
+    if not len(borders):
+        return values, None
+    error = positions[borders, marker] - rebuilt[len(frames):]
+    if options.join:
+        # Linear in time between the nearest border on each side (constant beyond the last one).
+        correction = np.stack([np.interp(frames, borders, error[:, axis]) for axis in range(3)], axis=1)
+        values = values + correction
+    return values, error
