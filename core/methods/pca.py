@@ -46,7 +46,6 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from ..arrays import cache_distance_statistics, take_distance_statistics
 from ..confidence import event_confidence
@@ -87,23 +86,9 @@ def principal_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _eigen_components(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``principal_components`` from the covariance matrix."""
-    # LAPACK's divide and conquer (syevd) like np.linalg.eigh, called directly: faster on these sizes.
-    eigenvalues, vectors = scipy.linalg.eigh(covariance, driver="evd", check_finite=False)
+    eigenvalues, vectors = np.linalg.eigh(covariance)
     order = np.argsort(eigenvalues)[::-1]
     return np.sqrt(np.clip(eigenvalues[order], 0.0, None)), vectors[:, order]
-
-
-def _zeroed_components(covariance: np.ndarray, columns: slice) -> tuple[np.ndarray, np.ndarray]:
-    """``_eigen_components`` of ``covariance`` with the rows and columns ``columns`` zeroed: those of
-    the other rows and columns' block, embedded, and a zero eigenvalue per zeroed column (last; its
-    vector is never used, ``_n_components`` counts leading ones only)."""
-    size = len(covariance)
-    kept = np.setdiff1d(np.arange(size), np.arange(size)[columns])
-    sv, block = _eigen_components(covariance[np.ix_(kept, kept)])
-    vectors = np.zeros((size, size))
-    vectors[kept, :len(kept)] = block
-    vectors[np.arange(size)[columns], np.arange(len(kept), size)] = 1.0
-    return np.concatenate([sv, np.zeros(size - len(kept))]), vectors
 
 
 def _svd_components(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -226,9 +211,11 @@ def reconstruct_from_moments(moments: Moments, query: np.ndarray, weights: np.nd
     # The zeroed matrix (target columns 0) normalised the same way has the covariance with the
     # target's rows and columns zeroed: one covariance for both bases.
     sv_full, v_full = _eigen_components(covariance)
-    sv_zero, v_zero = _zeroed_components(covariance, columns)
     cross = covariance  # n_zero.T @ n_full / (n - 1): the target's rows zeroed
     cross[columns, :] = 0.0
+    zeroed_cov = cross.copy()
+    zeroed_cov[:, columns] = 0.0
+    sv_zero, v_zero = _eigen_components(zeroed_cov)
     count = max(_n_components(sv_full, min_cum_sv), _n_components(sv_zero, min_cum_sv))
     v, v0 = v_full[:, :count], v_zero[:, :count]
     # The map from scores in the zeroed basis to scores in the full basis that fits the training
@@ -301,7 +288,10 @@ def training_moments_of(take: Take, requests: list[tuple[np.ndarray, np.ndarray]
             if key in held[1]:
                 held[1].move_to_end(key)
                 found[key] = held[1][key]
-    missing = list({key: i for i, key in reversed(list(enumerate(keys))) if key not in found}.values())
+    missing: list[int] = []  # the first request of each key not cached
+    for i, key in enumerate(keys):
+        if key not in found and all(keys[j] != key for j in missing):
+            missing.append(i)
     for group in _donor_groups([requests[i][0] for i in missing]):
         chosen = [requests[missing[i]] for i in group]
         for (markers, _), value in zip(chosen, _moments(take, chosen)):

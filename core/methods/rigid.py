@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..arrays import kabsch, take_distance_statistics
+from ..arrays import cache_distance_statistics, kabsch, take_distance_statistics
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..markerset import SEGMENTS
@@ -97,18 +97,32 @@ def _references(visible_rows: np.ndarray, frames: np.ndarray, count: int) -> np.
     return frames[visible_rows[frames]][:count]
 
 
-def _carry(take: Take, marker: int, donors: list[int], references: np.ndarray, frames: slice):
-    """Missing marker predicted at ``frames`` from each reference frame via the donors' rigid motion,
-    averaged over the references, and the mean fit rms."""
-    target = take.positions[frames, donors]  # (L, donors, 3)
-    values, residuals = [], []
-    for reference in references:
-        source = take.positions[reference, donors]
-        rotation, translation = kabsch(np.broadcast_to(source, target.shape), target)
-        moved = source @ np.swapaxes(rotation, -1, -2) + translation[:, None, :]
-        residuals.append(np.sqrt(((moved - target) ** 2).sum(axis=2).mean(axis=1)))
-        values.append(rotation @ take.positions[reference, marker] + translation)
-    return np.mean(values, axis=0), np.mean(residuals, axis=0)
+def _carry(take: Take, jobs: list[tuple[int, list[int], np.ndarray, slice]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per job (marker, donors, reference frames, gap frames): the marker predicted at the gap frames
+    from each reference frame via the donors' rigid motion, averaged over the references, and the
+    mean fit rms. One batched rigid fit for every job and reference (the fits are independent)."""
+    sources, targets = [], []
+    for marker, donors, references, frames in jobs:
+        target = take.positions[frames, donors]  # (L, donors, 3)
+        for reference in references:
+            sources.append(np.broadcast_to(take.positions[reference, donors], target.shape))
+            targets.append(target)
+    if not sources:
+        return []
+    rotations, translations = kabsch(np.concatenate(sources), np.concatenate(targets))
+    stops = np.cumsum([len(target) for target in targets])
+    out, k = [], 0
+    for marker, donors, references, frames in jobs:
+        values, residuals = [], []
+        for reference in references:
+            a, b, source, target = stops[k] - len(targets[k]), stops[k], sources[k], targets[k]
+            rotation, translation = rotations[a:b], translations[a:b]
+            moved = source @ np.swapaxes(rotation, -1, -2) + translation[:, None, :]
+            residuals.append(np.sqrt(((moved - target) ** 2).sum(axis=2).mean(axis=1)))
+            values.append(rotation @ take.positions[reference, marker] + translation)
+            k += 1
+        out.append((np.mean(values, axis=0), np.mean(residuals, axis=0)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -124,10 +138,31 @@ class RigidOptions:
     donor_labels: tuple[str, ...] | None = None
 
 
+def _plan_gap(take: Take, gap: Gap, visible: np.ndarray, options: RigidOptions,
+              candidates: list[int] | None) -> tuple[list[int], list[np.ndarray]] | str:
+    """The gap's donors and reference frames per side (before, after; one side at an edge), or why
+    it cannot be filled."""
+    max_std = options.max_std
+    wanted = max(3, int(options.donors)) if candidates is None else len(candidates)
+    chosen = choose_donors(take, gap, wanted, max_std, visible, candidates)
+    if len(chosen) < 3 and candidates is not None:
+        return (f"rigid: only {len(chosen)} of the chosen donor markers are visible throughout "
+                "the gap and not in a line (need 3)")
+    if len(chosen) < 3:
+        return (f"rigid: only {len(chosen)} usable donor marker(s) visible throughout the "
+                f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
+    complete = visible[:, chosen].all(axis=1) & visible[:, gap.marker]
+    count = max(1, int(options.references))
+    before = _references(complete, np.arange(gap.start - 1, -1, -1), count)
+    after = _references(complete, np.arange(gap.stop, take.n_frames), count)
+    if len(before) == 0 and len(after) == 0:
+        return "rigid: no frame shows this marker together with its donors"
+    return chosen, [refs for refs in (before, after) if len(refs)]
+
+
 @register_method("rigid", RigidOptions)
 def fill_rigid(take: Take, event: GapEvent, prior, options: RigidOptions) -> EventFill:
     """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
-    donors, max_std, references = options.donors, options.max_std, options.references
     candidates = None
     if options.donor_labels is not None:
         unknown = [label for label in options.donor_labels if label not in take.labels]
@@ -138,26 +173,21 @@ def fill_rigid(take: Take, event: GapEvent, prior, options: RigidOptions) -> Eve
     confidence = np.zeros(out.shape[:2])
     reasons: dict[int, str] = {}
     visible = ~take.missing
+    if candidates is None:
+        cache_distance_statistics(take, event.markers)
+    planned = []  # (column, gap, nearest reference frame per side)
+    jobs = []  # (marker, donors, references, gap frames) per side
     for column, gap in event_gaps(event):
-        wanted = max(3, int(donors)) if candidates is None else len(candidates)
-        chosen = choose_donors(take, gap, wanted, max_std, visible, candidates)
-        if len(chosen) < 3 and candidates is not None:
-            reasons[gap.marker] = (f"rigid: only {len(chosen)} of the chosen donor markers are visible throughout "
-                                   "the gap and not in a line (need 3)")
+        plan = _plan_gap(take, gap, visible, options, candidates)
+        if isinstance(plan, str):
+            reasons[gap.marker] = plan
             continue
-        if len(chosen) < 3:
-            reasons[gap.marker] = (f"rigid: only {len(chosen)} usable donor marker(s) visible throughout the "
-                                   f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
-            continue
-        complete = visible[:, chosen].all(axis=1) & visible[:, gap.marker]
-        count = max(1, int(references))
-        before = _references(complete, np.arange(gap.start - 1, -1, -1), count)
-        after = _references(complete, np.arange(gap.stop, take.n_frames), count)
-        if len(before) == 0 and len(after) == 0:
-            reasons[gap.marker] = "rigid: no frame shows this marker together with its donors"
-            continue
-        frames = slice(gap.start, gap.stop)
-        sides = [(refs[0], *_carry(take, gap.marker, chosen, refs, frames)) for refs in (before, after) if len(refs)]
+        chosen, sides = plan
+        planned.append((column, gap, [refs[0] for refs in sides]))
+        jobs.extend((gap.marker, chosen, refs, slice(gap.start, gap.stop)) for refs in sides)
+    carried = iter(_carry(take, jobs))
+    for column, gap, nearest in planned:
+        sides = [(frame, *next(carried)) for frame in nearest]
         if len(sides) == 1:
             value, rms = sides[0][1], sides[0][2]
         else:
