@@ -119,26 +119,16 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
     share_a = np.ascontiguousarray(np.where(both, 0.5, move[0].astype(float)).T)  # (pairs, frames)
     share_b = np.ascontiguousarray(np.where(both, 0.5, move[1].astype(float)).T)
     out = np.ascontiguousarray(window.transpose(1, 0, 2))  # (markers, frames, 3), a copy
+    # Which samples are missing never changes (a missing partner gets no pull, a missing sample no
+    # step): per pair, whether any frame lacks one of its markers.
+    gaps = ~np.isfinite(out).all(axis=2)
     alive, z = np.arange(len(window)), out
+    plan = _sweep_plan(pairs[order], share_a[order], share_b[order], gaps)
     history: list[float] = []
     for _ in range(steps):
         worst, moved = 0.0, np.zeros(len(alive), dtype=bool)
-        for i in order:
-            a, b = pairs[i]
-            diff = z[a] - z[b]
-            length = np.sqrt(np.einsum("fc,fc->f", diff, diff))
-            delta = np.clip(length, low[i], high[i]) - length
-            seen = np.isfinite(delta)  # a partner missing on a frame: no pull there
-            delta[~seen] = 0.0
-            if not delta.any():
-                continue
-            step = diff * (delta / np.maximum(length, 1e-9))[:, None]
-            step[~seen] = 0.0
-            z[a] += share_a[i, :, None] * step
-            z[b] -= share_b[i, :, None] * step
-            pulled = (delta != 0.0) & (share_a[i] + share_b[i] > 0)
-            moved |= pulled
-            worst = max(worst, float(np.abs(delta * pulled).max()))
+        for k, i in enumerate(order):
+            worst = max(worst, _pair_step(z, pairs[i], low[i], high[i], share_a[i], share_b[i], plan[k], moved))
         history.append(worst)
         # Done, or as far as it gets (10 sweeps gained less than 10 %: the ranges conflict there).
         if worst < PROJECTION_TOLERANCE_MM or (len(history) > 10 and worst > 0.9 * history[-11]):
@@ -146,9 +136,57 @@ def _project_frames(window: np.ndarray, editable: np.ndarray, segments: Segments
         if not moved.all():
             out[:, alive] = z
             alive, z = alive[moved], np.ascontiguousarray(z[:, moved])
-            share_a, share_b = share_a[:, moved], share_b[:, moved]
+            share_a, share_b, gaps = share_a[:, moved], share_b[:, moved], gaps[:, moved]
+            plan = _sweep_plan(pairs[order], share_a[order], share_b[order], gaps)
     out[:, alive] = z
     return out.transpose(1, 0, 2)
+
+
+def _sweep_plan(pairs: np.ndarray, share_a: np.ndarray, share_b: np.ndarray, gaps: np.ndarray) -> list[tuple]:
+    """Per pair of a sweep, what its update may skip on the current frames: (a sample of the pair
+    missing somewhere, how each marker takes the step (0: never, 1: whole on every frame, 2: per
+    frame), the frames where either marker may move, None when it is all of them)."""
+    missing = (gaps[pairs[:, 0]] | gaps[pairs[:, 1]]).any(axis=1)
+    kind_a, kind_b = (np.where(~s.any(axis=1), 0, np.where((s == 1.0).all(axis=1), 1, 2)) for s in (share_a, share_b))
+    movable = (share_a + share_b) > 0
+    every = movable.all(axis=1)
+    return [(bool(missing[k]), (int(kind_a[k]), int(kind_b[k])), None if every[k] else movable[k])
+            for k in range(len(pairs))]
+
+
+def _pair_step(z: np.ndarray, pair: np.ndarray, low: float, high: float, share_a: np.ndarray,
+               share_b: np.ndarray, plan: tuple, moved: np.ndarray) -> float:
+    """One pair's update of a sweep, in place on ``z`` (markers, frames, 3) and ``moved``; the
+    largest correction (mm) on frames where a marker may move."""
+    missing, (kind_a, kind_b), movable = plan
+    a, b = pair
+    diff = z[a] - z[b]
+    length = np.sqrt(np.einsum("fc,fc->f", diff, diff))
+    delta = np.clip(length, low, high) - length
+    if missing:
+        seen = np.isfinite(delta)  # a partner missing on a frame: no pull there
+        delta[~seen] = 0.0
+    if not delta.any():
+        return 0.0
+    step = diff * (delta / np.maximum(length, 1e-9))[:, None]
+    if missing:
+        step[~seen] = 0.0
+    # 1.0 * step is step and 0.0 * step adds nothing: the same sums as scaling every step by its share.
+    if kind_a == 1:
+        z[a] += step
+    elif kind_a == 2:
+        z[a] += share_a[:, None] * step
+    if kind_b == 1:
+        z[b] -= step
+    elif kind_b == 2:
+        z[b] -= share_b[:, None] * step
+    pulled = delta != 0.0
+    if movable is not None:
+        pulled &= movable
+        moved |= pulled
+        return float(np.abs(delta * pulled).max())
+    moved |= pulled
+    return float(np.abs(delta).max())
 
 
 def _per_marker(values: np.ndarray, columns: np.ndarray, n_markers: int) -> np.ndarray:

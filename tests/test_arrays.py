@@ -59,3 +59,27 @@ def test_polar_kabsch_matches_the_svd_solution():
     ok = np.arange(200) != 3
     assert np.allclose(r[ok], want[ok], atol=1e-9) and np.isfinite(r).all() and np.isfinite(t).all()
     assert np.allclose(np.linalg.det(r), 1.0)
+
+
+def test_distance_statistics_of_several_markers_are_those_of_each_alone():
+    from core.arrays import cache_distance_statistics, distance_statistics_of, statistics_from, take_distance_statistics
+    from core.take import Take
+
+    rng = np.random.default_rng(4)
+    positions = rng.normal(0, 300, (2500, 9, 3))  # > STATISTIC_FRAMES: every 3rd frame
+    positions[rng.random(positions.shape[:2]) < 0.1] = np.nan
+    positions[:, 5] = np.nan  # never seen
+    mean, std, count = distance_statistics_of(positions, [4, 0, 5])
+    for row, marker in enumerate([4, 0, 5]):
+        alone = distance_statistics(positions, marker)
+        for got, want in zip((mean[row], std[row], count[row]), alone):
+            np.testing.assert_array_equal(got, want)  # the same sums in the same order
+    take = Take([f"M{i}" for i in range(9)], positions, 100.0)
+    trial = take.with_positions(positions.copy())
+    statistics_from(trial, take)
+    cache_distance_statistics(trial, [2, 7, 2])  # cached on the source, which the trial answers with
+    assert sorted(take.__dict__["_distance_statistics"]) == [2, 7]
+    for marker in (2, 7):
+        for got, want in zip(take_distance_statistics(trial, marker), distance_statistics(positions, marker)):
+            np.testing.assert_array_equal(got, want)
+            assert not got.flags.writeable

@@ -257,3 +257,41 @@ def test_long_takes_train_on_every_sth_frame():
     got = METHODS["pca"](take.with_positions(positions), event).positions[:, 0]
     assert np.isfinite(got).all()
     assert np.abs(got - take.positions[6000:6300, 3]).max() < 1e-6 * np.ptp(take.positions[:, 3], axis=0).max()
+
+
+def _noisy_event_take(seed=13):
+    """A noisy low-rank take whose markers 3, 4 and 5 miss a common window, each with gaps of its
+    own elsewhere (so their training frames differ), and marker 8 a donor with a gap of its own."""
+    take = _low_rank_take(frames=900, seed=seed)
+    positions = take.positions + np.random.default_rng(seed).normal(0.0, 2.0, take.positions.shape)
+    positions[300:360, [3, 4, 5]] = np.nan
+    positions[50:70, 3] = positions[600:640, 4] = positions[700:705, 5] = np.nan
+    positions[800:820, 8] = np.nan
+    return take.with_positions(positions)
+
+
+def test_shared_moments_are_each_markers_own():
+    """One product over the event's markers and their donors gives every marker's training moments."""
+    from core.methods.pca import Moments, _local_rows, _shared_moments, _training
+
+    take = _noisy_event_take()
+    visible = ~take.missing
+    heads, donors = np.array([3, 4, 5]), np.array([0, 1, 2, 6, 7, 8, 9, 10, 11])
+    frames = [_training(visible, np.concatenate([[h], donors])) for h in heads]
+    assert len({int(f.sum()) for f in frames}) == 3  # different training frames per marker
+    for head, got, mask in zip(heads, _shared_moments(take, heads, donors, frames), frames):
+        plain = Moments.of(_local_rows(take, np.flatnonzero(mask), np.concatenate([[head], donors])))
+        assert got.count == plain.count
+        for a, b in zip(got.mean_std_covariance(), plain.mean_std_covariance()):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
+
+
+def test_an_events_fill_is_that_of_each_marker_alone():
+    """Markers filled together (shared training products) get what each gets filled on its own."""
+    take = _noisy_event_take()
+    gaps = [Gap(m, 300, 360, take_frames=take.n_frames) for m in (3, 4, 5)]
+    together = METHODS["pca"](take, GapEvent(tuple(gaps))).positions
+    for column, gap in enumerate(gaps):
+        alone = METHODS["pca"](take.with_positions(take.positions.copy()), GapEvent((gap,))).positions[:, 0]
+        assert np.isfinite(alone).all()
+        assert np.abs(together[:, column] - alone).max() < 1e-9

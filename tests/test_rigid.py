@@ -82,3 +82,24 @@ def test_unlabelled_points_are_never_donors():
     take.unlabelled = np.array([False, False, True, False, False])
     result = fill(take.with_positions(positions), method="rigid")
     assert not result.filled.any()  # 3 and 4 only: not enough once the unlabelled 2 is refused
+
+
+def test_one_batched_fit_per_event_gives_each_gaps_own_fill():
+    """The event's gaps (different lengths, an edge one, several references) are fitted in one batch:
+    the same values as filling each gap alone."""
+    from core.fill import METHODS
+    from core.gaps import GapEvent
+
+    take = _rigid_take(frames=200, extra_wobbly=2)
+    positions = take.positions + np.random.default_rng(2).normal(0.0, 1.0, take.positions.shape)
+    gaps = (Gap(1, 0, 30, take_frames=200), Gap(2, 40, 80, take_frames=200), Gap(3, 50, 75, take_frames=200))
+    positions[0:30, 1] = positions[40:80, 2] = positions[50:75, 3] = np.nan
+    noisy = take.with_positions(positions)
+    together = METHODS["rigid"](noisy, GapEvent(gaps), references=3)
+    event_start = 0
+    for column, gap in enumerate(gaps):
+        alone = METHODS["rigid"](noisy, GapEvent((gap,)), references=3)
+        rows = slice(gap.start - event_start, gap.stop - event_start)
+        assert np.isfinite(alone.positions).all()
+        np.testing.assert_allclose(together.positions[rows, column], alone.positions[:, 0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(together.confidence[rows, column], alone.confidence[:, 0], rtol=0, atol=1e-12)

@@ -272,3 +272,67 @@ def test_range_excess_on_chosen_frames_matches_the_whole_window():
     chosen[90:120] = True
     part = range_excess(bent, segments, [0, 1], frames=chosen)
     assert np.array_equal(part[chosen], whole[chosen]) and not part[~chosen].any()
+
+
+def _plain_sweeps(window, editable, segments, rows, steps):
+    """The projection's sweeps as first written (d618ba0): every pair's update scales its step by
+    each marker's share and masks missing partners on every frame."""
+    from core.plausible import PROJECTION_TOLERANCE_MM
+
+    pairs, low, high = segments.pairs[rows], segments.low[rows], segments.high[rows]
+    move = editable[:, pairs[:, 0]], editable[:, pairs[:, 1]]
+    order = np.flatnonzero((move[0] | move[1]).any(axis=0))
+    both = move[0] & move[1]
+    share_a = np.ascontiguousarray(np.where(both, 0.5, move[0].astype(float)).T)
+    share_b = np.ascontiguousarray(np.where(both, 0.5, move[1].astype(float)).T)
+    out = np.ascontiguousarray(window.transpose(1, 0, 2))
+    alive, z, history = np.arange(len(window)), out, []
+    for _ in range(steps):
+        worst, moved = 0.0, np.zeros(len(alive), dtype=bool)
+        for i in order:
+            a, b = pairs[i]
+            diff = z[a] - z[b]
+            length = np.sqrt(np.einsum("fc,fc->f", diff, diff))
+            delta = np.clip(length, low[i], high[i]) - length
+            seen = np.isfinite(delta)
+            delta[~seen] = 0.0
+            if not delta.any():
+                continue
+            step = diff * (delta / np.maximum(length, 1e-9))[:, None]
+            step[~seen] = 0.0
+            z[a] += share_a[i, :, None] * step
+            z[b] -= share_b[i, :, None] * step
+            pulled = (delta != 0.0) & (share_a[i] + share_b[i] > 0)
+            moved |= pulled
+            worst = max(worst, float(np.abs(delta * pulled).max()))
+        history.append(worst)
+        if worst < PROJECTION_TOLERANCE_MM or (len(history) > 10 and worst > 0.9 * history[-11]):
+            break
+        if not moved.all():
+            out[:, alive] = z
+            alive, z = alive[moved], np.ascontiguousarray(z[:, moved])
+            share_a, share_b = share_a[:, moved], share_b[:, moved]
+    out[:, alive] = z
+    return out.transpose(1, 0, 2)
+
+
+@pytest.mark.parametrize("steps", [1, 300])
+def test_projection_sweeps_skip_only_work_that_changes_nothing(steps):
+    """Bit for bit the plain sweeps, with missing partners, markers editable on some frames (shares
+    0.5 and 1) and frames dropping out as they converge."""
+    from core.plausible import _project_frames
+
+    take = two_bodies(frames=200, seed=3)
+    segments = take.segments
+    rng = np.random.default_rng(5)
+    window = take.positions.copy()
+    window[:, [0, 1, 4]] += rng.normal(0.0, 15.0, (200, 3, 3))  # out of range by various amounts
+    window[30:60, 2] = np.nan  # a partner missing
+    editable = np.zeros(window.shape[:2], dtype=bool)
+    editable[:, 0] = True
+    editable[50:150, 1] = True  # both editable there: shares of 0.5
+    editable[::3, 4] = True
+    rows = segments.involving([0, 1, 4])
+    got = _project_frames(window, editable, segments, rows, steps)
+    np.testing.assert_array_equal(got, _plain_sweeps(window, editable, segments, rows, steps))
+    assert not np.array_equal(got, window, equal_nan=True)
