@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 STATISTIC_FRAMES = 1000
+NORMAL_SINE = 1e-6  # three points whose angle's sine is below this are a line to ``kabsch``
 
 
 def column_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,10 +135,11 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ``R @ source_i + t ~ target_i``; source and target (n, points, 3), or (points, 3) for one fit.
 
     The rotation is the orthogonal polar factor of the cross-covariance, found by scaled Newton
-    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs). Fits where that
-    does not give a rotation (a reflection, or a rank-deficient covariance: three points, planar or
-    coincident ones) take the SVD solution with the smallest direction's sign corrected: a
-    reflection is never returned.
+    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs); for three points
+    of the cross-covariance completed by the triangles' normals (``_normals_product``). Fits where
+    that does not give a rotation (a reflection, or a rank-deficient covariance: two points, collinear,
+    planar or coincident ones) take the SVD solution with the smallest direction's sign corrected:
+    a reflection is never returned.
     """
     source = np.asarray(source, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
@@ -151,10 +153,15 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     for point in range(1, a.shape[1]):
         h += a[:, point, :, None] * b[:, point, None, :]
     x = h / np.maximum(np.linalg.norm(h, axis=(1, 2)), 1e-12)[:, None, None]
-    if source.shape[1] <= 3:  # three points span a plane at most: straight to the SVD
+    flat = np.zeros(len(h), dtype=bool)
+    if source.shape[1] == 3:  # a plane at most: its normals make the covariance invertible
+        product, flat = _normals_product(a, b)
+        x += product
+        x /= np.maximum(np.linalg.norm(x, axis=(1, 2)), 1e-12)[:, None, None]
+    if source.shape[1] < 3:  # a line at most: straight to the SVD
         bad = np.ones(len(h), dtype=bool)
     else:
-        bad = _polar(x)
+        bad = _polar(x) | flat
     if bad.any():
         u, _, vt = np.linalg.svd(h[bad])
         d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
@@ -162,6 +169,28 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
         x[bad] = np.einsum("nij,njk->nik", u, vt)
     t = cd[:, 0] - np.einsum("nij,nj->ni", x, cs[:, 0])
     return x, t
+
+
+def _normals_product(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """n_a n_b^T for the unit normals of triangles ``a`` and ``b`` (n, 3, 3), oriented by point order,
+    and where the points of either are within ``NORMAL_SINE`` of a line (product 0: not unique, the
+    SVD decides).
+
+    The cross-covariance h of three points has rank 2 at most: h = U diag(s1, s2, 0) V^T with the
+    normals as U's and V's third columns (up to sign). h / |h| + n_a n_b^T has the same U and V and
+    third singular value +-1, so its polar factor is U diag(1, 1, +-1) V^T: the best rotation when
+    its determinant is positive (the sign the SVD solution forces), else a reflection, which
+    ``_polar`` rejects to the SVD.
+    """
+    units, flat = [], np.zeros(len(a), dtype=bool)
+    for points in (a, b):
+        first, second = points[:, 1] - points[:, 0], points[:, 2] - points[:, 0]
+        normal = np.cross(first, second)
+        size = np.linalg.norm(normal, axis=1)
+        line = ~(size > NORMAL_SINE * np.linalg.norm(first, axis=1) * np.linalg.norm(second, axis=1))
+        units.append(np.where(line[:, None], 0.0, normal / np.where(line, 1.0, size)[:, None]))
+        flat |= line
+    return units[0][:, :, None] * units[1][:, None, :], flat
 
 
 def _polar(x: np.ndarray) -> np.ndarray:

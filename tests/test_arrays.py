@@ -83,3 +83,23 @@ def test_distance_statistics_of_several_markers_are_those_of_each_alone():
         for got, want in zip(take_distance_statistics(trial, marker), distance_statistics(positions, marker)):
             np.testing.assert_array_equal(got, want)
             assert not got.flags.writeable
+
+
+def test_three_point_kabsch_matches_the_svd_solution():
+    """Three points: the polar factor of the covariance completed by the triangles' normals, the
+    SVD's rotation (mirrored triangles and lines go to the SVD)."""
+    rng = np.random.default_rng(6)
+    src = rng.normal(0, 100, (300, 3, 3))
+    rotations = Rotation.random(300, random_state=2).as_matrix()
+    dst = np.einsum("nij,npj->npi", rotations, src) + rng.normal(0, 3, (300, 3, 3)) + 40.0
+    dst[:10] *= [1, 1, -1]  # mirrored: the best proper rotation is no polar factor
+    src[10:15, 2] = 2 * src[10:15, 1] - src[10:15, 0]  # collinear source: the fit is not unique
+    dst[15:18] = dst[15:18, :1]  # coincident target points
+    r, t = kabsch(src, dst)
+    cs, cd = src.mean(1, keepdims=True), dst.mean(1, keepdims=True)
+    u, _, vt = np.linalg.svd(np.einsum("nmi,nmj->nij", dst - cd, src - cs))
+    u[:, :, 2] *= np.where(np.sign(np.linalg.det(u @ vt)) == 0, 1.0, np.sign(np.linalg.det(u @ vt)))[:, None]
+    want = u @ vt
+    np.testing.assert_allclose(r, want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t, cd[:, 0] - np.einsum("nij,nj->ni", want, cs[:, 0]), rtol=0, atol=1e-9)
+    assert np.allclose(np.linalg.det(r), 1.0)
