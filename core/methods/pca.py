@@ -140,11 +140,9 @@ def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, targe
 def _zeroed_query(query: np.ndarray, mean: np.ndarray, std: np.ndarray, w: np.ndarray, columns: slice) -> np.ndarray:
     """The query frames normalised like the training matrix with the target's columns 0 (the zeroed
     matrix, whose mean there is 0)."""
-    mean_zeroed = mean.copy()
-    mean_zeroed[columns] = 0.0
-    m_zero = query.reshape(len(query), -1).copy()
+    m_zero = (query.reshape(len(query), -1) - mean) / std * w
     m_zero[:, columns] = 0.0
-    return (m_zero - mean_zeroed) / std * w
+    return m_zero
 
 
 @dataclass(frozen=True)
@@ -226,9 +224,9 @@ def reconstruct_from_moments(moments: Moments, query: np.ndarray, weights: np.nd
     usable = sv0 > np.finfo(float).eps * max(moments.count, count) * max(sv_zero[0], 1e-300)
     to_full = np.zeros((count, count))
     to_full[usable] = (v0[:, usable].T @ cross @ v) / (sv0[usable, None] ** 2)
-    rebuilt = m_zero @ v0 @ to_full @ v.T
-    rebuilt = mean + rebuilt * std / w
-    return rebuilt[:, columns]
+    # Only the target's columns of the full-basis reconstruction are wanted.
+    rebuilt = m_zero @ v0 @ to_full @ v[columns].T
+    return mean[columns] + rebuilt * std[columns] / w[columns]
 
 
 # Training moments kept per take (the validation trials of ``auto`` and the event itself use the
