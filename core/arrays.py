@@ -135,9 +135,9 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ``R @ source_i + t ~ target_i``; source and target (n, points, 3), or (points, 3) for one fit.
 
     The rotation is the orthogonal polar factor of the cross-covariance, found by scaled Newton
-    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs); for three points
-    of the cross-covariance completed by the triangles' normals (``_normals_product``). Fits where
-    that does not give a rotation (a reflection, or a rank-deficient covariance: two points, collinear,
+    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs); for three points,
+    the polar factor of the cross-covariance completed by the triangles' normals
+    (``_normals_product``). Fits where that does not give a rotation (a reflection, or a rank-deficient covariance: two points, collinear,
     planar or coincident ones) take the SVD solution with the smallest direction's sign corrected:
     a reflection is never returned.
     """

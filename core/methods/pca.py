@@ -15,7 +15,8 @@ one gapped marker at a time, building on Federolf 2013, PLOS ONE 8(10) e78689):
    the missing marker itself gets the small weight ``mm_weight`` (0.02).
 4. PCA (SVD) of the training matrix and of the same matrix with the missing marker's columns zeroed
    (computed as eigen-decompositions of their covariance, from the training frames' sums, which
-   are kept per take and marker set: ``training_moments``);
+   are kept per take and marker set: ``training_moments``; the markers of one event that share
+   their donors take them from one product over all of them, ``training_moments_of``);
    keep the first components whose singular values sum to ``min_cum_sv`` (99 %) of the total, the
    larger of the two counts (the published rule).
 5. Reconstruct the gap frames, whose missing columns are zero, by the Federolf transformation
@@ -324,18 +325,20 @@ def _moments(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[
     frames = np.arange(take.n_frames)[rows]
     removed, derived = [], []
     for (_, training), base, before in zip(requests, bases, source_training):
-        gone = np.zeros(take.n_frames, dtype=bool)
-        gone[frames[before[rows] & ~training[rows]]] = True
-        removed.append(gone)
+        hidden = np.zeros(take.n_frames, dtype=bool)  # training frames of the source, not of the take
+        hidden[frames[before[rows] & ~training[rows]]] = True
+        removed.append(hidden)
         # Only rows hidden in ``rows`` may differ; anything else is computed directly.
-        derived.append(base.count - int(gone.sum()) == int(training.sum()) and not (training[rows] & ~before[rows]).any())
+        derived.append(base.count - int(hidden.sum()) == int(training.sum())
+                       and not (training[rows] & ~before[rows]).any())
     out = [None] * len(requests)
-    same_donor_shift = all(np.array_equal(b.shift[3:], bases[0].shift[3:]) for b in bases)
-    use = [i for i, ok in enumerate(derived) if ok and same_donor_shift]
+    # The removed rows share one product when the bases share the donors' shift (one product made them).
+    same_shift = all(np.array_equal(b.shift[3:], bases[0].shift[3:]) for b in bases)
+    use = [i for i, ok in enumerate(derived) if ok and same_shift]
     if use:
         shift = np.concatenate([bases[i].shift[:3] for i in use] + [bases[use[0]].shift[3:]])
-        gone = _shared_moments(source, heads[use], donors, [removed[i] for i in use], shift)
-        for i, part in zip(use, gone):
+        parts = _shared_moments(source, heads[use], donors, [removed[i] for i in use], shift)
+        for i, part in zip(use, parts):
             out[i] = bases[i].combined(part, -1)
     for i in range(len(requests)):
         if out[i] is None:
@@ -344,7 +347,7 @@ def _moments(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[
 
 
 def _minus_or_direct(take: Take, source: Take, request, base: Moments, removed: np.ndarray,
-                         derived: bool) -> Moments:
+                     derived: bool) -> Moments:
     """One request's moments: ``base`` minus the ``removed`` rows of ``source``, or computed directly."""
     markers, training = request
     if derived:

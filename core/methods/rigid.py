@@ -102,7 +102,7 @@ def _carry(take: Take, jobs: list[tuple[int, list[int], np.ndarray, slice]]) -> 
     from each reference frame via the donors' rigid motion, averaged over the references, and the
     mean fit rms. One batched rigid fit for every job and reference (the fits are independent)."""
     sources, targets = [], []
-    for marker, donors, references, frames in jobs:
+    for _, donors, references, frames in jobs:
         target = take.positions[frames, donors]  # (L, donors, 3)
         for reference in references:
             sources.append(np.broadcast_to(take.positions[reference, donors], target.shape))
@@ -112,7 +112,7 @@ def _carry(take: Take, jobs: list[tuple[int, list[int], np.ndarray, slice]]) -> 
     rotations, translations = kabsch(np.concatenate(sources), np.concatenate(targets))
     stops = np.cumsum([len(target) for target in targets])
     out, k = [], 0
-    for marker, donors, references, frames in jobs:
+    for marker, _, references, _ in jobs:
         values, residuals = [], []
         for reference in references:
             a, b, source, target = stops[k] - len(targets[k]), stops[k], sources[k], targets[k]
