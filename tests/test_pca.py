@@ -295,3 +295,22 @@ def test_an_events_fill_is_that_of_each_marker_alone():
         alone = METHODS["pca"](take.with_positions(take.positions.copy()), GapEvent((gap,))).positions[:, 0]
         assert np.isfinite(alone).all()
         assert np.abs(together[:, column] - alone).max() < 1e-9
+
+
+def test_a_trial_hiding_its_markers_on_different_frames_gets_its_own_fill():
+    """``moments_from`` with the event's markers hidden on different rows: the rows they share come
+    off one product, each marker's others off its own."""
+    from core.methods.pca import moments_from
+
+    source, _ = _trial_setup()
+    hidden = source.positions.copy()
+    hidden[500:560, 3] = np.nan
+    hidden[530:590, 4] = np.nan
+    n = source.n_frames
+    event = GapEvent((Gap(3, 500, 560, take_frames=n), Gap(4, 530, 590, take_frames=n)))
+    alone = METHODS["pca"](source.with_positions(hidden), event).positions
+    linked = source.with_positions(hidden)
+    moments_from(linked, source, slice(500, 590))
+    shared = METHODS["pca"](linked, event).positions
+    assert np.isfinite(alone).sum() == np.isfinite(shared).sum() == 2 * 60 * 3
+    assert np.nanmax(np.abs(shared - alone)) < 1e-6
