@@ -265,7 +265,7 @@ def _training(visible: np.ndarray, markers: np.ndarray) -> np.ndarray:
 
 
 def _key(markers: np.ndarray) -> tuple[int, ...]:
-    return tuple(int(m) for m in markers)
+    return tuple(np.asarray(markers).tolist())
 
 
 def training_moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
