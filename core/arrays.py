@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 STATISTIC_FRAMES = 1000
+NORMAL_SINE = 1e-6  # three points whose angle's sine is below this are a line to ``kabsch``
 
 
 def column_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -60,12 +61,25 @@ def distance_statistics(positions: np.ndarray, marker: int) -> tuple[np.ndarray,
 
     Returns (mean, std, count), each (markers,); mean and std are 0 where count is 0.
     """
-    positions = positions[statistic_frames(len(positions))]
-    d = np.sqrt(np.square(positions - positions[:, marker:marker + 1]).sum(axis=2))
+    mean, std, count = distance_statistics_of(positions, [marker])
+    return mean[0], std[0], count[0]
+
+
+def distance_statistics_of(positions: np.ndarray, markers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``distance_statistics`` of several markers at once: (mean, std, count), each (len(markers),
+    markers). The same sums in the same order (x² + y² + z², then frame after frame), on contiguous
+    coordinate rows."""
+    coords = np.ascontiguousarray(positions[statistic_frames(len(positions))].transpose(2, 0, 1))
+    markers = np.asarray(markers, dtype=int)
+    total = None
+    for axis in coords:  # (frames, markers) each
+        diff = axis[None, :, :] - axis[:, markers].T[:, :, None]  # (len(markers), frames, markers)
+        total = diff * diff if total is None else total + diff * diff
+    d = np.sqrt(total)
     seen = np.isfinite(d)
-    count = seen.sum(axis=0)
-    mean = np.where(seen, d, 0.0).sum(axis=0) / np.maximum(count, 1)
-    var = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
+    count = seen.sum(axis=1)
+    mean = np.where(seen, d, 0.0).sum(axis=1) / np.maximum(count, 1)
+    var = (np.where(seen, d - mean[:, None], 0.0) ** 2).sum(axis=1) / np.maximum(count, 1)
     return mean, np.sqrt(var), count
 
 
@@ -78,11 +92,33 @@ def take_distance_statistics(take, marker: int) -> tuple[np.ndarray, np.ndarray,
         return take_distance_statistics(source, marker)
     cache = take.__dict__.setdefault("_distance_statistics", {})
     if marker not in cache:
-        stats = distance_statistics(take.positions, marker)
-        for array in stats:
-            array.flags.writeable = False
-        cache[marker] = stats
+        cache[marker] = _read_only(distance_statistics(take.positions, marker))
     return cache[marker]
+
+
+# Markers per batch of ``cache_distance_statistics``: (batch, frames, markers) arrays stay a few MB.
+STATISTIC_BATCH = 8
+
+
+def cache_distance_statistics(take, markers) -> None:
+    """Compute ``take_distance_statistics`` of all ``markers`` not cached yet in one batch
+    (``distance_statistics_of``): the fill methods ask for every marker of an event."""
+    while take.__dict__.get("_statistics_of") is not None:
+        take = take.__dict__["_statistics_of"]
+    cache = take.__dict__.setdefault("_distance_statistics", {})
+    wanted = list(dict.fromkeys(int(m) for m in markers if int(m) not in cache))
+    for first in range(0, len(wanted), STATISTIC_BATCH):
+        batch = wanted[first:first + STATISTIC_BATCH]
+        mean, std, count = distance_statistics_of(take.positions, batch)
+        for i, marker in enumerate(batch):
+            cache[marker] = _read_only((mean[i], std[i], count[i]))
+
+
+def _read_only(stats: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    stats = tuple(np.array(array) for array in stats)  # own copies, not views of a batch
+    for array in stats:
+        array.flags.writeable = False
+    return stats
 
 
 def statistics_from(take, source) -> None:
@@ -99,10 +135,11 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ``R @ source_i + t ~ target_i``; source and target (n, points, 3), or (points, 3) for one fit.
 
     The rotation is the orthogonal polar factor of the cross-covariance, found by scaled Newton
-    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs). Fits where that
-    does not give a rotation (a reflection, or a rank-deficient covariance: three points, planar or
-    coincident ones) take the SVD solution with the smallest direction's sign corrected: a
-    reflection is never returned.
+    iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs); for three points,
+    the polar factor of the cross-covariance completed by the triangles' normals
+    (``_normals_product``). Fits where that does not give a rotation (a reflection, or a rank-deficient covariance: two points, collinear,
+    planar or coincident ones) take the SVD solution with the smallest direction's sign corrected:
+    a reflection is never returned.
     """
     source = np.asarray(source, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
@@ -116,10 +153,15 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     for point in range(1, a.shape[1]):
         h += a[:, point, :, None] * b[:, point, None, :]
     x = h / np.maximum(np.linalg.norm(h, axis=(1, 2)), 1e-12)[:, None, None]
-    if source.shape[1] <= 3:  # three points span a plane at most: straight to the SVD
+    flat = np.zeros(len(h), dtype=bool)
+    if source.shape[1] == 3:  # a plane at most: its normals make the covariance invertible
+        product, flat = _normals_product(a, b)
+        x += product
+        x /= np.maximum(np.linalg.norm(x, axis=(1, 2)), 1e-12)[:, None, None]
+    if source.shape[1] < 3:  # a line at most: straight to the SVD
         bad = np.ones(len(h), dtype=bool)
     else:
-        bad = _polar(x)
+        bad = _polar(x) | flat
     if bad.any():
         u, _, vt = np.linalg.svd(h[bad])
         d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
@@ -127,6 +169,28 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
         x[bad] = np.einsum("nij,njk->nik", u, vt)
     t = cd[:, 0] - np.einsum("nij,nj->ni", x, cs[:, 0])
     return x, t
+
+
+def _normals_product(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """n_a n_b^T for the unit normals of triangles ``a`` and ``b`` (n, 3, 3), oriented by point order,
+    and where the points of either are within ``NORMAL_SINE`` of a line (product 0: not unique, the
+    SVD decides).
+
+    The cross-covariance h of three points has rank 2 at most: h = U diag(s1, s2, 0) V^T with the
+    normals as U's and V's third columns (up to sign). h / |h| + n_a n_b^T has the same U and V and
+    third singular value +-1, so its polar factor is U diag(1, 1, +-1) V^T: the best rotation when
+    its determinant is positive (the sign the SVD solution forces), else a reflection, which
+    ``_polar`` rejects to the SVD.
+    """
+    units, flat = [], np.zeros(len(a), dtype=bool)
+    for points in (a, b):
+        first, second = points[:, 1] - points[:, 0], points[:, 2] - points[:, 0]
+        normal = np.cross(first, second)
+        size = np.linalg.norm(normal, axis=1)
+        line = ~(size > NORMAL_SINE * np.linalg.norm(first, axis=1) * np.linalg.norm(second, axis=1))
+        units.append(np.where(line[:, None], 0.0, normal / np.where(line, 1.0, size)[:, None]))
+        flat |= line
+    return units[0][:, :, None] * units[1][:, None, :], flat
 
 
 def _polar(x: np.ndarray) -> np.ndarray:
