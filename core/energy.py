@@ -152,12 +152,19 @@ def bands(problem: Problem, marker: int = 0) -> tuple[np.ndarray, np.ndarray, np
     Returns diagonal, first and second super-diagonal (length L, trailing entries zero); the same
     for every coordinate, and for every marker unless ``pose_weight`` differs between markers.
     """
+    diag, off1, off2 = marker_bands(problem)
+    return diag[:, marker], off1, off2
+
+
+def marker_bands(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``bands`` of every marker at once: diagonals (L, q), first and second super-diagonal (L,)
+    (only the pose term differs between markers)."""
     _, wv, wa = problem.term_weights()
-    wp = problem.pose_weights()[:, marker]
+    wp = problem.pose_weights()
     n = len(wp)
     pad_v = np.concatenate([[0.0], wv, [0.0]])
     pad_a = np.concatenate([[0.0], wa, [0.0]])
-    diag = wp + 0.25 * (pad_v[:-2] + pad_v[2:]) + pad_a[:-2] + 4.0 * wa + pad_a[2:]
+    diag = wp + (0.25 * (pad_v[:-2] + pad_v[2:]))[:, None] + pad_a[:-2, None] + (4.0 * wa)[:, None] + pad_a[2:, None]
     off1 = np.zeros(n)
     off1[:-1] = -2.0 * (wa[:-1] + wa[1:])
     off2 = np.zeros(n)
@@ -181,9 +188,11 @@ def rhs(problem: Problem) -> np.ndarray:
 
 
 def band_matvec(diag: np.ndarray, off1: np.ndarray, off2: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A @ x along axis 0 for the symmetric band (diag, off1, off2); x of shape (L, ...)."""
+    """A @ x along axis 0 for the symmetric band (diag, off1, off2); x of shape (L, ...). ``diag`` may
+    also hold one diagonal per column of x's next axes ((L, q) for x (L, q, 3): ``marker_bands``)."""
     shape = (-1,) + (1,) * (x.ndim - 1)
-    d0, d1, d2 = diag.reshape(shape), off1.reshape(shape), off2.reshape(shape)
+    d0 = diag.reshape(diag.shape + (1,) * (x.ndim - diag.ndim))
+    d1, d2 = off1.reshape(shape), off2.reshape(shape)
     y = d0 * x
     y[:-1] += d1[:-1] * x[1:]
     y[1:] += d1[:-1] * x[:-1]

@@ -20,41 +20,41 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from .arrays import dilate
-from .energy import Problem, band_matvec, bands, energy, rhs
+from .energy import Problem, band_matvec, energy, marker_bands, rhs
 
 
 def solve_banded(problem: Problem) -> np.ndarray:
-    """Exact minimiser of the quadratic energy: (L, q, 3), observed samples unchanged."""
+    """Exact minimiser of the quadratic energy: (L, q, 3), observed samples unchanged.
+
+    Every marker's system over its unknown samples is one block of a single banded system (blocks
+    uncoupled: zero band entries between them), solved by one ``solveh_banded`` call; the
+    factorisation of a block-diagonal band gives each block the same values as solving it alone.
+    """
     p = problem
-    b = rhs(p)
-    known0 = np.where(p.unknown[..., None], 0.0, p.known)
+    columns = [m for m in range(p.unknown.shape[1]) if p.unknown[:, m].any()]
     x = p.known.copy()
-    groups: dict[bytes, list[int]] = {}
-    for m in range(p.unknown.shape[1]):
-        if p.unknown[:, m].any():
-            # Markers share a matrix when their unknown samples (and pose weights) are the same.
-            key = np.packbits(p.unknown[:, m]).tobytes()
-            if p.pose_weight is not None:
-                key += p.pose_weight[:, m].tobytes()
-            groups.setdefault(key, []).append(m)
-    for markers in groups.values():
-        diag, off1, off2 = bands(p, markers[0])
-        b_group = b[:, markers] - band_matvec(diag, off1, off2, known0[:, markers])
-        rows = np.nonzero(p.unknown[:, markers[0]])[0]
-        n = len(rows)
-        ab = np.zeros((3, n))
-        ab[2] = diag[rows]
-        # A[rows[j-1], rows[j]] exists only when the original indices are 1 or 2 apart.
-        step1 = np.diff(rows)
-        ab[1, 1:] = np.where(step1 == 1, off1[rows[:-1]], np.where(step1 == 2, off2[rows[:-1]], 0.0))
-        if n > 2:
-            step2 = rows[2:] - rows[:-2]
-            ab[0, 2:] = np.where(step2 == 2, off2[rows[:-2]], 0.0)
-        sub = b_group[rows].reshape(n, -1)
-        sol = solveh_banded(ab, sub, lower=False, check_finite=False)
-        x_rows = x[rows]
-        x_rows[:, markers] = sol.reshape(n, len(markers), 3)
-        x[rows] = x_rows
+    if not columns:
+        return x
+    diag, off1, off2 = marker_bands(p)
+    known0 = np.where(p.unknown[..., None], 0.0, p.known)
+    b = rhs(p) - band_matvec(diag, off1, off2, known0)
+    rows = [np.flatnonzero(p.unknown[:, m]) for m in columns]
+    at = np.concatenate(rows)
+    marker = np.repeat(columns, [len(r) for r in rows])
+    first = np.cumsum([0] + [len(r) for r in rows[:-1]])  # each block's first row in ``at``
+    ab = np.zeros((3, len(at)))
+    ab[2] = diag[at, marker]
+    # A[rows[j-1], rows[j]] exists only when the original indices are 1 or 2 apart (in one block).
+    step1 = np.diff(at)
+    ab[1, 1:] = np.where(step1 == 1, off1[at[:-1]], np.where(step1 == 2, off2[at[:-1]], 0.0))
+    ab[1, first] = 0.0
+    if len(at) > 2:
+        step2 = at[2:] - at[:-2]
+        ab[0, 2:] = np.where(step2 == 2, off2[at[:-2]], 0.0)
+        ab[0, first[first >= 2]] = 0.0
+        ab[0, first[first + 1 < len(at)] + 1] = 0.0
+    sol = solveh_banded(ab, b[at, marker], lower=False, check_finite=False)
+    x[at, marker] = sol
     return x
 
 
