@@ -135,12 +135,15 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
 
 
 def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,
-          oversample: int = 4) -> tuple[np.ndarray, np.ndarray]:
+          oversample: int = 4, eps: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """k nearest prior frames of query feature vectors: (distances, frame indices), each (queries, k).
 
     ``feature_points``: (queries, 3 * features) normalised like the index. k is clipped to the
     prior's size. A projected index takes ``oversample * k`` candidates in the reduced space and
-    returns the k nearest of them by exact full-feature distance.
+    returns the k nearest of them by exact full-feature distance; ``eps`` > 0 takes those candidates
+    approximately (``cKDTree.query``'s eps: the i-th candidate is within 1 + eps of the true i-th
+    nearest in the reduced space), which prunes the tree search much earlier. An index of the full
+    features is always searched exactly.
     """
     points = np.asarray(feature_points, dtype=np.float64)
     k = int(min(k, index.tree.n))
@@ -150,7 +153,7 @@ def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,
             dist, idx = dist[:, None], idx[:, None]
         return dist, idx
     wide = int(min(oversample * k, index.tree.n))
-    _, cand = index.tree.query((points - index.mean) @ index.basis, k=wide, workers=workers)
+    _, cand = index.tree.query((points - index.mean) @ index.basis, k=wide, eps=eps, workers=workers)
     cand = cand.reshape(len(points), wide)
     exact = np.sqrt(((index.vectors(cand).astype(np.float64) - points[:, None, :]) ** 2).sum(axis=2))
     order = np.argsort(exact, axis=1)[:, :k]

@@ -94,3 +94,43 @@ def test_indexes_sharing_body_frames_match_fresh_ones():
     points = prior.positions.astype(np.float64)
     want = _features(points, list(CMU41), second, visible)
     assert np.abs(alone.tree.data - want).max() < 1e-3  # float32 features of the float64 normalisation
+
+
+def _random_walk_prior(n: int = 400, takes: int = 3):
+    rng = np.random.default_rng(0)
+    out = []
+    for s in range(takes):  # random-walk motions: no two frames alike
+        t = synthetic_take(n=n, seed=s)
+        t.positions += np.cumsum(rng.normal(0, 2, t.positions.shape), axis=0)
+        out.append(t)
+    return build_prior(out)
+
+
+def test_approximate_candidates_match_the_exact_search():
+    """``eps`` only loosens the candidate search of a projected index: the re-ranked neighbours are
+    those of the exact search (almost all of them, and the distances of any other within 1 %)."""
+    prior = _random_walk_prior()
+    visible = tuple(CMU41)
+    features = tuple(n for n in visible if n in RELIABLE)
+    index = get_index(prior, features, visible, reduce=8, reduce_above=100)
+    rng = np.random.default_rng(1)
+    frames = rng.integers(0, prior.n_frames, 60)
+    points = prior.positions[frames].astype(np.float64) + rng.normal(0, 20, (60, len(CMU41), 3))
+    q = _features(points, list(CMU41), features, visible)
+    exact_d, exact_i = query(index, q, k=16)
+    approx_d, approx_i = query(index, q, k=16, eps=0.3)
+    shared = np.mean([len(set(a) & set(b)) / 16 for a, b in zip(exact_i, approx_i)])
+    assert shared >= 0.98
+    assert np.all(approx_d >= exact_d - 1e-9) and np.all(approx_d <= 1.01 * exact_d + 1e-9)
+    loose_d, _ = query(index, q, k=16, eps=3.0)
+    assert np.any(loose_d > exact_d + 1e-6)  # eps reaches the tree search
+
+
+def test_full_feature_index_ignores_eps():
+    prior = build_prior([synthetic_take(n=300, seed=s) for s in range(2)])
+    visible = tuple(CMU41)
+    features = tuple(n for n in visible if n in RELIABLE)
+    index = get_index(prior, features, visible)
+    assert index.basis is None
+    q = _features(prior.positions[::37].astype(np.float64) + 5.0, list(CMU41), features, visible)
+    assert all(np.array_equal(a, b) for a, b in zip(query(index, q, k=8), query(index, q, k=8, eps=3.0)))

@@ -19,8 +19,8 @@ For one gap event, in four stages driven by one ``DataDrivenOptions``:
    exactly by the banded solver (default) or by the paper's multi-resolution gradient descent.
 
 The paper's configuration is ``align="heading", kernel=False, w_smooth=1, spread=None,
-library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space
-with exact re-ranking. The measurements behind each default: docs/measurements.md and the README's
+library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space:
+``oversample * k`` candidates found approximately (``search_eps``) and re-ranked exactly. The measurements behind each default: docs/measurements.md and the README's
 speed section (issue 9: targets at the search rate, ``reduce_above``).
 """
 from __future__ import annotations
@@ -80,6 +80,7 @@ class DataDrivenOptions:
     segment_steps: int = SEGMENT_STEPS
     reduce: int | None = 12
     oversample: int = 4
+    search_eps: float = 0.3  # approximate candidates of a PCA-reduced index (core.search.query's eps)
     search_rate: float | None = 30.0
     reduce_above: int = 10_000
     search_workers: int = 1  # threads of each kd-tree query (fill's ``workers`` runs events in parallel)
@@ -284,7 +285,7 @@ def search(query: Query, options: DataDrivenOptions) -> Neighbours:
         index = get_index(src, query.features, query.visible, reduce=options.reduce,
                           reduce_above=options.reduce_above)
         dist, idx = search_query(index, qfeat, options.k, workers=options.search_workers,
-                                 oversample=options.oversample)
+                                 oversample=options.oversample, eps=options.search_eps)
         if src is query.library:  # > 1 prefers the take's own frames (same actor and marker placement)
             dist = dist * options.library_penalty
         found.append((dist, idx, src, index))
