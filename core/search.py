@@ -18,6 +18,7 @@ from .prior import Prior
 
 MAX_TREES = 4  # trees always kept per prior (the last used); each holds a float64 copy of its features
 TREE_BYTES = 256 * 2 ** 20  # ... and more of them while all the prior's trees take at most this memory
+KEEP_FEATURES_BYTES = 32 * 2 ** 20  # a projected index keeps its full features for re-ranking up to this size
 
 
 @dataclass
@@ -111,7 +112,7 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     # Indexes of other features normalised from the same markers share the prior's body frames.
     known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
     data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
-    basis = mean = None
+    basis = mean = kept = None
     if project:
         sample = data[:: max(1, len(data) // 20_000)].astype(np.float64)
         mean = sample.mean(axis=0)
@@ -120,11 +121,13 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
         # times cheaper than an SVD of the (sample x dims) data and gives the same axes.
         _, vectors = np.linalg.eigh(centred.T @ centred)
         basis = np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
-        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)  # the full features are let go
+        # Re-ranking reads the full features of the candidates: kept when small, else recomputed.
+        kept = data if data.nbytes <= KEEP_FEATURES_BYTES else None
+        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
     # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
     tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
-    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, None, prior.positions,
+    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, kept, prior.positions,
                   tuple(prior.indices(features)))
     cache[key] = index
     # A take's gap events search with many visible sets (a real occlusion mask: dozens): keeping

@@ -52,7 +52,7 @@ def test_trees_are_cached_per_subset(monkeypatch):
     assert a in trees.values()  # used last but one
 
 
-def test_projected_index_finds_exact_frames():
+def test_projected_index_finds_exact_frames(monkeypatch):
     rng = np.random.default_rng(0)
     takes = []
     for s in range(3):  # random-walk motions: no two frames alike
@@ -62,16 +62,24 @@ def test_projected_index_finds_exact_frames():
     prior = build_prior(takes)
     visible = tuple(CMU41)
     features = tuple(n for n in visible if n in RELIABLE)
-    index = get_index(prior, features, visible, reduce=8, reduce_above=100)
-    assert index.basis is not None and index.tree.m == 8
+    import core.search
     from core.search import features_of
 
+    monkeypatch.setattr(core.search, "KEEP_FEATURES_BYTES", 0)  # full features let go: recomputed
+    recomputing = get_index(prior, features, visible, reduce=8, reduce_above=100)
+    prior.cache.clear()
+    monkeypatch.undo()
+    index = get_index(prior, features, visible, reduce=8, reduce_above=100)  # small: full features kept
+    assert index.basis is not None and index.tree.m == 8
     full, _, _ = features_of(prior.positions, prior.indices(features), index.nset)
     some = np.array([[3, 700], [41, 41]])
-    assert index.data is None and np.array_equal(index.vectors(some), full[some])  # recomputed, same values
+    assert recomputing.data is None and np.array_equal(recomputing.vectors(some), full[some])  # same values
+    assert index.data is not None and np.array_equal(index.vectors(some), full[some])
+    assert index.nbytes >= recomputing.nbytes + full.nbytes
     frames = np.arange(410, 450)
     q = _features(prior.positions[frames].astype(np.float64), list(CMU41), features, visible)
     dist, idx = query(index, q, k=4)
+    assert all(np.array_equal(a, b) for a, b in zip((dist, idx), query(recomputing, q, k=4)))
     assert np.array_equal(idx[:, 0], frames) and np.all(dist[:, 0] < 1e-2)
     assert np.all(np.diff(dist, axis=1) >= 0)
     assert all(len(set(row)) == 4 for row in idx)  # no frame counted twice
