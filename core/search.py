@@ -19,6 +19,9 @@ from .prior import Prior
 MAX_TREES = 4  # trees always kept per prior (the last used); each holds a float64 copy of its features
 TREE_BYTES = 256 * 2 ** 20  # ... and more of them while all the prior's trees take at most this memory
 KEEP_FEATURES_BYTES = 32 * 2 ** 20  # a projected index keeps its full features for re-ranking up to this size
+# Frames per block of the feature and PCA arithmetic: temporaries of a few MB are reused by the
+# allocator (fresh large arrays cost page faults, on some systems more than the arithmetic).
+CHUNK = 8192
 
 
 @dataclass
@@ -57,7 +60,7 @@ class Index:
         return out.reshape(frames.shape + (-1,))
 
 
-def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
+def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = CHUNK,
                 transforms: tuple[np.ndarray, np.ndarray] | None = None):
     """Normalised feature vectors (float32, the normalised positions of ``feature_cols`` in mm,
     flattened) and the body frames of ``positions`` (frames, markers, 3). ``transforms``: the body
@@ -68,7 +71,7 @@ def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chu
         centres, rotations = np.empty((n, 3)), np.empty((n, 2))
     else:
         centres, rotations = transforms
-    for a in range(0, n, chunk):  # chunks bound the float64 temporaries of a million-frame prior
+    for a in range(0, n, chunk):  # blocks bound the temporaries (``CHUNK``)
         block = positions[a:a + chunk]
         if transforms is None:
             centres[a:a + chunk], rotations[a:a + chunk] = frame_transforms(block, nset)
@@ -94,6 +97,32 @@ def _normalise_float32(points: np.ndarray, centres: np.ndarray, rotations: np.nd
     return out
 
 
+def principal_axes(sample: np.ndarray, reduce: int, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    """The mean (dims,) and the first ``reduce`` principal axes (dims, reduce) of the rows of ``sample``,
+    in float64: the eigenvectors of the (dims x dims) covariance (many times cheaper than an SVD of
+    the data, the same axes), summed over blocks of ``chunk`` rows so that no float64 copy of the
+    sample is made."""
+    n = len(sample)
+    blocks = [slice(a, a + chunk) for a in range(0, n, chunk)]
+    mean = sum(sample[b].sum(axis=0, dtype=np.float64) for b in blocks) / n
+    scatter = np.zeros((sample.shape[1], sample.shape[1]))
+    for b in blocks:
+        centred = sample[b] - mean
+        scatter += centred.T @ centred
+    _, vectors = np.linalg.eigh(scatter)
+    return mean, np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
+
+
+def project_features(data: np.ndarray, mean: np.ndarray, basis: np.ndarray, chunk: int = CHUNK) -> np.ndarray:
+    """(frames, reduce) float32 coordinates of the float32 feature rows ``data`` on ``basis`` about
+    ``mean``, a block of ``chunk`` rows at a time."""
+    out = np.empty((len(data), basis.shape[1]), dtype=np.float32)
+    mean32, basis32 = mean.astype(np.float32), basis.astype(np.float32)
+    for a in range(0, len(data), chunk):
+        out[a:a + chunk] = (data[a:a + chunk] - mean32) @ basis32
+    return out
+
+
 def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], reduce: int | None = None,
               reduce_above: int = 50_000) -> Index:
     """The (cached) search index of ``prior`` for feature markers ``features``, normalised from ``visible``.
@@ -114,16 +143,10 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
     basis = mean = kept = None
     if project:
-        sample = data[:: max(1, len(data) // 20_000)].astype(np.float64)
-        mean = sample.mean(axis=0)
-        centred = sample - mean
-        # The principal axes from the (dims x dims) covariance: an eigendecomposition of it is many
-        # times cheaper than an SVD of the (sample x dims) data and gives the same axes.
-        _, vectors = np.linalg.eigh(centred.T @ centred)
-        basis = np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
+        mean, basis = principal_axes(data[:: max(1, len(data) // 20_000)], reduce)
         # Re-ranking reads the full features of the candidates: kept when small, else recomputed.
         kept = data if data.nbytes <= KEEP_FEATURES_BYTES else None
-        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)
+        data = project_features(data, mean, basis)
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
     # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
     tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
