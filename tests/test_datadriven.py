@@ -185,3 +185,18 @@ def test_fill_at_the_search_rate_keeps_observed_samples_bit_identical():
     observed = ~punched.missing
     assert np.array_equal(result.positions[observed], punched.positions[observed])
     assert result.filled[300:361, take.indices(["LKNE"])].all()
+
+
+def test_anchor_spreads_of_several_targets_at_once_are_those_of_each_alone():
+    """The batched spread (std + 2 % of the mean of each marker's distance to the target over the
+    sampled frames) has exactly the values of the straightforward per-target formula."""
+    from core.methods.datadriven import _anchor_spread
+
+    rng = np.random.default_rng(0)
+    for frames, markers in [(7, 5), (1112, 41), (3001, 26)]:
+        coords = np.ascontiguousarray(rng.normal(0, 300, (3, frames, markers)))
+        targets = sorted(rng.choice(markers, 4, replace=False).tolist())
+        points = coords.transpose(1, 2, 0)  # (frames, markers, 3)
+        for row, t in zip(_anchor_spread(coords, targets), targets):
+            dist = np.sqrt(((points - points[:, t:t + 1]) ** 2).sum(axis=2))
+            assert np.array_equal(row, dist.std(axis=0) + 0.02 * dist.mean(axis=0))

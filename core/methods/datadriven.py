@@ -162,27 +162,38 @@ def _own_visible(take: Take, markers: list[int], visible: list[str], margin: int
 
 def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> list[int]:
     """The ``n`` candidate markers whose distance to ``target`` varies least over the prior's frames."""
-    key = ("anchor spread", target)
-    if key not in prior.cache:  # per target, over every marker: any candidate set then only sorts
-        if "anchor sample" not in prior.cache:  # (3, frames, markers): each coordinate contiguous
-            step = max(1, prior.n_frames // 1000)
-            prior.cache["anchor sample"] = np.ascontiguousarray(prior.positions[::step].astype(np.float64).transpose(2, 0, 1))
-        prior.cache[key] = _anchor_spread(prior.cache["anchor sample"], target)
-    spread = prior.cache[key][list(candidates)]
+    spread = _anchor_spreads(prior, [target])[0][list(candidates)]
     return [candidates[i] for i in np.argsort(spread)[:n]]
 
 
-def _anchor_spread(coords: np.ndarray, target: int) -> np.ndarray:
-    """(markers,) how much each marker's distance to ``target`` varies over the sampled frames
-    ``coords`` (3, frames, markers): std + 2 % of the mean (near markers preferred when equally rigid)."""
+def _anchor_spreads(prior: Prior, targets: list[int]) -> list[np.ndarray]:
+    """``_anchor_spread`` of every marker to each of ``targets``, cached in ``prior.cache`` per target
+    (any candidate set then only sorts); the targets not cached yet are computed together."""
+    if "anchor sample" not in prior.cache:  # (3, frames, markers): each coordinate contiguous
+        step = max(1, prior.n_frames // 1000)
+        prior.cache["anchor sample"] = np.ascontiguousarray(prior.positions[::step].astype(np.float64).transpose(2, 0, 1))
+    todo = sorted({t for t in targets if ("anchor spread", t) not in prior.cache})
+    if todo:
+        for t, spread in zip(todo, _anchor_spread(prior.cache["anchor sample"], todo)):
+            prior.cache[("anchor spread", t)] = spread
+    return [prior.cache[("anchor spread", t)] for t in targets]
+
+
+def _anchor_spread(coords: np.ndarray, targets: list[int]) -> np.ndarray:
+    """(targets, markers): how much each marker's distance to each of ``targets`` varies over the
+    sampled frames ``coords`` (3, frames, markers): std + 2 % of the mean (near markers preferred
+    when equally rigid)."""
     squared = None
     for axis in coords:  # x² + y² + z² in that order, as np.linalg.norm sums them
-        diff = axis - axis[:, target:target + 1]
-        squared = diff * diff if squared is None else squared + diff * diff
-    dist = np.sqrt(squared)
-    return dist.std(axis=0) + 0.02 * dist.mean(axis=0)
-
-
+        diff = axis[:, None, :] - axis[:, targets, None]  # (frames, targets, markers)
+        diff *= diff
+        squared = diff if squared is None else squared + diff
+    dist = np.sqrt(squared, out=squared)
+    n = len(dist)
+    mean = dist.sum(axis=0) / n  # the values of dist.mean(axis=0), and of std's own mean
+    dist -= mean
+    dist *= dist
+    return np.sqrt(dist.sum(axis=0) / n) + 0.02 * mean
 @dataclass(frozen=True)
 class Query:
     """Stage 1 (sources): the event's window in Z-up and what it is searched with."""
@@ -351,6 +362,7 @@ def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, 
     vis_src = src.positions[pick.frames][:, src_vis].astype(np.float64)
     vis_query = query.window[pick.window_rows][:, query.visible_columns]
     fits = {}
+    _anchor_spreads(src, [src.labels.index(query.labels[m]) for m in query.markers])  # all at once
     for j, m in enumerate(query.markers):
         chosen = _rigid_anchors(src, src.labels.index(query.labels[m]), src_vis, max(3, options.anchors))
         anchor = tuple(src_vis.index(c) for c in chosen)
