@@ -356,22 +356,24 @@ def _heading_align(query: Query, pick: SourcePick, p, v, a):
 
 def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, v, a):
     """Per event marker, a rigid fit of each neighbour to the query on the visible markers most
-    rigidly linked to that marker in the source's frames (one fit per distinct anchor set)."""
+    rigidly linked to that marker in the source's frames (one fit per distinct anchor set, applied
+    to every marker with that set)."""
     src = pick.source
     src_vis = src.indices(query.visible)
-    vis_src = src.positions[pick.frames][:, src_vis].astype(np.float64)
-    vis_query = query.window[pick.window_rows][:, query.visible_columns]
-    fits = {}
-    _anchor_spreads(src, [src.labels.index(query.labels[m]) for m in query.markers])  # all at once
-    for j, m in enumerate(query.markers):
-        chosen = _rigid_anchors(src, src.labels.index(query.labels[m]), src_vis, max(3, options.anchors))
-        anchor = tuple(src_vis.index(c) for c in chosen)
-        if anchor not in fits:
-            fits[anchor] = kabsch(vis_src[:, list(anchor)], vis_query[:, list(anchor)])
-        r, t = fits[anchor]
-        p[:, j] = np.einsum("nij,nj->ni", r, p[:, j]) + t
-        v[:, j] = np.einsum("nij,nj->ni", r, v[:, j])
-        a[:, j] = np.einsum("nij,nj->ni", r, a[:, j])
+    targets = [src.labels.index(query.labels[m]) for m in query.markers]
+    _anchor_spreads(src, targets)  # all at once
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for j, target in enumerate(targets):
+        chosen = _rigid_anchors(src, target, src_vis, max(3, options.anchors))
+        groups.setdefault(tuple(src_vis.index(c) for c in chosen), []).append(j)
+    visible_columns = query.visible_columns
+    for anchor, markers in groups.items():
+        source_points = src.positions[pick.frames[:, None], [src_vis[i] for i in anchor]].astype(np.float64)
+        query_points = query.window[pick.window_rows[:, None], [visible_columns[i] for i in anchor]]
+        r, t = kabsch(source_points, query_points)
+        p[:, markers] = np.einsum("nij,nmj->nmi", r, p[:, markers]) + t[:, None]
+        v[:, markers] = np.einsum("nij,nmj->nmi", r, v[:, markers])
+        a[:, markers] = np.einsum("nij,nmj->nmi", r, a[:, markers])
     return p, v, a
 
 
