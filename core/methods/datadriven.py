@@ -182,18 +182,26 @@ def _anchor_spreads(prior: Prior, targets: list[int]) -> list[np.ndarray]:
 def _anchor_spread(coords: np.ndarray, targets: list[int]) -> np.ndarray:
     """(targets, markers): how much each marker's distance to each of ``targets`` varies over the
     sampled frames ``coords`` (3, frames, markers): std + 2 % of the mean (near markers preferred
-    when equally rigid)."""
-    squared = None
-    for axis in coords:  # x² + y² + z² in that order, as np.linalg.norm sums them
-        diff = axis[:, None, :] - axis[:, targets, None]  # (frames, targets, markers)
-        diff *= diff
-        squared = diff if squared is None else squared + diff
-    dist = np.sqrt(squared, out=squared)
-    n = len(dist)
-    mean = dist.sum(axis=0) / n  # the values of dist.mean(axis=0), and of std's own mean
-    dist -= mean
-    dist *= dist
-    return np.sqrt(dist.sum(axis=0) / n) + 0.02 * mean
+    when equally rigid). Two (frames, markers) buffers serve every target."""
+    n = coords.shape[1]
+    out = np.empty((len(targets), coords.shape[2]))
+    diff, dist = np.empty(coords.shape[1:]), np.empty(coords.shape[1:])
+    for row, t in zip(out, targets):
+        for c, axis in enumerate(coords):  # x² + y² + z² in that order, as np.linalg.norm sums them
+            np.subtract(axis, axis[:, t:t + 1], out=diff if c else dist)
+            if c:
+                np.multiply(diff, diff, out=diff)
+                dist += diff
+            else:
+                np.multiply(dist, dist, out=dist)
+        np.sqrt(dist, out=dist)
+        mean = dist.sum(axis=0) / n  # the values of dist.mean(axis=0), and of std's own mean
+        dist -= mean
+        np.multiply(dist, dist, out=dist)
+        row[:] = np.sqrt(dist.sum(axis=0) / n) + 0.02 * mean
+    return out
+
+
 @dataclass(frozen=True)
 class Query:
     """Stage 1 (sources): the event's window in Z-up and what it is searched with."""
