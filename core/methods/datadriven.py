@@ -338,16 +338,14 @@ def align(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate
     query's world frame, each (searched rows, k, event markers, 3)."""
     n, q = len(neighbours.rows), len(query.markers)
     out = [np.zeros((n, neighbours.k, q, 3)) for _ in range(3)]
-    for pick in neighbours.picks:
-        if not len(pick.rows):
-            continue
-        src = pick.source
-        p, v, a = src.motion(pick.frames, src.indices(query.event_labels), rate)
-        if options.align == "heading":
-            p, v, a = _heading_align(query, pick, p, v, a)
-        else:
-            p, v, a = _local_align(query, pick, options, p, v, a)
-        for o, val in zip(out, (p, v, a)):
+    picks = [pick for pick in neighbours.picks if len(pick.rows)]
+    moved = [pick.source.motion(pick.frames, pick.source.indices(query.event_labels), rate) for pick in picks]
+    if options.align == "heading":
+        moved = [_heading_align(query, pick, *pva) for pick, pva in zip(picks, moved)]
+    else:
+        moved = _local_align(query, picks, options, moved)
+    for pick, pva in zip(picks, moved):
+        for o, val in zip(out, pva):
             o[pick.rows, pick.slots] = val
     return out
 
@@ -362,10 +360,37 @@ def _heading_align(query: Query, pick: SourcePick, p, v, a):
     return p, v, a
 
 
-def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, v, a):
+def _local_align(query: Query, picks: list[SourcePick], options: DataDrivenOptions, moved: list) -> list:
     """Per event marker, a rigid fit of each neighbour to the query on the visible markers most
-    rigidly linked to that marker in the source's frames (one fit per distinct anchor set, applied
-    to every marker with that set)."""
+    rigidly linked to that marker in the source's frames; ``moved`` holds each pick's (p, v, a).
+    One fit per neighbour and distinct anchor set, applied to every marker with that set; the fits
+    of every pick and set in one ``kabsch`` call (each fit is computed on its own, so batching
+    them changes no value)."""
+    plans = [_anchor_groups(query, pick, options) for pick in picks]
+    source_points, query_points = [], []
+    for pick, groups in zip(picks, plans):
+        src_vis = pick.source.indices(query.visible)
+        for anchor in groups:
+            source_points.append(pick.source.positions[pick.frames[:, None], [src_vis[i] for i in anchor]])
+            query_points.append(query.window[pick.window_rows[:, None], [query.visible_columns[i] for i in anchor]])
+    if not source_points:
+        return moved
+    rotations, translations = kabsch(np.concatenate(source_points).astype(np.float64), np.concatenate(query_points))
+    out, at = [], 0
+    for pick, groups, (p, v, a) in zip(picks, plans, moved):
+        for markers in groups.values():
+            r, t = rotations[at:at + len(pick.rows)], translations[at:at + len(pick.rows)]
+            at += len(pick.rows)
+            p[:, markers] = np.einsum("nij,nmj->nmi", r, p[:, markers]) + t[:, None]
+            v[:, markers] = np.einsum("nij,nmj->nmi", r, v[:, markers])
+            a[:, markers] = np.einsum("nij,nmj->nmi", r, a[:, markers])
+        out.append((p, v, a))
+    return out
+
+
+def _anchor_groups(query: Query, pick: SourcePick, options: DataDrivenOptions) -> dict[tuple[int, ...], list[int]]:
+    """The event markers (indices into ``query.markers``) per anchor set (indices into the visible
+    markers): each marker's ``anchors`` most rigidly linked visible markers in the pick's source."""
     src = pick.source
     src_vis = src.indices(query.visible)
     targets = [src.labels.index(query.labels[m]) for m in query.markers]
@@ -374,15 +399,7 @@ def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, 
     for j, target in enumerate(targets):
         chosen = _rigid_anchors(src, target, src_vis, max(3, options.anchors))
         groups.setdefault(tuple(src_vis.index(c) for c in chosen), []).append(j)
-    visible_columns = query.visible_columns
-    for anchor, markers in groups.items():
-        source_points = src.positions[pick.frames[:, None], [src_vis[i] for i in anchor]].astype(np.float64)
-        query_points = query.window[pick.window_rows[:, None], [visible_columns[i] for i in anchor]]
-        r, t = kabsch(source_points, query_points)
-        p[:, markers] = np.einsum("nij,nmj->nmi", r, p[:, markers]) + t[:, None]
-        v[:, markers] = np.einsum("nij,nmj->nmi", r, v[:, markers])
-        a[:, markers] = np.einsum("nij,nmj->nmi", r, a[:, markers])
-    return p, v, a
+    return groups
 
 
 def mean_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
