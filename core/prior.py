@@ -192,6 +192,22 @@ def source_part(take: Take, labels: Sequence[str], index: int = 0, min_clip: int
     return SourcePart(block, tuple(b - a for a, b in runs), float(take.rate), info)
 
 
+def frames_prior(take: Take, labels: Sequence[str], keep: np.ndarray, up: int, levels: int = DEFAULT_LEVELS,
+                 min_clip: int = 3) -> Prior:
+    """A prior of the frames of ``take`` where ``keep`` (frames,) holds, every one of them observed
+    over ``labels`` (runs of at least ``min_clip``): what ``build_prior`` makes of the take with its
+    other frames hidden, in the same memory order, without copying those other frames."""
+    cols = take.indices(labels)
+    runs = _complete_runs(np.asarray(keep, dtype=bool), min_clip)
+    if runs:
+        block = np.concatenate([to_z_up(take.positions[a:b][:, cols], up) for a, b in runs]).astype(np.float32)
+    else:
+        block = np.zeros((0, len(labels), 3), np.float32)
+    info = _stat(take.source_path)
+    info.update(frames=int(take.n_frames), kept=int(block.shape[0]), up=int(up))
+    return assemble_prior(labels, [SourcePart(block, tuple(b - a for a, b in runs), float(take.rate), info)], levels)
+
+
 def _stat(path: str | None) -> dict:
     if path and os.path.isfile(path):
         st = os.stat(path)

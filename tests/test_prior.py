@@ -148,3 +148,27 @@ def test_a_take_without_frames_contributes_nothing():
     prior = build_prior([synthetic_take(seed=1), empty])
     assert prior.n_frames == 120 and prior.sources[1]["kept"] == 0
     assert build_prior([empty]).n_frames == 0
+
+
+@pytest.mark.parametrize("up", [2, 1])
+@pytest.mark.parametrize("marker_major", [False, True])
+def test_frames_prior_is_the_prior_of_the_take_with_its_other_frames_hidden(up, marker_major):
+    from core.prior import frames_prior
+
+    take = synthetic_take(n=200, seed=3)
+    if marker_major:  # the memory order of takes read from C3D files: each marker's frames contiguous
+        take = Take(list(take.labels), np.ascontiguousarray(take.positions.transpose(1, 0, 2)).transpose(1, 0, 2),
+                    take.rate)
+    labels = list(CMU41[:12])
+    keep = np.ones(200, dtype=bool)
+    keep[[0, 40, 41, 97, 199]] = False
+    keep[150:152] = False
+    keep[120:122] = True  # runs shorter than 3 frames are dropped, as build_prior drops them
+    keep[118:120] = keep[122:124] = False
+    got = frames_prior(take, labels, keep, up)
+    hidden = take.positions[:, take.indices(labels)]
+    hidden[~keep] = np.nan
+    want = build_prior([Take(labels, hidden, take.rate)], labels=labels, up=up)
+    assert np.array_equal(got.positions, want.positions) and got.positions.strides == want.positions.strides
+    assert np.array_equal(got.clips, want.clips) and np.array_equal(got.rates, want.rates)
+    assert got.labels == want.labels and got.sources == want.sources and got.levels == want.levels

@@ -38,7 +38,7 @@ from ..gaps import GapEvent, group_events
 from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
 from ..plausible import project
-from ..prior import Prior, build_prior
+from ..prior import Prior, frames_prior
 from ..search import Index, get_index
 from ..search import query as search_query
 from ..segments import Segments
@@ -132,9 +132,7 @@ def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | 
     near = dilate(take.missing[:, cols].any(axis=1), margin)  # the cached mask: no copy of positions
     if near.all():
         return None
-    masked = take.positions[:, cols]  # fancy indexing copies: the take is not changed
-    masked[near] = np.nan
-    prior = build_prior([Take(list(labels), masked, take.rate)], labels=labels, up=up)
+    prior = frames_prior(take, labels, ~near, up)
     return prior if prior.n_frames else None
 
 
