@@ -565,17 +565,23 @@ def _segment_steps(x: np.ndarray, setup: EventProblem, segments: Segments, optio
     the projections onto the ranges, folded into the pose term, and solves that exactly with the
     banded solver, so the energy never rises and the structure stays banded."""
     problem, query = setup.problem, setup.query
-    markers = list(query.markers)
-    rows = segments.involving(markers)
+    rows = segments.involving(query.markers)
     if len(rows) == 0:
         return x
+    # Only the markers of those pairs take part: the projection works on their columns alone.
+    used, local = np.unique(segments.pairs[rows], return_inverse=True)
+    paired = [j for j, m in enumerate(query.markers) if m in used]  # event markers with a rigid pair
+    columns = np.searchsorted(used, [query.markers[j] for j in paired])
+    part = Segments(tuple(query.labels[u] for u in used), local.reshape(-1, 2), segments.mean[rows],
+                    segments.std[rows], segments.low[rows], segments.high[rows], ())
+    window = query.window[:, used]  # a copy
+    editable = np.zeros(window.shape[:2], dtype=bool)
+    editable[:, columns] = problem.unknown[:, paired]
     base = problem.pose_weights()
     for _ in range(options.segment_steps):
-        window = query.window.copy()
-        window[:, markers] = x
-        editable = np.zeros(window.shape[:2], dtype=bool)
-        editable[:, markers] = problem.unknown
-        target = project(window, editable, segments, markers, steps=1)[:, markers]
+        window[:, columns] = x[:, paired]
+        target = x.copy()
+        target[:, paired] = project(window, editable, part, columns, steps=1)[:, columns]
         pull = (np.abs(target - x).sum(axis=2) > 1e-6) & problem.unknown
         if not pull.any():
             break
