@@ -94,16 +94,13 @@ class Prior:
         """
         frames = np.asarray(frames, dtype=np.int64)
         flat = frames.ravel()
-        cols = slice(None) if markers is None else list(markers)
         clip = self.clip_of(flat)
         lo_bound, hi_bound = self.clips[clip], self.clips[clip + 1] - 1
         clip_rate = self.rates[clip]
         stride = np.maximum(1, np.rint(clip_rate / rate)).astype(np.int64)
         lo = np.maximum(flat - stride, lo_bound)
         hi = np.minimum(flat + stride, hi_bound)
-        p = self.positions[flat][:, cols].astype(np.float64)
-        p_lo = self.positions[lo][:, cols].astype(np.float64)
-        p_hi = self.positions[hi][:, cols].astype(np.float64)
+        p, p_lo, p_hi = (self._rows(f, markers) for f in (flat, lo, hi))
         span = (hi - lo) / clip_rate
         with np.errstate(invalid="ignore", divide="ignore"):
             v = (p_hi - p_lo) / span[:, None, None]
@@ -113,6 +110,12 @@ class Prior:
         a = np.where(symmetric[:, None, None], (p_hi - 2.0 * p + p_lo) / h ** 2, 0.0)
         shape = frames.shape + p.shape[1:]
         return p.reshape(shape), v.reshape(shape), a.reshape(shape)
+
+    def _rows(self, frames: np.ndarray, markers: Sequence[int] | None) -> np.ndarray:
+        """float64 positions of ``frames`` (n,), all markers or only ``markers`` (gathered alone)."""
+        if markers is None:
+            return self.positions[frames].astype(np.float64)
+        return self.positions[frames[:, None], list(markers)].astype(np.float64)
 
     def subset(self, labels: Sequence[str]) -> "Prior":
         """The same frames with only ``labels`` (a copy of those columns)."""
