@@ -419,8 +419,9 @@ def to_window(rows: np.ndarray, length: int, targets, weight: np.ndarray):
         return (*targets, weight)
     frames = np.arange(length)
     *motion, variance = targets
-    if len(rows) >= 3:
-        motion = [CubicSpline(rows, m, axis=0)(frames) for m in motion]
+    if len(rows) >= 3:  # one spline of the three stacked: each column is interpolated on its own
+        stacked = CubicSpline(rows, np.stack(motion, axis=-1), axis=0)(frames)
+        motion = [stacked[..., i] for i in range(len(motion))]
     else:
         motion = [_linear(rows, m, frames) for m in motion]
     return (*motion, _linear(rows, variance, frames), _linear(rows, weight, frames))
