@@ -9,6 +9,7 @@ visible markers costs only the queries.
 from __future__ import annotations
 
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
@@ -97,6 +98,32 @@ def _normalise_float32(points: np.ndarray, centres: np.ndarray, rotations: np.nd
     return out
 
 
+try:  # numpy's switch for advising large arrays onto transparent huge pages (private; numpy 1.x and 2.x)
+    from numpy.core.multiarray import _set_madvise_hugepage
+except ImportError:  # pragma: no cover
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:
+        _set_madvise_hugepage = None
+
+
+@contextmanager
+def small_pages():
+    """Within the block numpy does not advise its large arrays onto transparent huge pages; the
+    previous setting is restored after. An index build allocates several arrays of many MB, each
+    used once: where the kernel compacts memory to fault in huge pages (THP ``defrag=madvise``, a
+    common default) that costs more than the arithmetic. Only speed depends on it (the setting is
+    process-wide: an event built at the same time on another thread may see either)."""
+    if _set_madvise_hugepage is None:
+        yield
+        return
+    previous = _set_madvise_hugepage(False)
+    try:
+        yield
+    finally:
+        _set_madvise_hugepage(previous)
+
+
 def principal_axes(sample: np.ndarray, reduce: int, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
     """The mean (dims,) and the first ``reduce`` principal axes (dims, reduce) of the rows of ``sample``,
     in float64: the eigenvectors of the (dims x dims) covariance (many times cheaper than an SVD of
@@ -140,9 +167,23 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
         return cache[key]
     # Indexes of other features normalised from the same markers share the prior's body frames.
     known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
+    with small_pages():
+        index = _build_index(prior, features, nset, reduce if project else None, known)
+    cache[key] = index
+    # A take's gap events search with many visible sets (a real occlusion mask: dozens): keeping
+    # every tree that fits the memory budget saves rebuilding them for the next events and fills.
+    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
+        cache.popitem(last=False)
+    return index
+
+
+def _build_index(prior: Prior, features: tuple[str, ...], nset: NormalisationSet, reduce: int | None,
+                 known: tuple[np.ndarray, np.ndarray] | None) -> Index:
+    """The search index of ``get_index``: over the first ``reduce`` principal components (None: the
+    full features); ``known``: the prior's body frames for ``nset`` if already computed."""
     data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
     basis = mean = kept = None
-    if project:
+    if reduce is not None:
         mean, basis = principal_axes(data[:: max(1, len(data) // 20_000)], reduce)
         # Re-ranking reads the full features of the candidates: kept when small, else recomputed.
         kept = data if data.nbytes <= KEEP_FEATURES_BYTES else None
@@ -150,14 +191,8 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
     # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
     tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
-    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, kept, prior.positions,
-                  tuple(prior.indices(features)))
-    cache[key] = index
-    # A take's gap events search with many visible sets (a real occlusion mask: dozens): keeping
-    # every tree that fits the memory budget saves rebuilding them for the next events and fills.
-    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
-        cache.popitem(last=False)
-    return index
+    return Index(tree, centres, rotations, tuple(features), nset, basis, mean, kept, prior.positions,
+                 tuple(prior.indices(features)))
 
 
 def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,

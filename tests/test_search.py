@@ -142,3 +142,30 @@ def test_full_feature_index_ignores_eps():
     assert index.basis is None
     q = _features(prior.positions[::37].astype(np.float64) + 5.0, list(CMU41), features, visible)
     assert all(np.array_equal(a, b) for a, b in zip(query(index, q, k=8), query(index, q, k=8, eps=3.0)))
+
+
+def _hugepages_advised() -> bool:
+    from core.search import _set_madvise_hugepage
+
+    state = _set_madvise_hugepage(False)
+    _set_madvise_hugepage(state)
+    return state
+
+
+def test_index_builds_without_huge_pages_and_restore_the_setting(monkeypatch):
+    import pytest
+    import core.search
+
+    if core.search._set_madvise_hugepage is None:
+        pytest.skip("this numpy has no huge-page switch")
+    seen = []
+    real = core.search.features_of
+    monkeypatch.setattr(core.search, "features_of", lambda *a, **k: seen.append(_hugepages_advised()) or real(*a, **k))
+    before = _hugepages_advised()
+    for advised in (True, False):
+        core.search._set_madvise_hugepage(advised)
+        prior = build_prior([synthetic_take(n=100, seed=1)])
+        get_index(prior, tuple(CMU41[:6]), tuple(CMU41[:20]))
+        assert _hugepages_advised() is advised
+    core.search._set_madvise_hugepage(before)
+    assert seen == [False, False]
