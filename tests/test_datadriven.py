@@ -200,3 +200,12 @@ def test_anchor_spreads_of_several_targets_at_once_are_those_of_each_alone():
         for row, t in zip(_anchor_spread(coords, targets), targets):
             dist = np.sqrt(((points - points[:, t:t + 1]) ** 2).sum(axis=2))
             assert np.array_equal(row, dist.std(axis=0) + 0.02 * dist.mean(axis=0))
+
+
+def test_search_eps_must_not_be_negative():
+    from core.methods.datadriven import DataDrivenOptions
+
+    assert DataDrivenOptions().search_eps == 0.3
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="search eps"):
+            DataDrivenOptions(search_eps=bad)

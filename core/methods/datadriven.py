@@ -94,6 +94,8 @@ class DataDrivenOptions:
             raise ValueError(f"unknown pose model {self.pose_model!r}; known: {', '.join(POSE_MODELS)}")
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
+        if not self.search_eps >= 0:
+            raise ValueError(f"search eps must be a number >= 0, got {self.search_eps!r}")
 
 
 def _taken(take: Take, key, make):
