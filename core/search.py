@@ -170,11 +170,22 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     with small_pages():
         index = _build_index(prior, features, nset, reduce if project else None, known)
     cache[key] = index
-    # A take's gap events search with many visible sets (a real occlusion mask: dozens): keeping
-    # every tree that fits the memory budget saves rebuilding them for the next events and fills.
-    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
-        cache.popitem(last=False)
+    _trim(cache)
     return index
+
+
+def _trim(cache: OrderedDict) -> None:
+    """Keep ``cache`` (least recently used first) within ``TREE_BYTES`` beyond its last ``MAX_TREES``
+    indexes: the kept full features go first (least recently used first; re-ranking then recomputes
+    them, the same values), then whole indexes. A take's gap events search with many visible sets (a
+    real occlusion mask: dozens): keeping every tree that fits saves rebuilding them for the next
+    events and fills."""
+    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
+        keeping = next((i for i in cache.values() if i.data is not None), None)
+        if keeping is not None:
+            keeping.data = None
+        else:
+            cache.popitem(last=False)
 
 
 def _build_index(prior: Prior, features: tuple[str, ...], nset: NormalisationSet, reduce: int | None,

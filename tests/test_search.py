@@ -169,3 +169,21 @@ def test_index_builds_without_huge_pages_and_restore_the_setting(monkeypatch):
         assert _hugepages_advised() is advised
     core.search._set_madvise_hugepage(before)
     assert seen == [False, False]
+
+
+def test_kept_features_are_let_go_before_any_tree(monkeypatch):
+    import core.search
+
+    prior = _random_walk_prior(n=300, takes=2)
+    visible = tuple(CMU41)
+    sets = [tuple(n for n in visible if n in RELIABLE)[:8 + i] for i in range(MAX_TREES + 2)]
+    indexes = [get_index(prior, f, visible, reduce=6, reduce_above=100) for f in sets]
+    assert all(i.data is not None for i in indexes)
+    full = [i.vectors(np.arange(5)) for i in indexes]
+    prior.cache.clear()
+    trees_only = sum(i.nbytes for i in indexes) - sum(i.data.nbytes for i in indexes)
+    monkeypatch.setattr(core.search, "TREE_BYTES", trees_only + indexes[-1].data.nbytes)
+    indexes = [get_index(prior, f, visible, reduce=6, reduce_above=100) for f in sets]
+    assert len(prior.cache["trees"]) == len(sets)  # every tree stays
+    assert [i.data is not None for i in indexes] == [False] * (len(sets) - 1) + [True]  # the last keeps its features
+    assert all(np.array_equal(i.vectors(np.arange(5)), f) for i, f in zip(indexes, full))  # recomputed, same values
