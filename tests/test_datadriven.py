@@ -209,3 +209,37 @@ def test_search_eps_must_not_be_negative():
     for bad in (-0.1, float("nan")):
         with pytest.raises(ValueError, match="search eps"):
             DataDrivenOptions(search_eps=bad)
+
+
+def test_local_alignment_of_all_picks_at_once_is_each_fit_on_its_own(take, c3d41_dir):
+    """One ``kabsch`` call for every source and anchor set gives the values of one fit per anchor
+    set and marker, made alone (each fit is independent)."""
+    from core.arrays import kabsch
+    from core.gaps import find_gaps, group_events
+    from core.methods.datadriven import (DataDrivenOptions, _anchor_groups, _rigid_anchors, align, find_sources,
+                                         search)
+    from core.c3d_io import read_c3d
+
+    prior = build_prior([read_c3d(str(c3d41_dir / n)) for n in ("02_01.c3d", "cmu_dribble_shoot_basketball.c3d")])
+    punched, _ = punch(take, SCENARIOS["both_arms"], 300, 90)
+    event = group_events(find_gaps(punched.missing))[0]
+    options = DataDrivenOptions(library_penalty=0.5)
+    query = find_sources(punched, event, prior, options)
+    neighbours = search(query, options)
+    assert sum(len(p.rows) > 0 for p in neighbours.picks) == 2  # both sources fill slots
+    assert all(len(_anchor_groups(query, p, options)) > 1 for p in neighbours.picks)  # several anchor sets
+    got = align(query, neighbours, options, punched.rate)
+    want = [np.zeros_like(g) for g in got]
+    for pick in neighbours.picks:
+        src = pick.source
+        p, v, a = src.motion(pick.frames, src.indices(query.event_labels), punched.rate)
+        src_vis = src.indices(query.visible)
+        for j, m in enumerate(query.markers):
+            chosen = _rigid_anchors(src, src.labels.index(query.labels[m]), src_vis, options.anchors)
+            query_cols = [query.labels.index(src.labels[c]) for c in chosen]
+            r, t = kabsch(src.positions[pick.frames][:, chosen].astype(np.float64),
+                          query.window[pick.window_rows][:, query_cols])
+            for out, x, shift in zip(want, (p, v, a), (t, 0.0, 0.0)):
+                out[pick.rows, pick.slots, j] = np.einsum("nij,nj->ni", r, x[:, j]) + shift
+    for g, w in zip(got, want):
+        assert np.allclose(g, w, rtol=0, atol=1e-9)
