@@ -98,11 +98,11 @@ def _normalise_float32(points: np.ndarray, centres: np.ndarray, rotations: np.nd
     return out
 
 
-try:  # numpy's switch for advising large arrays onto transparent huge pages (private; numpy 1.x and 2.x)
-    from numpy.core.multiarray import _set_madvise_hugepage
-except ImportError:  # pragma: no cover
+try:  # numpy's switch for advising large arrays onto transparent huge pages (private; numpy 1.26 and 2.x)
+    from numpy._core.multiarray import _set_madvise_hugepage
+except ImportError:  # pragma: no cover - older numpy
     try:
-        from numpy._core.multiarray import _set_madvise_hugepage
+        from numpy.core.multiarray import _set_madvise_hugepage
     except ImportError:
         _set_madvise_hugepage = None
 

@@ -20,8 +20,9 @@ For one gap event, in four stages driven by one ``DataDrivenOptions``:
 
 The paper's configuration is ``align="heading", kernel=False, w_smooth=1, spread=None,
 library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space:
-``oversample * k`` candidates found approximately (``search_eps``) and re-ranked exactly. The measurements behind each default: docs/measurements.md and the README's
-speed section (issue 9: targets at the search rate, ``reduce_above``).
+``oversample * k`` candidates found approximately (``search_eps``) and re-ranked exactly. The
+measurements behind each default: docs/measurements.md and the README's speed section (issue 9:
+targets at the search rate, ``reduce_above``, ``search_eps``).
 """
 from __future__ import annotations
 
@@ -171,7 +172,8 @@ def _anchor_spreads(prior: Prior, targets: list[int]) -> list[np.ndarray]:
     (any candidate set then only sorts); the targets not cached yet are computed together."""
     if "anchor sample" not in prior.cache:  # (3, frames, markers): each coordinate contiguous
         step = max(1, prior.n_frames // 1000)
-        prior.cache["anchor sample"] = np.ascontiguousarray(prior.positions[::step].astype(np.float64).transpose(2, 0, 1))
+        sample = prior.positions[::step].astype(np.float64)
+        prior.cache["anchor sample"] = np.ascontiguousarray(sample.transpose(2, 0, 1))
     todo = sorted({t for t in targets if ("anchor spread", t) not in prior.cache})
     if todo:
         for t, spread in zip(todo, _anchor_spread(prior.cache["anchor sample"], todo)):
