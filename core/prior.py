@@ -94,16 +94,13 @@ class Prior:
         """
         frames = np.asarray(frames, dtype=np.int64)
         flat = frames.ravel()
-        cols = slice(None) if markers is None else list(markers)
         clip = self.clip_of(flat)
         lo_bound, hi_bound = self.clips[clip], self.clips[clip + 1] - 1
         clip_rate = self.rates[clip]
         stride = np.maximum(1, np.rint(clip_rate / rate)).astype(np.int64)
         lo = np.maximum(flat - stride, lo_bound)
         hi = np.minimum(flat + stride, hi_bound)
-        p = self.positions[flat][:, cols].astype(np.float64)
-        p_lo = self.positions[lo][:, cols].astype(np.float64)
-        p_hi = self.positions[hi][:, cols].astype(np.float64)
+        p, p_lo, p_hi = (self._rows(f, markers) for f in (flat, lo, hi))
         span = (hi - lo) / clip_rate
         with np.errstate(invalid="ignore", divide="ignore"):
             v = (p_hi - p_lo) / span[:, None, None]
@@ -113,6 +110,12 @@ class Prior:
         a = np.where(symmetric[:, None, None], (p_hi - 2.0 * p + p_lo) / h ** 2, 0.0)
         shape = frames.shape + p.shape[1:]
         return p.reshape(shape), v.reshape(shape), a.reshape(shape)
+
+    def _rows(self, frames: np.ndarray, markers: Sequence[int] | None) -> np.ndarray:
+        """float64 positions of ``frames`` (n,), all markers or only ``markers`` (gathered alone)."""
+        if markers is None:
+            return self.positions[frames].astype(np.float64)
+        return self.positions[frames[:, None], list(markers)].astype(np.float64)
 
     def subset(self, labels: Sequence[str]) -> "Prior":
         """The same frames with only ``labels`` (a copy of those columns)."""
@@ -190,6 +193,22 @@ def source_part(take: Take, labels: Sequence[str], index: int = 0, min_clip: int
     info = _stat(take.source_path)
     info.update(frames=int(take.n_frames), kept=int(block.shape[0]), up=int(axis))
     return SourcePart(block, tuple(b - a for a, b in runs), float(take.rate), info)
+
+
+def frames_prior(take: Take, labels: Sequence[str], keep: np.ndarray, up: int, levels: int = DEFAULT_LEVELS,
+                 min_clip: int = 3) -> Prior:
+    """A prior of the frames of ``take`` where ``keep`` (frames,) holds, every one of them observed
+    over ``labels`` (runs of at least ``min_clip``): what ``build_prior`` makes of the take with its
+    other frames hidden, in the same memory order, without copying those other frames."""
+    cols = take.indices(labels)
+    runs = _complete_runs(np.asarray(keep, dtype=bool), min_clip)
+    if runs:
+        block = np.concatenate([to_z_up(take.positions[a:b][:, cols], up) for a, b in runs]).astype(np.float32)
+    else:
+        block = np.zeros((0, len(labels), 3), np.float32)
+    info = _stat(take.source_path)
+    info.update(frames=int(take.n_frames), kept=int(block.shape[0]), up=int(up))
+    return assemble_prior(labels, [SourcePart(block, tuple(b - a for a, b in runs), float(take.rate), info)], levels)
 
 
 def _stat(path: str | None) -> dict:

@@ -8,7 +8,9 @@ visible markers costs only the queries.
 """
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
@@ -18,6 +20,10 @@ from .prior import Prior
 
 MAX_TREES = 4  # trees always kept per prior (the last used); each holds a float64 copy of its features
 TREE_BYTES = 256 * 2 ** 20  # ... and more of them while all the prior's trees take at most this memory
+KEEP_FEATURES_BYTES = 32 * 2 ** 20  # a projected index keeps its full features for re-ranking up to this size
+# Frames per block of the feature and PCA arithmetic: temporaries of a few MB are reused by the
+# allocator (fresh large arrays cost page faults, on some systems more than the arithmetic).
+CHUNK = 8192
 
 
 @dataclass
@@ -56,7 +62,7 @@ class Index:
         return out.reshape(frames.shape + (-1,))
 
 
-def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = 200_000,
+def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chunk: int = CHUNK,
                 transforms: tuple[np.ndarray, np.ndarray] | None = None):
     """Normalised feature vectors (float32, the normalised positions of ``feature_cols`` in mm,
     flattened) and the body frames of ``positions`` (frames, markers, 3). ``transforms``: the body
@@ -67,7 +73,7 @@ def features_of(positions: np.ndarray, feature_cols, nset: NormalisationSet, chu
         centres, rotations = np.empty((n, 3)), np.empty((n, 2))
     else:
         centres, rotations = transforms
-    for a in range(0, n, chunk):  # chunks bound the float64 temporaries of a million-frame prior
+    for a in range(0, n, chunk):  # blocks bound the temporaries (``CHUNK``)
         block = positions[a:a + chunk]
         if transforms is None:
             centres[a:a + chunk], rotations[a:a + chunk] = frame_transforms(block, nset)
@@ -93,6 +99,68 @@ def _normalise_float32(points: np.ndarray, centres: np.ndarray, rotations: np.nd
     return out
 
 
+try:  # numpy's switch for advising large arrays onto transparent huge pages (private; numpy 1.26 and 2.x)
+    from numpy._core.multiarray import _set_madvise_hugepage
+except ImportError:  # pragma: no cover - older numpy
+    try:
+        from numpy.core.multiarray import _set_madvise_hugepage
+    except ImportError:
+        _set_madvise_hugepage = None
+
+
+_PAGES_LOCK = threading.Lock()
+_pages = {"depth": 0, "previous": True}  # builds under way on any thread, and the setting before the first
+
+
+@contextmanager
+def small_pages():
+    """Within the block numpy does not advise its large arrays onto transparent huge pages; the
+    setting before the first of overlapping blocks (on any thread) is restored when the last ends.
+    An index build allocates several arrays of many MB, each used once: where the kernel compacts
+    memory to fault in huge pages (THP ``defrag=madvise``, a common default) that costs more than
+    the arithmetic. Only speed depends on it (the setting is process-wide)."""
+    if _set_madvise_hugepage is None:
+        yield
+        return
+    with _PAGES_LOCK:
+        if _pages["depth"] == 0:
+            _pages["previous"] = _set_madvise_hugepage(False)
+        _pages["depth"] += 1
+    try:
+        yield
+    finally:
+        with _PAGES_LOCK:
+            _pages["depth"] -= 1
+            if _pages["depth"] == 0:
+                _set_madvise_hugepage(_pages["previous"])
+
+
+def principal_axes(sample: np.ndarray, reduce: int, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    """The mean (dims,) and the first ``reduce`` principal axes (dims, reduce) of the rows of ``sample``,
+    in float64: the eigenvectors of the (dims x dims) covariance (many times cheaper than an SVD of
+    the data, the same axes), summed over blocks of ``chunk`` rows so that no float64 copy of the
+    sample is made."""
+    n = len(sample)
+    blocks = [slice(a, a + chunk) for a in range(0, n, chunk)]
+    mean = sum(sample[b].sum(axis=0, dtype=np.float64) for b in blocks) / n
+    scatter = np.zeros((sample.shape[1], sample.shape[1]))
+    for b in blocks:
+        centred = sample[b] - mean
+        scatter += centred.T @ centred
+    _, vectors = np.linalg.eigh(scatter)
+    return mean, np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
+
+
+def project_features(data: np.ndarray, mean: np.ndarray, basis: np.ndarray, chunk: int = CHUNK) -> np.ndarray:
+    """(frames, reduce) float32 coordinates of the float32 feature rows ``data`` on ``basis`` about
+    ``mean``, a block of ``chunk`` rows at a time."""
+    out = np.empty((len(data), basis.shape[1]), dtype=np.float32)
+    mean32, basis32 = mean.astype(np.float32), basis.astype(np.float32)
+    for a in range(0, len(data), chunk):
+        out[a:a + chunk] = (data[a:a + chunk] - mean32) @ basis32
+    return out
+
+
 def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...], reduce: int | None = None,
               reduce_above: int = 50_000) -> Index:
     """The (cached) search index of ``prior`` for feature markers ``features``, normalised from ``visible``.
@@ -110,37 +178,55 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
         return cache[key]
     # Indexes of other features normalised from the same markers share the prior's body frames.
     known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
-    data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
-    basis = mean = None
-    if project:
-        sample = data[:: max(1, len(data) // 20_000)].astype(np.float64)
-        mean = sample.mean(axis=0)
-        centred = sample - mean
-        # The principal axes from the (dims x dims) covariance: an eigendecomposition of it is many
-        # times cheaper than an SVD of the (sample x dims) data and gives the same axes.
-        _, vectors = np.linalg.eigh(centred.T @ centred)
-        basis = np.ascontiguousarray(vectors[:, ::-1][:, :reduce])
-        data = (data - mean.astype(np.float32)) @ basis.astype(np.float32)  # the full features are let go
-    # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
-    # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
-    tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
-    index = Index(tree, centres, rotations, tuple(features), nset, basis, mean, None, prior.positions,
-                  tuple(prior.indices(features)))
+    with small_pages():
+        index = _build_index(prior, features, nset, reduce if project else None, known)
     cache[key] = index
-    # A take's gap events search with many visible sets (a real occlusion mask: dozens): keeping
-    # every tree that fits the memory budget saves rebuilding them for the next events and fills.
-    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
-        cache.popitem(last=False)
+    _trim(cache)
     return index
 
 
+def _trim(cache: OrderedDict) -> None:
+    """Keep ``cache`` (least recently used first) within ``TREE_BYTES`` beyond its last ``MAX_TREES``
+    indexes: the kept full features go first (least recently used first; re-ranking then recomputes
+    them, the same values), then whole indexes. A take's gap events search with many visible sets (a
+    real occlusion mask: dozens): keeping every tree that fits saves rebuilding them for the next
+    events and fills."""
+    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
+        keeping = next((i for i in cache.values() if i.data is not None), None)
+        if keeping is not None:
+            keeping.data = None
+        else:
+            cache.popitem(last=False)
+
+
+def _build_index(prior: Prior, features: tuple[str, ...], nset: NormalisationSet, reduce: int | None,
+                 known: tuple[np.ndarray, np.ndarray] | None) -> Index:
+    """The search index of ``get_index``: over the first ``reduce`` principal components (None: the
+    full features); ``known``: the prior's body frames for ``nset`` if already computed."""
+    data, centres, rotations = features_of(prior.positions, prior.indices(features), nset, transforms=known)
+    basis = mean = kept = None
+    if reduce is not None:
+        mean, basis = principal_axes(data[:: max(1, len(data) // 20_000)], reduce)
+        # Re-ranking reads the full features of the candidates: kept when small, else recomputed.
+        kept = data if data.nbytes <= KEEP_FEATURES_BYTES else None
+        data = project_features(data, mean, basis)
+    # balanced_tree=False (sliding midpoint) builds several times faster and queries as fast here;
+    # compact nodes and leaves of 32 cut the time of the k * oversample queries by about a third.
+    tree = cKDTree(data, leafsize=32, balanced_tree=False, compact_nodes=True)
+    return Index(tree, centres, rotations, tuple(features), nset, basis, mean, kept, prior.positions,
+                 tuple(prior.indices(features)))
+
+
 def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,
-          oversample: int = 4) -> tuple[np.ndarray, np.ndarray]:
+          oversample: int = 4, eps: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """k nearest prior frames of query feature vectors: (distances, frame indices), each (queries, k).
 
     ``feature_points``: (queries, 3 * features) normalised like the index. k is clipped to the
     prior's size. A projected index takes ``oversample * k`` candidates in the reduced space and
-    returns the k nearest of them by exact full-feature distance.
+    returns the k nearest of them by exact full-feature distance; ``eps`` > 0 takes those candidates
+    approximately (``cKDTree.query``'s eps: the i-th candidate is within 1 + eps of the true i-th
+    nearest in the reduced space), which prunes the tree search much earlier. An index of the full
+    features is always searched exactly.
     """
     points = np.asarray(feature_points, dtype=np.float64)
     k = int(min(k, index.tree.n))
@@ -150,7 +236,7 @@ def query(index: Index, feature_points: np.ndarray, k: int, workers: int = 1,
             dist, idx = dist[:, None], idx[:, None]
         return dist, idx
     wide = int(min(oversample * k, index.tree.n))
-    _, cand = index.tree.query((points - index.mean) @ index.basis, k=wide, workers=workers)
+    _, cand = index.tree.query((points - index.mean) @ index.basis, k=wide, eps=eps, workers=workers)
     cand = cand.reshape(len(points), wide)
     exact = np.sqrt(((index.vectors(cand).astype(np.float64) - points[:, None, :]) ** 2).sum(axis=2))
     order = np.argsort(exact, axis=1)[:, :k]

@@ -19,9 +19,10 @@ For one gap event, in four stages driven by one ``DataDrivenOptions``:
    exactly by the banded solver (default) or by the paper's multi-resolution gradient descent.
 
 The paper's configuration is ``align="heading", kernel=False, w_smooth=1, spread=None,
-library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space
-with exact re-ranking. The measurements behind each default: docs/measurements.md and the README's
-speed section (issue 9: targets at the search rate, ``reduce_above``).
+library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space:
+``oversample * k`` candidates found approximately (``search_eps``) and re-ranked exactly. The
+measurements behind each default: docs/measurements.md and the README's speed section (issue 9:
+targets at the search rate, ``reduce_above``, ``search_eps``).
 """
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ from ..gaps import GapEvent, group_events
 from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
 from ..plausible import project
-from ..prior import Prior, build_prior
+from ..prior import Prior, frames_prior
 from ..search import Index, get_index
 from ..search import query as search_query
 from ..segments import Segments
@@ -82,6 +83,7 @@ class DataDrivenOptions:
     segment_steps: int = SEGMENT_STEPS
     reduce: int | None = 12
     oversample: int = 4
+    search_eps: float = 0.3  # approximate candidates of a PCA-reduced index (core.search.query's eps)
     search_rate: float | None = 30.0
     reduce_above: int = 10_000
     search_workers: int = 1  # threads of each kd-tree query (fill's ``workers`` runs events in parallel)
@@ -95,6 +97,8 @@ class DataDrivenOptions:
             raise ValueError(f"unknown pose model {self.pose_model!r}; known: {', '.join(POSE_MODELS)}")
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
+        if not self.search_eps >= 0:
+            raise ValueError(f"search eps must be a number >= 0, got {self.search_eps!r}")
 
 
 def _taken(take: Take, key, make):
@@ -136,9 +140,7 @@ def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | 
     near = dilate(take.missing[:, cols].any(axis=1), margin)  # the cached mask: no copy of positions
     if near.all():
         return None
-    masked = take.positions[:, cols]  # fancy indexing copies: the take is not changed
-    masked[near] = np.nan
-    prior = build_prior([Take(list(labels), masked, take.rate)], labels=labels, up=up)
+    prior = frames_prior(take, labels, ~near, up)
     return prior if prior.n_frames else None
 
 
@@ -166,25 +168,45 @@ def _own_visible(take: Take, markers: list[int], visible: list[str], margin: int
 
 def _rigid_anchors(prior: Prior, target: int, candidates: list[int], n: int) -> list[int]:
     """The ``n`` candidate markers whose distance to ``target`` varies least over the prior's frames."""
-    key = ("anchor spread", target)
-    if key not in prior.cache:  # per target, over every marker: any candidate set then only sorts
-        if "anchor sample" not in prior.cache:  # (3, frames, markers): each coordinate contiguous
-            step = max(1, prior.n_frames // 1000)
-            prior.cache["anchor sample"] = np.ascontiguousarray(prior.positions[::step].astype(np.float64).transpose(2, 0, 1))
-        prior.cache[key] = _anchor_spread(prior.cache["anchor sample"], target)
-    spread = prior.cache[key][list(candidates)]
+    spread = _anchor_spreads(prior, [target])[0][list(candidates)]
     return [candidates[i] for i in np.argsort(spread)[:n]]
 
 
-def _anchor_spread(coords: np.ndarray, target: int) -> np.ndarray:
-    """(markers,) how much each marker's distance to ``target`` varies over the sampled frames
-    ``coords`` (3, frames, markers): std + 2 % of the mean (near markers preferred when equally rigid)."""
-    squared = None
-    for axis in coords:  # x² + y² + z² in that order, as np.linalg.norm sums them
-        diff = axis - axis[:, target:target + 1]
-        squared = diff * diff if squared is None else squared + diff * diff
-    dist = np.sqrt(squared)
-    return dist.std(axis=0) + 0.02 * dist.mean(axis=0)
+def _anchor_spreads(prior: Prior, targets: list[int]) -> list[np.ndarray]:
+    """``_anchor_spread`` of every marker to each of ``targets``, cached in ``prior.cache`` per target
+    (any candidate set then only sorts); the targets not cached yet are computed together."""
+    if "anchor sample" not in prior.cache:  # (3, frames, markers): each coordinate contiguous
+        step = max(1, prior.n_frames // 1000)
+        sample = prior.positions[::step].astype(np.float64)
+        prior.cache["anchor sample"] = np.ascontiguousarray(sample.transpose(2, 0, 1))
+    todo = sorted({t for t in targets if ("anchor spread", t) not in prior.cache})
+    if todo:
+        for t, spread in zip(todo, _anchor_spread(prior.cache["anchor sample"], todo)):
+            prior.cache[("anchor spread", t)] = spread
+    return [prior.cache[("anchor spread", t)] for t in targets]
+
+
+def _anchor_spread(coords: np.ndarray, targets: list[int]) -> np.ndarray:
+    """(targets, markers): how much each marker's distance to each of ``targets`` varies over the
+    sampled frames ``coords`` (3, frames, markers): std + 2 % of the mean (near markers preferred
+    when equally rigid). Two (frames, markers) buffers serve every target."""
+    n = coords.shape[1]
+    out = np.empty((len(targets), coords.shape[2]))
+    diff, dist = np.empty(coords.shape[1:]), np.empty(coords.shape[1:])
+    for row, t in zip(out, targets):
+        for c, axis in enumerate(coords):  # x² + y² + z² in that order, as np.linalg.norm sums them
+            np.subtract(axis, axis[:, t:t + 1], out=diff if c else dist)
+            if c:
+                np.multiply(diff, diff, out=diff)
+                dist += diff
+            else:
+                np.multiply(dist, dist, out=dist)
+        np.sqrt(dist, out=dist)
+        mean = dist.sum(axis=0) / n  # the values of dist.mean(axis=0), and of std's own mean
+        dist -= mean
+        np.multiply(dist, dist, out=dist)
+        row[:] = np.sqrt(dist.sum(axis=0) / n) + 0.02 * mean
+    return out
 
 
 @dataclass(frozen=True)
@@ -289,7 +311,7 @@ def search(query: Query, options: DataDrivenOptions) -> Neighbours:
         index = get_index(src, query.features, query.visible, reduce=options.reduce,
                           reduce_above=options.reduce_above)
         dist, idx = search_query(index, qfeat, options.k, workers=options.search_workers,
-                                 oversample=options.oversample)
+                                 oversample=options.oversample, eps=options.search_eps)
         if src is query.library:  # > 1 prefers the take's own frames (same actor and marker placement)
             dist = dist * options.library_penalty
         found.append((dist, idx, src, index))
@@ -323,16 +345,14 @@ def align(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate
     query's world frame, each (searched rows, k, event markers, 3)."""
     n, q = len(neighbours.rows), len(query.markers)
     out = [np.zeros((n, neighbours.k, q, 3)) for _ in range(3)]
-    for pick in neighbours.picks:
-        if not len(pick.rows):
-            continue
-        src = pick.source
-        p, v, a = src.motion(pick.frames, src.indices(query.event_labels), rate)
-        if options.align == "heading":
-            p, v, a = _heading_align(query, pick, p, v, a)
-        else:
-            p, v, a = _local_align(query, pick, options, p, v, a)
-        for o, val in zip(out, (p, v, a)):
+    picks = [pick for pick in neighbours.picks if len(pick.rows)]
+    moved = [pick.source.motion(pick.frames, pick.source.indices(query.event_labels), rate) for pick in picks]
+    if options.align == "heading":
+        moved = [_heading_align(query, pick, *pva) for pick, pva in zip(picks, moved)]
+    else:
+        moved = _local_align(query, picks, options, moved)
+    for pick, pva in zip(picks, moved):
+        for o, val in zip(out, pva):
             o[pick.rows, pick.slots] = val
     return out
 
@@ -347,24 +367,46 @@ def _heading_align(query: Query, pick: SourcePick, p, v, a):
     return p, v, a
 
 
-def _local_align(query: Query, pick: SourcePick, options: DataDrivenOptions, p, v, a):
+def _local_align(query: Query, picks: list[SourcePick], options: DataDrivenOptions, moved: list) -> list:
     """Per event marker, a rigid fit of each neighbour to the query on the visible markers most
-    rigidly linked to that marker in the source's frames (one fit per distinct anchor set)."""
+    rigidly linked to that marker in the source's frames; ``moved`` holds each pick's (p, v, a).
+    One fit per neighbour and distinct anchor set, applied to every marker with that set; the fits
+    of every pick and set in one ``kabsch`` call (each fit is computed on its own, so batching
+    them changes no value)."""
+    plans = [_anchor_groups(query, pick, options) for pick in picks]
+    source_points, query_points = [], []
+    for pick, groups in zip(picks, plans):
+        src_vis = pick.source.indices(query.visible)
+        for anchor in groups:
+            source_points.append(pick.source.positions[pick.frames[:, None], [src_vis[i] for i in anchor]])
+            query_points.append(query.window[pick.window_rows[:, None], [query.visible_columns[i] for i in anchor]])
+    if not source_points:
+        return moved
+    rotations, translations = kabsch(np.concatenate(source_points).astype(np.float64), np.concatenate(query_points))
+    out, at = [], 0
+    for pick, groups, (p, v, a) in zip(picks, plans, moved):
+        for markers in groups.values():
+            r, t = rotations[at:at + len(pick.rows)], translations[at:at + len(pick.rows)]
+            at += len(pick.rows)
+            p[:, markers] = np.einsum("nij,nmj->nmi", r, p[:, markers]) + t[:, None]
+            v[:, markers] = np.einsum("nij,nmj->nmi", r, v[:, markers])
+            a[:, markers] = np.einsum("nij,nmj->nmi", r, a[:, markers])
+        out.append((p, v, a))
+    return out
+
+
+def _anchor_groups(query: Query, pick: SourcePick, options: DataDrivenOptions) -> dict[tuple[int, ...], list[int]]:
+    """The event markers (indices into ``query.markers``) per anchor set (indices into the visible
+    markers): each marker's ``anchors`` most rigidly linked visible markers in the pick's source."""
     src = pick.source
     src_vis = src.indices(query.visible)
-    vis_src = src.positions[pick.frames][:, src_vis].astype(np.float64)
-    vis_query = query.window[pick.window_rows][:, query.visible_columns]
-    fits = {}
-    for j, m in enumerate(query.markers):
-        chosen = _rigid_anchors(src, src.labels.index(query.labels[m]), src_vis, max(3, options.anchors))
-        anchor = tuple(src_vis.index(c) for c in chosen)
-        if anchor not in fits:
-            fits[anchor] = kabsch(vis_src[:, list(anchor)], vis_query[:, list(anchor)])
-        r, t = fits[anchor]
-        p[:, j] = np.einsum("nij,nj->ni", r, p[:, j]) + t
-        v[:, j] = np.einsum("nij,nj->ni", r, v[:, j])
-        a[:, j] = np.einsum("nij,nj->ni", r, a[:, j])
-    return p, v, a
+    targets = [src.labels.index(query.labels[m]) for m in query.markers]
+    _anchor_spreads(src, targets)  # all at once
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for j, target in enumerate(targets):
+        chosen = _rigid_anchors(src, target, src_vis, max(3, options.anchors))
+        groups.setdefault(tuple(src_vis.index(c) for c in chosen), []).append(j)
+    return groups
 
 
 def mean_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
@@ -386,8 +428,9 @@ def to_window(rows: np.ndarray, length: int, targets, weight: np.ndarray):
         return (*targets, weight)
     frames = np.arange(length)
     *motion, variance = targets
-    if len(rows) >= 3:
-        motion = [CubicSpline(rows, m, axis=0)(frames) for m in motion]
+    if len(rows) >= 3:  # one spline of the three stacked: each column is interpolated on its own
+        stacked = CubicSpline(rows, np.stack(motion, axis=-1), axis=0)(frames)
+        motion = [stacked[..., i] for i in range(len(motion))]
     else:
         motion = [_linear(rows, m, frames) for m in motion]
     return (*motion, _linear(rows, variance, frames), _linear(rows, weight, frames))
@@ -532,17 +575,23 @@ def _segment_steps(x: np.ndarray, setup: EventProblem, segments: Segments, optio
     the projections onto the ranges, folded into the pose term, and solves that exactly with the
     banded solver, so the energy never rises and the structure stays banded."""
     problem, query = setup.problem, setup.query
-    markers = list(query.markers)
-    rows = segments.involving(markers)
+    rows = segments.involving(query.markers)
     if len(rows) == 0:
         return x
+    # Only the markers of those pairs take part: the projection works on their columns alone.
+    used, local = np.unique(segments.pairs[rows], return_inverse=True)
+    paired = [j for j, m in enumerate(query.markers) if m in used]  # event markers with a rigid pair
+    columns = np.searchsorted(used, [query.markers[j] for j in paired])
+    part = Segments(tuple(query.labels[u] for u in used), local.reshape(-1, 2), segments.mean[rows],
+                    segments.std[rows], segments.low[rows], segments.high[rows], ())
+    window = query.window[:, used]  # a copy
+    editable = np.zeros(window.shape[:2], dtype=bool)
+    editable[:, columns] = problem.unknown[:, paired]
     base = problem.pose_weights()
     for _ in range(options.segment_steps):
-        window = query.window.copy()
-        window[:, markers] = x
-        editable = np.zeros(window.shape[:2], dtype=bool)
-        editable[:, markers] = problem.unknown
-        target = project(window, editable, segments, markers, steps=1)[:, markers]
+        window[:, columns] = x[:, paired]
+        target = x.copy()
+        target[:, paired] = project(window, editable, part, columns, steps=1)[:, columns]
         pull = (np.abs(target - x).sum(axis=2) > 1e-6) & problem.unknown
         if not pull.any():
             break
