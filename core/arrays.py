@@ -8,7 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 STATISTIC_FRAMES = 1000
-NORMAL_SINE = 1e-6  # three points whose angle's sine is below this are a line to ``kabsch``
+# Three points whose angle's sine is below this are a line to ``kabsch`` (the SVD decides): closer to
+# a line the normal-completed fit is ill-conditioned and leaves the SVD's answer by more than 1e-8 mm.
+NORMAL_SINE = 1e-2
 
 
 def column_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -137,7 +139,8 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
     The rotation is the orthogonal polar factor of the cross-covariance, found by scaled Newton
     iterations (``_polar``; vectorised 3x3 algebra, much faster than batched SVDs); for three points,
     the polar factor of the cross-covariance completed by the triangles' normals
-    (``_normals_product``). Fits where that does not give a rotation (a reflection, or a rank-deficient covariance: two points, collinear,
+    (``_normals_product``). Fits where that does not give a rotation (a reflection, or a
+    rank-deficient covariance: two points, collinear,
     planar or coincident ones) take the SVD solution with the smallest direction's sign corrected:
     a reflection is never returned.
     """

@@ -146,19 +146,10 @@ def energy(x: np.ndarray, problem: Problem, per_frame: bool = False):
     return (value, grad, cost) if per_frame else (value, grad)
 
 
-def bands(problem: Problem, marker: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The symmetric pentadiagonal Hessian/2 of the quadratic terms over one marker's window column.
-
-    Returns diagonal, first and second super-diagonal (length L, trailing entries zero); the same
-    for every coordinate, and for every marker unless ``pose_weight`` differs between markers.
-    """
-    diag, off1, off2 = marker_bands(problem)
-    return diag[:, marker], off1, off2
-
-
 def marker_bands(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``bands`` of every marker at once: diagonals (L, q), first and second super-diagonal (L,)
-    (only the pose term differs between markers)."""
+    """The symmetric pentadiagonal Hessian/2 of the quadratic terms over the window, every marker at
+    once: diagonals (L, q), first and second super-diagonal (L,) (trailing entries zero; the same
+    for every coordinate; only the pose term differs between markers)."""
     _, wv, wa = problem.term_weights()
     wp = problem.pose_weights()
     n = len(wp)

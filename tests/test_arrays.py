@@ -1,5 +1,6 @@
 """Shared array helpers: runs, windows, dilation, distance statistics, Kabsch."""
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from core.arrays import column_runs, dilate, distance_statistics, kabsch, runs, window_starts
@@ -103,3 +104,29 @@ def test_three_point_kabsch_matches_the_svd_solution():
     np.testing.assert_allclose(r, want, rtol=0, atol=1e-12)
     np.testing.assert_allclose(t, cd[:, 0] - np.einsum("nij,nj->ni", want, cs[:, 0]), rtol=0, atol=1e-9)
     assert np.allclose(np.linalg.det(r), 1.0)
+
+
+@pytest.mark.parametrize("bend", [3e-6, 3e-4, 3e-3, 3e-2])
+def test_three_point_kabsch_near_a_line_matches_the_svd_solution(bend):
+    """Nearly collinear triangles are ill-conditioned for the normal-completed fit: below
+    ``NORMAL_SINE`` they go to the SVD, so a marker carried 300 mm off the line lands where the
+    SVD's rotation puts it, within 1e-8 mm."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    p0 = rng.normal(0, 100, (n, 3))
+    d1 = rng.normal(size=(n, 3))
+    d1 /= np.linalg.norm(d1, axis=1)[:, None]
+    perp = np.cross(d1, rng.normal(size=(n, 3)))
+    perp /= np.linalg.norm(perp, axis=1)[:, None]
+    src = np.stack([p0, p0 + 100 * d1, p0 + 200 * (d1 + bend * perp)], axis=1)
+    rotations = Rotation.random(n, random_state=5).as_matrix()
+    dst = np.einsum("nij,npj->npi", rotations, src) + rng.normal(0, 0.5, src.shape)
+    r, t = kabsch(src, dst)
+    cs, cd = src.mean(1, keepdims=True), dst.mean(1, keepdims=True)
+    u, _, vt = np.linalg.svd(np.einsum("nmi,nmj->nij", dst - cd, src - cs))
+    u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]
+    want = u @ vt
+    off = p0 + 300 * perp
+    carried = np.einsum("nij,nj->ni", r, off) + t
+    expected = np.einsum("nij,nj->ni", want, off - cs[:, 0]) + cd[:, 0]
+    assert np.abs(carried - expected).max() < 1e-8

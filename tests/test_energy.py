@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from core.energy import Problem, band_matvec, bands, energy, rhs
+from core.energy import Problem, band_matvec, energy, marker_bands, rhs
 
 
 def make_problem(seed=0, L=14, q=3, bones=False, pose_weight=False):
@@ -48,9 +48,9 @@ def test_band_matrix_is_half_the_hessian():
     x = p.start() + np.where(p.unknown[..., None], rng.normal(0, 10, p.known.shape), 0.0)
     _, grad = energy(x, p)
     b = rhs(p)
+    diagonals, off1, off2 = marker_bands(p)
     for m in range(p.unknown.shape[1]):
-        diag, off1, off2 = bands(p, m)
-        ax = band_matvec(diag, off1, off2, x[:, m])
+        ax = band_matvec(diagonals[:, m], off1, off2, x[:, m])
         u = p.unknown[:, m]
         assert np.allclose(2 * (ax - b[:, m])[u], grad[u, m], rtol=1e-9, atol=1e-8)
 

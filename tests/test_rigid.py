@@ -103,3 +103,25 @@ def test_one_batched_fit_per_event_gives_each_gaps_own_fill():
         assert np.isfinite(alone.positions).all()
         np.testing.assert_allclose(together.positions[rows, column], alone.positions[:, 0], rtol=0, atol=1e-9)
         np.testing.assert_allclose(together.confidence[rows, column], alone.confidence[:, 0], rtol=0, atol=1e-12)
+
+
+def test_event_whose_gaps_get_different_donor_counts_is_fitted_per_count():
+    """With ``donors=4`` one gap of the event finds 4 donors and the others 3 (each other's gaps
+    hide one): every gap is filled as when filled alone (the batched fit failed before)."""
+    from core.fill import METHODS
+    from core.gaps import GapEvent
+
+    take = _rigid_take(frames=200, extra_wobbly=2)
+    gaps = (Gap(1, 40, 80, take_frames=200), Gap(2, 60, 70, take_frames=200), Gap(3, 100, 110, take_frames=200))
+    positions = take.positions.copy()
+    positions[40:80, 1] = positions[60:70, 2] = positions[100:110, 3] = np.nan
+    gapped = take.with_positions(positions)
+    event = GapEvent(gaps)
+    together = METHODS["rigid"](gapped, event, donors=4)
+    for column, gap in enumerate(gaps):
+        alone = METHODS["rigid"](gapped, GapEvent((gap,)), donors=4)
+        rows = slice(gap.start - event.start, gap.stop - event.start)
+        assert np.isfinite(alone.positions).all()
+        np.testing.assert_allclose(together.positions[rows, column], alone.positions[:, 0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(together.positions[rows, column], take.positions[gap.start:gap.stop, gap.marker],
+                                   rtol=0, atol=1e-6)

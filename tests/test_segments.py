@@ -280,6 +280,8 @@ def test_pairs_involving_markers_are_those_with_either_end_among_them():
         expected = np.flatnonzero(np.isin(segments.pairs, markers).any(axis=1))
         assert np.array_equal(segments.involving(markers), expected)
     assert len(segments.involving([7])) == 0  # the free marker has no rigid partner
+
+
 def _plain_sweeps(window, editable, segments, rows, steps):
     """The projection's sweeps as first written (d618ba0): every pair's update scales its step by
     each marker's share and masks missing partners on every frame."""

@@ -15,8 +15,8 @@ one gapped marker at a time, building on Federolf 2013, PLOS ONE 8(10) e78689):
    the missing marker itself gets the small weight ``mm_weight`` (0.02).
 4. PCA (SVD) of the training matrix and of the same matrix with the missing marker's columns zeroed
    (computed as eigen-decompositions of their covariance, from the training frames' sums, which
-   are kept per take and marker set: ``training_moments``; the markers of one event that share
-   their donors take them from one product over all of them, ``training_moments_of``);
+   are kept per take and marker set, ``training_moments_of``; the markers of one event that share
+   their donors take them from one product over all of them);
    keep the first components whose singular values sum to ``min_cum_sv`` (99 %) of the total, the
    larger of the two counts (the published rule).
 5. Reconstruct the gap frames, whose missing columns are zero, by the Federolf transformation
@@ -268,15 +268,11 @@ def _key(markers: np.ndarray) -> tuple[int, ...]:
     return tuple(np.asarray(markers).tolist())
 
 
-def training_moments(take: Take, markers: np.ndarray, training: np.ndarray) -> Moments:
-    """``Moments`` of the local rows (``_local_rows``) of the ``training`` frames of ``markers``
-    (the filled marker, then its donors), cached per take and marker set (``moments_from``)."""
-    return training_moments_of(take, [(markers, training)])[0]
-
-
 def training_moments_of(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[Moments]:
-    """``training_moments`` of several (markers, training) requests, e.g. the markers of one event:
-    requests with the same donors share one product (``_shared_moments``)."""
+    """Per (markers, training) request, the ``Moments`` of the local rows (``_local_rows``) of the
+    ``training`` frames of ``markers`` (the filled marker, then its donors), cached per take and
+    marker set (``moments_from``). Requests with the same donors, e.g. the markers of one event,
+    share one product (``_shared_moments``)."""
     keys = [_key(markers) for markers, _ in requests]
     with _CACHE_LOCK:
         held = take.__dict__.get("_pca_moments")

@@ -100,29 +100,41 @@ def _references(visible_rows: np.ndarray, frames: np.ndarray, count: int) -> np.
 def _carry(take: Take, jobs: list[tuple[int, list[int], np.ndarray, slice]]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per job (marker, donors, reference frames, gap frames): the marker predicted at the gap frames
     from each reference frame via the donors' rigid motion, averaged over the references, and the
-    mean fit rms. One batched rigid fit for every job and reference (the fits are independent)."""
+    mean fit rms. One batched rigid fit per donor count for every job and reference (the fits are
+    independent)."""
     sources, targets = [], []
     for _, donors, references, frames in jobs:
         target = take.positions[frames, donors]  # (L, donors, 3)
         for reference in references:
             sources.append(np.broadcast_to(take.positions[reference, donors], target.shape))
             targets.append(target)
-    if not sources:
-        return []
-    rotations, translations = kabsch(np.concatenate(sources), np.concatenate(targets))
-    stops = np.cumsum([len(target) for target in targets])
+    fits = _batched_fits(sources, targets)
     out, k = [], 0
     for marker, _, references, _ in jobs:
         values, residuals = [], []
         for reference in references:
-            a, b, source, target = stops[k] - len(targets[k]), stops[k], sources[k], targets[k]
-            rotation, translation = rotations[a:b], translations[a:b]
+            (rotation, translation), source, target = fits[k], sources[k], targets[k]
             moved = source @ np.swapaxes(rotation, -1, -2) + translation[:, None, :]
             residuals.append(np.sqrt(((moved - target) ** 2).sum(axis=2).mean(axis=1)))
             values.append(rotation @ take.positions[reference, marker] + translation)
             k += 1
         out.append((np.mean(values, axis=0), np.mean(residuals, axis=0)))
     return out
+
+
+def _batched_fits(sources: list[np.ndarray], targets: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``kabsch`` of each (source, target) pair of (L, donors, 3) point sets, in one call per donor
+    count (gaps of one event may have different numbers of donors)."""
+    fits: list = [None] * len(sources)
+    for count in sorted({source.shape[1] for source in sources}):
+        group = [k for k, source in enumerate(sources) if source.shape[1] == count]
+        rotations, translations = kabsch(np.concatenate([sources[k] for k in group]),
+                                         np.concatenate([targets[k] for k in group]))
+        stops = np.cumsum([len(targets[k]) for k in group])
+        for k, stop in zip(group, stops):
+            a = stop - len(targets[k])
+            fits[k] = (rotations[a:stop], translations[a:stop])
+    return fits
 
 
 @dataclass(frozen=True)
