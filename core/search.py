@@ -21,6 +21,7 @@ from .prior import Prior
 MAX_TREES = 4  # trees always kept per prior (the last used); each holds a float64 copy of its features
 TREE_BYTES = 256 * 2 ** 20  # ... and more of them while all the prior's trees take at most this memory
 KEEP_FEATURES_BYTES = 32 * 2 ** 20  # a projected index keeps its full features for re-ranking up to this size
+TREES_LOCK = threading.Lock()  # the priors' index caches: events of one fill search on a thread pool
 # Frames per block of the feature and PCA arithmetic: temporaries of a few MB are reused by the
 # allocator (fresh large arrays cost page faults, on some systems more than the arithmetic).
 CHUNK = 8192
@@ -53,8 +54,9 @@ class Index:
         frames = np.asarray(frames)
         if self.basis is None:
             return self.tree.data[frames]
-        if self.data is not None:
-            return self.data[frames]
+        data = self.data  # once: another thread's ``_trim`` may let it go meanwhile
+        if data is not None:
+            return data[frames]
         flat = frames.ravel()
         points = self.positions[flat[:, None], list(self.columns)]
         c, r = self.centres[flat], self.rotations[flat]
@@ -172,31 +174,42 @@ def get_index(prior: Prior, features: tuple[str, ...], visible: tuple[str, ...],
     nset = normalisation_set(prior.labels, visible)
     project = reduce is not None and prior.n_frames > reduce_above and 3 * len(features) > reduce
     key = ("index", tuple(features), nset, reduce if project else None)
-    cache: OrderedDict = prior.cache.setdefault("trees", OrderedDict())
-    if key in cache:
-        cache.move_to_end(key)
-        return cache[key]
-    # Indexes of other features normalised from the same markers share the prior's body frames.
-    known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
-    with small_pages():
+    with TREES_LOCK:
+        cache: OrderedDict = prior.cache.setdefault("trees", OrderedDict())
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+        # Indexes of other features normalised from the same markers share the prior's body frames.
+        known = next(((i.centres, i.rotations) for i in cache.values() if i.nset == nset), None)
+    with small_pages():  # outside the lock: events on other threads search meanwhile
         index = _build_index(prior, features, nset, reduce if project else None, known)
-    cache[key] = index
-    _trim(cache)
+    with TREES_LOCK:
+        index = cache.setdefault(key, index)
+        cache.move_to_end(key)
+        _trim(cache)
     return index
 
 
+def held_bytes(prior: Prior) -> int:
+    """Memory held by the prior's search indexes (``Index.nbytes``), read under ``TREES_LOCK``."""
+    with TREES_LOCK:
+        return sum(index.nbytes for index in prior.cache.get("trees", {}).values())
+
+
 def _trim(cache: OrderedDict) -> None:
-    """Keep ``cache`` (least recently used first) within ``TREE_BYTES`` beyond its last ``MAX_TREES``
-    indexes: the kept full features go first (least recently used first; re-ranking then recomputes
-    them, the same values), then whole indexes. A take's gap events search with many visible sets (a
+    """Keep ``cache`` (least recently used first) within ``TREE_BYTES``: the kept full features go
+    first (least recently used first; re-ranking then recomputes them, the same values), then whole
+    indexes beyond the last ``MAX_TREES``. A take's gap events search with many visible sets (a
     real occlusion mask: dozens): keeping every tree that fits saves rebuilding them for the next
     events and fills."""
-    while len(cache) > MAX_TREES and sum(i.nbytes for i in cache.values()) > TREE_BYTES:
+    while sum(i.nbytes for i in cache.values()) > TREE_BYTES:
         keeping = next((i for i in cache.values() if i.data is not None), None)
         if keeping is not None:
             keeping.data = None
-        else:
+        elif len(cache) > MAX_TREES:
             cache.popitem(last=False)
+        else:
+            break
 
 
 def _build_index(prior: Prior, features: tuple[str, ...], nset: NormalisationSet, reduce: int | None,

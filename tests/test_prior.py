@@ -172,3 +172,15 @@ def test_frames_prior_is_the_prior_of_the_take_with_its_other_frames_hidden(up, 
     assert np.array_equal(got.positions, want.positions) and got.positions.strides == want.positions.strides
     assert np.array_equal(got.clips, want.clips) and np.array_equal(got.rates, want.rates)
     assert got.labels == want.labels and got.sources == want.sources and got.levels == want.levels
+
+
+def test_frames_prior_leaves_out_frames_with_infinite_samples_as_build_prior():
+    from core.prior import frames_prior
+
+    take = synthetic_take(n=50, seed=1)
+    take.positions[20, 3, 1] = np.inf
+    labels = list(take.labels)
+    built = build_prior([take], labels=labels, up=2)
+    kept = frames_prior(take, labels, np.ones(50, dtype=bool), up=2)
+    assert kept.n_frames == built.n_frames == 49
+    assert np.array_equal(kept.positions, built.positions)

@@ -208,3 +208,52 @@ def test_small_pages_restores_numpy_setting_after_overlapping_builds():
         assert search._set_madvise_hugepage(True) is True  # on again, as before the first
     finally:
         search._set_madvise_hugepage(before)
+
+
+def test_index_cache_is_safe_for_events_on_other_threads(monkeypatch):
+    """Events of one fill share the library prior on a thread pool: an index stored by one event
+    while another counts the cache's memory waits for it (it raised "OrderedDict mutated during
+    iteration" before)."""
+    import threading
+
+    import core.search
+
+    prior = _random_walk_prior(n=100, takes=2)
+    visible = tuple(CMU41)
+    features = tuple(n for n in visible if n in RELIABLE)
+    for n in range(core.search.MAX_TREES):
+        get_index(prior, features[:4 + n], visible)
+    monkeypatch.setattr(core.search, "TREE_BYTES", 0)
+    others = []
+    size = core.search.Index.nbytes.fget
+
+    def size_while_another_event_stores(index):
+        if not others:  # the first count: another event stores its index meanwhile
+            others.append(threading.Thread(target=get_index, args=(prior, features[:12], visible)))
+            others[0].start()
+            others[0].join(timeout=0.2)
+        return size(index)
+
+    monkeypatch.setattr(core.search.Index, "nbytes", property(size_while_another_event_stores))
+    get_index(prior, features[:10], visible)
+    others[0].join()
+    assert ("index", features[:12]) == next(reversed(prior.cache["trees"]))[:2]
+
+
+def test_kept_features_go_whenever_the_trees_are_over_their_budget(monkeypatch):
+    """Up to ``MAX_TREES`` indexes stay, but their kept full features count against ``TREE_BYTES``."""
+    import core.search
+
+    prior = _random_walk_prior()
+    visible = tuple(CMU41)
+    features = tuple(n for n in visible if n in RELIABLE)
+    first = get_index(prior, features, visible, reduce=8, reduce_above=100)
+    second = get_index(prior, features[:12], visible, reduce=8, reduce_above=100)
+    assert first.data is not None and second.data is not None  # within the default budget
+    budget = first.nbytes - first.data.nbytes + second.nbytes  # room for one index's features
+    prior.cache.clear()
+    monkeypatch.setattr(core.search, "TREE_BYTES", budget)
+    first = get_index(prior, features, visible, reduce=8, reduce_above=100)
+    second = get_index(prior, features[:12], visible, reduce=8, reduce_above=100)
+    assert first.data is None and second.data is not None  # the least recently used let go first
+    assert len(prior.cache["trees"]) == 2  # both trees kept (MAX_TREES)

@@ -41,7 +41,7 @@ from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
 from ..plausible import project
 from ..prior import Prior, frames_prior
-from ..search import Index, get_index
+from ..search import Index, get_index, held_bytes
 from ..search import query as search_query
 from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
@@ -126,7 +126,7 @@ def _held_bytes(value) -> int:
     """Memory of a cached own-take prior: its positions and search trees (0 for anything else)."""
     if not isinstance(value, Prior):
         return 0
-    return value.positions.nbytes + sum(index.nbytes for index in value.cache.get("trees", {}).values())
+    return value.positions.nbytes + held_bytes(value)
 
 
 def _own_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
