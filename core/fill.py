@@ -179,8 +179,8 @@ class FillResult:
 DEFAULT_TIME_LIMIT = 600.0  # seconds; then the remaining events get ``LATE_METHODS``
 LATE_METHODS = ("rigid", "linear")  # cheap, and with the projection plausible
 LOW_CONFIDENCE = 0.3
-EVENT_OVERLAP = 0.5
-BREAK_MM = 10.0  # filled samples still this far outside a rigid-pair range after the projection stay missing  # gaps share an event when they overlap by half the longer one (``group_events``)
+EVENT_OVERLAP = 0.5  # gaps share an event when they overlap by half the longer one (``group_events``)
+BREAK_MM = 10.0  # filled samples still this far outside a rigid-pair range after the projection stay missing
 
 # Seconds of take each side of a gap event that its method sees. A method's cost per event grows with
 # the take (PCA training frames, the data-driven fill's own-take prior, auto's trial takes), so on long

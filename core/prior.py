@@ -201,7 +201,8 @@ def frames_prior(take: Take, labels: Sequence[str], keep: np.ndarray, up: int, l
     over ``labels`` (runs of at least ``min_clip``): what ``build_prior`` makes of the take with its
     other frames hidden, in the same memory order, without copying those other frames."""
     cols = take.indices(labels)
-    keep = np.asarray(keep, dtype=bool) & np.isfinite(take.positions[:, cols]).all(axis=(1, 2))  # as build_prior: no inf
+    # Only finite samples count as observed, as in build_prior (``missing`` marks NaN only).
+    keep = np.asarray(keep, dtype=bool) & np.isfinite(take.positions[:, cols]).all(axis=(1, 2))
     runs = _complete_runs(keep, min_clip)
     if runs:
         block = np.concatenate([to_z_up(take.positions[a:b][:, cols], up) for a, b in runs]).astype(np.float32)
