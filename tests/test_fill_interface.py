@@ -169,3 +169,29 @@ def test_settings_must_be_fill_settings():
         fill(_take(), method="linear", settings={"max_gap": 1.0})
     with pytest.raises(ValueError, match="unknown option.*max_gap"):
         fill(_take(), method="linear", max_gap=1.0)  # a setting, not a method option
+
+
+@pytest.mark.parametrize("method", ["linear", "spline", "rigid", "pca", "datadriven", "auto"])
+def test_a_requested_range_with_nothing_missing_is_left_as_it_is(method):
+    """Asked to fill a range of observed samples, every method leaves them and the range counts as
+    complete (pca raised "cannot reshape array of size 0" before)."""
+    from core.gaps import Gap
+
+    take = _take(frames=120, markers=6)
+    positions = take.positions.copy()
+    positions[30:40, 1] = np.nan
+    gapped = take.with_positions(positions)
+    observed = Gap(0, 60, 70, take_frames=take.n_frames)
+    result = fill(gapped, gaps=[observed], method=method)
+    assert result.reports[0].filled and not result.filled.any()
+    assert np.array_equal(result.positions, positions, equal_nan=True)
+
+
+def test_pca_says_so_for_a_marker_of_the_event_with_nothing_missing():
+    from core.gaps import Gap, GapEvent
+
+    take = _take(frames=120, markers=6)
+    event = GapEvent((Gap(0, 60, 70, take_frames=take.n_frames),))
+    answer = METHODS["pca"](take, event)
+    assert answer.reasons == {0: "pca: no sample of this marker is missing in the event"}
+    assert np.isnan(answer.positions).all()

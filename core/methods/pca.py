@@ -431,6 +431,8 @@ def _plan(take: Take, visible: np.ndarray, event: GapEvent, column: int, options
     marker = event.markers[column]
     window = np.arange(event.start, event.stop)
     frames = window[~visible[window, marker]]  # this marker's missing frames in the event
+    if len(frames) == 0:
+        return "pca: no sample of this marker is missing in the event"
     distances = mean_distances(take, marker)
     donors = _donors(take, visible, marker, frames, options.distal_threshold, distances)
     if len(donors) == 0:
