@@ -1,4 +1,4 @@
-"""Mocap Gap Fill core: pure numpy/scipy, no Blender. See DESIGN.md §2 for the data model."""
+"""Mocap Gap Fill core: pure numpy/scipy, no Blender. The data model: docs/design.md#data-model."""
 from .errors import C3DError, MarkerSetError
 from .take import Take
 from .gaps import Gap, GapEvent, find_gaps, group_events, summarise

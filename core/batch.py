@@ -108,7 +108,7 @@ def fill_task(job: Job, method: str, prior=None, settings=None) -> dict:
         for path in (job.output, job.report):
             os.makedirs(os.path.dirname(path), exist_ok=True)
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # numerical warnings are not a user's concern (issue 15)
+            warnings.simplefilter("ignore")  # numerical warnings are not a user's concern
             payload = fill_file(job.source, job.output, method=method, prior=prior,
                                 settings=BATCH_SETTINGS if settings is None else settings, overwrite=True)
         summary = payload["summary"]

@@ -2,7 +2,7 @@
 
 ``read_c3d(path) -> Take`` and ``write_c3d(take, path, *, overwrite=False, template=None) -> notes``.
 
-Conventions (DESIGN §2):
+Conventions (docs/design.md#data-model):
 - Labels: the clean label is the part after the last ``:`` (subject prefix stripped); the file's
   label is kept in ``Take.original_labels`` and written back (an inner NUL byte included). Unlabelled
   virtual points (``*0``, ``*1``...) and empty labels are kept and flagged in ``Take.unlabelled``. A

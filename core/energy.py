@@ -1,4 +1,4 @@
-"""The fill energy E_pose + E_motion + E_smooth (Baumann et al. 2011, eq. 1-4; DESIGN §3, the data-driven method).
+"""The fill energy E_pose + E_motion + E_smooth (Baumann et al. 2011, eq. 1-4; docs/design.md#data-driven-method).
 
 Over one gap event's window (frames ``0..L-1``, a few observed samples before and after the gaps)
 and its ``q`` event markers, with x the window trajectories (unknown samples free, observed ones

@@ -1,4 +1,4 @@
-"""The evaluation protocol of DESIGN §6: remove known samples from real takes, fill them, compare.
+"""The evaluation protocol (docs/design.md#evaluation-protocol): remove known samples from real takes, fill them, compare.
 
 Takes are read from a folder, restricted to the CMU41 markers and resampled (30 Hz by default, as in
 the paper). For every scenario (one marker, or a body part) and gap length, seeded placements with at

@@ -47,7 +47,7 @@ SEGMENTS: dict[str, tuple[str, ...]] = {
     "right_foot": ("RANK", "RHEE", "RTOE", "RMT5"),
 }
 
-# Evaluation scenarios of DESIGN §6 (``single`` picks one marker per placement).
+# Evaluation scenarios (docs/design.md#evaluation-protocol) (``single`` picks one marker per placement).
 SCENARIOS: dict[str, tuple[str, ...]] = {
     "left_arm": BODY_PARTS["left_arm"],
     "right_arm": BODY_PARTS["right_arm"],

@@ -3,7 +3,7 @@
 ``trajectory_overlay(positions, generated, fills, markers, centre, window) -> OverlayGeometry``.
 Pure numpy (the Blender draw handler only uploads the arrays to the GPU), so it is tested headless.
 
-Colours (RGBA, the README lists them for users):
+Colours (RGBA; the README tells users what they mean):
 - observed samples: white dots joined by a thin white line;
 - filled (GENERATED) samples: dots and lines in their method's colour (``METHOD_COLOURS``: Data-driven
   blue, Rigid Body green, PCA violet, Spline orange, Linear yellow; Auto by the method it chose;

@@ -1,4 +1,4 @@
-"""The prior database of the data-driven filler (DESIGN §4): complete poses of many takes.
+"""The prior database of the data-driven filler (docs/design.md#prior-database): complete poses of many takes.
 
 A ``Prior`` holds the complete frames (every prior marker observed) of its source takes as one
 float32 array in Z-up millimetres, cut into clips of consecutive frames. Velocities and

@@ -1,4 +1,4 @@
-"""Blender-side speed figures (DESIGN / issue 5 benchmark), printed as medians; not a timed test.
+"""Blender-side speed figures (docs/speed.md#in-blender), printed as medians; not a timed test.
 
     .venv/bin/python scripts/bench_blender.py [--repeats 5] [--source ../shared/data/c3d41/85_12.c3d]
 

@@ -1,4 +1,4 @@
-"""Speed of the workflow handlers (issue 10 item 4): does keeping the gap list true slow playback?
+"""Speed of the workflow handlers (docs/speed.md#in-blender): does keeping the gap list true slow playback?
 
     .venv/bin/python scripts/bench_workflow.py [--repeats 7] [--source ../shared/data/real_gaps/squat.c3d]
 

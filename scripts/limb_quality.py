@@ -1,4 +1,4 @@
-"""Limb quality variants of the data-driven fill (issue 8 item 6), measured on the evaluation protocols.
+"""Limb quality variants of the data-driven fill (docs/evaluation.md#limb-quality), measured on the evaluation protocols.
 
     .venv/bin/python scripts/limb_quality.py c3d41 --rate 30 --quick --variants default,ridge
     .venv/bin/python scripts/limb_quality.py masks --variants default,ridge

@@ -1,4 +1,4 @@
-"""The evaluation harness (DESIGN §6): resampling, placements, scoring, leave-one-take-out, CLI."""
+"""The evaluation harness (docs/design.md#evaluation-protocol): resampling, placements, scoring, leave-one-take-out, CLI."""
 from __future__ import annotations
 
 import json

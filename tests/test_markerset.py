@@ -1,4 +1,4 @@
-"""The CMU41 marker set tables against the paper (Table 1) and DESIGN §6."""
+"""The CMU41 marker set tables against the paper (Table 1) and the evaluation protocol (docs/design.md#evaluation-protocol)."""
 from core import markerset
 
 

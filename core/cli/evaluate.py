@@ -1,4 +1,4 @@
-"""``evaluate``: the DESIGN §6 protocol on a folder of CMU41 takes; prints a markdown table, writes JSON."""
+"""``evaluate``: the evaluation protocol (docs/design.md#evaluation-protocol) on a folder of CMU41 takes; prints a markdown table, writes JSON."""
 from __future__ import annotations
 
 import json
@@ -26,12 +26,13 @@ def add_parser(subparsers) -> None:
 
     parser = subparsers.add_parser(
         "evaluate", help="remove known data from real takes, fill with each method, print the error table",
-        description="DESIGN §6: takes restricted to the CMU41 markers and resampled to --rate (120 -> 30 Hz "
+        description="Takes restricted to the CMU41 markers and resampled to --rate (120 -> 30 Hz "
                     "keeps every 4th sample; non-integer ratios interpolate linearly); each scenario's markers "
                     f"removed for each gap length at seeded placements with >= {MARGIN_SECONDS:g} s of data each "
                     "side; methods using a prior (datadriven, auto) get every other take (leave-one-take-out; "
                     "datadriven adds the tested take's own complete frames). "
-                    "Cells: mean error in cm over removed samples, p95 in brackets.")
+                    "Cells: mean error in cm over removed samples, p95 in brackets. "
+                    "The protocol: docs/design.md#evaluation-protocol.")
     parser.add_argument("--data", default=DEFAULT_FOLDER, help=f"folder of C3D takes (default {DEFAULT_FOLDER})")
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE,
                         help=f"evaluation rate in Hz (default {DEFAULT_RATE:g}, as in the paper; 120 -> 30 Hz "
@@ -152,7 +153,7 @@ def _report(ev, results, count, total, notes, per_take, elapsed) -> str:
     removed = sum(c["removed_samples"] for c in results["cells"]) // max(1, len(results["config"]["methods"]))
     tested = f"{count} takes" if count == total else f"{count} of {total} takes (priors from all others)"
     lines = [
-        f"Evaluation (DESIGN §6): {tested} at {results['config']['rate']:g} Hz ({'; '.join(notes)}), "
+        f"Evaluation (docs/design.md#evaluation-protocol): {tested} at {results['config']['rate']:g} Hz ({'; '.join(notes)}), "
         f"{per_take} seeded placement(s) per take, scenario and length (seed {results['config']['seed']}), "
         f">= {ev.MARGIN_SECONDS:g} s of data each side, leave-one-take-out priors; {removed} removed samples per method.",
         "",

@@ -21,8 +21,8 @@ For one gap event, in four stages driven by one ``DataDrivenOptions``:
 The paper's configuration is ``align="heading", kernel=False, w_smooth=1, spread=None,
 library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space:
 ``oversample * k`` candidates found approximately (``search_eps``) and re-ranked exactly. The
-measurements behind each default: docs/measurements.md and the README's speed section (issue 9:
-targets at the search rate, ``reduce_above``, ``search_eps``).
+measurements behind each default: docs/measurements.md, docs/design.md#departures-from-the-paper
+and docs/speed.md (targets at the search rate, ``reduce_above``, ``search_eps``).
 """
 from __future__ import annotations
 

@@ -16,8 +16,8 @@ one source within ``DUPLICATE_SECONDS``) are held out together: held out alone, 
 predicted by its own clip's next frame and the smallest λ always looks best. Frames whose
 neighbours' features do not vary (an ill-posed fit) keep the weighted mean.
 
-Selected by ``DataDrivenOptions(pose_model="ridge")``; not the default (the measurements: README,
-"Limb quality").
+Selected by ``DataDrivenOptions(pose_model="ridge")``; not the default (the measurements:
+docs/evaluation.md#limb-quality).
 """
 from __future__ import annotations
 
