@@ -1,6 +1,6 @@
 """A take in the scene: build it from a ``core.Take`` and read it back from the keys.
 
-Representation (DESIGN §5): a collection per take holding a root empty (custom properties carry the
+Representation (docs/design.md#blender-side): a collection per take holding a root empty (custom properties carry the
 metadata) and one child empty per marker, named by its clean label, whose location keys are the
 observed samples in metres (plus ``GENERATED`` keys for filled samples). A gap is a sample frame with
 no key. Each marker also has a derived constant-interpolation ``empty_display_size`` channel that is
