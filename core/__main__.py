@@ -1,4 +1,6 @@
-"""``python -m core <command>``: run from the checkout root. Errors end in one line, never a traceback.
+"""``mocap-gapfill <command>`` (installed) or ``python -m core <command>`` (from the checkout root).
+
+Errors end in one line, never a traceback.
 
 Python warnings (numpy's RuntimeWarnings from degenerate numerics, library deprecations) are not
 shown: a user sees the command's own lines only. Pass ``-W`` (or set ``PYTHONWARNINGS``) to see them.
@@ -10,8 +12,15 @@ import importlib
 import sys
 import warnings
 
+from ._version import version
+
 # Each module defines add_parser(subparsers); the parser's ``run`` default does the work.
 COMMANDS = ("info", "gaps", "fill", "batch", "prior", "bench", "evaluate")
+
+
+def program() -> str:
+    """The command's name in usage lines: ``python -m core`` in a checkout, else the installed command."""
+    return "python -m core" if __package__ == "core" else "mocap-gapfill"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,10 +31,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
+    parser = argparse.ArgumentParser(prog=program(), description="Mocap Gap Fill: fill gaps in C3D marker data.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
-        importlib.import_module(f"core.cli.{name}").add_parser(subparsers)
+        importlib.import_module(f".cli.{name}", __package__).add_parser(subparsers)
     args = parser.parse_args(argv)
     from .errors import C3DError, MarkerSetError
 

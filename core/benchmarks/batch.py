@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = __name__.split(".")[0]  # core in a checkout, mocap_gapfill when installed
 
 
 def add_arguments(parser) -> None:
@@ -94,10 +95,10 @@ def _process_per_file(tmp: Path, source: Path, method: str, runs: int) -> tuple[
     for r in range(runs):
         out = tmp / f"process{r}.c3d"
         seconds, done = _timed(lambda: subprocess.run(
-            [sys.executable, "-m", "core", "fill", str(source), "-o", str(out), "--method", method],
+            [sys.executable, "-m", PACKAGE, "fill", str(source), "-o", str(out), "--method", method],
             cwd=ROOT, capture_output=True, text=True))
         if done.returncode != 0:
-            raise ValueError(f"python -m core fill failed: {done.stderr.strip()}")
+            raise ValueError(f"python -m {PACKAGE} fill failed: {done.stderr.strip()}")
         times.append(seconds)
     job = Job(str(source), str(tmp / "inproc.c3d"), str(tmp / "inproc.json"), source.name)
     return times, fill_task(job, method)["seconds"]
@@ -141,6 +142,6 @@ def run(args) -> int:
     print(_line("prior build serial", p_serial))
     print(_line(f"prior build {args.workers} workers", p_distributed))
     print(f"  speed-up {statistics.median(p_serial) / statistics.median(p_distributed):.2f}x")
-    print(_line("python -m core fill process", process))
+    print(_line(f"python -m {PACKAGE} fill process", process))
     print(f"  of which the fill itself (in-process task, {files[0].name[4:]}): {inproc:.2f} s")
     return 0

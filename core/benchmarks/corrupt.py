@@ -21,10 +21,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SOURCES = ("c3d41/02_01.c3d", "formats/c3d_org/Sample01/Eb015pi.c3d", "formats/c3d_org/Sample02/dec_real.c3d")
 
+PACKAGE_DIR = Path(__file__).resolve().parents[1]  # core/ in a checkout, mocap_gapfill/ when installed
 OURS = (
     "import sys, types\n"
     "core = types.ModuleType('core')  # the package without its __init__ (which imports scipy): a lean child\n"
-    "core.__path__ = [sys.argv[2] + '/core']\n"
+    "core.__path__ = [sys.argv[2]]\n"
     "sys.modules['core'] = core\n"
     "from core.c3d_io import read_c3d\n"
     "from core.errors import C3DError\n"
@@ -137,7 +138,7 @@ def classify(path: Path, script: str, timeout: float) -> tuple[str, str, float]:
     """Read ``path`` in a child process: ('loaded'|'refused'|'crashed'|'hung'|'error', detail, seconds)."""
     start = time.perf_counter()
     try:
-        done = subprocess.run([sys.executable, "-c", script, str(path), str(ROOT)], capture_output=True,
+        done = subprocess.run([sys.executable, "-c", script, str(path), str(PACKAGE_DIR)], capture_output=True,
                               text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return "hung", f"no answer after {timeout:g} s", time.perf_counter() - start
