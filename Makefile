@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DATA ?= ../shared/data
 
-.PHONY: demo test lint venv clean extension test-blender-legs test-bpy42 test-bpy53 test-blender-app
+.PHONY: demo test lint venv clean extension release test-blender-legs test-bpy42 test-bpy53 test-blender-app
 
 $(VENV)/.installed: requirements.txt
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,12 @@ test-blender-app: venv
 # Per-platform extension zips in dist/ (downloads the scipy wheels into wheels/).
 extension: venv
 	$(PY) scripts/build_extension.py
+
+# The release in dist/: the four extension zips, the wheel and source archive, SHA256SUMS; each zip
+# checked by Blender's validator and installed into bpy and Debian's Blender application
+# (scripts/release.py; the application check is skipped with the reason where no Blender >= 4.2 can be had).
+release: venv
+	$(PY) scripts/release.py
 
 clean:
 	rm -rf $(VENV) .venv-bpy42 .venv-bpy53 out dist wheels

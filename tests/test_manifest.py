@@ -1,6 +1,7 @@
 """blender_manifest.toml passes Blender's own validator and lists the wheels `make extension` packs."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import tomllib
@@ -53,7 +54,7 @@ def test_blender_validator_rejects_a_broken_copy(tmp_path, line, bad):
 
 def test_manifest_fields():
     m = tomllib.loads(MANIFEST.read_text())
-    assert (m["id"], m["name"], m["type"], m["version"]) == ("mocap_gapfill", "Mocap Gap Fill", "add-on", "0.1.0")
+    assert (m["id"], m["name"], m["type"], m["version"]) == ("mocap_gapfill", "Mocap Gap Fill", "add-on", "0.2.0")
     assert m["blender_version_min"] == "4.2.0"
     assert m["license"] == ["SPDX:GPL-3.0-or-later"]
     assert m["permissions"]["files"]
@@ -134,3 +135,66 @@ def test_pinned_versions_requires_pins(tmp_path):
     req.write_text("ezc3d==1.7.2\n")
     with pytest.raises(bx.BuildError, match="scipy"):
         bx.pinned_versions(req)
+
+
+# What the Blender extensions platform asks of an add-on (docs/design.md#release): the manifest's
+# required fields, a short tagline and permission reason, no network use, dependencies only as the
+# bundled wheels (nothing installed or put on sys.path at run time), imports relative to the add-on.
+REQUIRED = ("schema_version", "id", "version", "name", "tagline", "maintainer", "type",
+            "blender_version_min", "license")
+NETWORK_OR_INSTALL = re.compile(
+    r"^\s*(?:import|from)\s+(socket|ssl|urllib|http|requests|ftplib|smtplib|xmlrpc|subprocess|pip|ensurepip|"
+    r"dask|distributed)\b|\bsys\.path\b|\bsite\.addsitedir\b", re.M)
+
+
+def zipped_python_files() -> list[Path]:
+    """The .py files `make extension` packs, by Blender's own matcher and the manifest's patterns."""
+    tool, _ = blender_ext()
+    sys.path.insert(0, str(tool.parent))
+    try:
+        import blender_ext as ext
+    finally:
+        sys.path.remove(str(tool.parent))
+    patterns = ext.PathPatternMatch(tomllib.loads(MANIFEST.read_text())["build"]["paths_exclude_pattern"])
+    files = []
+    for path in ROOT.rglob("*.py"):
+        relative = path.relative_to(ROOT)
+        parents = [Path(*relative.parts[:i]).as_posix() + "/" for i in range(1, len(relative.parts))]
+        if any(p.startswith(".venv") for p in relative.parts):
+            continue
+        if not any(patterns.test_path(p) for p in parents) and not patterns.test_path(relative.as_posix()):
+            files.append(path)
+    return files
+
+
+def test_manifest_has_what_the_extensions_platform_requires():
+    m = tomllib.loads(MANIFEST.read_text())
+    assert all(m.get(field) for field in REQUIRED)
+    assert len(m["tagline"]) <= 64 and not m["tagline"].endswith((".", "!", "?"))
+    assert set(m["permissions"]) == {"files"}, "the add-on only reads and writes files: no network permission"
+    reason = m["permissions"]["files"]
+    assert len(reason) <= 64 and not reason.endswith(".")
+
+
+def test_the_zipped_add_on_uses_no_network_installs_nothing_and_imports_relatively():
+    files = zipped_python_files()
+    names = {f.relative_to(ROOT).as_posix() for f in files}
+    assert {"__init__.py", "core/fill.py", "operators/fill.py", "ui/panels.py"} <= names
+    assert not names & {"core/batch.py", "core/__main__.py", "core/evaluate.py"}
+    assert not [n for n in names if n.startswith(("core/cli/", "core/benchmarks/", "tests/", "scripts/"))]
+    bad = [f"{f.relative_to(ROOT)}: {m.group(0).strip()}" for f in files
+           for m in [NETWORK_OR_INSTALL.search(f.read_text())] if m]
+    assert not bad, bad
+    absolute = [f"{f.relative_to(ROOT)}" for f in files
+                if re.search(r"^\s*(?:from|import)\s+(core|operators|ui|scene)\b", f.read_text(), re.M)]
+    assert not absolute, f"absolute imports of the add-on's own packages: {absolute}"
+
+
+def test_zipped_modules_do_not_import_what_the_zip_leaves_out():
+    # A module left out of the zip (command line, batch, evaluation) must not be imported by one inside it.
+    left_out = ("cli", "benchmarks", "batch", "evaluate", "__main__", "_version")
+    files = zipped_python_files()
+    pattern = re.compile(rf"^\s*from\s+\.+(?:core\.)?({'|'.join(left_out)})\b|^\s*from\s+\.+(?:core)?\s+import\s+"
+                         rf"({'|'.join(left_out)})\b", re.M)
+    bad = [f"{f.relative_to(ROOT)}: {m.group(0).strip()}" for f in files for m in pattern.finditer(f.read_text())]
+    assert not bad, bad

@@ -1,8 +1,10 @@
-"""The installable package: the wheel built from a copy of the checkout, installed with pip into a
-fresh venv, gives the `mocap-gapfill` command and `import mocap_gapfill`, with no checkout on the path.
+"""The installable package: the source archive and wheel that `make release` builds (scripts/release.py,
+from a copy of the checkout), the wheel installed with pip into a fresh venv, give the `mocap-gapfill`
+command and `import mocap_gapfill`, with no checkout on the path.
 
-The wheel is built with build isolation (the pinned setuptools of pyproject.toml). Dependencies are
-pinned to requirements.txt's versions so pip reuses what its cache holds; pip needs PyPI or that cache.
+`python -m build` makes the source archive, then the wheel from it, each in an isolated environment
+with the pinned setuptools of pyproject.toml. Dependencies are pinned to requirements.txt's versions so
+pip reuses what its cache holds; pip needs PyPI or that cache.
 """
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tarfile
 import tomllib
 import zipfile
 from pathlib import Path
@@ -18,6 +21,9 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "scripts"))
+import release  # noqa: E402
 
 SAMPLE = ROOT / "samples" / "cmu_dribble_shoot_basketball.c3d"
 VERSION = tomllib.loads((ROOT / "blender_manifest.toml").read_text())["version"]
@@ -47,14 +53,27 @@ def copy_checkout(target: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> Path:
+def built(tmp_path_factory) -> tuple[Path, Path]:
+    """(source archive, wheel) of the release build."""
     tmp = tmp_path_factory.mktemp("package")
     source = tmp / "source"
     copy_checkout(source)
-    run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir", tmp / "dist", source])
-    wheels = list((tmp / "dist").glob("*.whl"))
-    assert len(wheels) == 1, wheels
-    return wheels[0]
+    sdist, wheel = release.build_python(source, tmp / "dist", tmp / "tools")
+    assert sorted(p.name for p in (tmp / "dist").iterdir()) == sorted(release.artefact_names(VERSION)[-2:])
+    return sdist, wheel
+
+
+@pytest.fixture(scope="module")
+def wheel(built) -> Path:
+    return built[1]
+
+
+def test_the_source_archive_holds_what_builds_the_wheel(built):
+    names = {n.split("/", 1)[1] for n in tarfile.open(built[0]).getnames() if "/" in n}
+    for needed in ("pyproject.toml", "setup.py", "blender_manifest.toml", "LICENSE", "README.md",
+                   "core/__init__.py", "core/methods/datadriven.py", "core/cli/fill.py"):
+        assert needed in names, needed
+    assert not {n for n in names if n.startswith(("tests/", "operators/", "ui/", "scene/", ".venv"))}
 
 
 @pytest.fixture(scope="module")

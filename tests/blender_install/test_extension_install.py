@@ -64,7 +64,8 @@ def linux_zip(tmp_path_factory) -> Path:
 
 
 def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
-    assert linux_zip.name == "mocap_gapfill-0.1.0-linux_x64.zip"
+    version = bx.re.search(r'^version = "([^"]+)"', (ROOT / "blender_manifest.toml").read_text(), bx.re.M).group(1)
+    assert linux_zip.name == f"mocap_gapfill-{version}-linux_x64.zip"
     names = zipfile.ZipFile(linux_zip).namelist()
     for required in ("blender_manifest.toml", "__init__.py", "core/__init__.py", "core/c3d_io.py",
                      "operators/__init__.py", "scene/__init__.py", "ui/__init__.py"):
