@@ -7,12 +7,12 @@ shown: a user sees the command's own lines only. Pass ``-W`` (or set ``PYTHONWAR
 """
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 import warnings
 
 from ._version import version
+from .cli import ArgumentParser
 
 # Each module defines add_parser(subparsers); the parser's ``run`` default does the work.
 COMMANDS = ("info", "gaps", "fill", "batch", "prior", "bench", "evaluate")
@@ -30,13 +30,19 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
 
 
-def _main(argv: list[str] | None) -> int:
-    parser = argparse.ArgumentParser(prog=program(), description="Mocap Gap Fill: fill gaps in C3D marker data.")
+def build_parser() -> ArgumentParser:
+    """The command line: every sub-command of ``COMMANDS``."""
+    parser = ArgumentParser(prog=program(), description="Mocap Gap Fill: fill gaps in C3D marker data.",
+                            epilog=f"'{program()} COMMAND --help' lists a command's options and their defaults.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         importlib.import_module(f".cli.{name}", __package__).add_parser(subparsers)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _main(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
     from .errors import C3DError, MarkerSetError
 
     try:

@@ -26,10 +26,10 @@ PACKAGE = __name__.split(".")[0]  # core in a checkout, mocap_gapfill when insta
 def add_arguments(parser) -> None:
     parser.add_argument("--source", default=str(ROOT.parent / "shared" / "data" / "gait_pig"),
                         help="folder of real takes of one marker set to copy (cycled)")
-    parser.add_argument("--files", type=int, default=100)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--files", type=int, default=100, help="files in the batch")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes of the cluster")
     parser.add_argument("--method", default="rigid", help="fill method (default rigid: fast, real work)")
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=3, help="runs per timing (median)")
 
 
 def _copies(source: Path, folder: Path, count: int) -> list[Path]:

@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 def add_arguments(parser) -> None:
     parser.add_argument("--source", default=str(ROOT.parent / "shared" / "data" / "c3d41" / "135_02.c3d"),
                         help="a real 41-marker take to tile")
-    parser.add_argument("--frames", type=int, default=72_000)
-    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--frames", type=int, default=72_000, help="frames of the tiled take")
+    parser.add_argument("--runs", type=int, default=5, help="runs per timing (median)")
     parser.add_argument("--no-ezc3d", action="store_true", help="skip the ezc3d comparison")
 
 

@@ -19,16 +19,18 @@ def add_parser(subparsers) -> None:
         description="Fill every C3D file under IN_DIR (recursively) and write it to the same relative path "
                     "under OUT_DIR, one task per file on a dask.distributed cluster: a LocalCluster of "
                     "--workers processes, or the scheduler at --scheduler.")
-    parser.add_argument("in_dir", metavar="IN_DIR")
-    parser.add_argument("out_dir", metavar="OUT_DIR")
+    parser.add_argument("in_dir", metavar="IN_DIR", help="folder of C3D files (searched recursively)")
+    parser.add_argument("out_dir", metavar="OUT_DIR", help="output folder (same relative paths)")
     add_fill_arguments(parser)
     parser.add_argument("--prior", action="append", default=[], metavar="CACHE",
                         help="prior database (a cache from 'prior build', a folder or C3D file), sent to "
-                             "every worker once; skipped for takes of another marker set")
+                             "every worker once; skipped for takes of another marker set (default: none, each take's own "
+                             "frames)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, metavar="N",
                        help="worker processes of the local cluster (default: one per CPU)")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS (tcp://host:8786)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS, e.g. tcp://host:8786 "
+                       "(default: a local cluster)")
     parser.add_argument("--resume", action="store_true",
                         help="skip files whose output and report are complete; redo the others")
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs and reports")

@@ -39,12 +39,12 @@ def add_parser(subparsers) -> None:
                              "by keeping every 4th sample, other ratios by linear interpolation)")
     parser.add_argument("--methods", type=_list, default=None, help="comma-separated (default: every registered method)")
     parser.add_argument("--scenarios", type=_list, default=None,
-                        help="comma-separated from " + ",".join(SCENARIO_NAMES) + " (--gait: single and its limbs)")
+                        help="comma-separated from " + ", ".join(SCENARIO_NAMES) + " (default: all; --gait: single and its limbs)")
     parser.add_argument("--lengths", type=lambda t: [float(x) for x in _list(t)], default=None,
                         help="gap lengths in seconds, comma-separated (default 0.5,1,2,4; --gait 0.5,1,2)")
     parser.add_argument("--placements", type=int, default=None,
                         help=f"placements per take, scenario and length (default {PLACEMENTS}; --quick {QUICK_PLACEMENTS})")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the placements")
     parser.add_argument("--quick", action="store_true",
                         help=f"under a minute: the {QUICK_TAKES} shortest takes long enough for every length, "
                              f"{QUICK_PLACEMENTS} placement each")
@@ -58,13 +58,13 @@ def add_parser(subparsers) -> None:
                              f"(e.g. {REAL_GAPS_FOLDER}/squat.c3d) by label over every take of --data at the "
                              "masks' rate (cropped, or tiled when shorter), fill each with every method "
                              "(leave-one-take-out priors) and score the masked samples; with --quick "
-                             f"only the {QUICK_MASK_TAKES} shortest takes are tested")
+                             f"only the {QUICK_MASK_TAKES} shortest takes are tested (default: none, the c3d41 protocol)")
     parser.add_argument("--gait", nargs="?", const=GAIT_FOLDER, default=None, metavar="FOLDER",
                         help=f"instead of the protocol: the Plug-in-Gait trials of FOLDER (default {GAIT_FOLDER}; "
                              "static trials skipped), limb gaps (default 0.5,1,2 s), leave-one-subject-out "
                              f"priors, methods {','.join(GAIT_METHODS)} unless --methods")
     parser.add_argument("--json", default="out/evaluation.json", help="results file (default out/evaluation.json)")
-    parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file")
+    parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file (default: none)")
     parser.set_defaults(run=run)
 
 

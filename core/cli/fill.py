@@ -33,9 +33,9 @@ def add_fill_arguments(parser) -> None:
     parser.add_argument("--method", choices=names, default=DEFAULT_METHOD if DEFAULT_METHOD in names else None,
                         help=f"fill method (default {DEFAULT_METHOD})")
     parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
-                        help="leave gaps longer than this missing")
+                        help="leave gaps longer than this missing (default: no limit)")
     parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
-                        help="leave gaps whose mean confidence is below X (0-1) unfilled")
+                        help="leave gaps whose mean confidence is below X (0-1) unfilled (default: off)")
 
 
 def add_parser(subparsers) -> None:
@@ -43,11 +43,11 @@ def add_parser(subparsers) -> None:
                                    description="Fill every gap of IN with one method and write OUT (the input "
                                                "file is the template: everything else in it is kept).")
     parser.add_argument("file", help="input C3D file")
-    parser.add_argument("-o", "--output", required=True, help="output C3D file")
+    parser.add_argument("-o", "--output", required=True, help="output C3D file (required)")
     add_fill_arguments(parser)
     parser.add_argument("--prior", action="append", default=[], metavar="DIR_OR_CACHE",
                         help="prior database for datadriven/auto: a folder of C3D files, a C3D file or a "
-                             "cache from 'prior build' (repeatable)")
+                             "cache from 'prior build' (repeatable; default: none, the take's own frames)")
     parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
@@ -55,7 +55,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                         help="after this many seconds the remaining gap events get the cheap rigid / "
                              "linear fill, with a note (default 600)")
-    parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON")
+    parser.add_argument("--report", metavar="R.json", help="write per-gap results as JSON (default: none)")
     parser.add_argument("--overwrite", action="store_true",
                         help="allow replacing an existing OUT or report (and the input itself)")
     parser.set_defaults(run=run)

@@ -6,7 +6,7 @@ import json
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("gaps", help="list the gaps of a take")
-    parser.add_argument("file")
+    parser.add_argument("file", help="C3D file")
     parser.add_argument("--json", action="store_true", help='print {"gaps": [{"marker", "start", "stop"}]}')
     parser.set_defaults(run=run)
 

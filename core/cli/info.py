@@ -4,7 +4,7 @@ from __future__ import annotations
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("info", help="markers, frames, rate, units, missing %%")
-    parser.add_argument("file")
+    parser.add_argument("file", help="C3D file")
     parser.set_defaults(run=run)
 
 

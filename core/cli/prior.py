@@ -17,19 +17,21 @@ def add_parser(subparsers) -> None:
     actions = parser.add_subparsers(dest="action", required=True)
     build = actions.add_parser("build", help="build or update a cache from folders of C3D files")
     build.add_argument("paths", nargs="+", metavar="DIR", help="folders (searched recursively) or C3D files")
-    build.add_argument("-o", "--output", required=True, metavar="CACHE", help="cache file (.npz)")
+    build.add_argument("-o", "--output", required=True, metavar="CACHE", help="cache file (.npz; required)")
     build.add_argument("--labels", default=None,
                        help="comma-separated marker labels (default: CMU41 when every file has it, "
                             "else the markers common to all files)")
     build.add_argument("--replace", action="store_true", help="drop cached files that are not under the paths")
     where = build.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, metavar="N",
-                       help="read and normalise the files on a local Dask cluster of N worker processes")
+                       help="read and normalise the files on a local Dask cluster of N worker processes "
+                            "(default: in this process)")
     where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="read and normalise the files on the Dask cluster of the scheduler at ADDRESS")
+                       help="read and normalise the files on the Dask cluster of the scheduler at ADDRESS "
+                            "(default: none)")
     build.set_defaults(run=run_build)
     info = actions.add_parser("info", help="summarise a cache")
-    info.add_argument("cache", metavar="CACHE")
+    info.add_argument("cache", metavar="CACHE", help="cache file from 'prior build'")
     info.set_defaults(run=run_info)
 
 
