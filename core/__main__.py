@@ -24,8 +24,12 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     parser = argparse.ArgumentParser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
     subparsers = parser.add_subparsers(dest="command", required=True)
+    wanted = _command(sys.argv[1:] if argv is None else argv)
     for name in COMMANDS:
-        importlib.import_module(f"core.cli.{name}").add_parser(subparsers)
+        if wanted in (None, name):
+            importlib.import_module(f"core.cli.{name}").add_parser(subparsers)
+        else:  # another command's parser (and what it imports) is not needed to run this one
+            subparsers.add_parser(name)
     args = parser.parse_args(argv)
     from .errors import C3DError, MarkerSetError
 
@@ -40,6 +44,12 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+
+
+def _command(argv: list[str]) -> str | None:
+    """The command named by ``argv`` (its first word, when it is one of ``COMMANDS``), else None."""
+    first = next((word for word in argv if not word.startswith("-")), None)
+    return first if first in COMMANDS and not (argv and argv[0] in ("-h", "--help")) else None
 
 
 if __name__ == "__main__":

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .take_cache import DISTANCE_STATISTICS
+
 STATISTIC_FRAMES = 1000
 # Three points whose angle's sine is below this are a line to ``kabsch`` (the SVD decides): closer to
 # a line the normal-completed fit is ill-conditioned and leaves the SVD's answer by more than 1e-8 mm.
@@ -87,15 +89,12 @@ def distance_statistics_of(positions: np.ndarray, markers) -> tuple[np.ndarray, 
 
 def take_distance_statistics(take, marker: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``distance_statistics(take.positions, marker)``, computed once per take and marker (read-only
-    arrays, cached on the take like its missing mask). A take made by ``statistics_from(trial, take)``
-    answers with ``take``'s statistics."""
-    source = take.__dict__.get("_statistics_of")
-    if source is not None:
-        return take_distance_statistics(source, marker)
-    cache = take.__dict__.setdefault("_distance_statistics", {})
-    if marker not in cache:
-        cache[marker] = _read_only(distance_statistics(take.positions, marker))
-    return cache[marker]
+    arrays, in the take's cache). A trial take (``TakeCache.derive``) answers with its source's
+    statistics: take-wide figures that a hidden trial window hardly changes, computed once per event
+    instead of once per trial and candidate."""
+    take = _statistics_owner(take)
+    return take.cache.get(DISTANCE_STATISTICS, int(marker),
+                          lambda: _read_only(distance_statistics(take.positions, marker)))
 
 
 # Markers per batch of ``cache_distance_statistics``: (batch, frames, markers) arrays stay a few MB.
@@ -105,15 +104,21 @@ STATISTIC_BATCH = 8
 def cache_distance_statistics(take, markers) -> None:
     """Compute ``take_distance_statistics`` of all ``markers`` not cached yet in one batch
     (``distance_statistics_of``): the fill methods ask for every marker of an event."""
-    while take.__dict__.get("_statistics_of") is not None:
-        take = take.__dict__["_statistics_of"]
-    cache = take.__dict__.setdefault("_distance_statistics", {})
-    wanted = list(dict.fromkeys(int(m) for m in markers if int(m) not in cache))
+    take = _statistics_owner(take)
+    cache = take.cache
+    wanted = cache.missing_keys(DISTANCE_STATISTICS, (int(m) for m in markers))
     for first in range(0, len(wanted), STATISTIC_BATCH):
         batch = wanted[first:first + STATISTIC_BATCH]
         mean, std, count = distance_statistics_of(take.positions, batch)
         for i, marker in enumerate(batch):
-            cache[marker] = _read_only((mean[i], std[i], count[i]))
+            cache.put(DISTANCE_STATISTICS, marker, _read_only((mean[i], std[i], count[i])))
+
+
+def _statistics_owner(take):
+    """The take whose distance statistics ``take`` uses: its trial source, if any, recursively."""
+    while take.cache.origin is not None:
+        take = take.cache.origin.take
+    return take
 
 
 def _read_only(stats: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
@@ -121,15 +126,6 @@ def _read_only(stats: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     for array in stats:
         array.flags.writeable = False
     return stats
-
-
-def statistics_from(take, source) -> None:
-    """Let ``take`` (same frames as ``source``, a few more samples hidden: ``auto``'s trial takes) use
-    ``source``'s distance statistics: take-wide figures that a hidden trial window hardly changes,
-    computed once per event instead of once per trial and candidate."""
-    if take.n_frames != source.n_frames:
-        raise ValueError(f"statistics of a {source.n_frames}-frame take for a {take.n_frames}-frame one")
-    take.__dict__["_statistics_of"] = source
 
 
 def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

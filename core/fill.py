@@ -18,13 +18,14 @@ An option no method of the call knows is an error, raised before any work.
 """
 from __future__ import annotations
 
+import importlib
 import itertools
 import math
 import os
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterator, MutableMapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
@@ -71,9 +72,9 @@ class Method:
         ``options`` (a frozen dataclass); without an options class, ``function(take, event, prior)``.
     delegates: the method runs other methods (``auto``): it also accepts their options and hands
         each of them the ones it knows (``for_method``), in ``options.passed``.
-    prepare: ``prepare(take, events, options)`` -> one options instance per event, called once per
-        ``fill`` before any event (``auto`` plans which events share a validation); options fields
-        with ``init=False`` hold such per-call state and are never user options.
+    prepare: ``prepare(take, events, options)`` -> one value per event, handed to ``function`` in
+        place of the options; called once per ``fill`` before any event (``auto`` plans which
+        events share a validation: per-call state, kept out of the frozen options).
     """
 
     name: str
@@ -123,7 +124,50 @@ def for_method(name: str, options: dict) -> dict:
     return {k: v for k, v in options.items() if k in known}
 
 
-METHODS: dict[str, Method] = {}
+class MethodRegistry(MutableMapping):
+    """The fill methods by name. A method declared with ``declare(name, module)`` is imported on
+    first use (``METHODS[name]``, ``.values()``), so ``import core`` loads none; listing or testing
+    names (``in``, iteration, ``sorted``) imports nothing. Importing a module registers its methods
+    (``register_method``)."""
+
+    def __init__(self):
+        self._methods: dict[str, Method] = {}
+        self._modules: dict[str, str] = {}  # declared, not imported yet: name -> module
+        self._lock = threading.RLock()  # events on a thread pool may ask for a method first together
+
+    def declare(self, name: str, module: str) -> None:
+        if name not in self._methods:
+            self._modules[name] = module
+
+    def __getitem__(self, name: str) -> Method:
+        if name not in self._methods and name in self._modules:
+            with self._lock:
+                importlib.import_module(self._modules[name])
+                if name not in self._methods:
+                    raise ImportError(f"{self._modules[name]} does not register fill method {name!r}")
+        return self._methods[name]
+
+    def __setitem__(self, name: str, method: Method) -> None:
+        self._methods[name] = method
+        self._modules.pop(name, None)
+
+    def __delitem__(self, name: str) -> None:
+        if name not in self._methods and name not in self._modules:
+            raise KeyError(name)
+        self._methods.pop(name, None)
+        self._modules.pop(name, None)
+
+    def __contains__(self, name) -> bool:
+        return name in self._methods or name in self._modules
+
+    def __iter__(self):
+        return iter(list(self._methods) + [n for n in self._modules if n not in self._methods])
+
+    def __len__(self) -> int:
+        return len(set(self._methods) | set(self._modules))
+
+
+METHODS = MethodRegistry()
 
 
 def register_method(name: str, options: type | None = None, delegates: bool = False,

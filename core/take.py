@@ -2,9 +2,14 @@
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .take_cache import MISSING, SEGMENTS, TakeCache
+
+_NEW_CACHE = threading.Lock()  # two threads asking a new take for its cache get the same one
 
 
 @dataclass(frozen=True)
@@ -31,6 +36,9 @@ class Take:
     source_path: the file this take was read from; used as the template on write-back.
     filled: the sample ranges a fill generated (``FilledRange``); ``read_c3d`` restores them and
         ``write_c3d`` marks them in the file. ``generated`` is the same as a mask.
+
+    Quantities derived from ``positions`` (missing mask, segment model, the methods' per-take
+    values) live in ``cache``, one ``TakeCache`` per positions array.
     """
 
     labels: list[str]
@@ -42,6 +50,7 @@ class Take:
     unlabelled: np.ndarray | None = None
     source_path: str | None = None
     filled: tuple[FilledRange, ...] = ()
+    _cache: TakeCache | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.positions = np.asarray(self.positions, dtype=np.float64)
@@ -64,13 +73,16 @@ class Take:
     def n_markers(self) -> int:
         return self.positions.shape[1]
 
-    def __setattr__(self, name, value) -> None:
-        if name == "positions":  # a new positions array invalidates what is cached from it
-            self.__dict__.pop("_missing", None)
-            self.__dict__.pop("_segments", None)
-            self.__dict__.pop("_distance_statistics", None)
-            self.__dict__.pop("_statistics_of", None)
-        super().__setattr__(name, value)
+    @property
+    def cache(self) -> TakeCache:
+        """The ``TakeCache`` of the current ``positions`` array (a new, empty one once it is replaced)."""
+        cache = self._cache
+        if cache is None or cache.positions is not self.positions:
+            with _NEW_CACHE:
+                cache = self._cache
+                if cache is None or cache.positions is not self.positions:
+                    cache = self._cache = TakeCache(self.positions)
+        return cache
 
     @property
     def missing(self) -> np.ndarray:
@@ -79,23 +91,20 @@ class Take:
         Computed once per take (methods ask for it once per gap event) and recomputed when
         ``positions`` is replaced; positions changed in place are not seen: use ``with_positions``.
         """
-        cached = self.__dict__.get("_missing")
-        if cached is None:
-            p = self.positions  # one pass per coordinate: several times faster than .any(axis=2)
-            cached = np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
-            cached.flags.writeable = False
-            self.__dict__["_missing"] = cached
-        return cached
+        return self.cache.get(MISSING, None, self._missing)
+
+    def _missing(self) -> np.ndarray:
+        p = self.positions  # one pass per coordinate: several times faster than .any(axis=2)
+        mask = np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
+        mask.flags.writeable = False
+        return mask
 
     @property
     def segments(self):
         """The take's segment model (``core.segments.find_segments``), computed once per take."""
-        cached = self.__dict__.get("_segments")
-        if cached is None:
-            from .segments import find_segments
+        from .segments import find_segments
 
-            cached = self.__dict__["_segments"] = find_segments(self)
-        return cached
+        return self.cache.get(SEGMENTS, None, lambda: find_segments(self))
 
     @property
     def generated(self) -> np.ndarray:
@@ -133,8 +142,10 @@ class Take:
             source_path=self.source_path,
             filled=tuple(self.filled if filled is None else filled),
         )
-        if same_segments and "_segments" in self.__dict__:
-            out.__dict__["_segments"] = self.__dict__["_segments"]
+        if same_segments:
+            segments = self.cache.peek(SEGMENTS, None)
+            if segments is not None:
+                out.cache.put(SEGMENTS, None, segments)
         return out
 
 

@@ -23,11 +23,13 @@ _controllers: list = []  # one ThreadpoolController: finding the loaded librarie
 def limit_blas(threads: int = BLAS_THREADS):
     """A context manager limiting BLAS to ``threads`` threads (does nothing without threadpoolctl).
 
-    The libraries are looked up once, at the first fill (numpy's and scipy's BLAS are loaded by then:
-    ``core`` imports both)."""
+    The libraries are looked up once, at the first fill, after loading scipy's BLAS (``import core``
+    does not load scipy: the fill methods that use it are imported when first used)."""
     if ThreadpoolController is None:
         return nullcontext()
     if not _controllers:
+        import scipy.linalg  # noqa: F401  (its BLAS must be loaded to be found and limited)
+
         _controllers.append(ThreadpoolController())
     return _controllers[0].limit(limits=threads, user_api="blas")
 

@@ -63,8 +63,9 @@ def test_polar_kabsch_matches_the_svd_solution():
 
 
 def test_distance_statistics_of_several_markers_are_those_of_each_alone():
-    from core.arrays import cache_distance_statistics, distance_statistics_of, statistics_from, take_distance_statistics
+    from core.arrays import cache_distance_statistics, distance_statistics_of, take_distance_statistics
     from core.take import Take
+    from core.take_cache import DISTANCE_STATISTICS
 
     rng = np.random.default_rng(4)
     positions = rng.normal(0, 300, (2500, 9, 3))  # > STATISTIC_FRAMES: every 3rd frame
@@ -77,9 +78,10 @@ def test_distance_statistics_of_several_markers_are_those_of_each_alone():
             np.testing.assert_array_equal(got, want)  # the same sums in the same order
     take = Take([f"M{i}" for i in range(9)], positions, 100.0)
     trial = take.with_positions(positions.copy())
-    statistics_from(trial, take)
+    trial.cache.derive(take, slice(0, 10))
     cache_distance_statistics(trial, [2, 7, 2])  # cached on the source, which the trial answers with
-    assert sorted(take.__dict__["_distance_statistics"]) == [2, 7]
+    assert take.cache.held(DISTANCE_STATISTICS) == 2 and trial.cache.held(DISTANCE_STATISTICS) == 0
+    assert take.cache.peek(DISTANCE_STATISTICS, 2) is not None and take.cache.peek(DISTANCE_STATISTICS, 7) is not None
     for marker in (2, 7):
         for got, want in zip(take_distance_statistics(trial, marker), distance_statistics(positions, marker)):
             np.testing.assert_array_equal(got, want)

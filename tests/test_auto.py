@@ -6,7 +6,7 @@ import pytest
 
 from core.fill import METHODS, CannotFill, EventFill, Method, fill
 from core.gaps import Gap, GapEvent, find_gaps
-from core.methods import auto
+from core.methods import auto, pca
 from core.take import Take
 from tests_support_shift import shifted_values
 
@@ -284,7 +284,7 @@ def test_trial_event_is_the_hidden_pattern_as_find_gaps_sees_it():
 
 def test_trials_sharing_the_events_pca_sums_validate_as_trials_on_their_own(monkeypatch):
     """Trial takes take their PCA training sums from the event's take minus the hidden rows
-    (``pca.moments_from``): the validation errors and the fill are those of unlinked trial takes."""
+    (``TakeCache.derive``): the validation errors and the fill are those of unlinked trial takes."""
     rng = np.random.default_rng(5)
     t = np.arange(600)[:, None] / RATE
     latent = np.sin(2 * np.pi * rng.uniform(0.2, 1.5, 3) * t + rng.uniform(0, 6, 3))  # low-rank motion
@@ -293,7 +293,7 @@ def test_trials_sharing_the_events_pca_sums_validate_as_trials_on_their_own(monk
     punched, gaps = punch(truth, 3, 300, 330)
     names = classic("linear", "pca")
     shared = fill(punched, gaps=gaps, method="auto", candidates=tuple(names))
-    monkeypatch.setattr(auto, "moments_from", lambda *args: None)
+    monkeypatch.setattr(pca, "_origin", lambda take: None)  # the distance statistics stay shared
     alone = fill(punched, gaps=gaps, method="auto", candidates=tuple(names))
     assert shared.reports[0].info["auto_trials"] == 3
     got, want = shared.reports[0].info["auto_validation_mm"], alone.reports[0].info["auto_validation_mm"]

@@ -102,6 +102,8 @@ def test_marker_with_nothing_to_learn_from_is_left_missing_and_the_rest_filled(t
 
 
 def test_own_take_prior_is_made_once_per_take_and_marker_set(monkeypatch):
+    from dataclasses import replace
+
     from core.methods import datadriven
     from core.take import Take
 
@@ -112,45 +114,17 @@ def test_own_take_prior_is_made_once_per_take_and_marker_set(monkeypatch):
     first = datadriven._own_prior(take, list("ABC"), 2, 5)
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is first  # the next event reuses it (and its trees)
     assert first.n_frames == datadriven._self_prior(take, list("ABC"), 2, 5).n_frames
-    for n in range(datadriven.TAKE_CACHE):  # small priors: kept within the memory budget
+    kept = datadriven.OWN_PRIORS.entries
+    for n in range(kept):  # small priors: kept within the memory budget
         datadriven._own_prior(take, list("ABC"), 2, 6 + n)
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is first
-    monkeypatch.setattr(datadriven, "TAKE_CACHE_BYTES", first.positions.nbytes)
-    for n in range(datadriven.TAKE_CACHE):  # over the budget: the least recently used sets are let go
+    monkeypatch.setattr(datadriven, "OWN_PRIORS", replace(datadriven.OWN_PRIORS, max_bytes=first.positions.nbytes))
+    for n in range(kept):  # over the budget: the least recently used sets are let go
         datadriven._own_prior(take, list("ABC"), 2, 20 + n)
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is not first
     latest = datadriven._own_prior(take, list("ABC"), 2, 5)
     take.positions = positions.copy()  # new positions: nothing cached from the old ones is used
     assert datadriven._own_prior(take, list("ABC"), 2, 5) is not latest
-
-
-def test_take_cache_is_safe_for_events_on_other_threads(monkeypatch):
-    """Events of one fill share the take on a thread pool: an event storing its prior while another
-    one evicts must wait for it (it changed the cache during the eviction's size count before)."""
-    import threading
-
-    from core.methods import datadriven
-    from core.prior import Prior
-    from core.take import Take
-
-    take = Take(list("AB"), np.zeros((10, 2, 3)), 120.0)
-    priors = [object.__new__(Prior) for _ in range(datadriven.TAKE_CACHE + 2)]
-    monkeypatch.setattr(datadriven, "TAKE_CACHE_BYTES", 0)
-    sizes, others = [], []
-
-    def size_while_another_event_stores(value):
-        if not sizes:  # the first eviction's count: another event finishes its prior meanwhile
-            others.append(threading.Thread(target=datadriven._taken, args=(take, "other", lambda: 0)))
-            others[0].start()
-            others[0].join(timeout=0.2)
-        sizes.append(value)
-        return 1
-
-    monkeypatch.setattr(datadriven, "_held_bytes", size_while_another_event_stores)
-    for n, prior in enumerate(priors):  # raised "OrderedDict mutated during iteration" before
-        assert datadriven._taken(take, n, lambda prior=prior: prior) is priors[n]
-    others[0].join()
-    assert datadriven._taken(take, "other", lambda: 1) == 0  # stored once the eviction was done
 
 
 def _smooth_take_and_event(markers=("LELB", "LWRA"), start=500, length=120):

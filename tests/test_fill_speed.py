@@ -255,12 +255,12 @@ def test_distance_statistics_are_computed_once_per_take_and_shared_with_trial_ta
     hidden = positions.copy()
     hidden[50:80, 1] = np.nan
     trial = take.with_positions(hidden)
-    arrays.statistics_from(trial, take)
+    trial.cache.derive(take, slice(50, 80))
     assert arrays.take_distance_statistics(trial, 1) is first and calls == [1]
     take.positions = positions * 2.0  # new positions: recomputed
     assert np.allclose(arrays.take_distance_statistics(take, 1)[0], 2.0 * first[0]) and calls == [1, 1]
-    with pytest.raises(ValueError, match="200-frame take for a 100-frame"):
-        arrays.statistics_from(take.with_positions(positions[:100]), take)
+    with pytest.raises(ValueError, match="100-frame take derived from a 200-frame"):
+        take.with_positions(positions[:100]).cache.derive(take, slice(50, 80))
 
 
 def test_auto_stops_trying_candidates_once_one_is_good_enough(monkeypatch):

@@ -182,24 +182,24 @@ def _trial_setup(seed=11, frames=900):
 
 
 @pytest.mark.parametrize("frames", [900, 13_000])  # 13,000: every 3rd frame trains (TRAINING_FRAMES)
-def test_moments_from_source_give_the_trial_take_its_own_fill(frames):
-    from core.methods.pca import moments_from
-
+def test_moments_from_source_give_the_trial_take_its_own_fill(frames, monkeypatch):
     source, hidden = _trial_setup(frames=frames)
     event = GapEvent((Gap(3, 500, 560, take_frames=source.n_frames), Gap(4, 500, 560, take_frames=source.n_frames)))
     METHODS["pca"](source, GapEvent((Gap(3, 100, 160, take_frames=source.n_frames),)))  # the source's cache
-    alone = METHODS["pca"](source.with_positions(hidden), event).positions
+    alone = _unlinked_fill(source, hidden, slice(500, 560), event, monkeypatch)
     linked = source.with_positions(hidden)
-    moments_from(linked, source, slice(500, 560))
+    linked.cache.derive(source, slice(500, 560))
     shared = METHODS["pca"](linked, event).positions
     assert np.isfinite(alone).all()
     assert np.abs(shared - alone).max() < 1e-6
 
 
-def test_a_trial_never_sees_its_hidden_truth():
-    """The shared moments subtract the hidden rows: other values there give the same trial fill."""
-    from core.methods.pca import moments_from
+def test_a_trial_never_sees_its_hidden_truth(monkeypatch):
+    """The shared moments subtract the hidden rows: other values there give the same trial fill
+    (the take-wide distance statistics, which do see them, are the trial's own here)."""
+    from core import arrays
 
+    monkeypatch.setattr(arrays, "_statistics_owner", lambda take: take)
     source, hidden = _trial_setup()
     event = GapEvent((Gap(3, 500, 560, take_frames=source.n_frames),))
     fills = []
@@ -208,7 +208,7 @@ def test_a_trial_never_sees_its_hidden_truth():
         changed[500:560, 3] += offset  # the hidden truth, different
         base = source.with_positions(changed)
         trial = base.with_positions(hidden)
-        moments_from(trial, base, slice(500, 560))
+        trial.cache.derive(base, slice(500, 560))
         METHODS["pca"](base, GapEvent((Gap(3, 100, 160, take_frames=base.n_frames),)))
         fills.append(METHODS["pca"](trial, event).positions)
     assert np.abs(fills[0] - fills[1]).max() < 1e-6
@@ -297,10 +297,20 @@ def test_an_events_fill_is_that_of_each_marker_alone():
         assert np.abs(together[:, column] - alone).max() < 1e-9
 
 
-def test_a_trial_hiding_its_markers_on_different_frames_gets_its_own_fill():
-    """``moments_from`` with the event's markers hidden on different rows: the rows they share come
-    off one product, each marker's others off its own."""
-    from core.methods.pca import moments_from
+def _unlinked_fill(source, hidden, rows, event, monkeypatch):
+    """The trial take's fill with its own training sums (the distance statistics still the source's)."""
+    from core.methods import pca
+
+    trial = source.with_positions(hidden)
+    trial.cache.derive(source, rows)
+    with monkeypatch.context() as patch:
+        patch.setattr(pca, "_origin", lambda take: None)
+        return METHODS["pca"](trial, event).positions
+
+
+def test_a_trial_hiding_its_markers_on_different_frames_gets_its_own_fill(monkeypatch):
+    """A trial take (``TakeCache.derive``) with the event's markers hidden on different rows: the rows
+    they share come off one product, each marker's others off its own."""
 
     source, _ = _trial_setup()
     hidden = source.positions.copy()
@@ -308,9 +318,9 @@ def test_a_trial_hiding_its_markers_on_different_frames_gets_its_own_fill():
     hidden[530:590, 4] = np.nan
     n = source.n_frames
     event = GapEvent((Gap(3, 500, 560, take_frames=n), Gap(4, 530, 590, take_frames=n)))
-    alone = METHODS["pca"](source.with_positions(hidden), event).positions
+    alone = _unlinked_fill(source, hidden, slice(500, 590), event, monkeypatch)
     linked = source.with_positions(hidden)
-    moments_from(linked, source, slice(500, 590))
+    linked.cache.derive(source, slice(500, 590))
     shared = METHODS["pca"](linked, event).positions
     assert np.isfinite(alone).sum() == np.isfinite(shared).sum() == 2 * 60 * 3
     assert np.nanmax(np.abs(shared - alone)) < 1e-6

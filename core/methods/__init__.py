@@ -1,3 +1,8 @@
-"""Fill methods; importing a module registers it in ``core.fill.METHODS``."""
-from . import datadriven, linear, pca, rigid, spline  # noqa: F401
-from . import auto  # noqa: F401  (looks candidates up in METHODS at call time)
+"""Fill methods, declared by name: each module is imported (and registers itself in
+``core.fill.METHODS``) the first time its method is used."""
+from ..fill import METHODS
+
+# In the order they were always registered (``METHODS`` lists them so).
+for _name in ("datadriven", "linear", "pca", "rigid", "spline", "auto"):
+    METHODS.declare(_name, f"{__name__}.{_name}")
+del _name

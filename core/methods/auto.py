@@ -50,14 +50,13 @@ from typing import Callable
 
 import numpy as np
 
-from ..arrays import column_runs, statistics_from, window_starts
+from ..arrays import column_runs, window_starts
 from ..confidence import event_confidence
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
 from ._support import event_gaps
-from .pca import moments_from
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
 # Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
@@ -155,9 +154,8 @@ def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarra
     block = positions[a:a + span]
     block[:, markers] = np.where(pattern[..., None], np.nan, block[:, markers])
     trial_take = take.with_positions(positions, same_segments=True)
-    if trial.lo == 0 and trial.hi == take.n_frames:  # take-wide statistics once per event, not per trial
-        statistics_from(trial_take, take)
-        moments_from(trial_take, take, slice(a, a + span))  # PCA training sums: the event's minus the trial
+    if trial.lo == 0 and trial.hi == take.n_frames:  # the methods' take-wide sums once per event, not per trial
+        trial_take.cache.derive(take, slice(a, a + span))
     return trial_take, _pattern_event(pattern, markers, a, trial_take.n_frames), truth
 
 
@@ -408,8 +406,6 @@ class AutoOptions:
     confidence_scale: float = CONFIDENCE_SCALE_MM
     share_trials: bool = True
     passed: dict = field(default_factory=dict)
-    shared: "SharedValidations | None" = field(default=None, init=False, compare=False, repr=False)
-    event_index: int = field(default=-1, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -458,29 +454,36 @@ class SharedValidations:
         return result
 
 
-def plan_validations(take: Take, events: list[GapEvent], opts: AutoOptions) -> list[AutoOptions]:
-    """Per event of one ``fill`` call, its ``AutoOptions``: with ``share_trials``, all holding one
+@dataclass(frozen=True)
+class PlannedEvent:
+    """What ``fill_auto`` gets for one event of a ``fill`` call (``plan_validations``): the call's
+    options and the validations it shares with the call's other events (per-call state, kept out
+    of the options)."""
+
+    options: AutoOptions
+    shared: SharedValidations | None
+    index: int
+
+
+def plan_validations(take: Take, events: list[GapEvent], opts: AutoOptions) -> list[PlannedEvent]:
+    """Per event of one ``fill`` call, its ``PlannedEvent``: with ``share_trials``, all holding one
     ``SharedValidations`` and the event's index."""
     shared = SharedValidations(events) if opts.share_trials else None
-    planned = []
-    for index in range(len(events)):
-        one = replace(opts)
-        object.__setattr__(one, "shared", shared)
-        object.__setattr__(one, "event_index", index)
-        planned.append(one)
-    return planned
+    return [PlannedEvent(opts, shared, index) for index in range(len(events))]
 
 
 @register_method("auto", AutoOptions, delegates=True, prepare=plan_validations)
-def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFill:
+def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEvent) -> EventFill:
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
+    planned = opts if isinstance(opts, PlannedEvent) else PlannedEvent(opts, None, -1)
+    opts = planned.options
     names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
     pattern = event.mask()
-    if opts.shared is not None and opts.event_index >= 0:
-        check = opts.shared.validation(opts.event_index,
-                                       lambda: self_validate(take, event, names, opts.trials, prior, opts.passed))
+    if planned.shared is not None:
+        check = planned.shared.validation(planned.index,
+                                          lambda: self_validate(take, event, names, opts.trials, prior, opts.passed))
     else:
         check = self_validate(take, event, names, opts.trials, prior, opts.passed)
     notes = list(check.notes)  # the validation may be shared with other events: never changed here

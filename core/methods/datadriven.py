@@ -26,8 +26,6 @@ targets at the search rate, ``reduce_above``, ``search_eps``).
 """
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -41,11 +39,12 @@ from ..markerset import RELIABLE, SEGMENTS
 from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
 from ..plausible import project
 from ..prior import Prior, frames_prior
-from ..search import Index, get_index, held_bytes
+from ..search import Index, get_index
 from ..search import query as search_query
 from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
+from ..take_cache import OWN_PRIORS, VERTICAL_AXIS
 from . import regression
 
 PAD = 2  # observed samples each side of the event used by the finite differences
@@ -54,9 +53,6 @@ MIN_OWN_FRAMES = 100  # own prior frames worth searching; fewer visible markers 
 # The soft segment-distance term: weight relative to the pose term, and majorise-minimise steps.
 SEGMENT_WEIGHT = 10.0
 SEGMENT_STEPS = 3
-TAKE_CACHE = 8  # own-take priors (with their kd-trees) always kept per take for the next events ...
-TAKE_CACHE_BYTES = 256 * 2 ** 20  # ... and more of them while they take at most this memory
-_CACHE_LOCK = threading.Lock()  # events of one fill may run on a thread pool and share the take
 ALIGNS = ("local", "heading")
 POSE_MODELS = ("mean", "ridge")
 SOLVERS = ("banded", "gradient")
@@ -101,37 +97,10 @@ class DataDrivenOptions:
             raise ValueError(f"search eps must be a number >= 0, got {self.search_eps!r}")
 
 
-def _taken(take: Take, key, make):
-    """``make()``, computed once per take and ``key`` while the take keeps its positions array (the
-    events of one fill share the take: a visible set seen before reuses its prior and kd-trees).
-    The ``TAKE_CACHE`` keys used last are kept, and more within ``TAKE_CACHE_BYTES`` (an own-take
-    prior is a copy of the take's columns)."""
-    with _CACHE_LOCK:
-        held = take.__dict__.get("_datadriven_cache")
-        if held is None or held[0] is not take.positions:
-            held = take.__dict__["_datadriven_cache"] = (take.positions, OrderedDict())
-        cache = held[1]
-        if key in cache:
-            cache.move_to_end(key)
-            return cache[key]
-    value = make()  # outside the lock: events on other threads go on meanwhile
-    with _CACHE_LOCK:
-        value = cache.setdefault(key, value)
-        while len(cache) > TAKE_CACHE and sum(_held_bytes(v) for v in cache.values()) > TAKE_CACHE_BYTES:
-            cache.popitem(last=False)
-    return value
-
-
-def _held_bytes(value) -> int:
-    """Memory of a cached own-take prior: its positions and search trees (0 for anything else)."""
-    if not isinstance(value, Prior):
-        return 0
-    return value.positions.nbytes + held_bytes(value)
-
-
 def _own_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
-    """``_self_prior``, once per take and marker set."""
-    return _taken(take, ("self prior", tuple(labels), up, margin), lambda: _self_prior(take, labels, up, margin))
+    """``_self_prior``, once per take and marker set (the events of one fill share the take: a
+    visible set seen before reuses its prior and kd-trees; ``OWN_PRIORS`` bounds how many are kept)."""
+    return take.cache.get(OWN_PRIORS, (tuple(labels), up, margin), lambda: _self_prior(take, labels, up, margin))
 
 
 def _self_prior(take: Take, labels: list[str], up: int, margin: int) -> Prior | None:
@@ -238,7 +207,7 @@ def find_sources(take: Take, event: GapEvent, prior: Prior | None, options: Data
     labels = list(take.labels)
     markers = list(event.markers)
     event_labels = [labels[m] for m in markers]
-    up = _taken(take, "up", lambda: vertical_axis(take.positions, labels))
+    up = take.cache.get(VERTICAL_AXIS, None, lambda: vertical_axis(take.positions, labels))
     window = to_z_up(take.positions[w0:w1], up)
     library = prior if (prior is not None and all(n in prior.labels for n in event_labels)) else None
     observed = np.isfinite(window).all(axis=(0, 2))

@@ -42,8 +42,6 @@ docs/measurements.md.
 """
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +51,7 @@ from ..confidence import event_confidence
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..take import Take
+from ..take_cache import PCA_MOMENTS
 from ._support import empty_answer
 
 SIGMA = 200.0  # mm, the paper's weight scale
@@ -230,22 +229,6 @@ def reconstruct_from_moments(moments: Moments, query: np.ndarray, weights: np.nd
     return mean[columns] + rebuilt * std[columns] / w[columns]
 
 
-# Training moments kept per take (the validation trials of ``auto`` and the event itself use the
-# same marker and donors); each is (3 * markers)² floats.
-MOMENTS_CACHE = 32
-_CACHE_LOCK = threading.Lock()  # events of one fill may run on a thread pool and share the take
-
-
-def moments_from(take: Take, source: Take, rows: slice) -> None:
-    """Let ``take`` (``source`` with samples hidden in ``rows`` only, same frames: ``auto``'s trial
-    takes) take its PCA training moments from ``source``'s: those minus the rows that are training
-    frames in ``source`` but not in ``take``. The hidden samples' values cancel out exactly (up to
-    rounding), so the fill is that of ``take`` alone."""
-    if take.n_frames != source.n_frames:
-        raise ValueError(f"PCA moments of a {source.n_frames}-frame take for a {take.n_frames}-frame one")
-    take.__dict__["_pca_moments_from"] = (source, rows)
-
-
 def _local_rows(take: Take, frames: np.ndarray, markers: np.ndarray, heads: int = 1) -> np.ndarray:
     """(frames, 3 * markers): the markers' positions minus the mean of the donors (all but the first
     ``heads``)."""
@@ -271,18 +254,11 @@ def _key(markers: np.ndarray) -> tuple[int, ...]:
 def training_moments_of(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[Moments]:
     """Per (markers, training) request, the ``Moments`` of the local rows (``_local_rows``) of the
     ``training`` frames of ``markers`` (the filled marker, then its donors), cached per take and
-    marker set (``moments_from``). Requests with the same donors, e.g. the markers of one event,
-    share one product (``_shared_moments``)."""
+    marker set (a trial take's derived from its source's, see ``_moments``). Requests with the same
+    donors, e.g. the markers of one event, share one product (``_shared_moments``)."""
     keys = [_key(markers) for markers, _ in requests]
-    with _CACHE_LOCK:
-        held = take.__dict__.get("_pca_moments")
-        if held is None or held[0] is not take.positions:
-            held = take.__dict__["_pca_moments"] = (take.positions, OrderedDict())
-        found = {}
-        for key in keys:
-            if key in held[1]:
-                held[1].move_to_end(key)
-                found[key] = held[1][key]
+    cache = take.cache
+    found = {key: held for key in keys if (held := cache.peek(PCA_MOMENTS, key)) is not None}
     missing: list[int] = []  # the first request of each key not cached
     for i, key in enumerate(keys):
         if key not in found and all(keys[j] != key for j in missing):
@@ -290,12 +266,8 @@ def training_moments_of(take: Take, requests: list[tuple[np.ndarray, np.ndarray]
     for group in _donor_groups([requests[i][0] for i in missing]):
         chosen = [requests[missing[i]] for i in group]
         for (markers, _), value in zip(chosen, _moments(take, chosen)):
-            found[_key(markers)] = value
-    with _CACHE_LOCK:
-        for i in missing:
-            held[1][keys[i]] = found[keys[i]]
-        while len(held[1]) > MOMENTS_CACHE:
-            held[1].popitem(last=False)
+            found[_key(markers)] = value  # this event's own sums, whatever another thread stored
+            cache.put(PCA_MOMENTS, _key(markers), value)
     return [found[key] for key in keys]
 
 
@@ -308,14 +280,16 @@ def _donor_groups(marker_sets: list[np.ndarray]) -> list[list[int]]:
 
 
 def _moments(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[Moments]:
-    """Training moments of requests with the same donors; those of a ``moments_from`` take from its
-    source's where only the hidden rows differ."""
+    """Training moments of requests with the same donors; those of a trial take (``TakeCache.derive``:
+    its source with samples hidden in ``rows`` only) from its source's, minus the rows that are
+    training frames in the source but not in the trial take. The hidden samples' values cancel out
+    exactly (up to rounding), so the fill is that of the trial take alone."""
     heads = np.array([markers[0] for markers, _ in requests])
     donors = requests[0][0][1:]
-    link = take.__dict__.get("_pca_moments_from")
-    if link is None:
+    origin = _origin(take)
+    if origin is None:
         return _shared_moments(take, heads, donors, [training for _, training in requests])
-    source, rows = link
+    source, rows = origin.take, origin.rows
     source_training = [_training(~source.missing, markers) for markers, _ in requests]
     bases = training_moments_of(source, list(zip((markers for markers, _ in requests), source_training)))
     frames = np.arange(take.n_frames)[rows]
@@ -340,6 +314,11 @@ def _moments(take: Take, requests: list[tuple[np.ndarray, np.ndarray]]) -> list[
         if out[i] is None:
             out[i] = _minus_or_direct(take, source, requests[i], bases[i], removed[i], derived[i])
     return out
+
+
+def _origin(take: Take):
+    """The take ``take`` is a trial take of (``TakeCache.origin``), or None."""
+    return take.cache.origin
 
 
 def _minus_or_direct(take: Take, source: Take, request, base: Moments, removed: np.ndarray,

@@ -1,0 +1,146 @@
+"""The per-take cache (core.take_cache): one owner, invalidated when positions change, thread-safe, bounded."""
+import copy
+import pickle
+import threading
+
+import numpy as np
+import pytest
+
+from core.fill import METHODS, FillSettings
+from core.fill import fill as fill_take
+from core.gaps import Gap, GapEvent
+from core.take import Take
+from core.take_cache import DISTANCE_STATISTICS, OWN_PRIORS, PCA_MOMENTS, SEGMENTS, Slot, TakeCache
+
+
+def _take(frames=400, markers=6, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames)[:, None] / 100.0
+    base = rng.normal(0, 300, (1, markers, 3)) + 50.0 * np.sin(t)[:, :, None]
+    positions = base + rng.normal(0, 1.0, (frames, markers, 3))
+    positions[150:170, 2] = np.nan
+    return Take([f"M{i}" for i in range(markers)], positions, 100.0)
+
+
+def test_every_cached_quantity_is_rebuilt_when_the_positions_change():
+    take = _take()
+    event = GapEvent((Gap(2, 150, 170, take_frames=take.n_frames),))
+    METHODS["pca"](take, event)
+    METHODS["rigid"](take, event)
+    METHODS["datadriven"](take, event)
+    old_cache, old_missing, old_segments = take.cache, take.missing, take.segments
+    for slot in (SEGMENTS, DISTANCE_STATISTICS, OWN_PRIORS, PCA_MOMENTS):
+        assert old_cache.held(slot) > 0, slot.name
+    moved = take.positions.copy()
+    moved[10:20, 4] = np.nan
+    take.positions = moved
+    assert take.cache is not old_cache and len(take.cache) == 0
+    assert take.missing[10:20, 4].all() and not old_missing[10:20, 4].any()
+    assert take.segments is not old_segments
+    new = METHODS["pca"](take, event).positions
+    assert np.array_equal(new, METHODS["pca"](Take(take.labels, moved, take.rate), event).positions,
+                          equal_nan=True)  # what a fresh take of the new positions gives
+    assert take.cache.held(PCA_MOMENTS) > 0
+
+
+def test_a_fill_writes_nothing_but_the_cache_on_the_take():
+    take = _take()
+    before = set(vars(take)) | {"_cache"}
+    fill_take(take, method="auto")
+    assert set(vars(take)) <= before
+
+
+def test_copies_and_pickles_start_with_an_empty_cache():
+    take = _take()
+    take.segments  # noqa: B018 (fills the cache)
+    for other in (copy.deepcopy(take), pickle.loads(pickle.dumps(take))):
+        assert len(other.cache) == 0 and other.cache is not take.cache
+        assert other.cache.positions is other.positions
+
+
+def test_with_positions_keeps_the_segments_only_when_asked():
+    take = _take()
+    segments = take.segments
+    assert take.with_positions(take.positions.copy(), same_segments=True).segments is segments
+    assert take.with_positions(take.positions.copy()).segments is not segments
+
+
+def test_the_bound_keeps_the_most_recently_used_entries():
+    cache = TakeCache(np.zeros((1, 1, 3)))
+    slot = Slot("pca training moments", 3)  # PCA_MOMENTS's table, with a bound of 3
+    for key in range(5):
+        cache.put(slot, key, key)
+    assert cache.held(slot) == 3 and cache.peek(slot, 0) is None and cache.peek(slot, 4) == 4
+    cache.peek(slot, 2)  # a use: 3 is now the oldest
+    cache.put(slot, 5, 5)
+    assert cache.peek(slot, 3) is None and cache.peek(slot, 2) == 2
+    assert cache.held(PCA_MOMENTS) == 3
+
+
+def test_the_byte_bound_keeps_more_entries_while_they_are_small():
+    cache = TakeCache()
+    slot = Slot("own-take priors", 2, max_bytes=10, size=lambda value: value)
+    for key in range(6):
+        cache.put(slot, key, 2)  # 2 bytes each: five fit in 10
+    assert cache.held(slot) == 5
+    cache.put(slot, "big", 9)
+    assert cache.held(slot) == 2 and cache.peek(slot, "big") == 9 and cache.peek(slot, 5) == 2
+
+
+def test_unknown_slots_are_refused():
+    with pytest.raises(KeyError, match="not a take cache slot"):
+        TakeCache().get(Slot("made up", 1), None, lambda: 0)
+
+
+def test_threads_computing_one_entry_all_get_the_first_stored_value():
+    cache = TakeCache()
+    slot = Slot("distance statistics", 4096)
+    start = threading.Barrier(8)
+    got = []
+
+    def worker(n):
+        start.wait()
+        got.append(cache.get(slot, "key", lambda: object()))
+
+    threads = [threading.Thread(target=worker, args=(n,)) for n in range(8)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(got) == 8 and all(value is got[0] for value in got)
+
+
+def test_storing_while_another_thread_evicts_is_safe():
+    """An eviction counts the table's sizes while another thread stores: the count must not see
+    the table change (it raised "OrderedDict mutated during iteration" without the lock)."""
+    cache = TakeCache()
+    sizes, others, stored = [], [], []
+
+    def store():
+        stored.append(cache.put(slot, "other", 0))
+
+    def size_while_another_thread_stores(value):
+        if not others:
+            others.append(threading.Thread(target=store))
+            others[0].start()
+            others[0].join(timeout=0.2)  # it waits for the lock
+        sizes.append(value)
+        return 1
+
+    slot = Slot("own-take priors", 2, max_bytes=0, size=size_while_another_thread_stores)
+    for n in range(5):
+        assert cache.get(slot, n, lambda n=n: n) == n
+    others[0].join()
+    assert stored == [0] and cache.held(slot) == 2
+
+
+def test_many_threads_filling_one_take_give_the_serial_result():
+    take = _take(frames=600, markers=8, seed=2)
+    positions = take.positions.copy()
+    positions[300:330, 5] = np.nan
+    positions[400:420, 1] = np.nan
+    serial = fill_take(Take(take.labels, positions, take.rate), method="auto",
+                       settings=FillSettings(workers=1))
+    threaded = fill_take(Take(take.labels, positions, take.rate), method="auto",
+                         settings=FillSettings(workers=4))
+    assert np.array_equal(serial.positions, threaded.positions, equal_nan=True)
