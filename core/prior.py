@@ -16,8 +16,10 @@ import json
 import os
 import stat
 import tempfile
+import threading
 import time
 import zipfile
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -529,12 +531,51 @@ def is_cache(path: str | os.PathLike) -> bool:
     return Path(path).suffix.lower() == ".npz"
 
 
+# Priors read by ``prior_from_paths`` kept for the process (a library prior can be hundreds of MB).
+REUSED_PRIORS = 2
+_reused: "OrderedDict[tuple, Prior]" = OrderedDict()
+_reused_lock = threading.Lock()
+
+
 def prior_from_paths(paths: Iterable[str | os.PathLike], labels: Sequence[str] | None = None,
                      levels: int = DEFAULT_LEVELS) -> Prior:
-    """One prior from folders of C3D files, C3D files and ``.npz`` caches (merged on common labels)."""
+    """One prior from folders of C3D files, C3D files and ``.npz`` caches (merged on common labels).
+
+    Read once per process: asked again for the same files (same paths, sizes and modification
+    times; a folder's files listed again), it returns the same ``Prior``, with the search trees
+    built for earlier fills (``REUSED_PRIORS`` are kept). A cache file is still the quicker start for
+    a new process: a folder is read and normalised anew by each process."""
     paths = list(paths)
-    caches = [load_prior(p) for p in paths if is_cache(p)]
+    caches = [Path(p) for p in paths if is_cache(p)]
     files = c3d_files([p for p in paths if not is_cache(p)])
+    key = (_stamps(caches), _stamps(files), None if labels is None else tuple(labels), levels)
+    with _reused_lock:
+        if key in _reused:
+            _reused.move_to_end(key)
+            return _reused[key]
+    prior = _prior_from(caches, files, labels, levels)
+    with _reused_lock:
+        prior = _reused.setdefault(key, prior)
+        _reused.move_to_end(key)
+        while len(_reused) > REUSED_PRIORS:
+            _reused.popitem(last=False)
+    return prior
+
+
+def _stamps(files: Sequence[Path]) -> tuple:
+    """What identifies the files' contents for ``prior_from_paths``: path, size and mtime of each."""
+    out = []
+    for path in files:
+        try:
+            info = os.stat(path)
+        except OSError:
+            return (object(),)  # unreadable: never the same key (load_prior says why)
+        out.append((str(Path(path).resolve()), info.st_size, info.st_mtime_ns))
+    return tuple(out)
+
+
+def _prior_from(caches: Sequence[Path], files: Sequence[Path], labels, levels: int) -> Prior:
+    caches = [load_prior(p) for p in caches]
     takes = [_read(f) for f in files]
     parts = list(caches)
     if takes:

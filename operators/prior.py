@@ -30,7 +30,7 @@ def prior_for_fill(context, take, source: str, method: str, notes: list | None =
     path = library.cache_path()
     if not os.path.isfile(path):
         raise ValueError("no library prior built yet (Preferences > Build / Update Prior)")
-    prior = core_prior.load_prior(path)
+    prior = core_prior.prior_from_paths([path])  # read once per session while the cache is unchanged
     library.refresh_summary()
     lacking = [label for label in prior.labels if label not in take.labels]
     if lacking:

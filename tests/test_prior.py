@@ -184,3 +184,26 @@ def test_frames_prior_leaves_out_frames_with_infinite_samples_as_build_prior():
     kept = frames_prior(take, labels, np.ones(50, dtype=bool), up=2)
     assert kept.n_frames == built.n_frames == 49
     assert np.array_equal(kept.positions, built.positions)
+
+
+def test_a_prior_folder_is_read_once_per_process_until_its_files_change(tmp_path, monkeypatch):
+    from core.c3d_io import write_c3d
+
+    folder = tmp_path / "library"
+    folder.mkdir()
+    for seed in (1, 2):
+        write_c3d(synthetic_take(seed=seed), str(folder / f"take{seed}.c3d"))
+    reads = []
+    original = prior_module._read
+    monkeypatch.setattr(prior_module, "_read", lambda path: reads.append(path.name) or original(path))
+    first = prior_from_paths([folder])
+    assert sorted(reads) == ["take1.c3d", "take2.c3d"]
+    first.cache["trees"] = "built by an earlier fill"
+    reads.clear()
+    assert prior_from_paths([folder]) is first and reads == []  # with its search trees
+    assert prior_from_paths([str(folder)]) is first
+    os.utime(folder / "take2.c3d", ns=(10**18, 10**18))  # a changed file: read again
+    again = prior_from_paths([folder])
+    assert again is not first and sorted(reads) == ["take1.c3d", "take2.c3d"]
+    write_c3d(synthetic_take(seed=3), str(folder / "take3.c3d"))  # a new file in the folder
+    assert prior_from_paths([folder]).n_frames == 3 * 120
