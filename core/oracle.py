@@ -13,7 +13,8 @@ removed samples like the evaluation's cells:
 - how many events even the marker oracle leaves above ``BAD_CM`` (no candidate is good there).
 
 A candidate that leaves a removed sample of a marker unfilled is not eligible for that marker (nor
-for the event oracle of that event); ``auto`` hands such samples on to its next candidate.
+for the event oracle of that event); ``auto`` hands such samples on to its next candidate. Where no
+candidate filled a marker completely, the mean error of the one that filled most of it stands in.
 """
 from __future__ import annotations
 
@@ -72,10 +73,11 @@ def event_errors(truth: Take, placement, methods: Sequence[str], priors: dict,
 
 def collect(takes: Sequence[Take], protocol: Protocol, candidates: Sequence[str] = CANDIDATES,
             build_prior: Callable | None = None, options: dict | None = None,
-            progress: Callable[[str], None] | None = None) -> list[EventErrors]:
+            progress: Callable[[str], None] | None = None, with_auto: bool = True) -> list[EventErrors]:
     """``event_errors`` of every placement of the protocol's tested takes, for ``candidates`` and
-    ``auto`` (``options``: method -> its options). Priors: leave-one-take-out, as ``evaluate``."""
-    methods = [m for m in candidates if m in METHODS] + ["auto"]
+    (``with_auto``) ``auto`` (``options``: method -> its options). Priors: leave-one-take-out, as
+    ``evaluate``."""
+    methods = [m for m in candidates if m in METHODS] + (["auto"] if with_auto else [])
     p = protocol
     tested = list(range(len(takes))) if p.tested is None else sorted(set(p.tested))
     placements, _ = make_placements(takes, p.scenarios, p.lengths, p.per_take, p.seed, groups=p.groups)
@@ -90,15 +92,35 @@ def collect(takes: Sequence[Take], protocol: Protocol, candidates: Sequence[str]
     return out
 
 
+def merged(runs: Sequence[Sequence[EventErrors]]) -> list[EventErrors]:
+    """The events of runs over the same placements (same protocol), with every run's methods."""
+    out = []
+    for same in zip(*runs):
+        first = same[0]
+        if any((e.take, e.scenario, e.length, e.markers) != (first.take, first.scenario, first.length, first.markers)
+               for e in same):
+            raise ValueError("runs over different placements cannot be merged")
+        sums = {k: v for e in same for k, v in e.sums.items()}
+        filled = {k: v for e in same for k, v in e.filled.items()}
+        out.append(EventErrors(first.take, first.scenario, first.length, first.markers, first.samples, sums, filled))
+    return out
+
+
 def _oracles(event: EventErrors, candidates: Sequence[str]) -> tuple[float, float]:
     """(event oracle, marker oracle) error sums of one event (inf when no candidate qualifies)."""
-    table = np.array([event.complete(c) for c in candidates if c in event.sums])  # (candidates, markers)
+    names = [c for c in candidates if c in event.sums]
+    table = np.array([event.complete(c) for c in names])  # (candidates, markers)
     marker = table.min(axis=0)
     whole = float(table.sum(axis=1).min())
-    if "auto" in event.sums:  # where no candidate filled every sample, auto's own errors stand in
-        marker = np.where(np.isfinite(marker), marker, event.complete("auto"))
-        whole = whole if np.isfinite(whole) else float(marker.sum())
-    return whole, float(marker.sum())
+    # Where no candidate filled every sample of a marker, the mean of the one that filled most
+    # (auto included) stands in for all its samples.
+    filled = np.array([event.filled[c] for c in names + ["auto"]])
+    most = filled.argmax(axis=0)
+    sums = np.array([event.sums[c] for c in names + ["auto"]])
+    columns = np.arange(len(event.samples))
+    stand_in = sums[most, columns] / np.maximum(filled[most, columns], 1) * event.samples
+    marker = np.where(np.isfinite(marker), marker, stand_in)
+    return (whole if np.isfinite(whole) else float(marker.sum())), float(marker.sum())
 
 
 def headroom(events: Sequence[EventErrors], candidates: Sequence[str] = CANDIDATES) -> list[dict]:
@@ -150,8 +172,13 @@ def pooled(rows: Sequence[dict], keys: Sequence[str], where: Callable[[dict], bo
     return out
 
 
+def _share(filled: float | None) -> str:
+    return "" if filled is None or filled >= 0.995 else f" ({100 * filled:.0f} % filled)"
+
+
 def headroom_table(rows: Sequence[dict], candidates: Sequence[str] = CANDIDATES) -> str:
-    """Markdown: per cell the candidates' and auto's mean cm, both oracles, auto ÷ marker oracle,
+    """Markdown: per cell the candidates' and auto's mean cm (over what each filled, with the share
+    filled when below 100 %), both oracles, auto ÷ marker oracle,
     the share of events where auto is within 5 % of the event oracle, and events with no good
     candidate."""
     names = [c for c in candidates if any(r.get(c) is not None for r in rows)]
@@ -162,7 +189,7 @@ def headroom_table(rows: Sequence[dict], candidates: Sequence[str] = CANDIDATES)
     for r in rows:
         picks = ", ".join(f"{k} {v}" for k, v in r["best_counts"].items() if v)
         lines.append(f"| {r['scenario']} | {r['length']:g} s | {r['events']} | "
-                     + " | ".join(fmt(r.get(c)) for c in names)
+                     + " | ".join(fmt(r.get(c)) + _share(r.get(c + "_filled")) for c in names)
                      + f" | {fmt(r['auto'])} | {fmt(r['oracle_event'])} | {fmt(r['oracle_marker'])} | "
                      f"{fmt(r['auto_over_oracle'])} | {100 * r['auto_near_oracle']:.0f} % | {r['no_good']} | {picks} |")
     return "\n".join(lines)

@@ -34,6 +34,13 @@ def _tested(takes, args) -> list[int] | None:
     return None
 
 
+def _read(path: str) -> list:
+    return [oracle.EventErrors(e["take"], e["scenario"], e["length"], tuple(e["markers"]), np.array(e["samples"]),
+                               {k: np.array(v) for k, v in e["sums"].items()},
+                               {k: np.array(v) for k, v in e["filled"].items()})
+            for e in json.loads(Path(path).read_text())]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate", type=float, default=30.0)
@@ -44,7 +51,9 @@ def main() -> int:
     parser.add_argument("--scenarios", default=",".join(ev.SCENARIO_NAMES))
     parser.add_argument("--candidates", default=",".join(oracle.CANDIDATES))
     parser.add_argument("--json", default="", help="write every event's per-marker errors here")
-    parser.add_argument("--load", default="", help="tabulate the events of an earlier --json file")
+    parser.add_argument("--load", default="",
+                        help="tabulate the events of earlier --json files (comma-separated, same protocol: merged)")
+    parser.add_argument("--no-auto", action="store_true", help="run only the candidates (to merge with a run that has auto)")
     args = parser.parse_args()
     began = time.perf_counter()
     takes, _, notes = ev.load_takes(ev.DEFAULT_FOLDER, args.rate)
@@ -54,12 +63,16 @@ def main() -> int:
     candidates = tuple(args.candidates.split(","))
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     if args.load:
-        events = [oracle.EventErrors(e["take"], e["scenario"], e["length"], tuple(e["markers"]), np.array(e["samples"]),
-                                     {k: np.array(v) for k, v in e["sums"].items()},
-                                     {k: np.array(v) for k, v in e["filled"].items()})
-                  for e in json.loads(Path(args.load).read_text())]
+        events = oracle.merged([_read(path) for path in args.load.split(",")])
     else:
-        events = oracle.collect(takes, protocol, candidates, progress=log)
+        events = oracle.collect(takes, protocol, candidates, progress=log, with_auto=not args.no_auto)
+    if args.json:
+        Path(args.json).write_text(json.dumps([{"take": e.take, "scenario": e.scenario, "length": e.length,
+                                                "markers": e.markers, "samples": e.samples.tolist(),
+                                                "sums": {k: v.tolist() for k, v in e.sums.items()},
+                                                "filled": {k: v.tolist() for k, v in e.filled.items()}} for e in events]))
+    if args.no_auto:
+        return 0
     rows = oracle.headroom(events, candidates)
     names = [ev.take_name(takes[i], i) for i in (tested or range(len(takes)))]
     print(f"takes {', '.join(names)}; {notes[0]}; {args.placements} placement(s); {len(events)} events; "
@@ -70,11 +83,6 @@ def main() -> int:
                          ("single", lambda r: r["scenario"] == "single")):
         pooled = oracle.pooled(rows, keys, where)
         print(f"\n{label}: " + ", ".join(f"{k} {v:.2f}" for k, v in pooled.items() if v is not None))
-    if args.json:
-        Path(args.json).write_text(json.dumps([{"take": e.take, "scenario": e.scenario, "length": e.length,
-                                                "markers": e.markers, "samples": e.samples.tolist(),
-                                                "sums": {k: v.tolist() for k, v in e.sums.items()},
-                                                "filled": {k: v.tolist() for k, v in e.filled.items()}} for e in events]))
     return 0
 
 
