@@ -22,9 +22,16 @@ def add_parser(subparsers) -> None:
     parser.add_argument("in_dir", metavar="IN_DIR")
     parser.add_argument("out_dir", metavar="OUT_DIR")
     add_fill_arguments(parser)
-    parser.add_argument("--prior", action="append", default=[], metavar="CACHE",
-                        help="prior database (a cache from 'prior build', a folder or C3D file), sent to "
-                             "every worker once; skipped for takes of another marker set")
+    library = parser.add_mutually_exclusive_group()
+    library.add_argument("--prior", action="append", default=[], metavar="CACHE",
+                         help="prior database (a cache from 'prior build', a folder or C3D file), sent to "
+                              "every worker once; skipped for takes of another marker set")
+    library.add_argument("--shoot-prior", action="store_true",
+                         help="each take's prior is every other take under IN_DIR with the same marker set "
+                              "(the shoot as the library; built once, sent to every worker once)")
+    parser.add_argument("--shoot-cache", metavar="DIR",
+                        help="with --shoot-prior: keep the shoot's priors as caches in DIR, so that a later "
+                             "run normalises only new or changed takes")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, metavar="N",
                        help="worker processes of the local cluster (default: one per CPU)")
@@ -40,6 +47,8 @@ def _check_args(args) -> None:
     if args.method is None:
         raise ValueError(f"no method given and the default {DEFAULT_METHOD!r} is not available")
     check_max_gap(args.max_gap)
+    if args.shoot_cache and not args.shoot_prior:
+        raise ValueError("--shoot-cache needs --shoot-prior")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
 
@@ -125,11 +134,15 @@ def run(args) -> int:
     settings = batch_settings(args)  # checked before any file is read
     jobs = plan_jobs(args.in_dir, args.out_dir, args.report_dir)
     todo, skipped = _pending(jobs, args.resume, args.overwrite)
-    prior = None
+    prior, task = None, None
     if args.prior:
         from ..prior import prior_from_paths
 
         prior = prior_from_paths(args.prior)
+    elif args.shoot_prior:
+        from ..shoot import build_shoot, fill_with_shoot, read_shoot
+
+        prior, task = build_shoot(read_shoot([job.source for job in jobs]), args.shoot_cache), fill_with_shoot
     log = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
     log(f"{args.in_dir}: {len(jobs)} C3D files, {len(todo)} to fill"
         + (f", {skipped} complete (skipped)" if skipped else "") + f"; method {args.method}")
@@ -140,7 +153,7 @@ def run(args) -> int:
         log(description)
         try:
             rows = run_batch(client, todo, method=args.method, prior=prior, settings=settings,
-                             progress=Progress())
+                             progress=Progress(), **({"task": task} if task is not None else {}))
         finally:
             client.close()
             if cluster is not None:
