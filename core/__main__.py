@@ -30,19 +30,25 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
 
 
-def build_parser() -> ArgumentParser:
-    """The command line: every sub-command of ``COMMANDS``."""
+def build_parser(argv: list[str] | None = None) -> ArgumentParser:
+    """The command line: the full parser of the command ``argv`` names (every command's when it names
+    none, e.g. for ``--help``), and a bare entry for each other command."""
     parser = ArgumentParser(prog=program(), description="Mocap Gap Fill: fill gaps in C3D marker data.",
                             epilog=f"'{program()} COMMAND --help' lists a command's options and their defaults.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     subparsers = parser.add_subparsers(dest="command", required=True)
+    wanted = _command([] if argv is None else argv)
     for name in COMMANDS:
-        importlib.import_module(f".cli.{name}", __package__).add_parser(subparsers)
+        if wanted in (None, name):
+            importlib.import_module(f".cli.{name}", __package__).add_parser(subparsers)
+        else:  # another command's parser (and what it imports) is not needed to run this one
+            subparsers.add_parser(name)
     return parser
 
 
 def _main(argv: list[str] | None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv).parse_args(argv)
     from .errors import C3DError, MarkerSetError
 
     try:
@@ -56,6 +62,12 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+
+
+def _command(argv: list[str]) -> str | None:
+    """The command named by ``argv`` (its first word, when it is one of ``COMMANDS``), else None."""
+    first = next((word for word in argv if not word.startswith("-")), None)
+    return first if first in COMMANDS and not (argv and argv[0] in ("-h", "--help")) else None
 
 
 if __name__ == "__main__":

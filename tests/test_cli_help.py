@@ -38,15 +38,15 @@ def parsers(parser: argparse.ArgumentParser, path=()):
 
 
 def test_every_command_is_listed_and_formatted_alike():
-    found = {path for path, _ in parsers(build_parser())}
+    found = {path for path, _ in parsers(build_parser([]))}
     assert {tuple(c) for c in COMMANDS} <= found
     assert all(isinstance(p.formatter_class, type) and issubclass(p.formatter_class, HelpFormatter)
-               for _, p in parsers(build_parser()))
+               for _, p in parsers(build_parser([])))
 
 
 def test_every_option_with_a_value_names_its_default():
     missing = []
-    for path, parser in parsers(build_parser()):
+    for path, parser in parsers(build_parser([])):
         formatter = parser._get_formatter()
         for action in parser._actions:
             takes_value = action.option_strings and action.nargs != 0 and not isinstance(

@@ -180,7 +180,7 @@ def test_the_zipped_add_on_uses_no_network_installs_nothing_and_imports_relative
     files = zipped_python_files()
     names = {f.relative_to(ROOT).as_posix() for f in files}
     assert {"__init__.py", "core/fill.py", "operators/fill.py", "ui/panels.py"} <= names
-    assert not names & {"core/batch.py", "core/__main__.py", "core/evaluate.py"}
+    assert not names & {"core/batch.py", "core/__main__.py", "core/evaluate.py", "core/oracle.py"}
     assert not [n for n in names if n.startswith(("core/cli/", "core/benchmarks/", "tests/", "scripts/"))]
     bad = [f"{f.relative_to(ROOT)}: {m.group(0).strip()}" for f in files
            for m in [NETWORK_OR_INSTALL.search(f.read_text())] if m]
@@ -191,10 +191,12 @@ def test_the_zipped_add_on_uses_no_network_installs_nothing_and_imports_relative
 
 
 def test_zipped_modules_do_not_import_what_the_zip_leaves_out():
-    # A module left out of the zip (command line, batch, evaluation) must not be imported by one inside it.
-    left_out = ("cli", "benchmarks", "batch", "evaluate", "__main__", "_version")
+    # A module left out of the zip (command line, batch, evaluation) must not be imported at the top of
+    # one inside it (importing it would fail in Blender); inside a function only the command line calls
+    # (core.shoot's batch tasks), it may.
+    left_out = ("cli", "benchmarks", "batch", "evaluate", "oracle", "__main__", "_version")
     files = zipped_python_files()
-    pattern = re.compile(rf"^\s*from\s+\.+(?:core\.)?({'|'.join(left_out)})\b|^\s*from\s+\.+(?:core)?\s+import\s+"
+    pattern = re.compile(rf"^from\s+\.+(?:core\.)?({'|'.join(left_out)})\b|^from\s+\.+(?:core)?\s+import\s+"
                          rf"({'|'.join(left_out)})\b", re.M)
     bad = [f"{f.relative_to(ROOT)}: {m.group(0).strip()}" for f in files for m in pattern.finditer(f.read_text())]
     assert not bad, bad

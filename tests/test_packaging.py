@@ -98,7 +98,9 @@ def test_the_wheel_holds_only_mocap_gapfill(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     tops = {name.split("/")[0] for name in names}
     assert tops == {"mocap_gapfill", f"mocap_gapfill-{VERSION}.dist-info"}, tops
-    assert "mocap_gapfill/__main__.py" in names and "mocap_gapfill/methods/auto.py" in names
+    modules = {n[len("mocap_gapfill/"):] for n in names if n.startswith("mocap_gapfill/") and n.endswith(".py")}
+    assert modules == {p.relative_to(ROOT / "core").as_posix() for p in (ROOT / "core").rglob("*.py")}, \
+        "every module of core/ (a new sub-package too: pyproject.toml's packages) goes into the wheel"
     metadata = zipfile.ZipFile(wheel).read(f"mocap_gapfill-{VERSION}.dist-info/METADATA").decode()
     assert re.search(rf"^Version: {re.escape(VERSION)}$", metadata, re.M)
     requires = re.findall(r"^Requires-Dist: (\S+)", metadata, re.M)

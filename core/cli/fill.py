@@ -31,7 +31,7 @@ def add_fill_arguments(parser) -> None:
     """--method, --max-gap and --min-confidence, the same for ``fill`` and ``batch``."""
     names = _method_names()
     parser.add_argument("--method", choices=names, default=DEFAULT_METHOD if DEFAULT_METHOD in names else None,
-                        help=f"fill method (default {DEFAULT_METHOD})")
+                        metavar="METHOD", help=f"fill method: {', '.join(names)} (default {DEFAULT_METHOD})")
     parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
                         help="leave gaps longer than this missing (default: no limit)")
     parser.add_argument("--min-confidence", type=float, default=None, metavar="X",
