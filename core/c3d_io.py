@@ -14,8 +14,10 @@ Conventions (DESIGN §2):
 - Generated samples (``Take.filled``, ``Take.generated``): written with residual word 0 (residual 0,
   camera mask 0: "calculated, not measured" in C3D), still-missing samples with -1; the ranges
   (marker, start, stop, method, confidence) go into the MOCAP_GAPFILL parameter group, which other
-  tools ignore (``_fill_group`` gives its layout). On read they come from that group, or else from
-  residual word 0 in files that also hold measured samples with a word > 0. To mark new fills, pass
+  tools ignore (``_fill_group`` gives its layout). On read the residual words decide: word 0 is
+  calculated in files that also hold measured samples with a word > 0, a word > 0 is measured
+  always; the group only adds method and confidence to word-0 samples (and, in files with 0
+  everywhere, says which of them were filled). To mark new fills, pass
   them on the take: ``take.with_positions(result.positions, filled=take.filled + new_ranges)``
   (``core.take.filled_ranges`` turns a fill mask into ranges).
 - Writing: the template (``template=`` or the take's ``source_path``) gives the header events and
@@ -92,14 +94,18 @@ FILL_GROUP = "MOCAP_GAPFILL"  # this add-on's parameter group: the filled ranges
 _RANGE_FIELDS = 5  # point index, start, stop (0-based samples, stop exclusive), method index, confidence
 
 
-def read_c3d(path: str | os.PathLike) -> Take:
+def read_c3d(path: str | os.PathLike, *, notes: list[str] | None = None) -> Take:
     """Read the marker trajectories of a C3D file (millimetres, NaN = missing).
 
-    ``Take.filled`` lists the samples that were calculated, not measured: the ranges of the
-    MOCAP_GAPFILL group when the file has one (written by ``write_c3d``), otherwise the runs of
-    present samples with residual word 0 (residual 0 and camera mask 0, the C3D convention for
-    "interpolated") -- but only in files that also hold measured samples with a positive word:
-    files with 0 everywhere (many exporters write no residuals) are all measured."""
+    ``Take.filled`` lists the samples that were calculated, not measured. The residual words
+    decide: a present sample with a word > 0 is measured, always; one with word 0 (residual 0,
+    camera mask 0, the C3D convention for "interpolated") is calculated in a file that also holds
+    measured words > 0 (files with 0 everywhere, as many exporters write, are all measured). The
+    MOCAP_GAPFILL group, a hint written by ``write_c3d``, adds the method and confidence of its
+    ranges, and in files with 0 everywhere says which word-0 samples were filled -- only ever on
+    word-0 samples: a range over measured samples is cut at them, an invalid row is ignored, a
+    confidence outside [0, 1] is clipped. What was ignored or clipped is appended to ``notes``
+    (one line, naming the file) when a list is given."""
     path = os.fspath(path)
     try:
         c3d = fmt.parse(path)
@@ -122,39 +128,87 @@ def read_c3d(path: str | os.PathLike) -> Take:
     xyz[missing] = np.nan
     original = c3d.point_labels()
     labels, unlabelled = clean_labels(original)
-    filled = _read_filled(c3d, labels, word, missing)
+    problems: list[str] = []
+    filled = _read_filled(c3d, labels, word, missing, problems)
+    if problems and notes is not None:
+        notes.append(f"{path}: {FILL_GROUP} group: " + "; ".join(problems))
     return Take(labels=labels, positions=xyz, rate=c3d.rate, first_frame=int(c3d.first_frame), units=units,
                 original_labels=original, unlabelled=unlabelled, source_path=os.path.abspath(path), filled=filled)
 
 
-def _read_filled(c3d: fmt.C3DFile, labels: list[str], word: np.ndarray, missing: np.ndarray) -> tuple[FilledRange, ...]:
-    if FILL_GROUP in c3d.groups:
-        return _filled_from_group(c3d.groups[FILL_GROUP], labels, c3d.n_frames)
+def _read_filled(c3d: fmt.C3DFile, labels: list[str], word: np.ndarray, missing: np.ndarray,
+                 problems: list[str]) -> tuple[FilledRange, ...]:
+    """The calculated samples as ranges (see ``read_c3d``): the group's ranges on word-0 samples,
+    then, in files with measured words, the word-0 samples no range describes."""
     with np.errstate(invalid="ignore"):
-        measured_words = (word > 0).any()
-    if not measured_words:
-        return ()
-    return filled_ranges(labels, (word == 0) & ~missing)
+        calculated = (word == 0) & ~missing
+        measured = ~missing & ~calculated  # a word > 0 (or a NaN word): never generated
+        residuals_say = bool((word > 0).any())
+    described: tuple[FilledRange, ...] = ()
+    if FILL_GROUP in c3d.groups:
+        described = _filled_from_group(c3d.groups[FILL_GROUP], labels, measured, calculated, problems)
+    if not residuals_say:
+        return described
+    covered = np.zeros_like(calculated)
+    column = {label: k for k, label in enumerate(labels)}
+    for r in described:
+        covered[r.start:r.stop, column[r.marker]] = True
+    return described + filled_ranges(labels, calculated & ~covered)
 
 
-def _filled_from_group(group: fmt.Group, labels: list[str], n_frames: int) -> tuple[FilledRange, ...]:
-    """The MOCAP_GAPFILL ranges; rows that do not fit this file (edited by another tool) are skipped."""
-    param = group.params.get("METHODS")
-    methods = param.strings() if param is not None and param.type == fmt.CHAR else []
+def _group_rows(group: fmt.Group, problems: list[str]) -> np.ndarray:
+    """The (rows, 5) float matrix of RANGES, RANGES2...; a parameter of another layout ends the list."""
     rows = []
     for k in range(1, 10_000):
-        param = group.params.get("RANGES" if k == 1 else f"RANGES{k}")
-        if param is None or param.type != fmt.FLOAT or len(param.dims) != 2 or param.dims[0] != _RANGE_FIELDS:
+        name = "RANGES" if k == 1 else f"RANGES{k}"
+        param = group.params.get(name)
+        if param is None:
+            break
+        if param.type != fmt.FLOAT or len(param.dims) != 2 or param.dims[0] != _RANGE_FIELDS:
+            problems.append(f"{name} is not a float ({_RANGE_FIELDS}, n) matrix: it and what follows ignored")
             break
         rows.append(param.floats().reshape(-1, _RANGE_FIELDS))
-    out = []
-    for point, start, stop, method, confidence in np.concatenate(rows) if rows else []:
-        if not (np.isfinite([point, start, stop, method]).all() and 0 <= point < len(labels)
-                and 0 <= start < stop <= n_frames):
+    return np.concatenate(rows) if rows else np.zeros((0, _RANGE_FIELDS))
+
+
+def _filled_from_group(group: fmt.Group, labels: list[str], measured: np.ndarray, calculated: np.ndarray,
+                       problems: list[str]) -> tuple[FilledRange, ...]:
+    """The MOCAP_GAPFILL ranges, each judged on its own: a row that does not fit this file (another
+    tool edited it) is ignored, a range is cut at measured samples and kept only where it holds
+    calculated ones, a confidence outside [0, 1] is clipped; ``problems`` gets the counts."""
+    param = group.params.get("METHODS")
+    methods = param.strings() if param is not None and param.type == fmt.CHAR else []
+    n_frames = measured.shape[0]
+    out, invalid, on_measured, clipped = [], 0, 0, 0
+    for row in _group_rows(group, problems):
+        point, start, stop, method, confidence = (float(v) for v in row)
+        if not (np.isfinite([point, start, stop, method]).all() and point == int(point) and start == int(start)
+                and stop == int(stop) and 0 <= point < len(labels) and 0 <= start < stop <= n_frames):
+            invalid += 1
             continue
+        k, start, stop = int(point), int(start), int(stop)
+        if np.isfinite(confidence) and not 0 <= confidence <= 1 or np.isinf(confidence):
+            confidence, clipped = float(np.clip(confidence, 0.0, 1.0)), clipped + 1
         name = methods[int(method)] if 0 <= method < len(methods) else ""
-        out.append(FilledRange(labels[int(point)], int(start), int(stop), name, float(confidence)))
+        pieces = _runs(~measured[start:stop, k], start)
+        kept = [(a, b) for a, b in pieces if calculated[a:b, k].any()]
+        if measured[start:stop, k].any() or len(kept) < len(pieces) or not kept:
+            on_measured += 1
+        out.extend(FilledRange(labels[k], a, b, name, confidence) for a, b in kept)
+    if invalid:
+        problems.append(f"{invalid} range(s) that do not fit the file ignored")
+    if on_measured:
+        problems.append(f"{on_measured} range(s) over measured or missing samples kept only on the "
+                        "calculated ones (residual 0)")
+    if clipped:
+        problems.append(f"{clipped} confidence(s) outside [0, 1] clipped")
     return tuple(out)
+
+
+def _runs(mask: np.ndarray, offset: int) -> list[tuple[int, int]]:
+    """(start, stop) of the runs of True in a 1-D mask, shifted by ``offset``."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return [(int(a) + offset, int(b) + offset) for a, b in zip(edges[::2], edges[1::2])]
 
 
 # ---------------------------------------------------------------------------------------------

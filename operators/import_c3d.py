@@ -107,7 +107,7 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
     def _import_one(self, context, path, problems: list):
         """Build one file's take (its own collection); None, the reason added to ``problems``, when it cannot."""
         try:
-            take = read_c3d(path)
+            take = read_c3d(path, notes=problems)  # the file's fill marking, where its residuals overrule it
         except (C3DError, MarkerSetError, OSError, ValueError) as error:
             problems.append(one_line(error, path))
             return None

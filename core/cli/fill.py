@@ -199,7 +199,8 @@ def fill_file(source: str, output: str, *, method: str, prior=None, settings=Non
     from ..fill import FillSettings, fill
 
     settings = FillSettings() if settings is None else settings
-    take = read_c3d(source)
+    read_notes: list[str] = []  # what the file's fill marking said that its residuals overrule
+    take = read_c3d(source, notes=read_notes)
     prior, note = usable_prior(prior, take, source)
     result = fill(take, method=method, prior=prior, settings=settings, **(options or {}))
     filled = take.filled + fill_ranges(take, result)
@@ -207,7 +208,7 @@ def fill_file(source: str, output: str, *, method: str, prior=None, settings=Non
                         template=source)
     return {"file": source, "output": output, "method": method, "max_gap": settings.max_gap,
             "rate": take.rate, "first_frame": take.first_frame, "prior_used": prior is not None,
-            "notes": ([note] if note else []) + list(result.notes) + written,
+            "notes": read_notes + ([note] if note else []) + list(result.notes) + written,
             "indexing": "start/stop: 0-based sample indices, stop exclusive (C3D frame = index + first_frame)",
             "gaps": report_rows(take, result),
             "summary": {"gaps": len(result.reports), "filled_gaps": result.n_filled_gaps,
