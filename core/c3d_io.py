@@ -36,11 +36,9 @@ Conventions (DESIGN §2):
 - What is written must read back: the output is parsed in memory before any file is created. Safe
   repairs of the template (ANALOG:USED disagreeing with the samples, ANALOG:RATE NaN) are made and
   returned as one-line notes; anything else is refused with a one-line ``C3DError``.
-- The write goes to ``.<name>.mocap-gapfill-<pid>.tmp`` in the target folder (fsynced), then
-  ``os.replace``: created with the umask's mode (a replaced file keeps its own), removed on every
-  error path (KeyboardInterrupt and SIGTERM included); the next write to a folder removes those that
-  killed processes left. An existing file (the input included) is never replaced unless
-  ``overwrite=True``, and never one that is not a regular file.
+- The destination is checked and the file written by ``core.files`` (as every file the tool
+  writes): through a temporary file and ``os.replace``, never over an existing file (the input
+  included) unless ``overwrite=True``, never over one that is not a regular file.
 - A template with analog (or ROTATION) data and another frame count than the take is refused:
   those samples could not stay aligned. An observed sample exactly at (0, 0, 0) reads back as
   missing: that is the all-zero convention.
@@ -51,15 +49,15 @@ from __future__ import annotations
 
 import os
 import re
-import signal
-import stat
-import threading
 
 import numpy as np
 
 from . import c3d_format as fmt
+from . import files
 from .errors import C3DError
 from .take import FilledRange, Take, filled_ranges
+
+same_file = files.same_file
 
 UNIT_SCALE = fmt.UNIT_SCALE
 normalise_units = fmt.normalise_units
@@ -264,34 +262,11 @@ def _check_take(take: Take, path: str) -> None:
         raise C3DError(f"{path}: {take.n_markers} markers do not fit a C3D header")
 
 
-def same_file(a: str, b: str | None) -> bool:
-    """True when a and b name the same file (by inode where both exist, else by absolute path)."""
-    if not b:
-        return False
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
-
-
 def _destination(path: str, take: Take, overwrite: bool) -> str:
-    out = os.path.abspath(path)
-    if os.path.isdir(out):
-        raise C3DError(f"{path}: is a directory")
-    if os.path.lexists(out):
-        if not overwrite:
-            what = "is the take's source file" if same_file(out, take.source_path) else "exists"
-            raise C3DError(f"{path}: {what}; not replaced (pass overwrite=True to replace it)")
-        try:
-            mode = os.stat(out).st_mode
-        except OSError:  # a dangling symbolic link: os.replace replaces the link itself
-            mode = stat.S_IFREG
-        if not stat.S_ISREG(mode):  # a device or pipe: never replaced by a file
-            raise C3DError(f"{path}: is not a regular file; not replaced")
-    folder = os.path.dirname(out)
-    if not os.path.isdir(folder):
-        raise C3DError(f"{path}: folder {folder} does not exist")
-    return out
+    try:
+        return files.check_destination(path, overwrite=overwrite, source=take.source_path)
+    except files.WriteError as error:
+        raise C3DError(str(error)) from None
 
 
 def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
@@ -322,7 +297,10 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
     except (ValueError, TypeError, OverflowError) as error:
         raise C3DError(f"{path}: cannot write ({error})") from None
     _check_output(path, parts, take)
-    notes += atomic_write(out, parts)
+    try:
+        notes += files.atomic_write(out, parts)
+    except files.WriteError as error:
+        raise C3DError(str(error)) from None
     return [f"{path}: {note}" for note in notes]
 
 
@@ -606,133 +584,3 @@ def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, mis
     words[:, take_idx] = sub_words
     filled[:, take_idx] = ~sub_missing & src_missing
     return filled
-
-
-# ---------------------------------------------------------------------------------------------
-# Atomic writes
-
-_TEMP = re.compile(r"\..+\.mocap-gapfill-(\d+)(?:-\d+)?\.tmp")
-
-
-def _pid_alive(pid: int) -> bool:
-    if os.name == "nt":  # os.kill(pid, 0) would terminate the process on Windows
-        import ctypes
-
-        handle = ctypes.windll.kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
-        if not handle:
-            return False
-        code = ctypes.c_ulong()
-        ctypes.windll.kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
-        ctypes.windll.kernel32.CloseHandle(handle)
-        return code.value == 259  # STILL_ACTIVE
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # EPERM: alive, another user's
-        return True
-    return True
-
-
-def clean_stale_temps(folder: str) -> list[str]:
-    """Remove the temporary files that a killed write (its process no longer running) left in
-    ``folder``; returns their names."""
-    removed = []
-    try:
-        entries = list(os.scandir(folder))
-    except OSError:
-        return removed
-    for entry in entries:
-        match = _TEMP.fullmatch(entry.name)
-        if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
-            try:
-                os.unlink(entry.path)
-                removed.append(entry.name)
-            except OSError:
-                pass
-    return removed
-
-
-def _create_temp(out: str) -> tuple[int, str]:
-    """An exclusive new file ``.<name>.mocap-gapfill-<pid>.tmp`` beside ``out``, created with mode
-    0666 so the umask applies as to any new file."""
-    folder, name = os.path.split(out)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
-    for k in range(100):
-        temp = os.path.join(folder, f".{name}.mocap-gapfill-{os.getpid()}{f'-{k}' if k else ''}.tmp")
-        try:
-            return os.open(temp, flags, 0o666), temp
-        except FileExistsError:
-            continue
-    raise FileExistsError(f"no free temporary name beside {out}")
-
-
-class _Terminated(BaseException):
-    """SIGTERM during a write: unwinds like KeyboardInterrupt so the temporary file is removed."""
-
-
-class _TerminateAfterCleanup:
-    """While active, SIGTERM (when nobody else handles it) raises ``_Terminated`` -- held back
-    until ``arm()`` (the temporary file's name is known) -- and once the block's cleanup has run the
-    process ends by the signal, as it would have."""
-
-    def __init__(self) -> None:
-        self.active = self.armed = self.pending = False
-
-    def _handler(self, signum, frame) -> None:
-        if self.armed:
-            raise _Terminated()
-        self.pending = True
-
-    def arm(self) -> None:
-        self.armed = True
-        if self.pending:
-            raise _Terminated()
-
-    def __enter__(self) -> "_TerminateAfterCleanup":
-        self.active = (threading.current_thread() is threading.main_thread()
-                       and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)
-        if self.active:
-            signal.signal(signal.SIGTERM, self._handler)
-        return self
-
-    def __exit__(self, kind, error, traceback) -> None:
-        if not self.active:
-            return
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        if kind is _Terminated or self.pending:
-            os.kill(os.getpid(), signal.SIGTERM)
-
-
-def atomic_write(out: str, parts: list) -> list[str]:
-    """Write ``parts`` to ``out`` through a temporary file in its folder (fsynced, then
-    ``os.replace``): ``out`` is either untouched or complete. The temporary file is removed on every
-    error path, KeyboardInterrupt and SIGTERM included; stale ones of killed runs are removed first.
-    A new file gets the umask's mode, a replaced one keeps its mode. Returns notes."""
-    folder = os.path.dirname(out)
-    removed = clean_stale_temps(folder)
-    notes = [f"removed {len(removed)} temporary file(s) left by an interrupted write"] if removed else []
-    with _TerminateAfterCleanup() as terminate:
-        try:
-            handle, temp = _create_temp(out)
-        except OSError as error:
-            raise C3DError(f"{out}: cannot write in {folder} ({error.strerror or error})") from None
-        try:
-            terminate.arm()
-            if os.path.exists(out):
-                os.chmod(temp, stat.S_IMODE(os.stat(out).st_mode))
-            with os.fdopen(handle, "wb") as stream:
-                for part in parts:
-                    stream.write(part)
-                stream.flush()
-                os.fsync(stream.fileno())  # the bytes are on disk before the name points at them (~30 ms)
-            os.replace(temp, out)
-        except BaseException as error:
-            try:
-                os.unlink(temp)
-            except OSError:
-                pass
-            if isinstance(error, OSError):
-                raise C3DError(f"{out}: cannot write ({error.strerror or error})") from None
-            raise
-    return notes
