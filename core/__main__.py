@@ -21,8 +21,15 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument error is one line (``--help`` still gives the full usage); sub-commands inherit it."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def _main(argv: list[str] | None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
+    parser = _Parser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         importlib.import_module(f"core.cli.{name}").add_parser(subparsers)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import time
 import warnings
 from dataclasses import dataclass
@@ -52,6 +53,9 @@ def plan_jobs(in_dir: str | os.PathLike, out_dir: str | os.PathLike,
         raise ValueError(f"{in_dir}: no such folder")
     if out_dir == in_dir:
         raise ValueError(f"{out_dir}: the output folder is the input folder; outputs would replace the inputs")
+    for folder, what in ((out_dir, "output folder"), (report_dir, "report folder")):
+        if folder.exists() and not folder.is_dir():
+            raise ValueError(f"{folder}: the {what} is not a folder")
     jobs = []
     for source in c3d_files([in_dir]):
         if out_dir in source.parents or report_dir in source.parents:
@@ -60,6 +64,49 @@ def plan_jobs(in_dir: str | os.PathLike, out_dir: str | os.PathLike,
         jobs.append(Job(str(source), str(out_dir / relative), str(report_dir / f"{relative}.json"),
                         relative.as_posix()))
     return jobs
+
+
+def unreadable_entries(in_dir: str | os.PathLike) -> list[str]:
+    """The ``*.c3d`` names under ``in_dir`` that are not regular files (a FIFO, a device, a dangling
+    symbolic link): ``plan_jobs`` leaves them out, a summary names them."""
+    found = []
+    for path in sorted(Path(in_dir).rglob("*")):
+        if path.suffix.lower() == ".c3d" and not path.is_file() and not path.is_dir():
+            kind = "a dangling symbolic link" if path.is_symlink() and not path.exists() else "not a regular file"
+            found.append(f"{path} ({kind})")
+    return found
+
+
+# ``tempfile.mkstemp`` names of the reports of earlier versions: ``.<name>.<8 characters>.tmp``
+_OLD_TEMP = re.compile(r"\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp")
+
+
+def clean_temps(jobs: Sequence[Job]) -> list[str]:
+    """Remove the temporary files that killed runs left beside the jobs' outputs and reports
+    (``core.files``' of processes no longer running, and earlier versions' report temporaries of
+    these jobs); returns their paths. Run before the cluster starts: no task of this run writes yet."""
+    from .files import clean_stale_temps
+
+    names: dict[str, set[str]] = {}
+    for job in jobs:
+        for path in (job.output, job.report):
+            names.setdefault(os.path.dirname(path), set()).add(os.path.basename(path))
+    removed = []
+    for folder, wanted in names.items():
+        removed += [os.path.join(folder, name) for name in clean_stale_temps(folder)]
+        try:
+            entries = list(os.scandir(folder))
+        except OSError:
+            continue
+        for entry in entries:
+            match = _OLD_TEMP.fullmatch(entry.name)
+            if match and match.group("name") in wanted and entry.is_file(follow_symlinks=False):
+                try:
+                    os.unlink(entry.path)
+                    removed.append(entry.path)
+                except OSError:
+                    pass
+    return removed
 
 
 def is_complete(job: Job) -> bool:

@@ -62,7 +62,7 @@ def check_destination(path: str | os.PathLike, *, overwrite: bool = False, what:
         except OSError:  # a dangling symbolic link: os.replace would replace the link itself
             mode = None
         if mode is not None and stat.S_ISDIR(mode):
-            raise WriteError(f"{path}: the {what} is a folder")
+            raise WriteError(f"{path}: the {what} is a folder, not a regular file; not replaced")
         if mode is not None and not stat.S_ISREG(mode):
             raise WriteError(f"{path}: the {what} is not a regular file; not replaced")
         if not overwrite:
@@ -184,8 +184,9 @@ class _TerminateAfterCleanup:
             os.kill(os.getpid(), signal.SIGTERM)
 
 
-def atomic_write(out: str, parts: list) -> list[str]:
-    """Write ``parts`` (byte-like) to ``out`` through a temporary file in its folder (fsynced, then
+def atomic_write(out: str, parts) -> list[str]:
+    """Write ``parts`` (a list of byte-like parts, or a function that writes to the binary stream
+    it is given) to ``out`` through a temporary file in its folder (fsynced, then
     ``os.replace``): ``out`` is either untouched or complete. No destination check (see
     ``write_atomic``). The temporary file is removed on every error path, KeyboardInterrupt and
     SIGTERM included; stale ones of killed runs are removed first. Returns notes."""
@@ -202,8 +203,11 @@ def atomic_write(out: str, parts: list) -> list[str]:
             if os.path.exists(out):
                 os.chmod(temp, stat.S_IMODE(os.stat(out).st_mode))
             with os.fdopen(handle, "wb") as stream:
-                for part in parts:
-                    stream.write(part)
+                if callable(parts):
+                    parts(stream)
+                else:
+                    for part in parts:
+                        stream.write(part)
                 stream.flush()
                 os.fsync(stream.fileno())  # the bytes are on disk before the name points at them (~30 ms)
             os.replace(temp, out)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import stat
-import tempfile
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 from numpy.lib import format as npformat
 
+from . import files
 from .errors import MarkerSetError
 from .markerset import CMU41
 from .normalise import to_z_up, vertical_axis
@@ -298,34 +298,21 @@ def _read(path: Path) -> Take:
     return read_c3d(str(path))
 
 
-def _atomic_savez(path: Path, **arrays) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a cache is shared like any output
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _cache_destination(path: str | os.PathLike) -> str:
+    """The cache file to write (a regular file or none yet; its folder is created): ``core.files``."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return files.check_destination(path, overwrite=True, what="prior cache")
 
 
 def save_prior(prior: Prior, path: str | os.PathLike) -> None:
-    """Write ``prior`` to a ``.npz`` cache (atomically), manifest embedded as JSON."""
-    path = Path(path)
-    if path.exists() and not path.is_file():
-        raise ValueError(f"{path}: is not a regular file; the cache is not written there")
+    """Write ``prior`` to a ``.npz`` cache (atomically, ``core.files``), manifest embedded as JSON.
+    An existing cache is replaced; anything but a regular file is refused (``ValueError``)."""
+    out = _cache_destination(path)
     manifest = {"version": CACHE_VERSION, "saved": time.time(), "levels": prior.levels,
                 "labels": list(prior.labels), "sources": prior.sources}
-    _atomic_savez(path, positions=prior.positions, clips=prior.clips, rates=prior.rates,
+    arrays = dict(positions=prior.positions, clips=prior.clips, rates=prior.rates,
                   manifest=np.array(json.dumps(manifest)))
+    files.atomic_write(out, lambda stream: np.savez(stream, **arrays))
 
 
 # A cache is untrusted input: it is opened only when it is a regular file (a FIFO would block),
@@ -353,12 +340,40 @@ def _open_regular(path: str | os.PathLike):
     return os.fdopen(fd, "rb")
 
 
-def _read_member(archive: zipfile.ZipFile, name: str) -> np.ndarray:
-    """One ``.npy`` member, its header checked against the member's size before reading."""
+# Sizes a member may declare, checked before anything is decompressed or allocated: a cache holds
+# float32 positions of at most 65,535 markers (a C3D limit) and is written uncompressed, so a
+# compressed member larger than MAX_RATIO x its compressed bytes (and above a small floor) is a
+# decompression bomb, not a cache.
+MAX_MEMBER_BYTES = 16 * 2 ** 30
+MAX_MARKERS = 65535
+MAX_FRAMES = 2 ** 31 - 1
+MAX_RATIO, RATIO_FLOOR = 100, 32 * 2 ** 20
+
+
+def _check_declared(info: zipfile.ZipInfo, name: str, archive_bytes: int) -> None:
+    """Refuse a member whose declared sizes no cache has, before it is read."""
+    if info.compress_size > archive_bytes:
+        raise _Refused(f"{name}: declares {info.compress_size} bytes in a file of {archive_bytes}")
+    if info.file_size > MAX_MEMBER_BYTES:
+        raise _Refused(f"{name}: declares {info.file_size} bytes (more than {MAX_MEMBER_BYTES})")
+    if (info.compress_type != zipfile.ZIP_STORED and info.file_size > RATIO_FLOOR
+            and info.file_size > MAX_RATIO * max(info.compress_size, 1)):
+        raise _Refused(f"{name}: {info.compress_size} compressed bytes declare {info.file_size} "
+                       "(a decompression bomb, not a cache)")
+
+
+def _check_shape(name: str, shape: tuple) -> None:
+    if name == "positions" and len(shape) == 3 and (shape[0] > MAX_FRAMES or shape[1] > MAX_MARKERS):
+        raise _Refused(f"positions: shape {shape} exceeds {MAX_FRAMES} frames or {MAX_MARKERS} markers")
+
+
+def _read_member(archive: zipfile.ZipFile, name: str, archive_bytes: int) -> np.ndarray:
+    """One ``.npy`` member, its declared sizes (zip and .npy headers) checked before reading."""
     try:
         info = archive.getinfo(name + ".npy")
     except KeyError:
         raise _Refused(f"no {name} array") from None
+    _check_declared(info, name, archive_bytes)
     with archive.open(info) as stream:
         version = npformat.read_magic(stream)
         readers = {(1, 0): npformat.read_array_header_1_0, (2, 0): npformat.read_array_header_2_0}
@@ -367,6 +382,7 @@ def _read_member(archive: zipfile.ZipFile, name: str) -> np.ndarray:
         shape, fortran, dtype = readers[version](stream, max_header_size=10_000)
         if dtype.hasobject or dtype.kind not in _MEMBERS[name] or fortran:
             raise _Refused(f"{name}: unexpected array type {dtype.str}")
+        _check_shape(name, shape)
         count = int(np.prod(shape, dtype=object))
         header = stream.tell()
         if count * dtype.itemsize != info.file_size - header:
@@ -380,8 +396,9 @@ def _read_member(archive: zipfile.ZipFile, name: str) -> np.ndarray:
 def _read_cache(path: str | os.PathLike, names=tuple(_MEMBERS)) -> dict[str, np.ndarray]:
     with _open_regular(path) as stream:
         try:
+            size = os.fstat(stream.fileno()).st_size
             with zipfile.ZipFile(stream) as archive:
-                return {name: _read_member(archive, name) for name in names}
+                return {name: _read_member(archive, name, size) for name in names}
         except _Refused:
             raise
         except Exception as error:  # hostile bytes raise many kinds (BadZipFile, zlib, EOF, struct, ...)
@@ -502,9 +519,12 @@ def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
     reader: ``reader(files, labels) -> (labels, parts)`` as ``read_parts`` (``core.batch`` reads on a
         cluster); the prior is the same whichever reads.
     """
-    cache = Path(cache)
-    files = [str(p) for p in c3d_files(paths)]
+    _cache_destination(cache)  # before any file is read
+    cache, paths = Path(cache), list(paths)
+    sources = [str(p) for p in c3d_files(paths)]
     old = load_prior(cache) if cache.exists() else None
+    if not sources and old is None:
+        raise ValueError(f"{cache}: not written: no C3D files under {', '.join(map(str, paths))}")
     if old is not None and labels is not None and tuple(labels) != old.labels:
         old = None  # another marker set: rebuild from the files
     labels = tuple(labels) if labels is not None else (old.labels if old is not None else None)
@@ -512,15 +532,18 @@ def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
     if old is not None:
         for source in old.sources:
             path = source.get("path")
-            if path and _unchanged(source) and (keep_others or path in files):
+            if path and _unchanged(source) and (keep_others or path in sources):
                 reuse[path] = _source_block(old, source)
-    to_read = [f for f in files if f not in reuse]
+    to_read = [f for f in sources if f not in reuse]
     labels, new_parts = reader(to_read, labels)
     parts = list(reuse.values())
     if new_parts:
         parts.append(assemble_prior(labels, new_parts, levels))
     prior = merge_priors(parts, labels) if parts else build_prior([], labels, levels=levels)
     prior.levels = levels
+    if prior.n_frames == 0:
+        raise ValueError(f"{cache}: not written: no frame of the {len(sources)} C3D file(s) has every one "
+                         f"of the {len(labels)} prior markers")
     save_prior(prior, cache)
     return prior
 

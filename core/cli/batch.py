@@ -119,18 +119,25 @@ def summary_table(rows: list[dict], skipped: int, wall: float) -> str:
 
 
 def run(args) -> int:
-    from ..batch import plan_jobs, run_batch, start_client
+    from ..batch import clean_temps, plan_jobs, run_batch, start_client, unreadable_entries
 
     _check_args(args)
     settings = batch_settings(args)  # checked before any file is read
     jobs = plan_jobs(args.in_dir, args.out_dir, args.report_dir)
     todo, skipped = _pending(jobs, args.resume, args.overwrite)
+    log = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
+    unreadable = unreadable_entries(args.in_dir)
+    if unreadable:
+        log(f"{args.in_dir}: skipped {len(unreadable)} entr{'y' if len(unreadable) == 1 else 'ies'} that "
+            f"cannot be read: {', '.join(unreadable)}")
+    removed = clean_temps(jobs)
+    if removed:
+        log(f"removed {len(removed)} temporary file(s) left by an interrupted run")
     prior = None
     if args.prior:
         from ..prior import prior_from_paths
 
         prior = prior_from_paths(args.prior)
-    log = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
     log(f"{args.in_dir}: {len(jobs)} C3D files, {len(todo)} to fill"
         + (f", {skipped} complete (skipped)" if skipped else "") + f"; method {args.method}")
     began = time.perf_counter()

@@ -64,6 +64,7 @@ def add_parser(subparsers) -> None:
                              f"priors, methods {','.join(GAIT_METHODS)} unless --methods")
     parser.add_argument("--json", default="out/evaluation.json", help="results file (default out/evaluation.json)")
     parser.add_argument("--markdown", default=None, help="also write the tables to this markdown file")
+    parser.add_argument("--overwrite", action="store_true", help="allow replacing an existing results or markdown file")
     parser.set_defaults(run=run)
 
 
@@ -71,6 +72,7 @@ def run(args) -> int:
     from .. import evaluate as ev
 
     began = time.perf_counter()
+    _check_outputs(args)
     if sum(bool(x) for x in (args.plausibility, args.masks, args.gait)) > 1:
         raise ValueError("--plausibility, --masks and --gait are separate runs: give one")
     if args.plausibility:
@@ -112,18 +114,30 @@ def run(args) -> int:
     return 0
 
 
+def _check_outputs(args) -> None:
+    """The results and markdown files checked before any work (``core.files``): never a folder or
+    device, an existing file only with --overwrite. Their folders are created."""
+    from ..files import CLI_HINT, check_destination, same_file
+
+    if args.markdown is not None and same_file(args.json, args.markdown):
+        raise ValueError(f"{args.markdown}: --markdown and --json name the same file")
+    for path, what in ((args.json, "results file"), (args.markdown, "markdown file")):
+        if path is None:
+            continue
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+        check_destination(path, overwrite=args.overwrite, what=what, hint=CLI_HINT)
+
+
 def _write(args, results: dict, text: str) -> None:
-    path = Path(args.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(results, indent=1))
-    tmp.replace(path)
-    print(f"\nwrote {path}")
+    from ..files import CLI_HINT, write_atomic
+
+    write_atomic(args.json, json.dumps(results, indent=1), overwrite=args.overwrite, what="results file",
+                 hint=CLI_HINT)
+    print(f"\nwrote {args.json}")
     if args.markdown:
-        md = Path(args.markdown)
-        md.parent.mkdir(parents=True, exist_ok=True)
-        md.write_text(text + "\n")
-        print(f"wrote {md}")
+        write_atomic(args.markdown, text + "\n", overwrite=args.overwrite, what="markdown file", hint=CLI_HINT)
+        print(f"wrote {args.markdown}")
 
 
 def _run_plausibility(ev, args, began: float) -> int:

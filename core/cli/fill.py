@@ -10,10 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import stat
 import sys
-import tempfile
 
 import numpy as np
 
@@ -116,26 +113,13 @@ def check_max_gap(value: float | None) -> None:
 
 
 def check_destination(path: str, overwrite: bool, what: str) -> None:
-    """Refuse, before any work, a destination that cannot or must not be written.
+    """Refuse, before any work, a destination that cannot or must not be written (``core.files``):
+    only regular files are ever replaced (never a device, FIFO or folder, even with ``--overwrite``),
+    an existing file (or a dangling symbolic link) only with ``--overwrite``; the folder must exist
+    and be writable; an empty name is refused."""
+    from ..files import CLI_HINT, check_destination as check
 
-    Only regular files are ever replaced (never a device, FIFO or folder, even with ``--overwrite``),
-    an existing file only with ``--overwrite``, and the folder must exist and be writable.
-    """
-    try:
-        mode = os.stat(path).st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as error:
-        raise ValueError(f"{path}: cannot use as the {what} ({error.strerror or error})") from None
-    if mode is not None and not stat.S_ISREG(mode):
-        raise ValueError(f"{path}: the {what} is not a regular file; not replaced")
-    if mode is not None and not overwrite:
-        raise ValueError(f"{path}: the {what} exists; not replaced (pass --overwrite to replace it)")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise ValueError(f"{path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"{path}: cannot write in folder {folder}")
+    check(path, overwrite=overwrite, what=what, hint=CLI_HINT)
 
 
 def check_paths(source: str, output: str, report: str | None, overwrite: bool) -> None:
@@ -147,6 +131,8 @@ def check_paths(source: str, output: str, report: str | None, overwrite: bool) -
             raise ValueError(f"{output}: is the input file; choose another output or pass --overwrite")
     else:
         check_destination(output, overwrite, "output")
+    if report is not None and not report:
+        raise ValueError("--report needs a file name")
     if report:  # a report must never replace the input or the output
         for other, what in ((source, "input"), (output, "output")):
             if same_file(report, other):
@@ -241,26 +227,12 @@ def run(args) -> int:
 
 
 def write_report(path: str, payload: dict, overwrite: bool = False) -> None:
-    """The report as JSON, atomically, with the umask's mode; only ever over a regular file."""
-    check_destination(path, overwrite, "report")  # again: the fill may have taken minutes
-    _write_atomic(path, json.dumps(payload, indent=1, default=_jsonable))
+    """The report as JSON, atomically (``core.files``: checked again, the fill may have taken
+    minutes; only ever over a regular file)."""
+    from ..files import CLI_HINT, write_atomic
 
-
-def _write_atomic(path: str, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``."""
-    handle, temp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp",
-                                    dir=os.path.dirname(os.path.abspath(path)))
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(temp, 0o666 & ~mask)  # mkstemp makes 0600
-        os.replace(temp, path)
-    except BaseException:
-        if os.path.exists(temp):
-            os.unlink(temp)
-        raise
+    write_atomic(path, json.dumps(payload, indent=1, default=_jsonable), overwrite=overwrite, what="report",
+                 hint=CLI_HINT)
 
 
 def _jsonable(value):
