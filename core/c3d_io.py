@@ -14,8 +14,10 @@ Conventions (docs/design.md#data-model):
 - Generated samples (``Take.filled``, ``Take.generated``): written with residual word 0 (residual 0,
   camera mask 0: "calculated, not measured" in C3D), still-missing samples with -1; the ranges
   (marker, start, stop, method, confidence) go into the MOCAP_GAPFILL parameter group, which other
-  tools ignore (``_fill_group`` gives its layout). On read they come from that group, or else from
-  residual word 0 in files that also hold measured samples with a word > 0. To mark new fills, pass
+  tools ignore (``_fill_group`` gives its layout). On read the residual words decide: word 0 is
+  calculated in files that also hold measured samples with a word > 0, a word > 0 is measured
+  always; the group only adds method and confidence to word-0 samples (and, in files with 0
+  everywhere, says which of them were filled). To mark new fills, pass
   them on the take: ``take.with_positions(result.positions, filled=take.filled + new_ranges)``
   (``core.take.filled_ranges`` turns a fill mask into ranges).
 - Writing: the template (``template=`` or the take's ``source_path``) gives the header events and
@@ -34,11 +36,9 @@ Conventions (docs/design.md#data-model):
 - What is written must read back: the output is parsed in memory before any file is created. Safe
   repairs of the template (ANALOG:USED disagreeing with the samples, ANALOG:RATE NaN) are made and
   returned as one-line notes; anything else is refused with a one-line ``C3DError``.
-- The write goes to ``.<name>.mocap-gapfill-<pid>.tmp`` in the target folder (fsynced), then
-  ``os.replace``: created with the umask's mode (a replaced file keeps its own), removed on every
-  error path (KeyboardInterrupt and SIGTERM included); the next write to a folder removes those that
-  killed processes left. An existing file (the input included) is never replaced unless
-  ``overwrite=True``, and never one that is not a regular file.
+- The destination is checked and the file written by ``core.files`` (as every file the tool
+  writes): through a temporary file and ``os.replace``, never over an existing file (the input
+  included) unless ``overwrite=True``, never over one that is not a regular file.
 - A template with analog (or ROTATION) data and another frame count than the take is refused:
   those samples could not stay aligned. An observed sample exactly at (0, 0, 0) reads back as
   missing: that is the all-zero convention.
@@ -49,15 +49,15 @@ from __future__ import annotations
 
 import os
 import re
-import signal
-import stat
-import threading
 
 import numpy as np
 
 from . import c3d_format as fmt
+from . import files
 from .errors import C3DError
 from .take import FilledRange, Take, filled_ranges
+
+same_file = files.same_file
 
 UNIT_SCALE = fmt.UNIT_SCALE
 normalise_units = fmt.normalise_units
@@ -92,14 +92,18 @@ FILL_GROUP = "MOCAP_GAPFILL"  # this add-on's parameter group: the filled ranges
 _RANGE_FIELDS = 5  # point index, start, stop (0-based samples, stop exclusive), method index, confidence
 
 
-def read_c3d(path: str | os.PathLike) -> Take:
+def read_c3d(path: str | os.PathLike, *, notes: list[str] | None = None) -> Take:
     """Read the marker trajectories of a C3D file (millimetres, NaN = missing).
 
-    ``Take.filled`` lists the samples that were calculated, not measured: the ranges of the
-    MOCAP_GAPFILL group when the file has one (written by ``write_c3d``), otherwise the runs of
-    present samples with residual word 0 (residual 0 and camera mask 0, the C3D convention for
-    "interpolated") -- but only in files that also hold measured samples with a positive word:
-    files with 0 everywhere (many exporters write no residuals) are all measured."""
+    ``Take.filled`` lists the samples that were calculated, not measured. The residual words
+    decide: a present sample with a word > 0 is measured, always; one with word 0 (residual 0,
+    camera mask 0, the C3D convention for "interpolated") is calculated in a file that also holds
+    measured words > 0 (files with 0 everywhere, as many exporters write, are all measured). The
+    MOCAP_GAPFILL group, a hint written by ``write_c3d``, adds the method and confidence of its
+    ranges, and in files with 0 everywhere says which word-0 samples were filled -- only ever on
+    word-0 samples: a range over measured samples is cut at them, an invalid row is ignored, a
+    confidence outside [0, 1] is clipped. What was ignored or clipped is appended to ``notes``
+    (one line, naming the file) when a list is given."""
     path = os.fspath(path)
     try:
         c3d = fmt.parse(path)
@@ -122,39 +126,87 @@ def read_c3d(path: str | os.PathLike) -> Take:
     xyz[missing] = np.nan
     original = c3d.point_labels()
     labels, unlabelled = clean_labels(original)
-    filled = _read_filled(c3d, labels, word, missing)
+    problems: list[str] = []
+    filled = _read_filled(c3d, labels, word, missing, problems)
+    if problems and notes is not None:
+        notes.append(f"{path}: {FILL_GROUP} group: " + "; ".join(problems))
     return Take(labels=labels, positions=xyz, rate=c3d.rate, first_frame=int(c3d.first_frame), units=units,
                 original_labels=original, unlabelled=unlabelled, source_path=os.path.abspath(path), filled=filled)
 
 
-def _read_filled(c3d: fmt.C3DFile, labels: list[str], word: np.ndarray, missing: np.ndarray) -> tuple[FilledRange, ...]:
-    if FILL_GROUP in c3d.groups:
-        return _filled_from_group(c3d.groups[FILL_GROUP], labels, c3d.n_frames)
+def _read_filled(c3d: fmt.C3DFile, labels: list[str], word: np.ndarray, missing: np.ndarray,
+                 problems: list[str]) -> tuple[FilledRange, ...]:
+    """The calculated samples as ranges (see ``read_c3d``): the group's ranges on word-0 samples,
+    then, in files with measured words, the word-0 samples no range describes."""
     with np.errstate(invalid="ignore"):
-        measured_words = (word > 0).any()
-    if not measured_words:
-        return ()
-    return filled_ranges(labels, (word == 0) & ~missing)
+        calculated = (word == 0) & ~missing
+        measured = ~missing & ~calculated  # a word > 0 (or a NaN word): never generated
+        residuals_say = bool((word > 0).any())
+    described: tuple[FilledRange, ...] = ()
+    if FILL_GROUP in c3d.groups:
+        described = _filled_from_group(c3d.groups[FILL_GROUP], labels, measured, calculated, problems)
+    if not residuals_say:
+        return described
+    covered = np.zeros_like(calculated)
+    column = {label: k for k, label in enumerate(labels)}
+    for r in described:
+        covered[r.start:r.stop, column[r.marker]] = True
+    return described + filled_ranges(labels, calculated & ~covered)
 
 
-def _filled_from_group(group: fmt.Group, labels: list[str], n_frames: int) -> tuple[FilledRange, ...]:
-    """The MOCAP_GAPFILL ranges; rows that do not fit this file (edited by another tool) are skipped."""
-    param = group.params.get("METHODS")
-    methods = param.strings() if param is not None and param.type == fmt.CHAR else []
+def _group_rows(group: fmt.Group, problems: list[str]) -> np.ndarray:
+    """The (rows, 5) float matrix of RANGES, RANGES2...; a parameter of another layout ends the list."""
     rows = []
     for k in range(1, 10_000):
-        param = group.params.get("RANGES" if k == 1 else f"RANGES{k}")
-        if param is None or param.type != fmt.FLOAT or len(param.dims) != 2 or param.dims[0] != _RANGE_FIELDS:
+        name = "RANGES" if k == 1 else f"RANGES{k}"
+        param = group.params.get(name)
+        if param is None:
+            break
+        if param.type != fmt.FLOAT or len(param.dims) != 2 or param.dims[0] != _RANGE_FIELDS:
+            problems.append(f"{name} is not a float ({_RANGE_FIELDS}, n) matrix: it and what follows ignored")
             break
         rows.append(param.floats().reshape(-1, _RANGE_FIELDS))
-    out = []
-    for point, start, stop, method, confidence in np.concatenate(rows) if rows else []:
-        if not (np.isfinite([point, start, stop, method]).all() and 0 <= point < len(labels)
-                and 0 <= start < stop <= n_frames):
+    return np.concatenate(rows) if rows else np.zeros((0, _RANGE_FIELDS))
+
+
+def _filled_from_group(group: fmt.Group, labels: list[str], measured: np.ndarray, calculated: np.ndarray,
+                       problems: list[str]) -> tuple[FilledRange, ...]:
+    """The MOCAP_GAPFILL ranges, each judged on its own: a row that does not fit this file (another
+    tool edited it) is ignored, a range is cut at measured samples and kept only where it holds
+    calculated ones, a confidence outside [0, 1] is clipped; ``problems`` gets the counts."""
+    param = group.params.get("METHODS")
+    methods = param.strings() if param is not None and param.type == fmt.CHAR else []
+    n_frames = measured.shape[0]
+    out, invalid, on_measured, clipped = [], 0, 0, 0
+    for row in _group_rows(group, problems):
+        point, start, stop, method, confidence = (float(v) for v in row)
+        if not (np.isfinite([point, start, stop, method]).all() and point == int(point) and start == int(start)
+                and stop == int(stop) and 0 <= point < len(labels) and 0 <= start < stop <= n_frames):
+            invalid += 1
             continue
+        k, start, stop = int(point), int(start), int(stop)
+        if np.isfinite(confidence) and not 0 <= confidence <= 1 or np.isinf(confidence):
+            confidence, clipped = float(np.clip(confidence, 0.0, 1.0)), clipped + 1
         name = methods[int(method)] if 0 <= method < len(methods) else ""
-        out.append(FilledRange(labels[int(point)], int(start), int(stop), name, float(confidence)))
+        pieces = _runs(~measured[start:stop, k], start)
+        kept = [(a, b) for a, b in pieces if calculated[a:b, k].any()]
+        if measured[start:stop, k].any() or len(kept) < len(pieces) or not kept:
+            on_measured += 1
+        out.extend(FilledRange(labels[k], a, b, name, confidence) for a, b in kept)
+    if invalid:
+        problems.append(f"{invalid} range(s) that do not fit the file ignored")
+    if on_measured:
+        problems.append(f"{on_measured} range(s) over measured or missing samples kept only on the "
+                        "calculated ones (residual 0)")
+    if clipped:
+        problems.append(f"{clipped} confidence(s) outside [0, 1] clipped")
     return tuple(out)
+
+
+def _runs(mask: np.ndarray, offset: int) -> list[tuple[int, int]]:
+    """(start, stop) of the runs of True in a 1-D mask, shifted by ``offset``."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return [(int(a) + offset, int(b) + offset) for a, b in zip(edges[::2], edges[1::2])]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -210,34 +262,11 @@ def _check_take(take: Take, path: str) -> None:
         raise C3DError(f"{path}: {take.n_markers} markers do not fit a C3D header")
 
 
-def same_file(a: str, b: str | None) -> bool:
-    """True when a and b name the same file (by inode where both exist, else by absolute path)."""
-    if not b:
-        return False
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
-
-
 def _destination(path: str, take: Take, overwrite: bool) -> str:
-    out = os.path.abspath(path)
-    if os.path.isdir(out):
-        raise C3DError(f"{path}: is a directory")
-    if os.path.lexists(out):
-        if not overwrite:
-            what = "is the take's source file" if same_file(out, take.source_path) else "exists"
-            raise C3DError(f"{path}: {what}; not replaced (pass overwrite=True to replace it)")
-        try:
-            mode = os.stat(out).st_mode
-        except OSError:  # a dangling symbolic link: os.replace replaces the link itself
-            mode = stat.S_IFREG
-        if not stat.S_ISREG(mode):  # a device or pipe: never replaced by a file
-            raise C3DError(f"{path}: is not a regular file; not replaced")
-    folder = os.path.dirname(out)
-    if not os.path.isdir(folder):
-        raise C3DError(f"{path}: folder {folder} does not exist")
-    return out
+    try:
+        return files.check_destination(path, overwrite=overwrite, source=take.source_path)
+    except files.WriteError as error:
+        raise C3DError(str(error)) from None
 
 
 def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
@@ -268,7 +297,10 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
     except (ValueError, TypeError, OverflowError) as error:
         raise C3DError(f"{path}: cannot write ({error})") from None
     _check_output(path, parts, take)
-    notes += atomic_write(out, parts)
+    try:
+        notes += files.atomic_write(out, parts)
+    except files.WriteError as error:
+        raise C3DError(str(error)) from None
     return [f"{path}: {note}" for note in notes]
 
 
@@ -552,133 +584,3 @@ def _keep_residual_words(take: Take, source: fmt.C3DFile, words: np.ndarray, mis
     words[:, take_idx] = sub_words
     filled[:, take_idx] = ~sub_missing & src_missing
     return filled
-
-
-# ---------------------------------------------------------------------------------------------
-# Atomic writes
-
-_TEMP = re.compile(r"\..+\.mocap-gapfill-(\d+)(?:-\d+)?\.tmp")
-
-
-def _pid_alive(pid: int) -> bool:
-    if os.name == "nt":  # os.kill(pid, 0) would terminate the process on Windows
-        import ctypes
-
-        handle = ctypes.windll.kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
-        if not handle:
-            return False
-        code = ctypes.c_ulong()
-        ctypes.windll.kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
-        ctypes.windll.kernel32.CloseHandle(handle)
-        return code.value == 259  # STILL_ACTIVE
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # EPERM: alive, another user's
-        return True
-    return True
-
-
-def clean_stale_temps(folder: str) -> list[str]:
-    """Remove the temporary files that a killed write (its process no longer running) left in
-    ``folder``; returns their names."""
-    removed = []
-    try:
-        entries = list(os.scandir(folder))
-    except OSError:
-        return removed
-    for entry in entries:
-        match = _TEMP.fullmatch(entry.name)
-        if match and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):
-            try:
-                os.unlink(entry.path)
-                removed.append(entry.name)
-            except OSError:
-                pass
-    return removed
-
-
-def _create_temp(out: str) -> tuple[int, str]:
-    """An exclusive new file ``.<name>.mocap-gapfill-<pid>.tmp`` beside ``out``, created with mode
-    0666 so the umask applies as to any new file."""
-    folder, name = os.path.split(out)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
-    for k in range(100):
-        temp = os.path.join(folder, f".{name}.mocap-gapfill-{os.getpid()}{f'-{k}' if k else ''}.tmp")
-        try:
-            return os.open(temp, flags, 0o666), temp
-        except FileExistsError:
-            continue
-    raise FileExistsError(f"no free temporary name beside {out}")
-
-
-class _Terminated(BaseException):
-    """SIGTERM during a write: unwinds like KeyboardInterrupt so the temporary file is removed."""
-
-
-class _TerminateAfterCleanup:
-    """While active, SIGTERM (when nobody else handles it) raises ``_Terminated`` -- held back
-    until ``arm()`` (the temporary file's name is known) -- and once the block's cleanup has run the
-    process ends by the signal, as it would have."""
-
-    def __init__(self) -> None:
-        self.active = self.armed = self.pending = False
-
-    def _handler(self, signum, frame) -> None:
-        if self.armed:
-            raise _Terminated()
-        self.pending = True
-
-    def arm(self) -> None:
-        self.armed = True
-        if self.pending:
-            raise _Terminated()
-
-    def __enter__(self) -> "_TerminateAfterCleanup":
-        self.active = (threading.current_thread() is threading.main_thread()
-                       and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)
-        if self.active:
-            signal.signal(signal.SIGTERM, self._handler)
-        return self
-
-    def __exit__(self, kind, error, traceback) -> None:
-        if not self.active:
-            return
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        if kind is _Terminated or self.pending:
-            os.kill(os.getpid(), signal.SIGTERM)
-
-
-def atomic_write(out: str, parts: list) -> list[str]:
-    """Write ``parts`` to ``out`` through a temporary file in its folder (fsynced, then
-    ``os.replace``): ``out`` is either untouched or complete. The temporary file is removed on every
-    error path, KeyboardInterrupt and SIGTERM included; stale ones of killed runs are removed first.
-    A new file gets the umask's mode, a replaced one keeps its mode. Returns notes."""
-    folder = os.path.dirname(out)
-    removed = clean_stale_temps(folder)
-    notes = [f"removed {len(removed)} temporary file(s) left by an interrupted write"] if removed else []
-    with _TerminateAfterCleanup() as terminate:
-        try:
-            handle, temp = _create_temp(out)
-        except OSError as error:
-            raise C3DError(f"{out}: cannot write in {folder} ({error.strerror or error})") from None
-        try:
-            terminate.arm()
-            if os.path.exists(out):
-                os.chmod(temp, stat.S_IMODE(os.stat(out).st_mode))
-            with os.fdopen(handle, "wb") as stream:
-                for part in parts:
-                    stream.write(part)
-                stream.flush()
-                os.fsync(stream.fileno())  # the bytes are on disk before the name points at them (~30 ms)
-            os.replace(temp, out)
-        except BaseException as error:
-            try:
-                os.unlink(temp)
-            except OSError:
-                pass
-            if isinstance(error, OSError):
-                raise C3DError(f"{out}: cannot write ({error.strerror or error})") from None
-            raise
-    return notes
