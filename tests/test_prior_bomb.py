@@ -18,12 +18,15 @@ from tests.test_prior import synthetic_take
 ROOT = Path(__file__).resolve().parents[1]
 BOMB_BYTES = 2 ** 30  # what the bomb expands to
 
+# VmHWM, not ru_maxrss: Linux carries ru_maxrss across exec, so a child of a large pytest process
+# would report the parent's peak.
 PEAK = """
-import resource, sys
+import sys
 sys.path.insert(0, sys.argv[1])
 from core.__main__ import main
 code = main(["prior", "info", sys.argv[2]])
-print(code, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+hwm = next(line for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+print(code, int(hwm.split()[1]) // 1024)
 """
 
 
@@ -68,7 +71,7 @@ def _bomb(good: Path, path: Path, monkeypatch) -> Path:
     return path
 
 
-@pytest.mark.skipif(sys.platform != "linux", reason="ru_maxrss in kilobytes (Linux)")
+@pytest.mark.skipif(sys.platform != "linux", reason="/proc/self/status (Linux)")
 def test_a_deflate_bomb_is_refused_without_allocating_it(tmp_path, monkeypatch):
     good = tmp_path / "good.npz"
     save_prior(build_prior([synthetic_take(seed=1)]), good)
