@@ -18,8 +18,12 @@ class HelpFormatter(argparse.HelpFormatter):
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """An argument parser with ``HelpFormatter``; sub-command parsers are of this class too."""
+    """An argument parser with ``HelpFormatter`` whose argument error is one line (``--help`` still
+    gives the full usage); sub-command parsers are of this class too."""
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")
