@@ -164,6 +164,9 @@ class C3DFile:
     frame_count_source: str  # which field gave n_frames (for diagnostics)
     # (byte offset, group) of the data blocks other groups keep after the point data (ROTATION...)
     other_blocks: tuple[tuple[int, str], ...] = ()
+    # the parameter section ended (a record offset of 0) where another record follows: what comes
+    # after was not read (other readers, ezc3d among them, read on)
+    ended_early: bool = False
 
     @property
     def is_float(self) -> bool:
@@ -317,14 +320,15 @@ def _record_name(path: str, buf: bytes, pos: int) -> tuple[str, bool, int, int]:
     return raw_name.decode("ascii").strip(), n_chars < 0, group_id, name_end  # case kept for write-back
 
 
-def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict[str, Group]:
-    """Walk the parameter records from ``start`` (after the 4-byte preamble) to the end marker."""
+def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> tuple[dict[str, Group], bool]:
+    """Walk the parameter records from ``start`` (after the 4-byte preamble) to the end marker;
+    the groups, and whether another record followed the end marker (``C3DFile.ended_early``)."""
     end = len(buf)
     blocks = buf[start - 2]
     # the declared section end; a record whose "next" offset leaves it falls back to its natural end
     # (the c3d.org SGI sample stores one offset in the wrong byte order)
     section_end = start - 4 + blocks * BLOCK if blocks and start - 4 + blocks * BLOCK <= end else end
-    pos = start
+    pos, ended_early = start, False
     groups_by_id: dict[int, Group] = {}
     pending: list[tuple[int, Parameter]] = []
     for _ in range(100_000):  # each record advances pos by at least 4 bytes; this only bounds a loop
@@ -346,6 +350,7 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
             param, natural = _parameter_record(path, buf, body, name, locked, processor)
             pending.append((group_id, param))
         if next_offset == 0:
+            ended_early = _record_follows(buf, natural, section_end)
             break
         if next_offset < 0:
             raise _fail(path, f"parameter {name!r} points backwards (offset {next_offset})")
@@ -362,7 +367,18 @@ def _parse_parameters(path: str, buf: bytes, start: int, processor: int) -> dict
         if group is None:
             raise _fail(path, f"parameter {param.name!r} belongs to a missing group {group_id}")
         group.params.setdefault(param.name.upper(), param)
-    return groups
+    return groups, ended_early
+
+
+def _record_follows(buf: bytes, pos: int, section_end: int) -> bool:
+    """True when a plausible parameter or group record (a name of printable characters) starts at
+    ``pos`` inside the section: the end marker before it cut the section short."""
+    if pos + 4 > section_end:
+        return False
+    n_chars, group_id = abs(_s8(buf[pos])), _s8(buf[pos + 1])
+    name = bytes(buf[pos + 2:pos + 2 + n_chars])
+    return (n_chars > 0 and group_id != 0 and pos + 4 + n_chars <= section_end
+            and all(48 <= b < 91 or b == 95 for b in name))
 
 
 def _trial_frame(group: Group | None, name: str) -> int | None:
@@ -615,7 +631,7 @@ def parse(path: str | os.PathLike, buffer: bytes | None = None) -> C3DFile:
     buf = _read_bytes(path) if buffer is None else buffer
     processor, param_start = _preamble(path, buf)
     header = _intel_header(buf, processor)
-    groups = _parse_parameters(path, buf, param_start + 4, processor)
+    groups, ended_early = _parse_parameters(path, buf, param_start + 4, processor)
     fields = _Fields(header, groups)
     scale, rate = _scale_and_rate(path, fields)
     data_offset = _data_offset(path, fields, len(buf), param_start)
@@ -626,7 +642,7 @@ def parse(path: str | os.PathLike, buffer: bytes | None = None) -> C3DFile:
     if t_start is not None and t_start > 0 and (first == 0 or t_start > 65535 or t_start == first):
         first_frame = t_start
     return C3DFile(path, buf, processor, header, groups, layout.n_points, layout.analog_per_frame, first_frame,
-                   layout.n_frames, scale, rate, data_offset, layout.source, layout.other_blocks)
+                   layout.n_frames, scale, rate, data_offset, layout.source, layout.other_blocks, ended_early)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -296,7 +296,7 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
         raise
     except (ValueError, TypeError, OverflowError) as error:
         raise C3DError(f"{path}: cannot write ({error})") from None
-    _check_output(path, parts, take)
+    _check_output(path, parts, take, source)
     try:
         notes += files.atomic_write(out, parts)
     except files.WriteError as error:
@@ -304,7 +304,7 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
     return [f"{path}: {note}" for note in notes]
 
 
-def _check_output(path: str, parts: list, take: Take) -> None:
+def _check_output(path: str, parts: list, take: Take, source: fmt.C3DFile | None) -> None:
     """Parse the output bytes as a reader would; refuse (one line) anything that would not read back."""
     buffer = b"".join(parts)
     try:
@@ -322,6 +322,28 @@ def _check_output(path: str, parts: list, take: Take) -> None:
     if c3d.analog_per_frame and fmt._analog_from_parameters(c3d.groups, c3d.rate, -1) != c3d.analog_per_frame:
         raise C3DError(f"{path}: not written: ANALOG:USED and ANALOG:RATE do not describe the "
                        f"{c3d.analog_per_frame} analog samples per frame")
+    if c3d.analog_per_frame and source is not None and source.ended_early:
+        _check_analog_group(path, c3d.groups["ANALOG"], source.path)
+
+
+# What ezc3d needs of an ANALOG group with samples: SCALE and OFFSET of one value per channel (it
+# indexes them per channel: without them it crashed with SIGSEGV, measured) and these types (others
+# it refuses). A template whose parameter section ends early (a record offset of 0 inside ANALOG)
+# lacks them here though other readers see them: the output would lose them and not read.
+_ANALOG_NEEDS = {"SCALE": (fmt.FLOAT,), "OFFSET": (fmt.INT, fmt.BYTE)}
+_ANALOG_TYPES = {"GEN_SCALE": (fmt.FLOAT,), "RATE": (fmt.FLOAT,), "USED": (fmt.INT, fmt.BYTE)}
+
+
+def _check_analog_group(path: str, group: fmt.Group, template: str) -> None:
+    channels = int(group.params["USED"].uints()[0]) if "USED" in group.params else 0
+    for name, types in {**_ANALOG_NEEDS, **_ANALOG_TYPES}.items():
+        param = group.params.get(name)
+        if param is None and name not in _ANALOG_NEEDS:
+            continue
+        if param is None or param.type not in types or (name in _ANALOG_NEEDS and param.count < channels):
+            raise C3DError(f"{path}: not written: the parameter section of {template} ends early (a record "
+                           f"offset of 0), so its ANALOG:{name} is not read; other readers could not read "
+                           "the output")
 
 
 def _encode(take: Take, source: fmt.C3DFile | None, path: str, notes: list[str]) -> list:

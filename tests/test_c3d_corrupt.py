@@ -10,7 +10,8 @@ import pytest
 
 from conftest import DATA, data_dir
 from core import C3DError, read_c3d
-from core.benchmarks.corrupt import BARE_EZC3D, DEFAULT_SOURCES, OURS, classify, make_corpus, run_corpus, write_outputs
+from core.benchmarks.corrupt import (BARE_EZC3D, DAMAGED_SOURCES, DEFAULT_SOURCES, OURS, classify, make_corpus,
+                                    run_corpus, write_outputs, zero_offset_files)
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +151,20 @@ def test_every_output_written_from_the_corpus_reads_back(corpus, tmp_path):
         results = run_corpus(written, script, timeout=30.0)
         failed = [(p.name, r[:2]) for p, r in zip(written, results) if r[0] != "loaded"]
         assert not failed
+
+
+def test_outputs_of_a_parameter_section_ending_inside_analog_read_in_ezc3d(tmp_path):
+    """A record offset of 0 inside the ANALOG group: this reader stops there, ezc3d reads on. The
+    writer must not emit an ANALOG group without SCALE / OFFSET (ezc3d crashes on it): every output
+    is read by ezc3d in a child process (a SIGSEGV fails this test, not pytest), or the write is
+    refused in one line."""
+    pytest.importorskip("ezc3d")
+    folder, name = DAMAGED_SOURCES[0].rsplit("/", 1)
+    damaged = zero_offset_files(data_dir(folder) / name, tmp_path)
+    loaded = [p for p in damaged if run_corpus([p], BARE_EZC3D, timeout=30.0)[0][0] == "loaded"]
+    assert len(loaded) >= 5  # ezc3d reads these inputs
+    written, refused, errors = write_outputs(damaged, tmp_path / "out")
+    assert not errors and written
+    results = run_corpus(written, BARE_EZC3D, timeout=30.0)
+    assert [(p.name, r[:2]) for p, r in zip(written, results) if r[0] != "loaded"] == []
+    assert refused and all("\n" not in line and "ANALOG" in line for line in refused)

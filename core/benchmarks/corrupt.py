@@ -1,10 +1,11 @@
 """Corrupted C3D files: how read_c3d and bare ezc3d fare (loaded / refused / crashed / hung).
 
 Builds a corpus from real files (truncations at many offsets, byte flips in the first three blocks,
-hostile parameters, random bytes, an empty file, a directory, a missing path), reads each one in a
+hostile parameters, parameter sections that end early inside the ANALOG group, random bytes, an
+empty file, a directory, a missing path), reads each one in a
 child process with a time limit and prints the counts. Then writes every file this reader loads back
 out with write_c3d and re-reads each output with read_c3d and with bare ezc3d (child processes: ezc3d
-can crash), printing how many fail (target 0). The corpus builder is also used by
+can crash), printing how many fail and how many crashed (target 0). The corpus builder is also used by
 tests/test_c3d_corrupt.py.
 """
 from __future__ import annotations
@@ -20,6 +21,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SOURCES = ("c3d41/02_01.c3d", "formats/c3d_org/Sample01/Eb015pi.c3d", "formats/c3d_org/Sample02/dec_real.c3d")
+# Sources of the damaged layouts only (``zero_offset_files``): analog samples, and an ANALOG group
+# whose SCALE and OFFSET come after USED and RATE, so a section ending early keeps a readable file.
+DAMAGED_SOURCES = ("other_sets/opensim_tests_33/sideCutting.c3d",)
 
 OURS = (
     "import sys, types\n"
@@ -46,12 +50,16 @@ BARE_EZC3D = (
 )
 
 
-def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 12) -> list[Path]:
+def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 12,
+                damaged: list[Path] = ()) -> list[Path]:
     """Write corrupted copies of ``sources`` into ``folder``; return their paths plus the odd cases
-    (empty file, a directory, a path that does not exist)."""
+    (empty file, a directory, a path that does not exist) and the damaged layouts of ``damaged``
+    (``zero_offset_files``)."""
     rng = np.random.default_rng(seed)
     folder.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []
+    for source in damaged:
+        out.extend(zero_offset_files(source, folder))
 
     def emit(name: str, data: bytes) -> None:
         path = folder / name
@@ -94,6 +102,40 @@ def make_corpus(sources: list[Path], folder: Path, seed: int = 0, flips: int = 1
     directory.mkdir(exist_ok=True)
     out.append(directory)
     out.append(folder / "does_not_exist.c3d")
+    return out
+
+
+def _records(data: bytes) -> list[tuple[int, str, int]]:
+    """(group id, name, byte offset of the next-record word) of each parameter record of an Intel file."""
+    pos, found = (data[0] - 1) * 512 + 4, []
+    while pos + 4 <= len(data):
+        n_chars, group_id = int(np.int8(data[pos])), int(np.int8(data[pos + 1]))
+        if n_chars == 0 or group_id == 0:
+            break
+        at = pos + 2 + abs(n_chars)
+        found.append((group_id, data[pos + 2:at].decode("latin-1"), at))
+        step = int.from_bytes(data[at:at + 2], "little", signed=True)
+        if step <= 0:
+            break
+        pos = at + step
+    return found
+
+
+def zero_offset_files(source: Path, folder: Path) -> list[Path]:
+    """Copies of an Intel C3D file whose parameter section ends early: the next-record offset of one
+    ANALOG parameter set to 0 (the end marker), once per ANALOG parameter. This reader keeps what
+    comes before; ezc3d reads the whole section. Named ``<stem>_zero<byte>.c3d``."""
+    data = source.read_bytes()
+    records = _records(data)
+    analog = next((-gid for gid, name, _ in records if gid < 0 and name.upper() == "ANALOG"), None)
+    out = []
+    for gid, _, at in records:
+        if gid == analog:
+            blob = bytearray(data)
+            blob[at:at + 2] = bytes(2)
+            path = folder / f"{source.stem}_zero{at}.c3d"
+            path.write_bytes(bytes(blob))
+            out.append(path)
     return out
 
 
@@ -192,7 +234,8 @@ def _reread_outputs(paths: list[Path], tmp: Path, timeout: float, with_ezc3d: bo
     for name, script in (("read_c3d", OURS), ("bare ezc3d", BARE_EZC3D))[:2 if with_ezc3d else 1]:
         results = run_corpus(written, script, timeout)
         failed = [(p, r) for p, r in zip(written, results) if r[0] != "loaded"]
-        print(f"outputs re-read by {name:<10}: {len(failed)} of {len(written)} fail (target 0)")
+        crashed = sum(r[0] == "crashed" for _, r in failed)
+        print(f"outputs re-read by {name:<10}: {len(failed)} of {len(written)} fail, {crashed} crashed (target 0)")
         for path, (kind, detail, _) in failed[:10]:
             print(f"  {name} {kind}: {path.name}: {detail}")
 
@@ -213,11 +256,12 @@ def _summary(name: str, results) -> None:
 def run(args) -> int:
     data = Path(args.data)
     sources = [data / s for s in DEFAULT_SOURCES if (data / s).is_file()]
+    damaged = [data / s for s in DAMAGED_SOURCES if (data / s).is_file()]
     if not sources:
         print(f"no source files under {data}: pass --data", file=sys.stderr)
         return 1
     with tempfile.TemporaryDirectory() as tmp:
-        paths = make_corpus(sources, Path(tmp))
+        paths = make_corpus(sources, Path(tmp), damaged=damaged)
         ours = run_corpus(paths, OURS, args.timeout)
         _summary("read_c3d", ours)
         for path, (kind, detail, _) in zip(paths, ours):
