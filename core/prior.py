@@ -512,8 +512,11 @@ def read_parts(files: Sequence[str], labels: Sequence[str] | None) -> tuple[tupl
 
 def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
                  labels: Sequence[str] | None = None, keep_others: bool = True,
-                 levels: int = DEFAULT_LEVELS, reader: Callable = read_parts) -> Prior:
+                 levels: int = DEFAULT_LEVELS, reader: Callable = read_parts, allow_empty: bool = False) -> Prior:
     """Bring the cache up to date with the C3D files under ``paths`` and save it.
+
+    No C3D file under ``paths`` (and no cache yet) is a ``ValueError`` before any work, and so is a
+    prior without frames (no frame has every prior marker) unless ``allow_empty``: nothing is written.
 
     Sources already in the cache whose size and mtime are unchanged are reused without reading the
     file; new and changed files are read. Cached sources outside ``paths`` are kept while their
@@ -543,7 +546,7 @@ def update_prior(paths: Iterable[str | os.PathLike], cache: str | os.PathLike,
         parts.append(assemble_prior(labels, new_parts, levels))
     prior = merge_priors(parts, labels) if parts else build_prior([], labels, levels=levels)
     prior.levels = levels
-    if prior.n_frames == 0:
+    if prior.n_frames == 0 and not allow_empty:
         raise ValueError(f"{cache}: not written: no frame of the {len(sources)} C3D file(s) has every one "
                          f"of the {len(labels)} prior markers")
     save_prior(prior, cache)

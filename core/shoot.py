@@ -75,7 +75,7 @@ def build_shoot(takes: Sequence[Take], cache: str | os.PathLike | None = None) -
         Path(cache).mkdir(parents=True, exist_ok=True)
         name = Path(cache) / f"shoot-{zlib.crc32(' '.join(key).encode()):08x}.npz"
         priors.append(update_prior([t.source_path for t in members], name, labels, keep_others=False,
-                                   reader=_reader(members)))
+                                   reader=_reader(members), allow_empty=True))
     return ShootPrior(tuple(priors))
 
 
