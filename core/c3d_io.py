@@ -35,7 +35,9 @@ Conventions (docs/design.md#data-model):
   empty ROTATION group is dropped (ezc3d reads at most 65,535 frames of a file with one).
 - What is written must read back: the output is parsed in memory before any file is created. Safe
   repairs of the template (ANALOG:USED disagreeing with the samples, ANALOG:RATE NaN) are made and
-  returned as one-line notes; anything else is refused with a one-line ``C3DError``.
+  returned as one-line notes; anything else is refused with a one-line ``C3DError`` -- such as a
+  template whose parameter section ends early (a record offset of 0) before its ANALOG:SCALE or
+  OFFSET: other readers see those, and without them ezc3d crashes on the output.
 - The destination is checked and the file written by ``core.files`` (as every file the tool
   writes): through a temporary file and ``os.replace``, never over an existing file (the input
   included) unless ``overwrite=True``, never over one that is not a regular file.
