@@ -7,10 +7,9 @@ Python/numpy, so a malformed file can only raise: every offset and count is chec
 file size before it is used, loops are bounded by the bytes they walk, and nothing is allocated
 from an unchecked count. Failures raise ``C3DError("<file>: <problem>")``.
 
-Measured (``python -m core bench corrupt``: 138 inputs, truncations, byte flips and random bytes
-built from three real files, plus an empty file, a directory and a missing path): this reader crashed 0 and hung 0 times, against 3 crashes
-(SIGSEGV) and 4 hangs (> 10 s) of bare ezc3d on the same corpus. A child process would add
-0.3-0.4 s to every read (Python start + numpy import, measured) against ~1 ms in-process for a
+On the corrupt corpus of ``python -m core bench corrupt`` this reader neither crashed nor hung,
+where bare ezc3d crashed (SIGSEGV) or hung on some files (figures in docs/robustness.md). A child
+process would add 0.3-0.4 s to every read (Python start + numpy import) against ~1 ms in-process for a
 343-frame take, so reads run in-process: nothing here can crash the interpreter.
 
 Layout (C3D manual): 512-byte blocks. Block 1 is the header; the parameter section starts at the
