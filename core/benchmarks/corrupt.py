@@ -109,7 +109,7 @@ def _records(data: bytes) -> list[tuple[int, str, int]]:
     """(group id, name, byte offset of the next-record word) of each parameter record of an Intel file."""
     pos, found = (data[0] - 1) * 512 + 4, []
     while pos + 4 <= len(data):
-        n_chars, group_id = int(np.int8(data[pos])), int(np.int8(data[pos + 1]))
+        n_chars, group_id = (int(b) - 256 if b > 127 else int(b) for b in data[pos:pos + 2])  # signed bytes
         if n_chars == 0 or group_id == 0:
             break
         at = pos + 2 + abs(n_chars)
