@@ -147,3 +147,14 @@ def test_removing_the_fill_never_removes_a_measured_sample(tmp_path, case):
     measured = before > 0
     assert (after[measured] == before[measured]).all()
     assert not read_c3d(out).generated.any() and (after[before == 0] == -1).all()
+
+
+def test_info_prints_the_note_in_one_line(tmp_path, capsys):
+    from core.__main__ import main
+
+    path, _ = _filled_file(tmp_path)
+    hostile = _with_rows(path, tmp_path / "info.c3d", [[99, 0, 10, 0, 0.5], [3, 100, 160, 0, 7.0]])
+    assert main(["info", str(hostile)]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("note: ")]
+    assert len(notes) == 1 and str(hostile) in notes[0] and "1 range(s) that do not fit" in notes[0]
+    assert "1 confidence(s) outside [0, 1] clipped" in notes[0]

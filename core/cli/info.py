@@ -1,6 +1,8 @@
 """``info FILE``: markers, frames, rate, units and missing data of a take."""
 from __future__ import annotations
 
+import sys
+
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("info", help="markers, frames, rate, units, missing %%")
@@ -12,7 +14,10 @@ def run(args) -> int:
     from ..c3d_io import read_c3d
     from ..gaps import summarise
 
-    take = read_c3d(args.file)
+    notes: list[str] = []
+    take = read_c3d(args.file, notes=notes)
+    for note in notes:  # what the file's fill marking said that its residuals overrule
+        print(f"note: {note}", file=sys.stderr)
     summary = summarise(take.labels, take.missing, take.rate)
     unlabelled = int(take.unlabelled.sum())
     print(f"file      {args.file}")
