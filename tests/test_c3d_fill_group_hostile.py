@@ -158,3 +158,19 @@ def test_info_prints_the_note_in_one_line(tmp_path, capsys):
     notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("note: ")]
     assert len(notes) == 1 and str(hostile) in notes[0] and "1 range(s) that do not fit" in notes[0]
     assert "1 confidence(s) outside [0, 1] clipped" in notes[0]
+
+
+def test_fill_reports_the_note_and_keeps_measured_words(tmp_path, capsys):
+    import json
+
+    from core.__main__ import main
+
+    path, _ = _filled_file(tmp_path)
+    take = read_c3d(path)
+    hostile = _with_rows(path, tmp_path / "fill.c3d", [[k, 0, take.n_frames, 0, 0.9] for k in range(take.n_markers)])
+    out, report = tmp_path / "out.c3d", tmp_path / "out.json"
+    assert main(["fill", str(hostile), "-o", str(out), "--method", "linear", "--report", str(report)]) == 0
+    assert any(line.startswith(f"note: {hostile}: {FILL_GROUP}") for line in capsys.readouterr().err.splitlines())
+    assert any(FILL_GROUP in note for note in json.loads(report.read_text())["notes"])
+    before, after = _words(hostile), _words(out)
+    assert (after[before > 0] == before[before > 0]).all()  # no measured sample was marked as filled
