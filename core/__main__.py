@@ -1,17 +1,26 @@
-"""``python -m core <command>``: run from the checkout root. Errors end in one line, never a traceback.
+"""``mocap-gapfill <command>`` (installed) or ``python -m core <command>`` (from the checkout root).
+
+Errors end in one line, never a traceback.
 
 Python warnings (numpy's RuntimeWarnings from degenerate numerics, library deprecations) are not
 shown: a user sees the command's own lines only. Pass ``-W`` (or set ``PYTHONWARNINGS``) to see them.
 """
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 import warnings
 
+from ._version import version
+from .cli import ArgumentParser
+
 # Each module defines add_parser(subparsers); the parser's ``run`` default does the work.
 COMMANDS = ("info", "gaps", "fill", "batch", "prior", "bench", "evaluate")
+
+
+def program() -> str:
+    """The command's name in usage lines: ``python -m core`` in a checkout, else the installed command."""
+    return "python -m core" if __package__ == "core" else "mocap-gapfill"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -21,23 +30,25 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument error is one line (``--help`` still gives the full usage); sub-commands inherit it."""
-
-    def error(self, message: str):
-        self.exit(2, f"error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")
+def build_parser(argv: list[str] | None = None) -> ArgumentParser:
+    """The command line: the full parser of the command ``argv`` names (every command's when it names
+    none, e.g. for ``--help``), and a bare entry for each other command."""
+    parser = ArgumentParser(prog=program(), description="Mocap Gap Fill: fill gaps in C3D marker data.",
+                            epilog=f"'{program()} COMMAND --help' lists a command's options and their defaults.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    wanted = _command([] if argv is None else argv)
+    for name in COMMANDS:
+        if wanted in (None, name):
+            importlib.import_module(f".cli.{name}", __package__).add_parser(subparsers)
+        else:  # another command's parser (and what it imports) is not needed to run this one
+            subparsers.add_parser(name)
+    return parser
 
 
 def _main(argv: list[str] | None) -> int:
-    parser = _Parser(prog="python -m core", description="Mocap Gap Fill: fill gaps in C3D marker data.")
-    subparsers = parser.add_subparsers(dest="command", required=True)
-    wanted = _command(sys.argv[1:] if argv is None else argv)
-    for name in COMMANDS:
-        if wanted in (None, name):
-            importlib.import_module(f"core.cli.{name}").add_parser(subparsers)
-        else:  # another command's parser (and what it imports) is not needed to run this one
-            subparsers.add_parser(name)
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv).parse_args(argv)
     from .errors import C3DError, MarkerSetError
 
     try:
