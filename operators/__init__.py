@@ -1,7 +1,7 @@
 """Operators: thin translation between Blender data (``scene``) and ``core`` (no numerics here)."""
 import bpy
 
-from . import export_c3d, fill, gaps, import_c3d, navigate, prior
+from . import export_c3d, fill, gaps, import_c3d, long_job, navigate, prior
 
 classes = (
     *import_c3d.classes,
@@ -10,6 +10,7 @@ classes = (
     *fill.classes,
     *navigate.classes,
     *prior.classes,
+    *long_job.classes,
 )
 
 register, unregister = bpy.utils.register_classes_factory(classes)

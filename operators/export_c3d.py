@@ -41,41 +41,53 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
 
     @guarded
     def execute(self, context):
-        root = take_data.active_root(context)
-        if root is None:
-            self.report({'ERROR'}, "no take to export")
-            return {'CANCELLED'}
-        path = bpy.path.abspath(self.filepath)
-        try:
-            take, generated = take_data.read(root, include_generated=True)
-        except take_data.SceneTakeError as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        source = take.source_path
-        if source and not os.path.isfile(source):
-            self.report({'ERROR'}, f"{os.path.basename(path)}: the source file {source} (the template) is missing")
-            return {'CANCELLED'}
-        is_source = bool(source) and os.path.exists(path) and os.path.samefile(path, source)
-        if is_source and not self.overwrite_source:
-            self.report({'ERROR'}, f"{os.path.basename(path)} is the take's source file; choose another name "
-                                   "or enable Allow Overwriting the Source File")
-            return {'CANCELLED'}
-        try:
-            if source:  # unedited observed keys get the file's exact values back (keys are float32)
-                original = read_c3d(source)
-                if original.labels == take.labels and original.n_frames == take.n_frames:
-                    take.positions = restore_exact(take.positions, original.positions, take_data.unit(root))
-            if marking.SUPPORTED:  # filled samples: residual 0, ranges in the add-on's parameter group
-                take.filled = marking.filled_ranges(root, take, generated)
-            # ExportHelper already asked before replacing another existing file.
-            write_c3d(take, path, overwrite=True)
-        except (C3DError, OSError, ValueError) as error:
-            self.report({'ERROR'}, one_line(error, path))
-            return {'CANCELLED'}
-        missing = int(take.missing.sum())
-        self.report({'INFO'}, f"Exported {os.path.basename(path)}: {take.n_markers} markers, {take.n_frames} frames, "
-                              f"{int(generated.sum())} filled and {missing} missing samples")
-        return {'FINISHED'}
+        return save(context, bpy.path.abspath(self.filepath), report=self.report,
+                    **self.as_keywords(ignore=("filter_glob", "check_existing", "filepath")))
+
+
+def print_report(kind: set, message: str) -> None:
+    print(f"{next(iter(kind), 'INFO')}: {message}")
+
+
+def save(context, filepath, *, report=print_report, overwrite_source: bool = False) -> set:
+    """Write the active take to ``filepath`` (what Export C3D does): observed and filled samples as
+    data, still-missing samples as invalid, the source file as the template. The take's source file
+    is replaced only with ``overwrite_source``; any other existing file is replaced."""
+    root = take_data.active_root(context)
+    path = os.fspath(filepath)
+    if root is None:
+        report({'ERROR'}, "no take to export")
+        return {'CANCELLED'}
+    try:
+        take, generated = take_data.read(root, include_generated=True)
+    except take_data.SceneTakeError as error:
+        report({'ERROR'}, str(error))
+        return {'CANCELLED'}
+    source = take.source_path
+    if source and not os.path.isfile(source):
+        report({'ERROR'}, f"{os.path.basename(path)}: the source file {source} (the template) is missing")
+        return {'CANCELLED'}
+    is_source = bool(source) and os.path.exists(path) and os.path.samefile(path, source)
+    if is_source and not overwrite_source:
+        report({'ERROR'}, f"{os.path.basename(path)} is the take's source file; choose another name "
+                          "or enable Allow Overwriting the Source File")
+        return {'CANCELLED'}
+    try:
+        if source:  # unedited observed keys get the file's exact values back (keys are float32)
+            original = read_c3d(source)
+            if original.labels == take.labels and original.n_frames == take.n_frames:
+                take.positions = restore_exact(take.positions, original.positions, take_data.unit(root))
+        # filled samples: residual 0, ranges in the add-on's parameter group
+        take.filled = marking.filled_ranges(root, take, generated)
+        # ExportHelper already asked before replacing another existing file.
+        write_c3d(take, path, overwrite=True)
+    except (C3DError, OSError, ValueError) as error:
+        report({'ERROR'}, one_line(error, path))
+        return {'CANCELLED'}
+    missing = int(take.missing.sum())
+    report({'INFO'}, f"Exported {os.path.basename(path)}: {take.n_markers} markers, {take.n_frames} frames, "
+                     f"{int(generated.sum())} filled and {missing} missing samples")
+    return {'FINISHED'}
 
 
 classes = (MOCAP_GAPFILL_OT_export_c3d,)

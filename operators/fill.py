@@ -1,34 +1,63 @@
-"""Fill gaps and remove fills. The operator reads the take from the keys, calls ``core.fill`` once and
-writes the filled samples back as GENERATED keys; removing those keys brings the gaps back exactly.
+"""Fill gaps and remove fills. One path for every fill button: ``plan`` reads the take from the keys
+(``take_data.read_for_fill``) and chooses the gaps, the plan's ``Job`` calls ``core.fill`` once, and
+``finish`` writes the filled samples back as GENERATED keys; removing those keys brings the gaps back
+exactly.
 
-The fill is a ``long_job.Job``: interactively it runs in a worker thread (Esc stops it: ``core.fill``'s
-progress callback returns False and the remaining gap events are left unfilled, "cancelled"); keys are
-written on the main thread when it has finished. Options not given to the operator come from the
-scene's Fill settings (the panel), so the panel's button passes none.
+Fill Gaps (the panel's button, a scope of gaps) and Fill This Gap (one row of the gap list) are both
+``long_job`` operators over that path: interactively the fill runs in a worker thread (Esc or the
+panel's Cancel stops it: ``core.fill``'s progress callback returns False and the remaining gap events
+are left unfilled, "cancelled"; the events done are kept); keys are written on the main thread when it
+has finished. ``fill`` and ``remove`` are the same as plain functions with keyword arguments (scripts,
+``scripts/batch_fill.py``), after ``io_anim_bvh``'s ``load``. Options not given come from the scene's
+Fill settings (the panel), so the panel's button passes none.
 """
 from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass, field
 
 import bpy
 from bpy.props import EnumProperty, FloatProperty
 
 from ..core.errors import C3DError, MarkerSetError
-from ..core.fill import METHODS, FillSettings, fill as core_fill
+from ..core.fill import LOW_CONFIDENCE, METHODS, FillSettings, fill as core_fill
 from ..core.gaps import find_gaps
 from ..scene import gap_list, library, options, take_data
 from . import prior as prior_ops
 from .guard import guarded, no_take_poll, one_line
-from .long_job import Job, LongJobMixin
+from .long_job import Job, LongJobMixin, busy_poll
 
 # Operator options the scene settings supply.
 SETTINGS = ("method", "scope", "max_gap", "prior_source", "min_confidence")
+MOST_LINES = 10  # per-gap lines of a fill report in the Info log beyond these are counted
 
 
-def fill_job(take, gaps, method: str, prior, settings: FillSettings) -> Job:
-    """A job running ``core.fill`` once over ``gaps``; cancelling it leaves the rest unfilled."""
-    def work(progress):
-        return core_fill(take, gaps, method=method, prior=prior, settings=settings, progress=progress)
+def print_report(kind: set, message: str) -> None:
+    """The ``report`` of the plain functions when none is given: one line on the console."""
+    print(f"{next(iter(kind), 'INFO')}: {message}")
 
-    return Job(work, name="mocap_gapfill fill")
+
+@dataclass
+class FillPlan:
+    """What one fill works on: the take as read for filling, the gaps chosen, the method, its prior
+    and settings, and extra ``core.fill`` options (hand-picked rigid donors)."""
+
+    root: object
+    take: object
+    gaps: list
+    method: str
+    prior: object
+    settings: FillSettings
+    options: dict = field(default_factory=dict)
+
+    def job(self) -> Job:
+        """A job running ``core.fill`` once over the plan's gaps; cancelling it leaves the rest unfilled."""
+        def work(progress):
+            return core_fill(self.take, self.gaps, method=self.method, prior=self.prior, settings=self.settings,
+                             progress=progress, **self.options)
+
+        return Job(work, name="mocap_gapfill fill")
 
 
 def fill_settings(context, max_gap: float | None, min_confidence: float) -> FillSettings:
@@ -47,7 +76,135 @@ def take_settings(operator, context, names) -> None:
             setattr(operator, name, getattr(settings, name))
 
 
-class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
+def scope_chooser(context, root, scope: str):
+    """``choose(take, generated)`` for Fill Gaps: the gaps in ``scope`` that still have an unkeyed
+    sample (a fully filled gap is kept), or why there are none."""
+    def choose(take, generated):
+        unfilled = take.missing & ~generated  # no key at all
+        candidates = [g for g in find_gaps(take.missing) if unfilled[g.start:g.stop, g.marker].any()]
+        return gap_list.scope_gaps(context, root, candidates, scope, take.labels)
+    return choose
+
+
+def plan(context, root, choose, *, method: str, prior_source: str = 'TAKE', max_gap: float = 0.0,
+         min_confidence: float = 0.0, options: dict | None = None, report=print_report) -> FillPlan | None:
+    """The fill of the gaps ``choose(take, generated)`` picks in ``root``'s take (a list, or a string
+    saying why there are none); None, the reason reported, when there is nothing to fill."""
+    method = method.lower()
+    if root is None or method not in METHODS:
+        report({'ERROR'}, "no take: import a C3D file first" if root is None
+               else f"fill method {method!r} is not available")
+        return None
+    try:
+        take, generated = take_data.read_for_fill(root)
+    except take_data.SceneTakeError as error:
+        report({'ERROR'}, str(error))
+        return None
+    gaps = choose(take, generated)
+    if isinstance(gaps, str) or not gaps:
+        report({'ERROR'} if gaps else {'INFO'}, gaps or "no unfilled gaps in scope")
+        return None
+    try:
+        notes = []
+        prior = prior_ops.prior_for_fill(context, take, prior_source, method, notes)
+        for note in notes:  # a library of another marker set is named, not an error
+            report({'WARNING'}, note)
+    except (C3DError, MarkerSetError, OSError, ValueError) as error:
+        report({'ERROR'}, f"prior: {one_line(error)}")
+        return None
+    return FillPlan(root, take, gaps, method, prior, fill_settings(context, max_gap, min_confidence), options or {})
+
+
+def reason_kind(reason: str) -> str:
+    """A reason without its numbers' detail (the part before a parenthesis), to group gaps by."""
+    return reason.split(" (", 1)[0].strip() or "not filled"
+
+
+def summary_of(result, written: int, method: str, seconds: float, cancelled: bool) -> dict:
+    """The counts a fill's summary box and report show: gaps filled, partly filled, low confidence,
+    not filled per reason, and the methods that filled them."""
+    reports = result.reports
+    filled = [r for r in reports if r.filled]
+    not_filled = [r for r in reports if not r.filled]
+    partly = sum(1 for r in not_filled if result.filled[r.start:r.stop].any())
+    return {"gaps": len(reports), "filled": len(filled), "samples": written, "seconds": seconds,
+            "not_filled": len(not_filled), "partly": partly, "low_confidence": sum(r.low_confidence for r in filled),
+            "method": method, "cancelled": bool(cancelled),
+            # JSON: a reason can be longer than an IDProperty name may be
+            "reasons": json.dumps(Counter(reason_kind(r.reason) for r in not_filled).most_common()),
+            "methods": dict(Counter(r.method or "?" for r in filled).most_common())}
+
+
+def summary_line(summary: dict) -> str:
+    text = (f"Filled {summary['filled']} of {summary['gaps']} gaps ({summary['samples']} samples) "
+            f"with {summary['method']} in {summary['seconds']:.2f} s")
+    if summary["low_confidence"]:
+        text += f"; {summary['low_confidence']} low confidence"
+    if summary["not_filled"]:
+        text += f"; {summary['not_filled']} not filled"
+        text += " (stopped)" if summary["cancelled"] else " (reasons in the Fill panel and the Info log)"
+    return text
+
+
+def finish(context, fill_plan: FillPlan, job: Job, report=print_report) -> set:
+    """Write ``job``'s result into the take, refresh the gap list, keep the summary for the Fill
+    panel and report: the gaps not filled line by line (the Info log), then the summary (the status
+    bar); INFO for a complete fill, WARNING when gaps are left or low confidence."""
+    if job.error is not None:
+        kind = "marker set" if isinstance(job.error, MarkerSetError) else "fill failed"
+        report({'ERROR'}, f"{kind}: {one_line(job.error)}")
+        return {'CANCELLED'}
+    root, result = fill_plan.root, job.result
+    written = write_result(root, fill_plan.take, fill_plan.gaps, result)
+    summary = summary_of(result, written, fill_plan.method, job.seconds, job.cancelled)
+    root[take_data.LAST_FILL] = summary
+    gap_list.refresh(context.scene, root)
+    gap_list.keep_summary(context.scene, root)  # shown until the next change of the take
+    first = take_data.frame_start(root)
+    not_filled = [r for r in result.reports if not r.filled]
+    for r in not_filled[:MOST_LINES]:
+        report({'INFO'}, f"{r.marker} frames {first + r.start}-{first + r.stop - 1}: {r.reason}")
+    if len(not_filled) > MOST_LINES:
+        report({'INFO'}, f"... and {len(not_filled) - MOST_LINES} more gaps not filled")
+    report({'WARNING'} if summary["not_filled"] or summary["low_confidence"] else {'INFO'}, summary_line(summary))
+    return {'FINISHED'}
+
+
+def fill(context, *, method: str = 'AUTO', scope: str = 'ALL', max_gap: float = 0.0, prior_source: str = 'TAKE',
+         min_confidence: float = 0.0, report=print_report, progress=None) -> set:
+    """Fill the active take's gaps in ``scope`` straight through (what Fill Gaps does), reporting with
+    ``report(kind, message)``; ``progress(done, total)`` returning False stops it."""
+    root = take_data.active_root(context)
+    fill_plan = plan(context, root, scope_chooser(context, root, scope), method=method, prior_source=prior_source,
+                     max_gap=max_gap, min_confidence=min_confidence, report=report)
+    if fill_plan is None:
+        return {'CANCELLED'}
+    job = fill_plan.job()
+    if progress is not None:
+        job.progress = lambda done, total: Job.progress(job, done, total) and progress(done, total) is not False
+    job.run()
+    return finish(context, fill_plan, job, report)
+
+
+class FillJobMixin(LongJobMixin):
+    """A fill operator: ``fill_plan(context)`` gives the plan; the job and its end are common."""
+
+    job_status = "Filling gaps... (Esc to stop)"
+    job_steps = "gap events"
+    job_kind = "fill"
+
+    def fill_plan(self, context) -> FillPlan | None:
+        raise NotImplementedError
+
+    def job_start(self, context):
+        self._plan = self.fill_plan(context)
+        return None if self._plan is None else self._plan.job()
+
+    def job_finish(self, context, job: Job):
+        return finish(context, self._plan, job, self.report)
+
+
+class MOCAP_GAPFILL_OT_fill_gaps(FillJobMixin, bpy.types.Operator):
     """Fill the take's gaps; the filled samples become GENERATED keys"""
 
     bl_idname = "mocap_gapfill.fill_gaps"
@@ -68,77 +225,16 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
                                   description="Leave gaps whose fill has a lower mean confidence unfilled "
                                               "(0: off)", options={'SKIP_SAVE'})
 
-    job_status = "Filling gaps... (Esc to stop)"
-    job_steps = "gap events"
+    @classmethod
+    def poll(cls, context):
+        return no_take_poll(cls, context) and busy_poll(cls, context)
 
-    poll = classmethod(no_take_poll)
-
-    def _gaps(self, context, root, take, generated):
-        """The gaps in scope that still have an unkeyed sample (a fully filled gap is kept), or why none."""
-        unfilled = take.missing & ~generated  # no key at all
-        candidates = [g for g in find_gaps(take.missing) if unfilled[g.start:g.stop, g.marker].any()]
-        return gap_list.scope_gaps(context, root, candidates, self.scope, take.labels)
-
-    def job_start(self, context):
+    def fill_plan(self, context):
         take_settings(self, context, SETTINGS)
         root = take_data.active_root(context)
-        method = self.method.lower()
-        if root is None or method not in METHODS:
-            self.report({'ERROR'}, "no take: import a C3D file first" if root is None
-                        else f"fill method {self.method!r} is not available")
-            return None
-        try:
-            take, generated = take_data.read_for_fill(root)
-        except take_data.SceneTakeError as error:
-            self.report({'ERROR'}, str(error))
-            return None
-        gaps = self._gaps(context, root, take, generated)
-        if isinstance(gaps, str) or not gaps:
-            self.report({'ERROR'} if gaps else {'INFO'}, gaps or "no unfilled gaps in scope")
-            return None
-        try:
-            notes = []
-            prior = prior_ops.prior_for_fill(context, take, self.prior_source, method, notes)
-            for note in notes:  # a library of another marker set is named, not an error
-                self.report({'WARNING'}, note)
-        except (C3DError, MarkerSetError, OSError, ValueError) as error:
-            self.report({'ERROR'}, f"prior: {one_line(error)}")
-            return None
-        self._state = (root, take, gaps)
-        return fill_job(take, gaps, method, prior, fill_settings(context, self.max_gap, self.min_confidence))
-
-    def job_finish(self, context, job: Job):
-        root, take, gaps = self._state
-        if job.error is not None:
-            kind = "marker set" if isinstance(job.error, MarkerSetError) else "fill failed"
-            self.report({'ERROR'}, f"{kind}: {one_line(job.error)}")
-            return {'CANCELLED'}
-        result = job.result
-        written = write_result(root, take, gaps, result)
-        gap_list.refresh(context.scene, root)
-        filled = [r for r in result.reports if r.filled]
-        not_filled = result.unfilled
-        low = [r for r in filled if r.low_confidence]
-        summary = (f"Filled {len(filled)} of {len(result.reports)} gaps ({written} samples) "
-                   f"with {self.method.lower()} in {job.seconds:.2f} s")
-        if low:
-            summary += f"; {len(low)} low confidence"
-        if not_filled:
-            summary += f"; {len(not_filled)} not filled"
-        root["mocap_last_fill"] = {"gaps": len(result.reports), "filled": len(filled), "samples": written,
-                                   "seconds": job.seconds, "not_filled": len(not_filled),
-                                   "low_confidence": len(low)}
-        self.report({'WARNING'} if not_filled or low else {'INFO'}, summary)
-        self._report_unfilled(root, not_filled)
-        return {'FINISHED'}
-
-    def _report_unfilled(self, root, not_filled, most: int = 10) -> None:
-        first = take_data.frame_start(root)
-        for report in not_filled[:most]:
-            self.report({'WARNING'}, f"{report.marker} frames {first + report.start}-"
-                                     f"{first + report.stop - 1}: {report.reason}")
-        if len(not_filled) > most:
-            self.report({'WARNING'}, f"... and {len(not_filled) - most} more gaps not filled")
+        return plan(context, root, scope_chooser(context, root, self.scope), method=self.method,
+                    prior_source=self.prior_source, max_gap=self.max_gap, min_confidence=self.min_confidence,
+                    report=self.report)
 
 
 def write_result(root, take, gaps, result) -> int:
@@ -149,6 +245,7 @@ def write_result(root, take, gaps, result) -> int:
     """
     records = fill_records_after(take_data.fill_records(root), take, gaps, result)
     root[take_data.FILLS] = records
+    root[take_data.REASONS] = reasons_after(take_data.reasons(root), take, gaps, result)
     objects = take_data.markers(root)
     written = 0
     touched = []
@@ -193,6 +290,58 @@ def fill_records_after(records: dict, take, gaps, result) -> dict:
     return records
 
 
+def reasons_after(reasons: dict, take, gaps, result) -> dict:
+    """``reasons`` (gap key -> why the last fill left it, or part of it, unfilled or low confidence)
+    with those of ``gaps`` replaced by ``result``'s."""
+    reports = {(r.marker, r.start, r.stop): r for r in result.reports}
+    for gap in gaps:
+        key = take_data.gap_key(gap.marker, gap.start, gap.stop)
+        report = reports.get((take.labels[gap.marker], gap.start, gap.stop))
+        reasons.pop(key, None)
+        if report is None:
+            continue
+        if report.reason:
+            reasons[key] = report.reason
+        elif report.low_confidence:
+            info = report.info
+            reasons[key] = (f"mean confidence {info.get('confidence_mean', 0.0):.2f} is below "
+                            f"{LOW_CONFIDENCE:g}: the fill may be off; check it or try another method")
+    return reasons
+
+
+def remove(context, *, scope: str = 'ALL', report=print_report) -> set:
+    """Delete the GENERATED keys of the fills of the active take's gaps in ``scope`` (what Remove
+    Fill does), so those gaps are missing again."""
+    root = take_data.active_root(context)
+    try:
+        gaps, keyed, generated = gap_list.observed_gaps(root)
+        labels = take_data.labels(root)
+    except (take_data.SceneTakeError, KeyError, TypeError) as error:
+        report({'ERROR'}, str(error) if root is not None else "no take: import a C3D file first")
+        return {'CANCELLED'}
+    gaps = [g for g in gaps if generated[g.start:g.stop, g.marker].any()]
+    chosen = gap_list.scope_gaps(context, root, gaps, scope, labels)
+    if isinstance(chosen, str):
+        report({'ERROR'}, chosen)
+        return {'CANCELLED'}
+    records, reasons = take_data.fill_records(root), take_data.reasons(root)
+    for gap in chosen:
+        for key in [k for k in (*records, *reasons) if gap_list.key_in(k, gap)]:
+            records.pop(key, None)
+            reasons.pop(key, None)
+    removed = 0
+    objects = take_data.markers(root)
+    for marker, drop in gap_list.gap_masks(chosen, len(keyed)).items():
+        removed += int((generated[:, marker] & drop).sum())
+        take_data.rewrite(root, marker, drop, obj=objects[marker])
+    root[take_data.FILLS] = records
+    root[take_data.REASONS] = reasons
+    take_data.tag_update(root)
+    gap_list.refresh(context.scene, root)
+    report({'INFO'}, f"Removed the fill of {len(chosen)} gaps ({removed} samples)")
+    return {'FINISHED'}
+
+
 class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
     """Delete the GENERATED keys of a fill, so the gaps come back exactly as before"""
 
@@ -205,7 +354,7 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if not no_take_poll(cls, context):
+        if not (no_take_poll(cls, context) and busy_poll(cls, context)):
             return False
         if not take_data.has_fills(take_data.active_root(context)):
             cls.poll_message_set("Nothing is filled in this take")
@@ -215,31 +364,7 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
     @guarded
     def execute(self, context):
         take_settings(self, context, ("scope",))
-        root = take_data.active_root(context)
-        try:
-            gaps, keyed, generated = gap_list.observed_gaps(root)
-            labels = take_data.labels(root)
-        except (take_data.SceneTakeError, KeyError) as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        gaps = [g for g in gaps if generated[g.start:g.stop, g.marker].any()]
-        chosen = gap_list.scope_gaps(context, root, gaps, self.scope, labels)
-        if isinstance(chosen, str):
-            self.report({'ERROR'}, chosen)
-            return {'CANCELLED'}
-        records = take_data.fill_records(root)
-        for gap in chosen:
-            records.pop(take_data.gap_key(gap.marker, gap.start, gap.stop), None)
-        removed = 0
-        objects = take_data.markers(root)
-        for marker, drop in gap_list.gap_masks(chosen, len(keyed)).items():
-            removed += int((generated[:, marker] & drop).sum())
-            take_data.rewrite(root, marker, drop, obj=objects[marker])
-        root[take_data.FILLS] = records
-        take_data.tag_update(root)
-        gap_list.refresh(context.scene, root)
-        self.report({'INFO'}, f"Removed the fill of {len(chosen)} gaps ({removed} samples)")
-        return {'FINISHED'}
+        return remove(context, report=self.report, **self.as_keywords())
 
 
 classes = (MOCAP_GAPFILL_OT_fill_gaps, MOCAP_GAPFILL_OT_remove_fill)

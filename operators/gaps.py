@@ -61,6 +61,19 @@ class MOCAP_GAPFILL_OT_select_gap(GapRowMixin, bpy.types.Operator):
         cls.poll_message_set("The gap list is empty")
         return False
 
+    @classmethod
+    def description(cls, context, properties):
+        """The row's tooltip: its status, and why the last fill left it unfilled or low confidence."""
+        gaps = context.scene.mocap_gapfill.gaps
+        if not 0 <= properties.index < len(gaps):
+            return cls.__doc__
+        item = gaps[properties.index]
+        status = type(item).bl_rna.properties["status"].enum_items[item.status].name
+        text = f"{item.marker}, frames {item.frame_start}-{item.frame_end}: {status}"
+        if item.status == 'PARTIAL':
+            text += f" ({item.missing} of {item.stop - item.start} samples missing)"
+        return text + (f".\n{item.reason}" if item.reason else ".\nClick: select the marker and go to the gap")
+
     @guarded
     def execute(self, context):
         index = self.row_index(context)

@@ -17,7 +17,6 @@ from ..core import axes
 from ..core.body_parts import body_parts, named_part
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
-from ..core.gaps import find_gaps
 from ..scene import gap_list, marking, take_data, transaction
 from .guard import guarded, one_line
 
@@ -81,62 +80,108 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         row.prop(self, "start_frame")
 
     @guarded
+    def invoke(self, context, event):
+        # A dropped file (the FileHandler) comes with its path: ask for the options only.
+        if self.properties.is_property_set("filepath") and hasattr(self, "invoke_popup"):
+            return self.invoke_popup(context)
+        return ImportHelper.invoke(self, context, event)
+
+    @guarded
     def execute(self, context):
         paths = [os.path.join(self.directory, f.name) for f in self.files if f.name] or [self.filepath]
-        roots, problems = [], []
-        # A failure part-way leaves nothing behind; files that cannot be read are only skipped.
-        with transaction.unchanged_on_error(context):
-            for path in paths:
-                root = self._import_one(context, path, problems)
-                if root is not None:
-                    roots.append(root)
-            for problem in problems:  # an error only when nothing could be imported
-                self.report({'WARNING'} if roots else {'ERROR'}, problem)
-            if not roots:
-                return {'CANCELLED'}
-            root = roots[-1]
-            if self.set_scene:
-                set_scene_from_take(context.scene, root)
-            select_only(context, root)
-            context.scene.mocap_gapfill.take = root
-            gap_list.refresh(context.scene, root)
-        if len(paths) > 1:
-            self.report({'INFO'}, f"Imported {len(roots)} of {len(paths)} files, one collection each")
-        return {'FINISHED'}
+        keywords = self.as_keywords(ignore=("filter_glob", "files", "directory", "filepath"))
+        return load(context, paths, report=self.report, **keywords)
 
-    def _import_one(self, context, path, problems: list):
-        """Build one file's take (its own collection); None, the reason added to ``problems``, when it cannot."""
-        try:
-            take = read_c3d(path)
-        except (C3DError, MarkerSetError, OSError, ValueError) as error:
-            problems.append(one_line(error, path))
-            return None
-        start = take.first_frame if self.use_file_frames else self.start_frame
-        problem = take_problem(take, start, self.set_scene)
-        if problem:
-            problems.append(f"{os.path.basename(path)}: {problem}")
-            return None
-        name = os.path.splitext(os.path.basename(path))[0]
-        up = up_axis_of(take, path, self.up_axis)
-        root = take_data.build(context, take, name, scale=self.scale, start=start, marker_size=self.marker_size)
-        set_up_axis(root, up)
-        root["mocap_body_parts"] = body_parts(take.labels, take.positions, segments=learned_segments(take))
-        generated = take.generated if marking.SUPPORTED else None
-        if generated is not None and generated.any():  # the file marks samples as calculated
-            marking.mark_generated(root, generated)
-            root[take_data.FILLS] = marking.records_from_ranges(take, generated)
-        n_gaps = len(find_gaps(take.missing))
-        guess = "" if up.sure else " (a guess: set Up Axis if the take lies tilted)"
-        self.report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at "
-                              f"{take.rate:g} Hz, {n_gaps} gaps ({100 * take.missing.mean():.1f} % missing), "
-                              f"up axis {up.axis} from {up.cue}{guess}")
-        return root
+
+def print_report(kind: set, message: str) -> None:
+    print(f"{next(iter(kind), 'INFO')}: {message}")
+
+
+def load(context, filepaths, *, report=print_report, up_axis: str = 'AUTO', scale: float = 1.0,
+         set_scene: bool = True, use_file_frames: bool = True, start_frame: int = 1,
+         marker_size: float = 0.02) -> set:
+    """Import the C3D files ``filepaths`` (one collection per take) and make the last the panel's
+    take; what Import C3D does. Files that cannot be read are skipped with a warning (an error when
+    none could be imported); a failure part-way leaves nothing behind."""
+    filepaths = [filepaths] if isinstance(filepaths, (str, os.PathLike)) else list(filepaths)
+    build = dict(up_axis=up_axis, scale=scale, set_scene=set_scene, use_file_frames=use_file_frames,
+                 start_frame=start_frame, marker_size=marker_size)
+    roots, problems = [], []
+    with transaction.unchanged_on_error(context):
+        for path in filepaths:
+            root = import_one(context, os.fspath(path), problems, report, **build)
+            if root is not None:
+                roots.append(root)
+        for problem in problems:  # an error only when nothing could be imported
+            report({'WARNING'} if roots else {'ERROR'}, problem)
+        if not roots:
+            return {'CANCELLED'}
+        root = roots[-1]
+        if set_scene:
+            set_scene_from_take(context.scene, root)
+        select_only(context, root)
+        gap_list.refresh(context.scene, root)
+    if len(filepaths) > 1:
+        report({'INFO'}, f"Imported {len(roots)} of {len(filepaths)} files, one collection each")
+    show_mocap_tab(context)
+    return {'FINISHED'}
+
+
+def import_one(context, path: str, problems: list, report, *, up_axis, scale, set_scene, use_file_frames,
+               start_frame, marker_size):
+    """Build one file's take (its own collection); None, the reason added to ``problems``, when it cannot."""
+    try:
+        take = read_c3d(path)
+    except (C3DError, MarkerSetError, OSError, ValueError) as error:
+        problems.append(one_line(error, path))
+        return None
+    start = take.first_frame if use_file_frames else start_frame
+    problem = take_problem(take, start, set_scene)
+    if problem:
+        problems.append(f"{os.path.basename(path)}: {problem}")
+        return None
+    name = os.path.splitext(os.path.basename(path))[0]
+    up = up_axis_of(take, path, up_axis)
+    root = take_data.build(context, take, name, scale=scale, start=start, marker_size=marker_size)
+    set_up_axis(root, up)
+    root["mocap_body_parts"] = body_parts(take.labels, take.positions, segments=learned_segments(take))
+    generated = take.generated
+    if generated is not None and generated.any():  # the file marks samples as calculated
+        marking.mark_generated(root, generated)
+        root[take_data.FILLS] = marking.records_from_ranges(take, generated)
+    guess = "" if up.sure else " (a guess: set Up Axis if the take lies tilted)"
+    report({'INFO'}, f"Imported {name}: {take.n_markers} markers, {take.n_frames} frames at {take.rate:g} Hz, "
+                     f"{gap_text(root)}, up axis {up.axis} from {up.cue}{guess}; "
+                     "the gaps are in the sidebar's Mocap tab (N)")
+    return root
+
+
+def gap_text(root) -> str:
+    """The gaps as the gap list counts them (runs of samples without an observed key), with the
+    ones the file filled itself and the share of samples still missing."""
+    gaps, keyed, generated = gap_list.observed_gaps(root)
+    by_file = sum(1 for g in gaps if generated[g.start:g.stop, g.marker].all())
+    filled = f", {by_file} filled in the file" if by_file else ""
+    return f"{len(gaps)} gaps{filled} ({100 * float((~keyed).mean()):.1f} % missing)"
+
+
+def show_mocap_tab(context) -> None:
+    """Open the Mocap tab in the 3D Viewports' sidebars, where the take's panels are."""
+    screen = getattr(context, "screen", None)
+    for area in getattr(screen, "areas", ()):
+        if area.type != 'VIEW_3D':
+            continue
+        for region in area.regions:
+            if region.type == 'UI':
+                try:
+                    region.active_panel_category = "Mocap"
+                except (AttributeError, TypeError, ValueError):  # read-only in this Blender
+                    pass
 
 
 def learned_segments(take):
-    """The take's rigid segments (``Take.segments``, core's segment model) when core has them, else None."""
-    if getattr(type(take), "segments", None) is None:
-        return None
+    """The take's rigid segments (``Take.segments``, core's segment model), or None when every
+    marker has a part by its name or the take is too small to learn them from."""
     if all(named_part(label) for label, u in zip(take.labels, take.unlabelled) if not u):
         return None  # every marker has a name-given part: no need to learn the segments (~1 s)
     try:

@@ -4,6 +4,11 @@ The work is a function of pure data (``core`` touches no Blender data), so inter
 with a window) it runs in a worker thread while a modal timer shows progress and Esc asks it to stop;
 ``execute`` (scripts, background mode, the redo panel) runs it straight through. Blender data is only
 read before (``job_start``) and written after (``job_finish``), on the main thread.
+
+While a job runs in the window it is ``scene.running.job()`` (one at a time: the operators' polls refuse a
+second): the panels draw its progress and a Cancel button from it, each progress step redraws the
+sidebars (a timer-driven job has no input event that would), and mouse events over a sidebar pass
+through so that button can be pressed; other input waits until the job ends.
 """
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ from typing import Callable
 
 import bpy
 
+from ..scene import redraw, running
 from .guard import guarded
 
 
@@ -29,6 +35,7 @@ class Job:
         self.result = None
         self.error: Exception | None = None
         self.seconds = 0.0
+        self.began = time.perf_counter()
         self._thread: threading.Thread | None = None
 
     def progress(self, done: int, total: int) -> bool:
@@ -39,13 +46,20 @@ class Job:
     def fraction(self) -> float:
         return self.done / self.total if self.total > 0 else 0.0
 
+    def seconds_left(self) -> float | None:
+        """An estimate of the time the rest takes, from the pace so far (None before the first step)."""
+        if not 0 < self.done < self.total:
+            return None
+        elapsed = time.perf_counter() - self.began
+        return elapsed * (self.total - self.done) / self.done
+
     def run(self) -> None:
-        began = time.perf_counter()
+        self.began = time.perf_counter()
         try:
             self.result = self.work(lambda done, total: self.progress(done, total))
         except Exception as error:  # reported by the operator, never raised into Blender's UI
             self.error = error
-        self.seconds = time.perf_counter() - began
+        self.seconds = time.perf_counter() - self.began
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self.run, name=self.name, daemon=True)
@@ -58,6 +72,28 @@ class Job:
     @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
+
+
+def busy_poll(cls, context) -> bool:
+    """False (and why) while a job runs in the window: its result would be written over a changed take."""
+    if running.job() is not None:
+        cls.poll_message_set(f"{running.label()} is running: wait, or press Esc to stop it")
+        return False
+    return True
+
+
+MOUSE_EVENTS = {'MOUSEMOVE', 'INBETWEEN_MOUSEMOVE', 'LEFTMOUSE', 'WHEELUPMOUSE', 'WHEELDOWNMOUSE',
+                'TRACKPADPAN', 'TRACKPADZOOM'}
+
+
+def over_sidebar(context, event) -> bool:
+    """Whether ``event`` is a mouse event over a sidebar (the Mocap panels and their Cancel button)."""
+    if event.type not in MOUSE_EVENTS or context.window is None:
+        return False
+    x, y = event.mouse_x, event.mouse_y
+    return any(region.type == 'UI' and region.x <= x < region.x + region.width
+               and region.y <= y < region.y + region.height
+               for area in context.window.screen.areas for region in area.regions)
 
 
 class ConsoleProgress:
@@ -140,24 +176,33 @@ class LongJobMixin:
         if job is None:
             return {'CANCELLED'}
         self._job = job
+        self._shown = -1
         wm = context.window_manager
         wm.progress_begin(0, 100)
         self._timer = wm.event_timer_add(self.timer_interval, window=context.window)
         wm.modal_handler_add(self)
+        running.start(job, self.bl_label)
         job.start()
         context.workspace.status_text_set(self.job_status)
+        redraw.tag_sidebars()
         return {'RUNNING_MODAL'}
 
     @guarded
     def modal(self, context, event):
         job = self._job
         try:
-            if event.type == 'ESC' and not job.cancelled:
+            if event.type == 'ESC' and event.value == 'PRESS' and not job.cancelled:
                 job.cancelled = True  # the work stops at its next progress check
                 self.report({'INFO'}, f"stopping {self.bl_label}...")
+                redraw.tag_sidebars()
             if event.type != 'TIMER':
-                return {'RUNNING_MODAL'} if job.running else {'PASS_THROUGH'}
+                if not job.running or over_sidebar(context, event):
+                    return {'PASS_THROUGH'}
+                return {'RUNNING_MODAL'}
             context.window_manager.progress_update(int(100 * job.fraction))
+            if job.done != getattr(self, "_shown", -1):  # a progress step: the panels' bar and counts
+                self._shown = job.done
+                redraw.tag_sidebars()
             if job.running:
                 return {'RUNNING_MODAL'}
         except Exception:
@@ -180,8 +225,37 @@ class LongJobMixin:
         if timer is None:
             return
         self._timer = None
+        running.end()
         wm = context.window_manager
         wm.event_timer_remove(timer)
         wm.progress_end()
         if context.workspace is not None:
             context.workspace.status_text_set(None)
+        redraw.tag_sidebars()
+
+
+class MOCAP_GAPFILL_OT_cancel_job(bpy.types.Operator):
+    """Stop the running fill (or prior build); what is done so far is kept"""
+
+    bl_idname = "mocap_gapfill.cancel_job"
+    bl_label = "Cancel"
+    bl_options = {'INTERNAL'}
+
+    @classmethod
+    def poll(cls, context):
+        job = running.job()
+        if job is None or job.cancelled:
+            cls.poll_message_set("Nothing is running" if job is None else "Stopping...")
+            return False
+        return True
+
+    def execute(self, context):
+        job = running.job()
+        if job is not None:
+            job.cancelled = True  # the work stops at its next progress check
+            self.report({'INFO'}, f"stopping {running.label()}...")
+            redraw.tag_sidebars()
+        return {'FINISHED'}
+
+
+classes = (MOCAP_GAPFILL_OT_cancel_job,)

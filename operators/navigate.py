@@ -4,20 +4,19 @@
 (all markers when none is selected) and makes it the list's active row without changing the
 selection, so pressing the key again walks on through the same markers. ``fill_gap`` and
 ``remove_gap_fill`` act on one row: fill it with a chosen method (Rigid Body optionally from the
-selected markers as donors) or delete its fill.
+selected markers as donors), through the same path, reading and job as Fill Gaps, or delete its fill.
 """
 from __future__ import annotations
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty
 
-from ..core.errors import C3DError, MarkerSetError
-from ..core.fill import METHODS, fill as core_fill
 from ..core.gaps import find_gaps
 from ..scene import gap_list, options, take_data
-from . import fill as fill_ops, prior as prior_ops
+from . import fill as fill_ops
 from .gaps import GapRowMixin
-from .guard import guarded, no_take_poll, one_line
+from .guard import guarded, no_take_poll
+from .long_job import busy_poll
 
 
 def _list_poll(cls, context) -> bool:
@@ -79,17 +78,18 @@ class MOCAP_GAPFILL_OT_jump_to_gap(bpy.types.Operator):
             gap_list.refresh(context.scene, root)
         labels = _selected_labels(context, root)
         index = next_row(settings.gaps, context.scene.frame_current, self.direction, labels, self.unfilled_only)
-        if index is None:
+        if index is None:  # said, not silent: the key seems to do nothing otherwise
             which = "selected markers" if labels else "take"
-            self.report({'INFO'}, f"No {'unfilled ' if self.unfilled_only else ''}gap "
-                                  f"{'after' if self.direction == 'NEXT' else 'before'} this frame in the {which}")
-            return {'CANCELLED'}
+            self.report({'INFO'}, f"No further {'unfilled ' if self.unfilled_only else ''}gap "
+                                  f"{'after' if self.direction == 'NEXT' else 'before'} frame "
+                                  f"{context.scene.frame_current} in the {which}")
+            return {'FINISHED'}
         set_active_row(settings, index)
         context.scene.frame_set(settings.gaps[index].frame_start)
         return {'FINISHED'}
 
 
-class MOCAP_GAPFILL_OT_fill_gap(GapRowMixin, bpy.types.Operator):
+class MOCAP_GAPFILL_OT_fill_gap(GapRowMixin, fill_ops.FillJobMixin, bpy.types.Operator):
     """Fill this gap only, with the chosen method"""
 
     bl_idname = "mocap_gapfill.fill_gap"
@@ -101,60 +101,35 @@ class MOCAP_GAPFILL_OT_fill_gap(GapRowMixin, bpy.types.Operator):
         description="Rigid Body: use the selected markers (at least 3 besides this one) as the rigid "
                     "body instead of choosing donors automatically")
 
-    poll = classmethod(_list_poll)
+    @classmethod
+    def poll(cls, context):
+        return _list_poll(cls, context) and busy_poll(cls, context)
 
-    @guarded
-    def execute(self, context):
+    def fill_plan(self, context):
+        """Fill Gaps' plan for the samples of this row that have no observed key (the samples the
+        file marked as calculated are kept as data, as Fill Gaps keeps them)."""
         settings = context.scene.mocap_gapfill
         if not self.properties.is_property_set("method"):
             self.method = settings.method
         index = self.row_index(context)
         if index is None:
-            return {'CANCELLED'}
+            return None
         root = take_data.active_root(context)
         row = settings.gaps[index]
-        method = self.method.lower()
-        if method not in METHODS:
-            self.report({'ERROR'}, f"fill method {self.method!r} is not available")
-            return {'CANCELLED'}
-        try:
-            take, _ = take_data.read(root, include_generated=False)
-            gap = next((g for g in find_gaps(take.missing) if take.labels[g.marker] == row.marker
-                        and g.start == row.start and g.stop == row.stop), None)
-            if gap is None:
-                self.report({'ERROR'}, "this gap is no longer in the take (the list was out of date)")
-                gap_list.refresh(context.scene, root)
-                return {'CANCELLED'}
-            extra = self._donors(context, root, method, row.marker)
-            if isinstance(extra, str):
-                self.report({'ERROR'}, extra)
-                return {'CANCELLED'}
-            notes = []
-            prior = prior_ops.prior_for_fill(context, take, settings.prior_source, method, notes)
-            for note in notes:
-                self.report({'WARNING'}, note)
-            result = core_fill(take, [gap], method=method, prior=prior,
-                               settings=fill_ops.fill_settings(context, None, settings.min_confidence), **extra)
-        except take_data.SceneTakeError as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        except (C3DError, MarkerSetError, OSError, ValueError) as error:
-            self.report({'ERROR'}, one_line(error))
-            return {'CANCELLED'}
-        written = fill_ops.write_result(root, take, [gap], result)
-        gap_list.refresh(context.scene, root)
-        report = result.reports[0] if result.reports else None
-        if report is None or not report.filled:
-            self.report({'WARNING'}, f"{row.marker} not filled: {report.reason if report else 'nothing to fill'}")
-            return {'FINISHED'}
-        if report.low_confidence:
-            self.report({'WARNING'}, f"Filled {row.marker} frames {row.frame_start}-{row.frame_end} "
-                                     f"({written} samples) with {report.method}, low confidence "
-                                     f"{report.info.get('confidence_mean', 0.0):.2f}")
-            return {'FINISHED'}
-        self.report({'INFO'}, f"Filled {row.marker} frames {row.frame_start}-{row.frame_end} "
-                              f"({written} samples) with {report.method}")
-        return {'FINISHED'}
+        extra = self._donors(context, root, self.method.lower(), row.marker)
+        if isinstance(extra, str):
+            self.report({'ERROR'}, extra)
+            return None
+
+        def choose(take, generated):
+            inside = gap_list.row_gaps(find_gaps(take.missing), row)
+            if inside:
+                return inside
+            gap_list.refresh(context.scene, root)
+            return "this gap is no longer in the take (the list was out of date)"
+
+        return fill_ops.plan(context, root, choose, method=self.method, prior_source=settings.prior_source,
+                             min_confidence=settings.min_confidence, options=extra, report=self.report)
 
     def _donors(self, context, root, method: str, marker: str):
         """core.fill options for hand-picked rigid donors of ``marker``'s gap, or why they cannot be used."""
@@ -193,7 +168,7 @@ class MOCAP_GAPFILL_OT_remove_gap_fill(GapRowMixin, bpy.types.Operator):
             self.report({'INFO'}, "this gap has no fill")
             return {'CANCELLED'}
         set_active_row(settings, index)
-        return bpy.ops.mocap_gapfill.remove_fill(scope='SELECTED_GAP')
+        return fill_ops.remove(context, scope='SELECTED_GAP', report=self.report)
 
 
 classes = (MOCAP_GAPFILL_OT_jump_to_gap, MOCAP_GAPFILL_OT_fill_gap, MOCAP_GAPFILL_OT_remove_gap_fill)

@@ -14,7 +14,7 @@ import numpy as np
 from ..core.fill import LOW_CONFIDENCE
 from ..core.gaps import find_gaps
 from ..core.body_parts import named_part
-from . import take_data
+from . import redraw, take_data
 
 
 @dataclass(frozen=True)
@@ -31,18 +31,25 @@ def observed_gaps(root):
 
 
 def refresh(scene, root) -> Summary:
+    """Rebuild the list from ``root``'s keys and redraw what shows it. Another take than the list's
+    starts with the list's filter, sort and selection reset; every refresh ends a kept fill summary."""
     settings = scene.mocap_gapfill
     items = settings.gaps
     items.clear()
+    settings.list_generation += 1
+    redraw.tag_sidebars()
     if root is None:
         settings.missing_percent = 0.0
         settings.gap_index = -1
         return Summary(0, 0, 0.0)
+    if settings.take != root:
+        reset_view(settings)
     gaps, keyed, generated = observed_gaps(root)
     labels = take_data.labels(root)
     rate = float(root["mocap_rate"])
     start = take_data.frame_start(root)
     records = take_data.fill_records(root)
+    reasons = take_data.reasons(root)
     parts = take_data.body_parts(root)
     n_filled = 0
     settings.is_refreshing = True  # keep gap_index's update (select + jump) quiet while rebuilding
@@ -65,6 +72,7 @@ def refresh(scene, root) -> Summary:
             item.method = str(record.get("method", "?")) if span.any() else ""
             item.confidence = float(record.get("confidence", 0.0))
             item.missing = int(span.size - span.sum())
+            item.reason = row_reason(reasons, gap) if item.status != 'FILLED' else ""
             n_filled += bool(span.all())
         settings.missing_percent = 100.0 * float((~keyed).mean()) if keyed.size else 0.0
         settings.observed_missing_percent = 100.0 * float((~keyed | generated).mean()) if keyed.size else 0.0
@@ -74,6 +82,54 @@ def refresh(scene, root) -> Summary:
         settings.is_refreshing = False
     settings.take = root
     return Summary(len(gaps), n_filled, settings.missing_percent)
+
+
+def reset_view(settings) -> None:
+    """The list's filter, sort and selection as for a new take."""
+    settings.is_refreshing = True
+    try:
+        settings.gap_index = -1
+        settings.filter_name = ""
+        settings.filter_part = 'ALL'
+        settings.filter_status = 'ALL'
+        settings.sort_key = 'MARKER'
+        settings.sort_reverse = False
+    finally:
+        settings.is_refreshing = False
+
+
+def keep_summary(scene, root) -> None:
+    """Show ``root``'s last fill summary until the list changes again (a fill calls it after its refresh)."""
+    last = root.get(take_data.LAST_FILL)
+    if last is not None:
+        last["generation"] = scene.mocap_gapfill.list_generation
+
+
+def kept_summary(scene, root) -> dict | None:
+    """The last fill's summary while nothing has changed the list since, else None."""
+    last = root.get(take_data.LAST_FILL) if root is not None else None
+    if last is None or last.get("generation") != scene.mocap_gapfill.list_generation:
+        return None
+    return last.to_dict()
+
+
+def key_in(key: str, gap) -> bool:
+    """Whether the fill record / reason key ``key`` is of a gap lying within ``gap``."""
+    marker, start, stop = (int(part) for part in key.split("|"))
+    return marker == gap.marker and gap.start <= start and stop <= gap.stop
+
+
+def row_reason(reasons: dict, gap) -> str:
+    """Why the last fill left (part of) the observed gap ``gap`` unfilled or low confidence."""
+    found = [text for key, text in reasons.items() if key_in(key, gap)]
+    return "; ".join(dict.fromkeys(found))
+
+
+def row_gaps(gaps, item) -> list:
+    """The gaps of ``gaps`` within the list row ``item`` (its observed gap): the row itself, or the
+    runs of its samples that the file did not mark as calculated. By marker index: a
+    StringProperty stops at a NUL, a label need not."""
+    return [g for g in gaps if g.marker == item.marker_index and item.start <= g.start and g.stop <= item.stop]
 
 
 def row_status(span: np.ndarray, record: dict) -> str:
@@ -119,9 +175,7 @@ def scope_gaps(context, root, gaps, scope: str, labels: list[str]):
         settings = context.scene.mocap_gapfill
         if not 0 <= settings.gap_index < len(settings.gaps):
             return "no gap selected in the gap list"
-        item = settings.gaps[settings.gap_index]
-        # By index: a StringProperty stops at a NUL, a label need not.
-        chosen = [g for g in gaps if (g.marker, g.start, g.stop) == (item.marker_index, item.start, item.stop)]
+        chosen = row_gaps(gaps, settings.gaps[settings.gap_index])
         return chosen or "the selected gap is no longer in the take (refresh the gap list)"
     selected = {obj.get(take_data.LABEL) for obj in context.selected_objects if take_data.root_of(obj) == root}
     selected.discard(None)

@@ -8,7 +8,6 @@ the gap list shows them as filled with their method and confidence.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -17,8 +16,6 @@ from ..core.gaps import find_gaps
 from ..core.take import Take
 from . import key_cache, keys, take_data
 from .anim_compat import FILL_KEY, find_fcurve
-
-SUPPORTED = any(f.name == "filled" for f in dataclasses.fields(Take))  # core writes / reads the marking
 
 
 def filled_ranges(root, take: Take, generated: np.ndarray) -> tuple:

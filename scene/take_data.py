@@ -22,6 +22,8 @@ from .anim_compat import CONSTANT, FILL_KEY, fcurves, find_fcurve, new_fcurve
 ROOT_FLAG = "mocap_gapfill_take"
 LABEL = "mocap_label"
 FILLS = "mocap_fills"  # root property: per filled gap "marker index|start|stop" -> {method, confidence}
+REASONS = "mocap_reasons"  # root property: per gap key, why the last fill left it (partly) unfilled or low
+LAST_FILL = "mocap_last_fill"  # root property: the counts of the last fill (its summary)
 MM = 0.001  # metres per millimetre
 # The smallest display size Blender allows (0.1 mm): a missing marker shrinks to an invisible point.
 HIDDEN_SIZE = bpy.types.Object.bl_rna.properties["empty_display_size"].hard_min
@@ -365,6 +367,12 @@ def gap_key(marker: int, start: int, stop: int) -> str:
 def fill_records(root) -> dict:
     records = root.get(FILLS)
     return records.to_dict() if records is not None and hasattr(records, "to_dict") else {}
+
+
+def reasons(root) -> dict:
+    """Gap key -> why the last fill of that gap left it (or part of it) unfilled, or low confidence."""
+    found = root.get(REASONS)
+    return found.to_dict() if found is not None and hasattr(found, "to_dict") else {}
 
 
 def has_fills(root) -> bool:

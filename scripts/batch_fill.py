@@ -1,4 +1,5 @@
-"""Fill every C3D file of a folder into an output folder, through the add-on's operators.
+"""Fill every C3D file of a folder into an output folder, with the add-on's import, fill and export
+functions (what its operators call).
 
 In Blender (the extension installed and enabled):
     blender -b --python scripts/batch_fill.py -- IN_DIR OUT_DIR [--method auto] [--max-gap 2]
@@ -62,21 +63,47 @@ def remove_take(root) -> None:
 COUNTS = ("gaps", "filled", "samples", "low_confidence", "not_filled")  # per file, from the fill's summary
 
 
+def addon():
+    """The add-on package (installed, or this checkout registered by ``ensure_addon``)."""
+    return sys.modules[bpy.types.MOCAP_GAPFILL_OT_fill_gaps.__module__.rsplit(".operators.", 1)[0]]
+
+
+class Reports:
+    """The ``report`` of the add-on's functions: errors are kept (the first is the file's error line)."""
+
+    def __init__(self):
+        self.errors: list[str] = []
+
+    def __call__(self, kind: set, message: str) -> None:
+        if 'ERROR' in kind:
+            self.errors.append(message)
+
+    def check(self, result: set) -> None:
+        if result != {'FINISHED'}:
+            raise RuntimeError(self.errors[0] if self.errors else "cancelled")
+
+
 def fill_file(source: Path, target: Path, method: str, max_gap: float, prior: str, min_confidence: float) -> dict:
     """Import, fill, export one file; returns the fill's counts. Raises RuntimeError with the report."""
-    bpy.ops.mocap_gapfill.import_c3d(filepath=str(source), set_scene=True)
-    root = bpy.context.scene.mocap_gapfill.take
+    package, context, reports = addon(), bpy.context, Reports()
+    reports.check(package.operators.import_c3d.load(context, [str(source)], report=reports, set_scene=True))
+    root = context.scene.mocap_gapfill.take
     try:
-        n_gaps = len(bpy.context.scene.mocap_gapfill.gaps)
+        n_gaps = len(context.scene.mocap_gapfill.gaps)
         counts = dict.fromkeys(COUNTS, 0) | {"gaps": n_gaps}
         if n_gaps:
-            bpy.ops.mocap_gapfill.fill_gaps(method=method.upper(), scope='ALL', max_gap=max_gap, prior_source=prior,
-                                            min_confidence=min_confidence)
-            last = root.get("mocap_last_fill")
-            if last is not None:
+            progress = package.operators.long_job.ConsoleProgress(lambda done, total: True, "Fill Gaps",
+                                                                  "gap events", 2.0)
+            result = package.operators.fill.fill(context, method=method.upper(), scope='ALL', max_gap=max_gap,
+                                                 prior_source=prior, min_confidence=min_confidence,
+                                                 report=reports, progress=progress)
+            if result == {'FINISHED'}:
+                last = root[package.scene.take_data.LAST_FILL]
                 counts.update({k: int(last.get(k, 0)) for k in COUNTS if k != "gaps"})
+            elif reports.errors:
+                reports.check(result)
         target.parent.mkdir(parents=True, exist_ok=True)
-        bpy.ops.mocap_gapfill.export_c3d(filepath=str(target))
+        reports.check(package.operators.export_c3d.save(context, str(target), report=reports))
         return counts
     finally:
         remove_take(root)

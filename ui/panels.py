@@ -1,37 +1,38 @@
-"""The "Mocap" tab of the 3D Viewport sidebar, the gap list, and the File > Import / Export entries."""
+"""The "Mocap" tab of the 3D Viewport sidebar, the gap list, and the File > Import / Export entries.
+
+Everything is drawn to read at Blender's default sidebar width and UI scale: the gap list's columns
+are as wide as the longest marker name and frame range they hold (measured with the UI font), long
+lines are wrapped, and the filter and sort of the list are drawn in the panel, not behind the list's
+hidden options. The Fill panel shows a running fill's progress with a Cancel button, and the last
+fill's summary until the take changes again.
+"""
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 
+import blf
 import bpy
-from bpy.props import EnumProperty
 
-from ..scene import library, take_data
-
-PARTS = (
-    ('ALL', "All Body Parts", ""),
-    ('head', "Head", ""), ('torso', "Torso", ""), ('pelvis', "Pelvis", ""),
-    ('left_arm', "Left Arm", ""), ('right_arm', "Right Arm", ""),
-    ('left_leg', "Left Leg", ""), ('right_leg', "Right Leg", ""), ('other', "Other", ""),
-)
-
+from ..scene import gap_list, library, running, take_data
 
 STATUS_ICONS = {'UNFILLED': 'CANCEL', 'PARTIAL': 'ERROR', 'LOW_CONFIDENCE': 'ERROR', 'FILLED': 'CHECKMARK'}
 STATUS_ORDER = ('UNFILLED', 'PARTIAL', 'LOW_CONFIDENCE', 'FILLED')  # sort by status: most to do first
-STATUS_FILTERS = (
-    ('ALL', "All Statuses", "Gaps of any status"),
-    ('TODO', "Needs Work", "Unfilled, partly filled and low-confidence gaps"),
-    ('UNFILLED', "Unfilled", "No sample of the gap has a key"),
-    ('PARTIAL', "Partly Filled", "Some samples of the gap are still missing"),
-    ('LOW_CONFIDENCE', "Low Confidence", "Filled, but the fill's mean confidence is low"),
-    ('FILLED', "Filled", "Filled with a confident fill (or by the file)"),
-)
-# Widths in pixels at UI scale 1 (Blender's default UI font: about 7 px per digit or capital).
-CHAR_PX = 7
 ICON_PX = 22
+PAD_PX = 10  # a label's padding inside its column
 LIST_MARGIN_PX = 56  # sidebar tab strip, panel padding and the list's own border and scroll bar
 WIDE_LIST_PX = 1000.0
+FONT_POINTS = 11.0  # Blender's default widget font size
+
+
+def text_px(text: str, context=None) -> float:
+    """Width of ``text`` in the UI font at UI scale 1, in pixels."""
+    prefs = getattr(context or bpy.context, "preferences", None)
+    styles = getattr(prefs, "ui_styles", None)
+    points = styles[0].widget.points if styles else FONT_POINTS
+    blf.size(0, points)
+    return blf.dimensions(0, text)[0]
 
 
 @dataclass(frozen=True)
@@ -46,12 +47,13 @@ class RowPlan:
     buttons: bool
 
 
-def row_plan(width: float, digits: int) -> RowPlan:
-    """What fits in a row ``width`` pixels wide (UI scale 1) whose frame numbers have up to
-    ``digits`` digits: the marker and the whole frame range always, then the row's buttons, the
-    length and the status text as room allows (a narrow sidebar shows them below the list)."""
-    marker, frames = 5 * CHAR_PX + 6, (2 * digits + 1) * CHAR_PX + 6
-    seconds, status, buttons = 6 * CHAR_PX + 6, 14 * CHAR_PX, 2 * ICON_PX
+def row_plan(width: float, marker_px: float, frames_px: float) -> RowPlan:
+    """What fits in a row ``width`` pixels wide (UI scale 1) whose longest marker name and frame
+    range are ``marker_px`` and ``frames_px`` wide: the marker and the whole frame range always,
+    then the row's buttons, the length and the status text as room allows (a narrow sidebar shows
+    them below the list)."""
+    marker, frames = marker_px + PAD_PX, frames_px + PAD_PX
+    seconds, status, buttons = 48.0, 100.0, 2 * ICON_PX
     width = max(float(width), 1.0)
     used = marker + frames + ICON_PX
     show_buttons = used + buttons <= width
@@ -60,9 +62,54 @@ def row_plan(width: float, digits: int) -> RowPlan:
     used += seconds * show_seconds
     show_status = used + status <= width
     shares = (marker / width, frames / width) + ((seconds / width,) if show_seconds else ())
-    if sum(shares) >= 0.95:  # narrower than the columns: keep their proportions
-        shares = tuple(share / sum(shares) * 0.8 for share in shares)
+    if sum(shares) >= 0.92:  # narrower than the columns: keep their proportions, the icon its room
+        shares = tuple(share / sum(shares) * 0.9 for share in shares)
     return RowPlan(shares, show_seconds, show_status, show_buttons)
+
+
+def frames_text(item) -> str:
+    return f"{item.frame_start}\u2013{item.frame_end}"
+
+
+_column_px: dict = {}  # (list generation, UI font size) -> (marker px, frames px): one owner, this module
+
+
+def column_px(context, settings) -> tuple[float, float]:
+    """The widths of the longest marker name and frame range of the list (measured once per rebuild)."""
+    prefs = getattr(context, "preferences", None)
+    key = (settings.list_generation, len(settings.gaps),
+           prefs.ui_styles[0].widget.points if prefs is not None else FONT_POINTS)
+    if key not in _column_px:
+        names = {g.marker for g in settings.gaps}
+        ranges = {frames_text(g) for g in settings.gaps}
+        _column_px.clear()
+        _column_px[key] = (max((text_px(n, context) for n in names), default=0.0),
+                           max((text_px(r, context) for r in ranges), default=0.0))
+    return _column_px[key]
+
+
+def wrap(text: str, width: float, context=None) -> list[str]:
+    """``text`` broken at spaces into lines at most ``width`` pixels wide (UI scale 1)."""
+    lines, line = [], ""
+    for word in text.split():
+        candidate = f"{line} {word}" if line else word
+        if line and text_px(candidate, context) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = candidate
+    return lines + ([line] if line else [])
+
+
+def wrapped_labels(layout, text: str, width: float, context=None, icon='NONE') -> None:
+    col = layout.column(align=True)
+    for k, line in enumerate(wrap(text, width - (ICON_PX if icon != 'NONE' else 0), context)):
+        col.label(text=line, icon=icon if k == 0 else 'BLANK1' if icon != 'NONE' else 'NONE')
+
+
+def percent_text(value: float) -> str:
+    """A percentage with one decimal; a small non-zero share is never shown as 0.0."""
+    return "< 0.1" if 0.0 < value < 0.05 else f"{value:.1f}"
 
 
 def list_width(context) -> float:
@@ -107,41 +154,23 @@ def row_columns(layout, shares):
     yield layout.row(align=True)
 
 
-_part_items: list = []  # Blender needs the dynamic enum's items kept alive
-
-
-def part_items(self, context):
-    """PARTS plus the learned segments (``segment_<k>``) the current gap list holds."""
-    settings = getattr(context.scene, "mocap_gapfill", None) if context is not None else None
-    learned = sorted({g.body_part for g in settings.gaps if g.body_part.startswith("segment_")}
-                     if settings is not None else (), key=lambda p: int(p.rpartition("_")[2] or 0))
-    _part_items[:] = [*PARTS, *((p, p.replace("_", " ").capitalize(), "A rigid segment learned from the take")
-                                for p in learned)]
-    return _part_items
-
-
 class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
-    """Gaps: marker, frames, seconds, status; filter by marker name and body part, sort by column."""
-
-    filter_part: EnumProperty(name="Body Part", items=part_items)
-    filter_status: EnumProperty(name="Status", items=STATUS_FILTERS, default='ALL')
-    sort_key: EnumProperty(name="Sort By", default='MARKER', items=(
-        ('MARKER', "Marker", "Marker name, then start frame"),
-        ('START', "Start", "Start frame"),
-        ('LENGTH', "Length", "Gap length"),
-        ('STATUS', "Status", "Unfilled, partly filled, low confidence, filled"),
-    ))
+    """Gaps: marker, frames, then seconds and status as room allows; the filter and sort are the
+    scene settings' (drawn in the Gaps panel)."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        plan = row_plan(list_width(context), len(str(max(context.scene.frame_end, item.frame_end))))
+        settings = context.scene.mocap_gapfill
+        plan = row_plan(list_width(context), *column_px(context, settings))
         columns = row_columns(layout, plan.shares)
         next(columns).label(text=item.marker)
-        next(columns).label(text=f"{item.frame_start}\u2013{item.frame_end}")
+        next(columns).label(text=frames_text(item))
         if plan.seconds:
             next(columns).label(text=f"{item.seconds:.2f} s")
         row = next(columns)
         row.alert = item.status == 'LOW_CONFIDENCE'
-        row.label(text=short_status(item) if plan.status_text else "", icon=STATUS_ICONS[item.status])
+        # The status icon is a button so that hovering it shows the row's status and reason.
+        row.operator("mocap_gapfill.select_gap", text=short_status(item) if plan.status_text else "",
+                     icon=STATUS_ICONS[item.status], emboss=False).index = index
         if not plan.buttons:
             return
         row.operator("mocap_gapfill.fill_gap", text="", icon='MOD_SMOOTH', emboss=False).index = index
@@ -149,36 +178,45 @@ class MOCAP_GAPFILL_UL_gaps(bpy.types.UIList):
             row.operator("mocap_gapfill.remove_gap_fill", text="", icon='X', emboss=False).index = index
 
     def draw_filter(self, context, layout):
-        row = layout.row(align=True)
-        row.prop(self, "filter_name", text="")
-        row.prop(self, "use_filter_invert", text="", icon='ARROW_LEFTRIGHT')
-        row = layout.row(align=True)
-        row.prop(self, "filter_part", text="")
-        row.prop(self, "filter_status", text="")
-        row.prop(self, "sort_key", text="")
-        row.prop(self, "use_filter_sort_reverse", text="", icon='SORT_DESC')
+        draw_list_filter(layout, context.scene.mocap_gapfill)
 
     def filter_items(self, context, data, propname):
-        items = getattr(data, propname)
-        helper = bpy.types.UI_UL_list
-        flags = helper.filter_items_by_name(self.filter_name, self.bitflag_filter_item, items, "marker") \
-            if self.filter_name else [self.bitflag_filter_item] * len(items)
-        if self.filter_part != 'ALL':
-            flags = [f if item.body_part == self.filter_part else 0 for f, item in zip(flags, items)]
-        if self.filter_status != 'ALL':
-            wanted = set(STATUS_ORDER[:3]) if self.filter_status == 'TODO' else {self.filter_status}
-            flags = [f if item.status in wanted else 0 for f, item in zip(flags, items)]
-        keys = {
-            'MARKER': lambda i: (items[i].marker, items[i].start),
-            'START': lambda i: (items[i].start, items[i].marker),
-            'LENGTH': lambda i: (-(items[i].stop - items[i].start), items[i].start),
-            'STATUS': lambda i: (STATUS_ORDER.index(items[i].status), items[i].start),
-        }
-        order = sorted(range(len(items)), key=keys[self.sort_key])
-        new_order = [0] * len(items)
-        for position, index in enumerate(order):
-            new_order[index] = position
-        return flags, new_order
+        return filter_and_sort(getattr(data, propname), data, self.bitflag_filter_item)
+
+
+def filter_and_sort(items, settings, flag: int) -> tuple[list[int], list[int]]:
+    """The list's (flags, new order) for the filter and sort of ``settings``."""
+    helper = bpy.types.UI_UL_list
+    flags = helper.filter_items_by_name(settings.filter_name, flag, items, "marker") \
+        if settings.filter_name else [flag] * len(items)
+    if settings.filter_part != 'ALL':
+        flags = [f if item.body_part == settings.filter_part else 0 for f, item in zip(flags, items)]
+    if settings.filter_status != 'ALL':
+        wanted = set(STATUS_ORDER[:3]) if settings.filter_status == 'TODO' else {settings.filter_status}
+        flags = [f if item.status in wanted else 0 for f, item in zip(flags, items)]
+    keys = {
+        'MARKER': lambda i: (items[i].marker, items[i].start),
+        'START': lambda i: (items[i].start, items[i].marker),
+        'LENGTH': lambda i: (-(items[i].stop - items[i].start), items[i].start),
+        'STATUS': lambda i: (STATUS_ORDER.index(items[i].status), items[i].start),
+    }
+    order = sorted(range(len(items)), key=keys[settings.sort_key], reverse=settings.sort_reverse)
+    new_order = [0] * len(items)
+    for position, index in enumerate(order):
+        new_order[index] = position
+    return flags, new_order
+
+
+def draw_list_filter(layout, settings) -> None:
+    """The list's name filter, body part and status filters and sort, each where its text fits."""
+    col = layout.column(align=True)
+    col.prop(settings, "filter_name", text="", icon='VIEWZOOM')
+    row = col.row(align=True)
+    row.prop(settings, "filter_part", text="")
+    row.prop(settings, "filter_status", text="")
+    row = col.row(align=True)
+    row.prop(settings, "sort_key", text="Sort")
+    row.prop(settings, "sort_reverse", text="", icon='SORT_DESC' if settings.sort_reverse else 'SORT_ASC')
 
 
 class MocapPanel:
@@ -195,6 +233,14 @@ class TakePanel(MocapPanel):
         return take_data.active_root(context) is not None
 
 
+def gap_counts(settings) -> tuple[int, int, int]:
+    """(gaps, unfilled or partly filled, low confidence) of the list: the one count of gaps the
+    Take panel, the Gaps panel and the import report give."""
+    gaps = settings.gaps
+    unfilled = sum(1 for g in gaps if g.status in ('UNFILLED', 'PARTIAL'))
+    return len(gaps), unfilled, sum(1 for g in gaps if g.status == 'LOW_CONFIDENCE')
+
+
 class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
     bl_label = "Take"
 
@@ -207,14 +253,17 @@ class MOCAP_GAPFILL_PT_take(MocapPanel, bpy.types.Panel):
             return
         settings = context.scene.mocap_gapfill
         source = str(root.get("mocap_source", ""))
+        first, n = take_data.frame_start(root), take_data.n_frames(root)
         col = layout.column(align=True)
         col.label(text=os.path.basename(source) or root.name, icon='FILE')
         col.label(text=f"Markers: {len(take_data.labels(root))}")
-        col.label(text=f"Frames: {take_data.n_frames(root)} "
-                       f"({take_data.frame_start(root)}-{take_data.frame_start(root) + take_data.n_frames(root) - 1})")
+        col.label(text=f"Frames: {n} ({first}-{first + n - 1})")
         col.label(text=f"Rate: {float(root['mocap_rate']):g} Hz")
-        col.label(text=f"Missing: {settings.observed_missing_percent:.1f} % in the file, "
-                       f"{settings.missing_percent:.1f} % now")
+        if settings.take == root:
+            n_gaps, unfilled, _ = gap_counts(settings)
+            col.label(text=f"Gaps: {n_gaps}, {unfilled} unfilled")
+            col.label(text=f"Missing: {percent_text(settings.observed_missing_percent)} % in the file, "
+                           f"{percent_text(settings.missing_percent)} % now")
         if root.get("mocap_up_axis"):
             col.label(text=f"Up axis: file {root['mocap_up_axis']} ({root.get('mocap_up_cue', '')})")
         row = layout.row(align=True)
@@ -241,30 +290,36 @@ class GapsPanel(TakePanel):
             layout.label(text="The list shows another take: refresh it", icon='ERROR')
             layout.operator("mocap_gapfill.refresh_gaps", icon='FILE_REFRESH')
             return
-        gaps = settings.gaps
-        unfilled = sum(1 for g in gaps if g.status in ('UNFILLED', 'PARTIAL'))
-        low = sum(1 for g in gaps if g.status == 'LOW_CONFIDENCE')
+        n_gaps, unfilled, low = gap_counts(settings)
         row = layout.row()
-        row.label(text=f"{len(gaps)} gaps, {unfilled} unfilled" + (f", {low} low confidence" if low else ""),
+        row.label(text=f"{n_gaps} gaps, {unfilled} unfilled" + (f", {low} low confidence" if low else ""),
                   icon='ERROR' if low else 'NONE')
         row.operator("mocap_gapfill.refresh_gaps", text="", icon='FILE_REFRESH')
-        if not gaps:
+        if not n_gaps:
             layout.label(text="No gaps: every sample has a key", icon='CHECKMARK')
             return
-        layout.template_list("MOCAP_GAPFILL_UL_gaps", "", settings, "gaps", settings, "gap_index", rows=6)
-        if 0 <= settings.gap_index < len(gaps):
-            item = gaps[settings.gap_index]
-            col = layout.column(align=True)
-            col.label(text=f"{item.marker} ({item.body_part}): frames {item.frame_start}-{item.frame_end}, "
-                           f"{item.seconds:.2f} s{', edge gap' if item.edge else ''}")
-            col.label(text=f"Status: {status_text(item)}")
-            row = layout.row(align=True)
-            row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_LEFT').direction = 'PREVIOUS'
-            row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_RIGHT').direction = 'NEXT'
-            row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap With", icon='MOD_SMOOTH')
-            op = layout.operator("mocap_gapfill.fill_gap", text="Rigid Body from Selected Markers", icon='CON_CHILDOF')
-            op.method = 'RIGID'
-            op.selected_donors = True
+        draw_list_filter(layout, settings)
+        layout.template_list("MOCAP_GAPFILL_UL_gaps", "", settings, "gaps", settings, "gap_index", rows=8)
+        if 0 <= settings.gap_index < n_gaps:
+            draw_selected(context, layout, settings.gaps[settings.gap_index])
+
+
+def draw_selected(context, layout, item) -> None:
+    """The selected row in full, wrapped: marker, frames, status and why it is not (well) filled."""
+    width = list_width(context)
+    col = layout.column(align=True)
+    col.label(text=f"{item.marker} ({item.body_part.replace('_', ' ')})")
+    col.label(text=f"Frames {frames_text(item)}, {item.seconds:.2f} s{', edge gap' if item.edge else ''}")
+    wrapped_labels(col, f"Status: {status_text(item)}", width, context)
+    if item.reason:
+        wrapped_labels(col, f"Why: {item.reason}", width, context)
+    row = layout.row(align=True)
+    row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_LEFT').direction = 'PREVIOUS'
+    row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_RIGHT').direction = 'NEXT'
+    row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap", icon='MOD_SMOOTH')
+    op = layout.operator("mocap_gapfill.fill_gap", text="Rigid from Selected", icon='CON_CHILDOF')
+    op.method = 'RIGID'
+    op.selected_donors = True
 
 
 class MOCAP_GAPFILL_PT_gaps(GapsPanel, bpy.types.Panel):
@@ -275,6 +330,51 @@ class MOCAP_GAPFILL_PT_gaps_graph(GapsPanel, bpy.types.Panel):
     """The Gaps panel in the Graph Editor's sidebar (Mocap tab): the list beside the curves."""
 
     bl_space_type = 'GRAPH_EDITOR'
+
+
+HAS_PROGRESS_BAR = "progress" in bpy.types.UILayout.bl_rna.functions
+
+
+def progress_text(job) -> str:
+    if job.total <= 0:
+        return "Starting..."
+    text = f"{job.done} of {job.total} gap events"
+    left = job.seconds_left()
+    return text + (f", about {left:.0f} s left" if left is not None else "")
+
+
+def draw_progress(layout, job) -> None:
+    """A running fill: a bar (a text line where Blender has no bar) and the Cancel button."""
+    col = layout.column(align=True)
+    if job.cancelled:
+        col.label(text="Stopping... (the gaps done are kept)", icon='CANCEL')
+        return
+    text = progress_text(job)
+    if HAS_PROGRESS_BAR:
+        col.progress(factor=job.fraction, type='BAR', text=text)
+    else:
+        col.label(text=f"{100 * job.fraction:.0f} %: {text}", icon='SORTTIME')
+    row = col.row(align=True)
+    row.scale_y = 1.4
+    row.operator("mocap_gapfill.cancel_job", text="Cancel (Esc)", icon='CANCEL')
+
+
+def summary_lines(summary: dict) -> list[tuple[str, str]]:
+    """(text, icon) lines of a fill's summary box."""
+    lines = [(f"Filled {summary['filled']} of {summary['gaps']} gaps in {summary['seconds']:.1f} s",
+              'CHECKMARK' if summary['filled'] == summary['gaps'] else 'INFO')]
+    if summary.get("cancelled"):
+        lines.append(("Stopped: the gaps done are kept", 'CANCEL'))
+    if summary.get("low_confidence"):
+        lines.append((f"{summary['low_confidence']} low confidence: check them", 'ERROR'))
+    if summary.get("not_filled"):
+        partly = f" ({summary['partly']} partly)" if summary.get("partly") else ""
+        lines.append((f"{summary['not_filled']} not filled{partly}:", 'CANCEL'))
+        lines += [(f"{count} {reason}", 'BLANK1') for reason, count in json.loads(summary.get("reasons", "[]"))]
+    methods = summary.get("methods", {})
+    if methods:
+        lines.append(("Methods: " + ", ".join(f"{name} {count}" for name, count in methods.items()), 'NONE'))
+    return lines
 
 
 class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
@@ -292,10 +392,20 @@ class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
         col.prop(settings, "prior_source", expand=True)
         if settings.prior_source == 'LIBRARY':
             layout.label(text=library.summary(), icon='ASSET_MANAGER')
-        row = layout.row(align=True)
-        row.scale_y = 1.4
-        row.operator("mocap_gapfill.fill_gaps", icon='MOD_SMOOTH')  # it reads the settings above
+        job = running.job()
+        if job is not None:
+            draw_progress(layout, job)
+        else:
+            row = layout.row(align=True)
+            row.scale_y = 1.4
+            row.operator("mocap_gapfill.fill_gaps", icon='MOD_SMOOTH')  # it reads the settings above
         layout.row(align=True).operator("mocap_gapfill.remove_fill", icon='TRASH')
+        summary = gap_list.kept_summary(context.scene, take_data.active_root(context))
+        if summary is not None and job is None:
+            box = layout.box()
+            width = list_width(context) - 12
+            for text, icon in summary_lines(summary):
+                wrapped_labels(box, text, width, context, icon=icon)
 
 
 def menu_import(self, context):
@@ -306,8 +416,26 @@ def menu_export(self, context):
     self.layout.operator("mocap_gapfill.export_c3d", text="C3D Markers (.c3d)")
 
 
+class MOCAP_GAPFILL_FH_c3d(bpy.types.FileHandler):
+    """A .c3d file dropped onto the 3D Viewport or the Outliner opens Import C3D with its options."""
+
+    bl_idname = "MOCAP_GAPFILL_FH_c3d"
+    bl_label = "C3D Markers"
+    bl_import_operator = "mocap_gapfill.import_c3d"
+    bl_export_operator = "mocap_gapfill.export_c3d"
+    bl_file_extensions = ".c3d"
+
+    @classmethod
+    def poll_drop(cls, context):
+        area = context.area
+        if area is None:
+            return False
+        return area.type == 'VIEW_3D' or (area.type == 'OUTLINER'
+                                          and area.spaces.active.display_mode == 'VIEW_LAYER')
+
+
 classes = (MOCAP_GAPFILL_UL_gaps, MOCAP_GAPFILL_PT_take, MOCAP_GAPFILL_PT_gaps, MOCAP_GAPFILL_PT_gaps_graph,
-           MOCAP_GAPFILL_PT_fill)
+           MOCAP_GAPFILL_PT_fill, MOCAP_GAPFILL_FH_c3d)
 
 _register, _unregister = bpy.utils.register_classes_factory(classes)
 

@@ -15,6 +15,41 @@ STATUS = (
     ('FILLED', "Filled", "Every sample carries a GENERATED key"),
 )
 
+PARTS = (
+    ('ALL', "All Parts", "Gaps of every body part"),
+    ('head', "Head", ""), ('torso', "Torso", ""), ('pelvis', "Pelvis", ""),
+    ('left_arm', "Left Arm", ""), ('right_arm', "Right Arm", ""),
+    ('left_leg', "Left Leg", ""), ('right_leg', "Right Leg", ""), ('other', "Other", ""),
+)
+
+
+STATUS_FILTERS = (
+    ('ALL', "Any Status", "Gaps of any status"),
+    ('TODO', "Needs Work", "Unfilled, partly filled and low-confidence gaps"),
+    ('UNFILLED', "Unfilled", "No sample of the gap has a key"),
+    ('PARTIAL', "Partly Filled", "Some samples of the gap are still missing"),
+    ('LOW_CONFIDENCE', "Low Confidence", "Filled, but the fill's mean confidence is low"),
+    ('FILLED', "Filled", "Filled with a confident fill (or by the file)"),
+)
+SORT_KEYS = (
+    ('MARKER', "Marker", "Marker name, then start frame"),
+    ('START', "Start", "Start frame"),
+    ('LENGTH', "Length", "Gap length"),
+    ('STATUS', "Status", "Unfilled, partly filled, low confidence, filled"),
+)
+
+_part_items: list = []  # Blender needs the dynamic enum's items kept alive
+
+
+def _part_items_of(self, context):
+    """PARTS plus the learned segments (``segment_<k>``) the current gap list holds."""
+    settings = getattr(context.scene, "mocap_gapfill", None) if context is not None else None
+    learned = sorted({g.body_part for g in settings.gaps if g.body_part.startswith("segment_")}
+                     if settings is not None else (), key=lambda p: int(p.rpartition("_")[2] or 0))
+    _part_items[:] = [*PARTS, *((p, p.replace("_", " ").capitalize(), "A rigid segment learned from the take")
+                                for p in learned)]
+    return _part_items
+
 
 class MOCAP_GAPFILL_PG_gap(bpy.types.PropertyGroup):
     """One row of the gap list (derived from the keys; rebuilt by Refresh)."""
@@ -32,6 +67,8 @@ class MOCAP_GAPFILL_PG_gap(bpy.types.PropertyGroup):
     method: StringProperty(name="Method")
     confidence: FloatProperty(name="Confidence", min=0.0, max=1.0, precision=2)
     missing: IntProperty(name="Missing", description="Samples of the gap that still have no key")
+    reason: StringProperty(name="Reason", description="Why the last fill left the gap (partly) unfilled, "
+                                                      "or why its fill has a low confidence")
 
 
 def _take_poll(self, obj):
@@ -56,6 +93,16 @@ class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     gap_index: IntProperty(name="Gap", default=-1, update=_gap_index_update,
                            description="Selecting a gap selects its marker and moves the playhead to it")
     is_refreshing: BoolProperty(default=False, options={'HIDDEN', 'SKIP_SAVE'})
+    list_generation: IntProperty(default=0, options={'HIDDEN'},
+                                 description="Counts the list's rebuilds: a fill summary is shown until the next")
+    # The gap list's filter and sort: kept with the list (not in the list widget), so a new take
+    # starts from the whole list and the panel can show them without the widget's hidden options.
+    filter_name: StringProperty(name="Filter", options={'TEXTEDIT_UPDATE'},
+                                description="Show only the gaps of markers whose name contains this")
+    filter_part: EnumProperty(name="Body Part", items=_part_items_of)
+    filter_status: EnumProperty(name="Status", items=STATUS_FILTERS, default='ALL')
+    sort_key: EnumProperty(name="Sort By", default='MARKER', items=SORT_KEYS)
+    sort_reverse: BoolProperty(name="Reverse", default=False, description="Reverse the sort order")
     missing_percent: FloatProperty(name="Missing", subtype='PERCENTAGE', precision=1,
                                    description="Samples without a key (filled samples count as present)")
     observed_missing_percent: FloatProperty(name="Missing in the File", subtype='PERCENTAGE', precision=1,

@@ -73,9 +73,13 @@ class Layout:
 
     def operator(self, idname, text=None, icon='NONE', **_):
         props = OperatorProps()
-        self._item_share()
-        self.records.append(("operator", idname, text, props))
+        share = self._item_share()
+        self.records.append(("operator", idname, text, props, icon, share, self.alert))
         return props
+
+    def progress(self, text="", factor=0.0, type='BAR', **_):
+        self._item_share()
+        self.records.append(("progress", text, factor, type))
 
     def operator_menu_enum(self, idname, property, text=None, icon='NONE', **_):
         props = OperatorProps()
@@ -100,6 +104,11 @@ class Layout:
     def label_records(self) -> list[tuple]:
         """(text, icon, share of the root's width, alert) of every label."""
         return [r[1:] for r in self.records if r[0] == "label"]
+
+    def item_records(self) -> list[tuple]:
+        """(text, icon, share, alert) of every label and operator button, in order."""
+        return [r[1:] if r[0] == "label" else (r[2] or "", *r[4:]) for r in self.records
+                if r[0] in ("label", "operator")]
 
     def text(self) -> str:
         return "\n".join(self.labels())

@@ -185,9 +185,10 @@ def test_export_never_replaces_the_source_by_default(squat, addon, tmp_path):
 def test_fill_runs_in_a_job_that_can_be_cancelled(squat, addon):
     """The interactive fill's worker: Esc sets ``cancelled``; core stops before the next gap event."""
     _, root = squat
-    take, _ = addon.scene.take_data.read(root, include_generated=False)
+    take, _ = addon.scene.take_data.read_for_fill(root)
     gaps = addon.core.find_gaps(take.missing)
-    job = addon.operators.fill.fill_job(take, gaps, "linear", None, None)
+    fill_ops = addon.operators.fill
+    job = fill_ops.FillPlan(root, take, gaps, "linear", None, fill_ops.FillSettings()).job()
     calls = []
 
     def progress(done, total):
@@ -349,7 +350,7 @@ def test_min_confidence_and_workers_reach_core(squat, addon, monkeypatch):
     rows = {(g.marker, g.start, g.stop): g for g in settings.gaps}
     assert all(rows[r.marker, r.start, r.stop].status == 'UNFILLED' for r in below)
     assert root["mocap_last_fill"]["not_filled"] >= len(below)
-    calls = _spy(monkeypatch, addon.operators.navigate)
+    calls = _spy(monkeypatch, addon.operators.fill)
     settings.is_refreshing = True
     settings.gap_index = next(k for k, g in enumerate(settings.gaps) if g.status == 'UNFILLED' and not g.edge)
     settings.is_refreshing = False

@@ -65,7 +65,9 @@ def test_jump_to_gap_follows_the_selected_markers_and_skips_filled_gaps(squat, a
     assert bpy.ops.mocap_gapfill.jump_to_gap(unfilled_only=False) == {'FINISHED'}
     assert scene.frame_current == own[0]
     scene.frame_set(own[-1])
-    assert bpy.ops.mocap_gapfill.jump_to_gap(direction='NEXT') == {'CANCELLED'}
+    before = settings.gap_index if (settings := scene.mocap_gapfill) else None
+    assert bpy.ops.mocap_gapfill.jump_to_gap(direction='NEXT') == {'FINISHED'}  # says "no further gap"
+    assert scene.frame_current == own[-1] and settings.gap_index == before
 
 
 def test_per_row_fill_fills_exactly_one_gap(squat, addon):

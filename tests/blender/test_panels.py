@@ -118,17 +118,9 @@ def test_gap_list_rows_filter_and_sort(squat, addon):
     items = settings.gaps
     row = Layout()
     ul.draw_item(None, bpy.context, row, settings, items[0], 0, settings, "gap_index")
-    assert row.labels() == [items[0].marker, f"{items[0].frame_start}\u2013{items[0].frame_end}",
-                            f"{items[0].seconds:.2f} s", "unfilled"]
-
-    def run(**state):
-        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER',
-                      bitflag_filter_item=1 << 30)
-        values.update(state)  # UIList.bitflag_filter_item is 1 << 30 in every Blender version
-        stub = SimpleNamespace(**values)
-        flags, order = ul.filter_items(stub, bpy.context, settings, "gaps")
-        shown = [i for i, f in enumerate(flags) if f]
-        return shown, order
+    assert [r[0] for r in row.item_records()[:4]] == [
+        items[0].marker, f"{items[0].frame_start}\u2013{items[0].frame_end}", f"{items[0].seconds:.2f} s", "unfilled"]
+    run = filter_runner(ul, settings)
 
     shown, _ = run(filter_name="LFHD")
     assert shown and all(items[i].marker == "LFHD" for i in shown)
@@ -143,10 +135,26 @@ def test_gap_list_rows_filter_and_sort(squat, addon):
     assert lengths == sorted(lengths, reverse=True)
 
 
+def filter_runner(ul, settings):
+    """``run(**state)``: the list's (shown indices, order) with the scene settings' filter and sort
+    set to ``state`` (the rest at their defaults)."""
+    def run(**state):
+        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER', sort_reverse=False)
+        values.update(state)
+        for name, value in values.items():
+            setattr(settings, name, value)
+        # UIList.bitflag_filter_item is 1 << 30 in every Blender version
+        flags, order = ul.filter_items(SimpleNamespace(bitflag_filter_item=1 << 30), bpy.context, settings, "gaps")
+        return [i for i, f in enumerate(flags) if f], order
+    return run
+
+
 def _row(ul, settings, item):
+    """(text, icon, share, alert) of the row's marker, frames, seconds and status (the status icon
+    is a button: its tooltip gives the reason)."""
     layout = Layout()
     ul.draw_item(None, bpy.context, layout, settings, item, 0, settings, "gap_index")
-    return layout.label_records()
+    return layout.item_records()[:4]
 
 
 def test_gap_list_row_gives_marker_frames_seconds_and_status_their_own_columns(squat, addon):
@@ -158,9 +166,9 @@ def test_gap_list_row_gives_marker_frames_seconds_and_status_their_own_columns(s
     (marker, frames, seconds, status) = _row(ul, settings, item)
     assert marker[0] == item.marker and frames[0] == f"{item.frame_start}\u2013{item.frame_end}"
     assert seconds[0] == f"{item.seconds:.2f} s" and status[:2] == ("unfilled", 'CANCEL')
-    wide, char = addon.ui.panels.WIDE_LIST_PX, addon.ui.panels.CHAR_PX  # no region here: a wide list
-    assert marker[2] * wide >= 5 * char and frames[2] * wide >= len(frames[0]) * char
-    assert seconds[2] * wide >= len(seconds[0]) * char and status[2] * wide >= 14 * char
+    wide, px = addon.ui.panels.WIDE_LIST_PX, addon.ui.panels.text_px  # no region here: a wide list
+    assert marker[2] * wide >= px(marker[0]) and frames[2] * wide >= px(frames[0])
+    assert seconds[2] * wide >= px(seconds[0]) and status[2] * wide >= px(status[0]) + 22
     assert abs(marker[2] + frames[2] + seconds[2] + status[2] - 1.0) < 1e-9  # four columns, the whole row
 
 
@@ -187,12 +195,7 @@ def test_gap_list_statuses_low_confidence_and_partial(squat, addon):
     assert any("3 of" in label and "still missing" in label for label in draw(panels(addon)[1]).labels())
     assert any(", 1 low confidence" in label for label in draw(panels(addon)[1]).labels())
 
-    def run(**state):
-        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER',
-                      bitflag_filter_item=1 << 30)
-        values.update(state)
-        flags, order = ul.filter_items(SimpleNamespace(**values), bpy.context, settings, "gaps")
-        return [i for i, f in enumerate(flags) if f], order
+    run = filter_runner(ul, settings)
 
     assert run(filter_status='LOW_CONFIDENCE')[0] == [1]
     assert run(filter_status='PARTIAL')[0] == [2]
@@ -238,10 +241,10 @@ def test_two_takes_the_list_follows_the_active_one(squat, addon):
 
 
 def test_gap_list_rows_fit_the_sidebar_they_are_drawn_in(squat, addon):
-    """Blender 4.3's default sidebar (279 px region, docs/blender_viewport.png) cut the frame range
-    ("413-4...") and the seconds: a narrow list now shows the marker, the whole frame range and the
-    status icon (the length and status text are below the list), a wider one adds the buttons,
-    the length and the status text in that order."""
+    """Blender 4.3's default sidebar (a 279 px region) cut marker names ("LST...", "R_S...") and
+    frame ranges ("2311-2..."): the marker and frame columns are now as wide as the longest name
+    and range of the list, measured in the UI font; a wider list adds the buttons, the length and
+    the status text in that order."""
     panels_module = addon.ui.panels
     ul = panels_module.MOCAP_GAPFILL_UL_gaps
     settings = bpy.context.scene.mocap_gapfill
@@ -253,17 +256,22 @@ def test_gap_list_rows_fit_the_sidebar_they_are_drawn_in(squat, addon):
                                   scene=bpy.context.scene)
         layout = Layout()
         ul.draw_item(None, context, layout, settings, item, 0, settings, "gap_index")
-        return layout.label_records()
+        return layout.item_records()
 
-    narrow = row_at(200)
-    assert [r[0] for r in narrow] == [item.marker, frames, ""] and narrow[-1][1] == 'CANCEL', narrow
+    narrow = row_at(279)
+    assert [r[0] for r in narrow[:3]] == [item.marker, frames, ""] and narrow[2][1] == 'CANCEL', narrow
+    width = 279 - panels_module.LIST_MARGIN_PX
+    assert narrow[0][2] * width >= panels_module.text_px(max((g.marker for g in settings.gaps), key=len))
+    assert narrow[1][2] * width >= panels_module.text_px(frames)
     wide = row_at(600)
-    assert [r[0] for r in wide] == [item.marker, frames, f"{item.seconds:.2f} s", "unfilled"], wide
-    digits = len(str(bpy.context.scene.frame_end))
-    plans = [panels_module.row_plan(w, digits) for w in range(100, 700, 10)]
+    assert [r[0] for r in wide[:4]] == [item.marker, frames, f"{item.seconds:.2f} s", "unfilled"], wide
+    px = panels_module.text_px
+    marker_px, frames_px = px("R_SHANK_1X"), px("123456\u2013123999")  # ~10 characters, 6 digits
+    plans = [panels_module.row_plan(w, marker_px, frames_px) for w in range(100, 700, 10)]
     for before, after in zip(plans, plans[1:]):  # columns appear in order as the list widens
         assert (before.buttons <= after.buttons and before.seconds <= after.seconds
                 and before.status_text <= after.status_text)
     assert all(p.buttons for p in plans if p.seconds) and all(p.seconds for p in plans if p.status_text)
-    columns = panels_module.row_plan(229, 4)  # the list in the 4.3 window: the frame column holds 9 digits
-    assert columns.shares[1] * 229 >= 9 * panels_module.CHAR_PX
+    columns = panels_module.row_plan(width, marker_px, frames_px)  # the list in the 4.3 window
+    assert columns.shares[0] * width >= marker_px and columns.shares[1] * width >= frames_px
+    assert not columns.buttons  # the row's buttons are below the list there

@@ -12,10 +12,7 @@ TAKES = [("real_gaps", "squat.c3d"), ("real_gaps", "Walking_Hybrid_1_1.c3d")]
 
 @pytest.fixture
 def marking(addon):
-    module = addon.scene.marking
-    if not module.SUPPORTED:
-        pytest.skip("core.take.Take has no filled ranges yet (the C3D helper's marking API is not merged)")
-    return module
+    return addon.scene.marking
 
 
 @pytest.mark.parametrize("folder,name", TAKES)

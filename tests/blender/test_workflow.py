@@ -111,7 +111,8 @@ def test_learned_segments_appear_in_the_body_part_filter(scene, addon):
     _import(data_file("real_gaps", "squat.c3d"))
     gaps = scene.mocap_gapfill.gaps
     gaps[0].body_part, gaps[1].body_part = "segment_2", "segment_10"  # as core.segments would name them
-    ids = [item[0] for item in addon.ui.panels.part_items(None, bpy.context)]
-    assert ids[:len(addon.ui.panels.PARTS)] == [p[0] for p in addon.ui.panels.PARTS]
-    assert ids[len(addon.ui.panels.PARTS):] == ["segment_2", "segment_10"]
+    properties = addon.ui.properties
+    ids = [item[0] for item in properties._part_items_of(None, bpy.context)]
+    assert ids[:len(properties.PARTS)] == [p[0] for p in properties.PARTS]
+    assert ids[len(properties.PARTS):] == ["segment_2", "segment_10"]
     assert addon.core.body_parts.PARTS[-1] == "other"
