@@ -14,6 +14,7 @@ Fill settings (the panel), so the panel's button passes none.
 from __future__ import annotations
 
 import json
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -116,8 +117,10 @@ def plan(context, root, choose, *, method: str, prior_source: str = 'TAKE', max_
 
 
 def reason_kind(reason: str) -> str:
-    """A reason without its numbers' detail (the part before a parenthesis), to group gaps by."""
-    return reason.split(" (", 1)[0].strip() or "not filled"
+    """A reason without the detail that differs from gap to gap (which samples, the numbers in
+    parentheses), to group the gaps by."""
+    kind = re.sub(r"^\d+ sample\(s\) from frame \d+ on ", "", reason.split(" (", 1)[0]).strip()
+    return kind or "not filled"
 
 
 def summary_of(result, written: int, method: str, seconds: float, cancelled: bool) -> dict:

@@ -32,11 +32,17 @@ class Job:
         self.done = 0
         self.total = 0  # 0: the work reports no steps (an indeterminate busy indicator)
         self.cancelled = False
+        self.cancelled_at: float | None = None  # perf_counter time of the request to stop
         self.result = None
         self.error: Exception | None = None
         self.seconds = 0.0
         self.began = time.perf_counter()
         self._thread: threading.Thread | None = None
+
+    def cancel(self) -> None:
+        """Ask the work to stop at its next progress check (what is done by then is kept)."""
+        if not self.cancelled:
+            self.cancelled, self.cancelled_at = True, time.perf_counter()
 
     def progress(self, done: int, total: int) -> bool:
         self.done, self.total = done, total
@@ -128,7 +134,8 @@ class LongJobMixin:
 
     job_status = "Working... (Esc to stop)"
     job_steps = "steps"       # what progress counts, for the console lines
-    timer_interval = 0.1
+    timer_interval = 0.05  # how soon the end of the work is written and shown
+    redraw_interval = 0.25  # the sidebars' progress at most this often (drawing holds the GIL)
     console_interval = 2.0    # seconds between progress lines in background mode (scripts, batch)
 
     def __init_subclass__(cls, **kwargs) -> None:
@@ -192,7 +199,7 @@ class LongJobMixin:
         job = self._job
         try:
             if event.type == 'ESC' and event.value == 'PRESS' and not job.cancelled:
-                job.cancelled = True  # the work stops at its next progress check
+                job.cancel()
                 self.report({'INFO'}, f"stopping {self.bl_label}...")
                 redraw.tag_sidebars()
             if event.type != 'TIMER':
@@ -200,8 +207,9 @@ class LongJobMixin:
                     return {'PASS_THROUGH'}
                 return {'RUNNING_MODAL'}
             context.window_manager.progress_update(int(100 * job.fraction))
-            if job.done != getattr(self, "_shown", -1):  # a progress step: the panels' bar and counts
-                self._shown = job.done
+            now = time.perf_counter()
+            if job.done != getattr(self, "_shown", -1) and now - getattr(self, "_drawn", 0.0) >= self.redraw_interval:
+                self._shown, self._drawn = job.done, now  # a progress step: the panels' bar and counts
                 redraw.tag_sidebars()
             if job.running:
                 return {'RUNNING_MODAL'}
@@ -216,7 +224,7 @@ class LongJobMixin:
         job = getattr(self, "_job", None)
         if job is None:
             return
-        job.cancelled = True
+        job.cancel()
         self._end_modal(context)
         job.wait(5.0)
 
@@ -252,7 +260,7 @@ class MOCAP_GAPFILL_OT_cancel_job(bpy.types.Operator):
     def execute(self, context):
         job = running.job()
         if job is not None:
-            job.cancelled = True  # the work stops at its next progress check
+            job.cancel()
             self.report({'INFO'}, f"stopping {running.label()}...")
             redraw.tag_sidebars()
         return {'FINISHED'}

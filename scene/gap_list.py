@@ -32,7 +32,7 @@ def observed_gaps(root):
 
 def refresh(scene, root) -> Summary:
     """Rebuild the list from ``root``'s keys and redraw what shows it. Another take than the list's
-    starts with the list's filter, sort and selection reset; every refresh ends a kept fill summary."""
+    starts with the list's filter, sort and selection reset."""
     settings = scene.mocap_gapfill
     items = settings.gaps
     items.clear()
@@ -78,6 +78,7 @@ def refresh(scene, root) -> Summary:
         settings.observed_missing_percent = 100.0 * float((~keyed | generated).mean()) if keyed.size else 0.0
         if settings.gap_index >= len(items):
             settings.gap_index = len(items) - 1
+        settings.list_stamp = hash(tuple((g.marker_index, g.start, g.stop, g.status) for g in items)) & 0x7FFFFFFF
     finally:
         settings.is_refreshing = False
     settings.take = root
@@ -99,16 +100,18 @@ def reset_view(settings) -> None:
 
 
 def keep_summary(scene, root) -> None:
-    """Show ``root``'s last fill summary until the list changes again (a fill calls it after its refresh)."""
+    """Show ``root``'s last fill summary until the list's rows or statuses change (a fill calls it
+    after its refresh; a later rebuild that finds the same rows keeps it)."""
     last = root.get(take_data.LAST_FILL)
     if last is not None:
-        last["generation"] = scene.mocap_gapfill.list_generation
+        last["stamp"] = scene.mocap_gapfill.list_stamp
 
 
 def kept_summary(scene, root) -> dict | None:
-    """The last fill's summary while nothing has changed the list since, else None."""
+    """The last fill's summary while the list is as that fill left it, else None."""
+    settings = scene.mocap_gapfill
     last = root.get(take_data.LAST_FILL) if root is not None else None
-    if last is None or last.get("generation") != scene.mocap_gapfill.list_generation:
+    if last is None or settings.take != root or last.get("stamp") != settings.list_stamp:
         return None
     return last.to_dict()
 

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import bpy
 
-AREAS = {'VIEW_3D', 'GRAPH_EDITOR', 'DOPESHEET_EDITOR'}
+AREAS = {'VIEW_3D', 'GRAPH_EDITOR'}  # the editors whose sidebars hold the Mocap panels
 
 
 def tag_sidebars() -> None:
-    """Tag every area that can show the Mocap panels, the gap list or the marker keys (all windows)."""
+    """Tag the sidebars that can show the Mocap panels and the gap list, in every window. Only the
+    sidebars: a whole 3D Viewport redrawn at each step of a fill slows the fill and the handling
+    of Esc (the viewport redraws by itself once the fill writes its keys)."""
     wm = getattr(bpy.context, "window_manager", None)
     for window in getattr(wm, "windows", ()):
-        screen = window.screen
-        for area in getattr(screen, "areas", ()):
+        for area in getattr(window.screen, "areas", ()):
             if area.type in AREAS:
-                area.tag_redraw()
+                for region in area.regions:
+                    if region.type == 'UI':
+                        region.tag_redraw()

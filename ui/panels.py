@@ -20,8 +20,10 @@ from ..scene import gap_list, library, running, take_data
 STATUS_ICONS = {'UNFILLED': 'CANCEL', 'PARTIAL': 'ERROR', 'LOW_CONFIDENCE': 'ERROR', 'FILLED': 'CHECKMARK'}
 STATUS_ORDER = ('UNFILLED', 'PARTIAL', 'LOW_CONFIDENCE', 'FILLED')  # sort by status: most to do first
 ICON_PX = 22
-PAD_PX = 10  # a label's padding inside its column
-LIST_MARGIN_PX = 56  # sidebar tab strip, panel padding and the list's own border and scroll bar
+PAD_PX = 16  # a label's text margins inside its column (0.4 widget units each side)
+# The sidebar's width less a list row's: the tab strip, the panel's and the list's borders and the
+# scroll bar (a row highlight of 204 of 291 px in Blender 4.3's default sidebar at pixel scale 1.04).
+LIST_MARGIN_PX = 84
 WIDE_LIST_PX = 1000.0
 FONT_POINTS = 11.0  # Blender's default widget font size
 
@@ -292,9 +294,10 @@ class GapsPanel(TakePanel):
             return
         n_gaps, unfilled, low = gap_counts(settings)
         row = layout.row()
-        row.label(text=f"{n_gaps} gaps, {unfilled} unfilled" + (f", {low} low confidence" if low else ""),
-                  icon='ERROR' if low else 'NONE')
+        row.label(text=f"{n_gaps} gaps, {unfilled} unfilled")
         row.operator("mocap_gapfill.refresh_gaps", text="", icon='FILE_REFRESH')
+        if low:
+            layout.label(text=f"{low} low confidence", icon='ERROR')
         if not n_gaps:
             layout.label(text="No gaps: every sample has a key", icon='CHECKMARK')
             return
@@ -370,7 +373,7 @@ def summary_lines(summary: dict) -> list[tuple[str, str]]:
     if summary.get("not_filled"):
         partly = f" ({summary['partly']} partly)" if summary.get("partly") else ""
         lines.append((f"{summary['not_filled']} not filled{partly}:", 'CANCEL'))
-        lines += [(f"{count} {reason}", 'BLANK1') for reason, count in json.loads(summary.get("reasons", "[]"))]
+        lines += [(f"{count}: {reason}", 'BLANK1') for reason, count in json.loads(summary.get("reasons", "[]"))]
     methods = summary.get("methods", {})
     if methods:
         lines.append(("Methods: " + ", ".join(f"{name} {count}" for name, count in methods.items()), 'NONE'))

@@ -93,8 +93,9 @@ class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     gap_index: IntProperty(name="Gap", default=-1, update=_gap_index_update,
                            description="Selecting a gap selects its marker and moves the playhead to it")
     is_refreshing: BoolProperty(default=False, options={'HIDDEN', 'SKIP_SAVE'})
-    list_generation: IntProperty(default=0, options={'HIDDEN'},
-                                 description="Counts the list's rebuilds: a fill summary is shown until the next")
+    list_generation: IntProperty(default=0, options={'HIDDEN', 'SKIP_SAVE'}, description="Counts the list's rebuilds")
+    list_stamp: IntProperty(default=0, options={'HIDDEN'},
+                            description="A hash of the list's rows and statuses: a fill's summary is shown while it holds")
     # The gap list's filter and sort: kept with the list (not in the list widget), so a new take
     # starts from the whole list and the panel can show them without the widget's hidden options.
     filter_name: StringProperty(name="Filter", options={'TEXTEDIT_UPDATE'},

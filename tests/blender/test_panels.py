@@ -193,7 +193,7 @@ def test_gap_list_statuses_low_confidence_and_partial(squat, addon):
     assert "Status: auto 0.21, low confidence: check the fill" in draw(panels(addon)[1]).labels()
     settings.gap_index = 2
     assert any("3 of" in label and "still missing" in label for label in draw(panels(addon)[1]).labels())
-    assert any(", 1 low confidence" in label for label in draw(panels(addon)[1]).labels())
+    assert "1 low confidence" in draw(panels(addon)[1]).labels()
 
     run = filter_runner(ul, settings)
 

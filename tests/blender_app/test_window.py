@@ -1,6 +1,8 @@
-"""The real window: Blender under Xvfb (Mesa software OpenGL) with the extension, a filled take, the
-Mocap sidebar and a Graph Editor (gui_session.py drives it). Checks what the window drew: the panels'
-own text, logged from their draw calls into the real UILayout, and screenshots that are not blank.
+"""The real window: Blender under Xvfb (Mesa software OpenGL) with the extension, the sidebar at its
+default width, fills started as the Fill panel's button starts them, Esc, a second take and a Graph
+Editor (gui_session.py drives it). Checks what the window drew: the panels' own text, logged with its
+time from their draw calls into the real UILayout, the list rows' text against their columns, and
+screenshots that are not blank.
 
 The trajectory overlay (Show Fills) is on: its draw code runs on the real GPU (Mesa llvmpipe).
 With MOCAP_GAPFILL_SCREENSHOTS=DIR the two pictures are also saved there, scaled for the README.
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import struct
 from pathlib import Path
 
@@ -20,9 +23,13 @@ from .conftest import output, real_take
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
 SESSION = Path(__file__).with_name("gui_session.py")
-TAKE = "nick_freeform_001.c3d"     # 53 markers, 120 Hz, 511 gaps
 SCREEN = (1600, 900)
 DOCS_SCALE = 0.75
+# The sidebar's width less a list row's: a row highlight of 204 of the 291 px of Blender 4.3's
+# default sidebar under Xvfb (pixel scale 1.04), measured in this window's screenshot.
+LIST_MARGIN_PX = 87
+LABEL_PAD_PX = 16     # Blender clips a label's text this much narrower than its column (0.4 units each side)
+FRAMES = re.compile(r"^\d+\u2013\d+$")
 
 
 def read_xwd(path: Path) -> np.ndarray:
@@ -53,10 +60,10 @@ def session(app, extension_zip, tmp_path_factory) -> dict:
         pytest.skip("xvfb-run or xwd is not installed where Blender is (Debian: xvfb, x11-apps)")
     out = tmp_path_factory.mktemp("window")
     user = tmp_path_factory.mktemp("window_user")
-    take = real_take(TAKE)
+    data = real_take("squat.c3d").parents[1]
     proc = app.run(["-a", "-s", f"-screen 0 {SCREEN[0]}x{SCREEN[1]}x24", app.blender, "--factory-startup",
                     "--enable-event-simulate", "--window-geometry", "0", "0", *map(str, SCREEN),
-                    "--python", SESSION, "--", extension_zip, take, out], program=["xvfb-run"], user=user, timeout=600)
+                    "--python", SESSION, "--", extension_zip, data, out], program=["xvfb-run"], user=user, timeout=600)
     log_path = out / "session.json"
     assert log_path.is_file(), output(proc)[-4000:]
     log = json.loads(log_path.read_text())
@@ -65,12 +72,22 @@ def session(app, extension_zip, tmp_path_factory) -> dict:
     return log
 
 
+def step(session, name) -> float:
+    return next(t for label, t in session["steps"] if label == name)
+
+
+def draws(session, cls, after=0.0, before=float("inf"), area="VIEW_3D"):
+    return [d for d in session["draws"] if d["class"] == cls and d["area"] == area and after < d["t"] <= before]
+
+
 def test_the_window_ran_the_installed_extension(session, app):
     assert session["blender"] == app.version and session["background"] is False
-    assert session["install"] == session["import"] == session["fill"] == ["FINISHED"]
+    assert session["install"] == session["import_squat"]["result"] == ["FINISHED"]
+    assert session["fill_started"] == session["refill_started"] == ["RUNNING_MODAL"]
     assert "/extensions/user_default/mocap_gapfill/" in session["addon_file"]
     gap = session["selected_gap"]
     assert gap["status"] == "FILLED" and gap["selected"] == [gap["marker"]]
+    assert session["ui_scale"] == 1.0
 
 
 def test_the_trajectory_overlay_drew_on_the_gpu(session):
@@ -79,23 +96,123 @@ def test_the_trajectory_overlay_drew_on_the_gpu(session):
     assert overlay["points"] > 0 and overlay["lines"] > 0, overlay  # the selected marker's track
 
 
-def test_the_mocap_panels_drew_their_text_in_the_sidebar(session):
-    assert session["sidebar"]["category"] == "Mocap"
-    drawn = {}
-    for draw in session["draws"]:
-        assert (draw["area"], draw["region"]) == ("VIEW_3D", "UI"), draw
-        drawn.setdefault(draw["class"], draw["text"])     # the first draw after the fill
-    assert {"MOCAP_GAPFILL_PT_take", "MOCAP_GAPFILL_PT_gaps", "MOCAP_GAPFILL_PT_fill", "MOCAP_GAPFILL_UL_gaps"} <= set(drawn)
-    take = drawn["MOCAP_GAPFILL_PT_take"]
-    assert take[:4] == [TAKE, "Markers: 53", "Frames: 1101 (1-1101)", "Rate: 120 Hz"], take
-    gaps = drawn["MOCAP_GAPFILL_PT_gaps"]
-    assert gaps[0].startswith("511 gaps, ") and gaps[0].endswith(" unfilled"), gaps
-    gap = session["selected_gap"]
-    assert any(line.startswith(f"{gap['marker']} (") and f"frames {gap['frame_start']}-{gap['frame_end']}" in line
-               for line in gaps), gaps
-    assert f"Status: {gap['method']}" in " ".join(gaps)
-    rows = [d["text"] for d in session["draws"] if d["class"] == "MOCAP_GAPFILL_UL_gaps"]
-    assert any(row[0] == gap["marker"] and row[1] == f"{gap['frame_start']}\u2013{gap['frame_end']}" for row in rows)
+def test_after_import_the_sidebar_shows_the_mocap_tab(session):
+    assert session["tab_before_import"] != "Mocap" and session["tab_after_import"] == "Mocap", session
+    assert "Mocap tab" in session["import_squat"]["reports"][-1]
+    take = draws(session, "MOCAP_GAPFILL_PT_take", after=step(session, "imported"))[0]["text"]
+    assert take[:4] == ["squat.c3d", "Markers: 53", "Frames: 2539 (1-2539)", "Rate: 120 Hz"], take
+
+
+def test_the_panels_redraw_by_themselves_when_a_fill_ends(session):
+    """Started as the panel's button starts it, then no input event: the Gaps and Take panels are
+    drawn again within 1 s of the fill's end, with the new counts."""
+    fill = session["fills"][0]
+    assert not fill["cancelled"] and fill["summary"]["gaps"] == 147, fill
+    unfilled = fill["summary"]["not_filled"]
+    assert unfilled < 147
+    gaps = draws(session, "MOCAP_GAPFILL_PT_gaps", after=fill["t"], before=fill["t"] + 1.0)
+    assert gaps, f"no Gaps panel draw within 1 s of the fill's end ({fill['seconds']:.1f} s fill)"
+    assert gaps[0]["text"][0].startswith(f"147 gaps, {unfilled} unfilled"), gaps[0]["text"]
+    take = draws(session, "MOCAP_GAPFILL_PT_take", after=fill["t"], before=fill["t"] + 1.0)
+    assert take and f"Gaps: 147, {unfilled} unfilled" in take[0]["text"], take[:1]
+    print(f"fill {fill['seconds']:.2f} s, {fill['summary']['filled']} of 147 filled; "
+          f"panel drawn {gaps[0]['t'] - fill['t']:.3f} s after its end")
+
+
+def test_a_progress_bar_is_drawn_during_a_fill(session):
+    fill = session["fills"][0]
+    during = draws(session, "MOCAP_GAPFILL_PT_fill", after=step(session, "fill started"), before=fill["t"])
+    bars = [line for d in during for line in d["text"] if line.startswith("[bar] ") or " gap events" in line]
+    assert session["has_progress_bar"] is ("[bar] " in "".join(bars)), bars[:3]
+    counts = {line for line in bars if re.search(r"\d+ of \d+ gap events", line)}
+    assert len(counts) >= 2, bars[:5]  # redrawn as the fill goes on, with no input event
+    assert any("s left" in line for line in bars), bars[:5]
+    assert any("Cancel (Esc)" in d["text"] for d in during)
+
+
+def test_esc_stops_the_fill_within_half_a_second_and_keeps_what_is_done(session):
+    """From the Esc press to the fill's end (keys written, list refreshed): 0.5 s, on a machine
+    whose cores are not shared by more runnable processes than they can run (the allowance grows
+    with the load per core: Esc waits for the main thread's turn, the gap event in progress and
+    the fill's closing work all slow down with it)."""
+    esc = session["esc"]
+    fill = session["fills"][1]
+    stop = esc["ended"] - esc["t"]
+    assert fill["cancelled"] and 0 < esc["done"] < esc["total"], (esc, fill)
+    summary = fill["summary"]
+    assert 0 < summary["filled"] < summary["gaps"] and summary["cancelled"], summary
+    assert fill["done"] < fill["total"]
+    load = max(1.0, session["load"] / session["cores"])
+    print(f"Esc at {esc['done']} of {esc['total']} gap events: stopped in {stop:.3f} s (seen after "
+          f"{fill['esc_seen'] - esc['t']:.3f} s, work ended after {fill['work_ended'] - esc['t']:.3f} s) at "
+          f"{fill['done']} events; {summary['filled']} of {summary['gaps']} gaps kept; load {load:.1f} per core")
+    assert stop <= 0.5 * load, f"{stop:.3f} s from Esc to the end of the fill (load {load:.1f} per core)"
+
+
+def test_the_summary_and_a_rows_reason_are_drawn(session):
+    fill = session["fills"][0]["summary"]
+    after = draws(session, "MOCAP_GAPFILL_PT_fill", after=session["fills"][0]["t"], before=step(session, "fill seen"))
+    text = " ".join(after[-1]["text"])   # the box's lines are wrapped to the sidebar
+    assert f"Filled {fill['filled']} of {fill['gaps']} gaps in {fill['seconds']:.1f} s" in text, text
+    assert "Methods: pca " in text, text
+    if fill["not_filled"]:
+        assert f"{fill['not_filled']} not filled" in text, text
+        for reason, count in json.loads(fill["reasons"]):
+            assert " ".join(f"{count}: {reason}".split()) in text, (reason, text)
+    chosen = session["selected_unfilled"]
+    gaps = draws(session, "MOCAP_GAPFILL_PT_gaps", after=step(session, "selected unfilled"),
+                 before=step(session, "screenshot"))
+    drawn = " ".join(gaps[-1]["text"])
+    assert "Why: " in drawn and " ".join(chosen["reason"].split()) in drawn, (chosen, gaps[-1]["text"])
+
+
+def row_fits(row, width) -> list[str]:
+    """What of a drawn row would be cut: each of marker and frames against its split column."""
+    list_px = width - LIST_MARGIN_PX
+    left, problems = 1.0, []
+    for text, px, factor in zip(row["text"][:2], row["text_px"][:2], row["splits"][:2]):
+        column = list_px * left * factor
+        if px + LABEL_PAD_PX > column:
+            problems.append(f"{text!r}: {px:.0f} px in a {column:.0f} px column")
+        left *= 1.0 - factor
+    return problems
+
+
+@pytest.mark.parametrize("take, after, before, area", [("squat", "import squat", "fill started", "VIEW_3D"),
+                                                       ("squat", "graph", "rolling", "GRAPH_EDITOR"),
+                                                       ("03_rolling", "rolling", "end", "VIEW_3D")])
+def test_the_gap_list_reads_at_the_default_sidebar_width(session, take, after, before, area):
+    rows = draws(session, "MOCAP_GAPFILL_UL_gaps", after=step(session, after), before=step(session, before), area=area)
+    assert rows, "no gap list row drawn"
+    width = session["sidebar"]["width"] if area == "VIEW_3D" else session["graph_sidebar"]["width"]
+    assert all(r["width"] == width for r in rows)
+    for row in rows:
+        assert len(row["text"]) >= 2 and FRAMES.match(row["text"][1]), row["text"]
+        assert not row_fits(row, width), (row_fits(row, width), width)
+    print(f"{take} ({area}): {len({tuple(r['text'][:2]) for r in rows})} rows drawn at {width} px, "
+          f"longest marker {max(r['text_px'][0] for r in rows):.0f} px, frames {max(r['text_px'][1] for r in rows):.0f} px")
+
+
+def test_import_report_panels_and_list_give_one_gap_count(session):
+    report = session["import_rolling"]["reports"][-1]
+    n = int(re.search(r", (\d+) gaps", report).group(1))
+    assert session["rolling_rows"] == n, (report, session["rolling_rows"])
+    later = step(session, "rolling")
+    take = draws(session, "MOCAP_GAPFILL_PT_take", after=later)[-1]["text"]
+    gaps = draws(session, "MOCAP_GAPFILL_PT_gaps", after=later)[-1]["text"]
+    assert any(line.startswith(f"Gaps: {n}, ") for line in take), take
+    assert gaps[0].startswith(f"{n} gaps, "), gaps
+    unfilled = int(re.search(r"(\d+) unfilled", gaps[0]).group(1))
+    assert f"Gaps: {n}, {unfilled} unfilled" in take
+    assert session["rolling_gap_index"] == -1  # the previous take's selected row is not carried over
+    print(f"03_rolling: {n} gaps in the report, the Take panel and the list; {unfilled} unfilled")
+
+
+def test_a_c3d_file_handler_accepts_the_3d_viewport(session):
+    handler = session["file_handler"]
+    assert handler["registered"] and ".c3d" in handler["extensions"].split(";"), handler
+    assert handler["import"] == "mocap_gapfill.import_c3d"
+    assert handler["poll_view3d"] and not handler["poll_properties"], handler
 
 
 @pytest.mark.parametrize("name", ["viewport", "graph"])
