@@ -88,6 +88,7 @@ def busy_poll(cls, context) -> bool:
     return True
 
 
+REDRAW_INTERVAL = 0.25  # seconds: the sidebars show a job's progress at most this often (drawing holds the GIL)
 MOUSE_EVENTS = {'MOUSEMOVE', 'INBETWEEN_MOUSEMOVE', 'LEFTMOUSE', 'WHEELUPMOUSE', 'WHEELDOWNMOUSE',
                 'TRACKPADPAN', 'TRACKPADZOOM'}
 
@@ -135,7 +136,6 @@ class LongJobMixin:
     job_status = "Working... (Esc to stop)"
     job_steps = "steps"       # what progress counts, for the console lines
     timer_interval = 0.05  # how soon the end of the work is written and shown
-    redraw_interval = 0.25  # the sidebars' progress at most this often (drawing holds the GIL)
     console_interval = 2.0    # seconds between progress lines in background mode (scripts, batch)
 
     def __init_subclass__(cls, **kwargs) -> None:
@@ -208,7 +208,7 @@ class LongJobMixin:
                 return {'RUNNING_MODAL'}
             context.window_manager.progress_update(int(100 * job.fraction))
             now = time.perf_counter()
-            if job.done != getattr(self, "_shown", -1) and now - getattr(self, "_drawn", 0.0) >= self.redraw_interval:
+            if job.done != getattr(self, "_shown", -1) and now - getattr(self, "_drawn", 0.0) >= REDRAW_INTERVAL:
                 self._shown, self._drawn = job.done, now  # a progress step: the panels' bar and counts
                 redraw.tag_sidebars()
             if job.running:

@@ -335,9 +335,6 @@ class MOCAP_GAPFILL_PT_gaps_graph(GapsPanel, bpy.types.Panel):
     bl_space_type = 'GRAPH_EDITOR'
 
 
-HAS_PROGRESS_BAR = "progress" in bpy.types.UILayout.bl_rna.functions
-
-
 def progress_text(job) -> str:
     if job.total <= 0:
         return "Starting..."
@@ -347,16 +344,12 @@ def progress_text(job) -> str:
 
 
 def draw_progress(layout, job) -> None:
-    """A running fill: a bar (a text line where Blender has no bar) and the Cancel button."""
+    """A running fill: a bar (``UILayout.progress``, in every Blender from 4.2) and the Cancel button."""
     col = layout.column(align=True)
     if job.cancelled:
         col.label(text="Stopping... (the gaps done are kept)", icon='CANCEL')
         return
-    text = progress_text(job)
-    if HAS_PROGRESS_BAR:
-        col.progress(factor=job.fraction, type='BAR', text=text)
-    else:
-        col.label(text=f"{100 * job.fraction:.0f} %: {text}", icon='SORTTIME')
+    col.progress(factor=job.fraction, type='BAR', text=progress_text(job))
     row = col.row(align=True)
     row.scale_y = 1.4
     row.operator("mocap_gapfill.cancel_job", text="Cancel (Esc)", icon='CANCEL')
@@ -380,19 +373,24 @@ def summary_lines(summary: dict) -> list[tuple[str, str]]:
     return lines
 
 
+def prop_row(layout, data, name: str, expand: bool = False) -> None:
+    """The property's name in the left half, its value in the right: "Min Confidence" fits at the
+    default sidebar width (the property-split layout's narrower label column cut it)."""
+    split = layout.split(factor=0.5, align=True)
+    split.label(text=type(data).bl_rna.properties[name].name)
+    split.column(align=True).prop(data, name, **({"expand": True} if expand else {"text": ""}))
+
+
 class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
     bl_label = "Fill"
 
     def draw(self, context):
         layout = self.layout
         settings = context.scene.mocap_gapfill
-        col = layout.column()
-        col.use_property_split = True
-        col.prop(settings, "method")
-        col.prop(settings, "scope")
-        col.prop(settings, "max_gap")
-        col.prop(settings, "min_confidence")
-        col.prop(settings, "prior_source", expand=True)
+        col = layout.column(align=True)
+        for name in ("method", "scope", "max_gap", "min_confidence"):
+            prop_row(col, settings, name)
+        prop_row(layout, settings, "prior_source", expand=True)
         if settings.prior_source == 'LIBRARY':
             layout.label(text=library.summary(), icon='ASSET_MANAGER')
         job = running.job()

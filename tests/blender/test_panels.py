@@ -275,3 +275,54 @@ def test_gap_list_rows_fit_the_sidebar_they_are_drawn_in(squat, addon):
     columns = panels_module.row_plan(width, marker_px, frames_px)  # the list in the 4.3 window
     assert columns.shares[0] * width >= marker_px and columns.shares[1] * width >= frames_px
     assert not columns.buttons  # the row's buttons are below the list there
+
+
+def test_the_fill_panel_shows_a_running_fill_with_a_cancel_button(squat, addon):
+    _, _, fill_panel = panels(addon)
+    job = addon.operators.long_job.Job(lambda progress: None)
+    job.done, job.total = 3, 10
+    addon.scene.running.start(job, "Fill Gaps")
+    try:
+        layout = draw(fill_panel)
+        bars = [r for r in layout.records if r[0] == "progress"]
+        assert bars and bars[0][1].startswith("3 of 10 gap events") and bars[0][2] == 0.3, layout.records
+        assert "mocap_gapfill.cancel_job" in layout.operators()
+        assert "mocap_gapfill.fill_gaps" not in layout.operators()
+        assert not bpy.ops.mocap_gapfill.fill_gaps.poll()  # one job at a time
+        assert bpy.ops.mocap_gapfill.cancel_job() == {'FINISHED'} and job.cancelled
+    finally:
+        addon.scene.running.end()
+    assert "mocap_gapfill.fill_gaps" in draw(fill_panel).operators()
+
+
+def test_the_fill_summary_stays_until_the_take_changes(squat, addon):
+    _, gaps_panel, fill_panel = panels(addon)
+    settings = bpy.context.scene.mocap_gapfill
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    last = squat[addon.scene.take_data.LAST_FILL]
+    text = " ".join(draw(fill_panel).labels())
+    assert f"Filled {last['filled']} of {last['gaps']} gaps in" in text and "Methods: linear" in text, text
+    assert f"{last['not_filled']} not filled" in text
+    bpy.ops.mocap_gapfill.refresh_gaps()  # the same rows: the summary stays
+    assert "Filled " in " ".join(draw(fill_panel).labels())
+    row = next(k for k, g in enumerate(settings.gaps) if g.reason)
+    settings.gap_index = row
+    assert f"Why: {settings.gaps[row].reason}" in " ".join(draw(gaps_panel).labels())  # wrapped in full
+    assert bpy.ops.mocap_gapfill.remove_fill() == {'FINISHED'}
+    assert "Filled " not in " ".join(draw(fill_panel).labels())
+
+
+def test_a_new_take_starts_with_the_whole_list(squat, addon):
+    settings = bpy.context.scene.mocap_gapfill
+    settings.filter_status, settings.sort_key, settings.filter_name = 'UNFILLED', 'LENGTH', "LF"
+    settings.gap_index = 3
+    reports = []
+    path = data_file("c3d41", "02_01.c3d")
+    assert addon.operators.import_c3d.load(bpy.context, [str(path)], report=lambda kind, text: reports.append(text)) \
+        == {'FINISHED'}
+    assert (settings.filter_status, settings.sort_key, settings.filter_name, settings.gap_index) == \
+        ('ALL', 'MARKER', "", -1)
+    # One count of gaps: the import report's is the list's (02_01's one gap the file filled itself).
+    assert ", 1 gaps, 1 filled in the file " in reports[-1] and len(settings.gaps) == 1, reports
+    take = draw(panels(addon)[0]).labels()
+    assert "Gaps: 1, 0 unfilled" in take

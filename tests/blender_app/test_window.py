@@ -122,8 +122,8 @@ def test_the_panels_redraw_by_themselves_when_a_fill_ends(session):
 def test_a_progress_bar_is_drawn_during_a_fill(session):
     fill = session["fills"][0]
     during = draws(session, "MOCAP_GAPFILL_PT_fill", after=step(session, "fill started"), before=fill["t"])
-    bars = [line for d in during for line in d["text"] if line.startswith("[bar] ") or " gap events" in line]
-    assert session["has_progress_bar"] is ("[bar] " in "".join(bars)), bars[:3]
+    bars = [line for d in during for line in d["text"] if line.startswith("[bar] ")]
+    assert session["has_progress_bar"] and bars, [d["text"] for d in during][:3]
     counts = {line for line in bars if re.search(r"\d+ of \d+ gap events", line)}
     assert len(counts) >= 2, bars[:5]  # redrawn as the fill goes on, with no input event
     assert any("s left" in line for line in bars), bars[:5]
