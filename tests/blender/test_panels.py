@@ -118,17 +118,9 @@ def test_gap_list_rows_filter_and_sort(squat, addon):
     items = settings.gaps
     row = Layout()
     ul.draw_item(None, bpy.context, row, settings, items[0], 0, settings, "gap_index")
-    assert row.labels() == [items[0].marker, f"{items[0].frame_start}\u2013{items[0].frame_end}",
-                            f"{items[0].seconds:.2f} s", "unfilled"]
-
-    def run(**state):
-        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER',
-                      bitflag_filter_item=1 << 30)
-        values.update(state)  # UIList.bitflag_filter_item is 1 << 30 in every Blender version
-        stub = SimpleNamespace(**values)
-        flags, order = ul.filter_items(stub, bpy.context, settings, "gaps")
-        shown = [i for i, f in enumerate(flags) if f]
-        return shown, order
+    assert [r[0] for r in row.item_records()[:4]] == [
+        items[0].marker, f"{items[0].frame_start}\u2013{items[0].frame_end}", f"{items[0].seconds:.2f} s", "unfilled"]
+    run = filter_runner(ul, settings)
 
     shown, _ = run(filter_name="LFHD")
     assert shown and all(items[i].marker == "LFHD" for i in shown)
@@ -143,10 +135,26 @@ def test_gap_list_rows_filter_and_sort(squat, addon):
     assert lengths == sorted(lengths, reverse=True)
 
 
+def filter_runner(ul, settings):
+    """``run(**state)``: the list's (shown indices, order) with the scene settings' filter and sort
+    set to ``state`` (the rest at their defaults)."""
+    def run(**state):
+        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER', sort_reverse=False)
+        values.update(state)
+        for name, value in values.items():
+            setattr(settings, name, value)
+        # UIList.bitflag_filter_item is 1 << 30 in every Blender version
+        flags, order = ul.filter_items(SimpleNamespace(bitflag_filter_item=1 << 30), bpy.context, settings, "gaps")
+        return [i for i, f in enumerate(flags) if f], order
+    return run
+
+
 def _row(ul, settings, item):
+    """(text, icon, share, alert) of the row's marker, frames, seconds and status (the status icon
+    is a button: its tooltip gives the reason)."""
     layout = Layout()
     ul.draw_item(None, bpy.context, layout, settings, item, 0, settings, "gap_index")
-    return layout.label_records()
+    return layout.item_records()[:4]
 
 
 def test_gap_list_row_gives_marker_frames_seconds_and_status_their_own_columns(squat, addon):
@@ -158,9 +166,9 @@ def test_gap_list_row_gives_marker_frames_seconds_and_status_their_own_columns(s
     (marker, frames, seconds, status) = _row(ul, settings, item)
     assert marker[0] == item.marker and frames[0] == f"{item.frame_start}\u2013{item.frame_end}"
     assert seconds[0] == f"{item.seconds:.2f} s" and status[:2] == ("unfilled", 'CANCEL')
-    wide, char = addon.ui.panels.WIDE_LIST_PX, addon.ui.panels.CHAR_PX  # no region here: a wide list
-    assert marker[2] * wide >= 5 * char and frames[2] * wide >= len(frames[0]) * char
-    assert seconds[2] * wide >= len(seconds[0]) * char and status[2] * wide >= 14 * char
+    wide, px = addon.ui.panels.WIDE_LIST_PX, addon.ui.panels.text_px  # no region here: a wide list
+    assert marker[2] * wide >= px(marker[0]) and frames[2] * wide >= px(frames[0])
+    assert seconds[2] * wide >= px(seconds[0]) and status[2] * wide >= px(status[0]) + 22
     assert abs(marker[2] + frames[2] + seconds[2] + status[2] - 1.0) < 1e-9  # four columns, the whole row
 
 
@@ -185,14 +193,9 @@ def test_gap_list_statuses_low_confidence_and_partial(squat, addon):
     assert "Status: auto 0.21, low confidence: check the fill" in draw(panels(addon)[1]).labels()
     settings.gap_index = 2
     assert any("3 of" in label and "still missing" in label for label in draw(panels(addon)[1]).labels())
-    assert any(", 1 low confidence" in label for label in draw(panels(addon)[1]).labels())
+    assert "1 low confidence" in draw(panels(addon)[1]).labels()
 
-    def run(**state):
-        values = dict(filter_name="", filter_part='ALL', filter_status='ALL', sort_key='MARKER',
-                      bitflag_filter_item=1 << 30)
-        values.update(state)
-        flags, order = ul.filter_items(SimpleNamespace(**values), bpy.context, settings, "gaps")
-        return [i for i, f in enumerate(flags) if f], order
+    run = filter_runner(ul, settings)
 
     assert run(filter_status='LOW_CONFIDENCE')[0] == [1]
     assert run(filter_status='PARTIAL')[0] == [2]
@@ -238,10 +241,10 @@ def test_two_takes_the_list_follows_the_active_one(squat, addon):
 
 
 def test_gap_list_rows_fit_the_sidebar_they_are_drawn_in(squat, addon):
-    """Blender 4.3's default sidebar (279 px region, docs/blender_viewport.png) cut the frame range
-    ("413-4...") and the seconds: a narrow list now shows the marker, the whole frame range and the
-    status icon (the length and status text are below the list), a wider one adds the buttons,
-    the length and the status text in that order."""
+    """Blender 4.3's default sidebar (a 279 px region) cut marker names ("LST...", "R_S...") and
+    frame ranges ("2311-2..."): the marker and frame columns are now as wide as the longest name
+    and range of the list, measured in the UI font; a wider list adds the buttons, the length and
+    the status text in that order."""
     panels_module = addon.ui.panels
     ul = panels_module.MOCAP_GAPFILL_UL_gaps
     settings = bpy.context.scene.mocap_gapfill
@@ -253,17 +256,73 @@ def test_gap_list_rows_fit_the_sidebar_they_are_drawn_in(squat, addon):
                                   scene=bpy.context.scene)
         layout = Layout()
         ul.draw_item(None, context, layout, settings, item, 0, settings, "gap_index")
-        return layout.label_records()
+        return layout.item_records()
 
-    narrow = row_at(200)
-    assert [r[0] for r in narrow] == [item.marker, frames, ""] and narrow[-1][1] == 'CANCEL', narrow
+    narrow = row_at(279)
+    assert [r[0] for r in narrow[:3]] == [item.marker, frames, ""] and narrow[2][1] == 'CANCEL', narrow
+    width = 279 - panels_module.LIST_MARGIN_PX
+    assert narrow[0][2] * width >= panels_module.text_px(max((g.marker for g in settings.gaps), key=len))
+    assert narrow[1][2] * width >= panels_module.text_px(frames)
     wide = row_at(600)
-    assert [r[0] for r in wide] == [item.marker, frames, f"{item.seconds:.2f} s", "unfilled"], wide
-    digits = len(str(bpy.context.scene.frame_end))
-    plans = [panels_module.row_plan(w, digits) for w in range(100, 700, 10)]
+    assert [r[0] for r in wide[:4]] == [item.marker, frames, f"{item.seconds:.2f} s", "unfilled"], wide
+    px = panels_module.text_px
+    marker_px, frames_px = px("R_SHANK_1X"), px("123456\u2013123999")  # ~10 characters, 6 digits
+    plans = [panels_module.row_plan(w, marker_px, frames_px) for w in range(100, 700, 10)]
     for before, after in zip(plans, plans[1:]):  # columns appear in order as the list widens
         assert (before.buttons <= after.buttons and before.seconds <= after.seconds
                 and before.status_text <= after.status_text)
     assert all(p.buttons for p in plans if p.seconds) and all(p.seconds for p in plans if p.status_text)
-    columns = panels_module.row_plan(229, 4)  # the list in the 4.3 window: the frame column holds 9 digits
-    assert columns.shares[1] * 229 >= 9 * panels_module.CHAR_PX
+    columns = panels_module.row_plan(width, marker_px, frames_px)  # the list in the 4.3 window
+    assert columns.shares[0] * width >= marker_px and columns.shares[1] * width >= frames_px
+    assert not columns.buttons  # the row's buttons are below the list there
+
+
+def test_the_fill_panel_shows_a_running_fill_with_a_cancel_button(squat, addon):
+    _, _, fill_panel = panels(addon)
+    job = addon.operators.long_job.Job(lambda progress: None)
+    job.done, job.total = 3, 10
+    addon.scene.running.start(job, "Fill Gaps")
+    try:
+        layout = draw(fill_panel)
+        bars = [r for r in layout.records if r[0] == "progress"]
+        assert bars and bars[0][1].startswith("3 of 10 gap events") and bars[0][2] == 0.3, layout.records
+        assert "mocap_gapfill.cancel_job" in layout.operators()
+        assert "mocap_gapfill.fill_gaps" not in layout.operators()
+        assert not bpy.ops.mocap_gapfill.fill_gaps.poll()  # one job at a time
+        assert bpy.ops.mocap_gapfill.cancel_job() == {'FINISHED'} and job.cancelled
+    finally:
+        addon.scene.running.end()
+    assert "mocap_gapfill.fill_gaps" in draw(fill_panel).operators()
+
+
+def test_the_fill_summary_stays_until_the_take_changes(squat, addon):
+    _, gaps_panel, fill_panel = panels(addon)
+    settings = bpy.context.scene.mocap_gapfill
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    last = squat[addon.scene.take_data.LAST_FILL]
+    text = " ".join(draw(fill_panel).labels())
+    assert f"Filled {last['filled']} of {last['gaps']} gaps in" in text and "Methods: linear" in text, text
+    assert f"{last['not_filled']} not filled" in text
+    bpy.ops.mocap_gapfill.refresh_gaps()  # the same rows: the summary stays
+    assert "Filled " in " ".join(draw(fill_panel).labels())
+    row = next(k for k, g in enumerate(settings.gaps) if g.reason)
+    settings.gap_index = row
+    assert f"Why: {settings.gaps[row].reason}" in " ".join(draw(gaps_panel).labels())  # wrapped in full
+    assert bpy.ops.mocap_gapfill.remove_fill() == {'FINISHED'}
+    assert "Filled " not in " ".join(draw(fill_panel).labels())
+
+
+def test_a_new_take_starts_with_the_whole_list(squat, addon):
+    settings = bpy.context.scene.mocap_gapfill
+    settings.filter_status, settings.sort_key, settings.filter_name = 'UNFILLED', 'LENGTH', "LF"
+    settings.gap_index = 3
+    reports = []
+    path = data_file("c3d41", "02_01.c3d")
+    assert addon.operators.import_c3d.load(bpy.context, [str(path)], report=lambda kind, text: reports.append(text)) \
+        == {'FINISHED'}
+    assert (settings.filter_status, settings.sort_key, settings.filter_name, settings.gap_index) == \
+        ('ALL', 'MARKER', "", -1)
+    # One count of gaps: the import report's is the list's (02_01's one gap the file filled itself).
+    assert ", 1 gaps, 1 filled in the file " in reports[-1] and len(settings.gaps) == 1, reports
+    take = draw(panels(addon)[0]).labels()
+    assert "Gaps: 1, 0 unfilled" in take
