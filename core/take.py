@@ -84,6 +84,14 @@ class Take:
                     cache = self._cache = TakeCache(self.positions)
         return cache
 
+    def share_cache(self) -> "Take":
+        """Use the cache of an earlier take with the same content (``take_cache.shared_cache``);
+        returns the take."""
+        from .take_cache import shared_cache
+
+        self._cache = shared_cache(self)
+        return self
+
     @property
     def missing(self) -> np.ndarray:
         """(frames, markers) bool, read-only: True where a sample is missing.

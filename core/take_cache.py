@@ -47,6 +47,17 @@ def _prior_bytes(value) -> int:
     return value.positions.nbytes + held_bytes(value)
 
 
+def _arrays_bytes(value) -> int:
+    """Memory of the arrays of a held tuple: its arrays and the ``errors`` arrays of a validation."""
+    arrays = []
+    for part in value:
+        if isinstance(part, np.ndarray):
+            arrays.append(part)
+        elif isinstance(getattr(part, "errors", None), dict):
+            arrays.extend(a for a in part.errors.values() if isinstance(a, np.ndarray))
+    return sum(a.nbytes for a in arrays)
+
+
 # Every kind of per-take value, with its bound. The value types are named for readers; the
 # modules that compute them own their meaning.
 MISSING: Slot[np.ndarray] = Slot("missing mask", 1)  # (frames, markers) bool, read-only
@@ -55,7 +66,11 @@ DISTANCE_STATISTICS: Slot[tuple] = Slot("distance statistics", 4096)  # marker -
 VERTICAL_AXIS: Slot[int] = Slot("vertical axis", 1)  # core.normalise.vertical_axis
 OWN_PRIORS: Slot[Any] = Slot("own-take priors", 8, 256 * 2 ** 20, _prior_bytes)  # datadriven; Prior | None
 PCA_MOMENTS: Slot[Any] = Slot("pca training moments", 32)  # marker set -> core.methods.pca.Moments
-SLOTS = (MISSING, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS)
+# auto, per event: its validation and each candidate's fill, held as tuples (value, what keeps the
+# key's identities alive ...); a few KB each for short gaps.
+VALIDATIONS: Slot[tuple] = Slot("auto validations", 256, 64 * 2 ** 20, _arrays_bytes)
+ANSWERS: Slot[tuple] = Slot("auto candidate answers", 256, 64 * 2 ** 20, _arrays_bytes)
+SLOTS = (MISSING, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, VALIDATIONS, ANSWERS)
 
 
 @dataclass(frozen=True)
@@ -128,6 +143,10 @@ class TakeCache:
             raise ValueError(f"a {len(self.positions)}-frame take derived from a {source.n_frames}-frame one")
         self.origin = Origin(source, rows)
 
+    def rebind(self, positions: np.ndarray) -> None:
+        """Serve ``positions``, an array equal to the one this cache was made for (``shared_cache``)."""
+        self.positions = positions
+
     def _table(self, slot: Slot) -> OrderedDict:
         table = self._tables.get(slot.name)
         if table is None:
@@ -141,3 +160,39 @@ class TakeCache:
             if slot.max_bytes is not None and sum(slot.size(v) for v in table.values()) <= slot.max_bytes:
                 break
             table.popitem(last=False)
+
+
+# Takes whose caches a process keeps for another Take of the same content (``shared_cache``).
+SHARED_TAKES = 2
+_shared: "OrderedDict[bytes, TakeCache]" = OrderedDict()
+_shared_lock = threading.Lock()
+
+
+def shared_cache(take: "Take") -> TakeCache:
+    """The cache of an earlier take with the same content (positions, labels, rate, first frame,
+    unlabelled flags), now serving ``take``; else ``take``'s own, kept for the next such take.
+
+    For a caller that rebuilds an unchanged take from elsewhere (the Blender scene reads its keys
+    for every fill): the next fill then starts with what the previous one computed. The content
+    is compared by a digest of its bytes (a few ms for a take of minutes); the earlier take gets a
+    cache of its own when next asked."""
+    digest = _digest(take)
+    with _shared_lock:
+        cache = _shared.get(digest)
+        if cache is None:
+            cache = _shared[digest] = take.cache
+        _shared.move_to_end(digest)
+        while len(_shared) > SHARED_TAKES:
+            _shared.popitem(last=False)
+        cache.rebind(take.positions)
+    return cache
+
+
+def _digest(take: "Take") -> bytes:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=20)
+    h.update(repr((tuple(take.labels), float(take.rate), int(take.first_frame), take.positions.shape)).encode())
+    h.update(np.ascontiguousarray(take.unlabelled, dtype=bool).tobytes())
+    h.update(np.ascontiguousarray(take.positions).tobytes())
+    return h.digest()

@@ -92,6 +92,7 @@ class MOCAP_GAPFILL_OT_fill_gaps(bpy.types.Operator, LongJobMixin):
         except take_data.SceneTakeError as error:
             self.report({'ERROR'}, str(error))
             return None
+        take.share_cache()  # read anew for every fill: an unchanged take keeps what earlier fills computed
         gaps = self._gaps(context, root, take, generated)
         if isinstance(gaps, str) or not gaps:
             self.report({'ERROR'} if gaps else {'INFO'}, gaps or "no unfilled gaps in scope")

@@ -233,7 +233,8 @@ def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypat
     notes = {r.start: r.info["auto_note"] for r in shared.reports}
     assert "validation shared with event 1 of the fill" in notes[600] and "shared" not in notes[200]
     calls.clear()
-    own = fill(take, method="auto", candidates=candidates, settings=FillSettings(workers=1), share_trials=False)
+    fresh = Take(["a", "b"], positions, 100.0)  # the first take's cache holds its validations
+    own = fill(fresh, method="auto", candidates=candidates, settings=FillSettings(workers=1), share_trials=False)
     assert calls.count(30) == 2 * 2 * (auto.TRIALS + 1)
     assert np.allclose(shared.positions, own.positions)  # the same offsets, so the same blend
     parallel = fill(take, method="auto", candidates=candidates, settings=FillSettings(workers=3))

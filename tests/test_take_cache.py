@@ -144,3 +144,42 @@ def test_many_threads_filling_one_take_give_the_serial_result():
     threaded = fill_take(Take(take.labels, positions, take.rate), method="auto",
                          settings=FillSettings(workers=4))
     assert np.array_equal(serial.positions, threaded.positions, equal_nan=True)
+
+
+def test_a_take_read_again_unchanged_shares_the_earlier_cache_and_fills_the_same(monkeypatch):
+    from core.methods import auto
+    from core.take_cache import VALIDATIONS
+
+    take = _take(frames=600, markers=8, seed=3)
+    first = Take(take.labels, take.positions.copy(), take.rate).share_cache()
+    trials = []
+    made = auto._trial_take
+    monkeypatch.setattr(auto, "_trial_take", lambda *args: trials.append(1) or made(*args))
+    before = fill_take(first, method="auto", settings=FillSettings(workers=1))
+    held = first.cache
+    assert held.held(VALIDATIONS) > 0 and trials
+    again = Take(take.labels, take.positions.copy(), take.rate).share_cache()  # read anew, same content
+    assert again.cache is held and first.cache is not held  # the earlier take gets one of its own
+    trials.clear()
+    after = fill_take(again, method="auto", settings=FillSettings(workers=1))
+    assert not trials  # the trials are those of the first fill
+    assert np.array_equal(before.positions, after.positions, equal_nan=True)
+    assert np.array_equal(before.confidence, after.confidence)
+    original = METHODS["pca"]
+    monkeypatch.setitem(METHODS, "pca", type(original)(original.name, original.function, original.options))
+    changed = fill_take(Take(take.labels, take.positions.copy(), take.rate).share_cache(), method="auto",
+                        settings=FillSettings(workers=1))
+    assert trials  # another method object: validated anew
+    assert np.array_equal(before.positions, changed.positions, equal_nan=True)
+
+
+def test_a_changed_take_does_not_share_the_cache():
+    take = _take(frames=300, seed=4)
+    first = Take(take.labels, take.positions.copy(), take.rate).share_cache()
+    first.segments  # noqa: B018
+    moved = take.positions.copy()
+    moved[5, 0] += 1e-9
+    other = Take(take.labels, moved, take.rate).share_cache()
+    assert other.cache is not first.cache and len(other.cache) == 0
+    relabelled = Take([f"X{i}" for i in range(take.n_markers)], take.positions.copy(), take.rate).share_cache()
+    assert relabelled.cache is not first.cache

@@ -56,6 +56,7 @@ from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
+from ..take_cache import ANSWERS, VALIDATIONS
 from ._support import event_gaps
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
@@ -482,10 +483,9 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
         raise CannotFill("auto: no candidate fill method is available")
     pattern = event.mask()
     if planned.shared is not None:
-        check = planned.shared.validation(planned.index,
-                                          lambda: self_validate(take, event, names, opts.trials, prior, opts.passed))
+        check = planned.shared.validation(planned.index, lambda: _validation(take, event, names, prior, opts))
     else:
-        check = self_validate(take, event, names, opts.trials, prior, opts.passed)
+        check = _validation(take, event, names, prior, opts)
     notes = list(check.notes)  # the validation may be shared with other events: never changed here
     answers = Answers(take, event, prior, opts.passed, notes)
     scores = check.scores()
@@ -516,6 +516,18 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
     return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
 
 
+def _validation(take: Take, event: GapEvent, names: list[str], prior, opts: AutoOptions) -> Validation:
+    """``self_validate`` of the event, once per take content (``TakeCache``): a later fill of the same
+    take, e.g. in a Blender session, reuses it. The key holds everything the trials depend on; the
+    entry keeps the candidate methods and the prior alive, so their identities stay unique."""
+    methods = tuple(METHODS[n] for n in names)
+    key = (event, tuple(names), opts.trials, tuple(map(id, methods)), id(prior),
+           repr(sorted(opts.passed.items())))
+    held = take.cache.get(VALIDATIONS, key,
+                          lambda: (self_validate(take, event, names, opts.trials, prior, opts.passed), methods, prior))
+    return held[0]
+
+
 class Answers:
     """Each candidate's positions for the event, computed once when first asked for."""
 
@@ -525,10 +537,23 @@ class Answers:
 
     def __call__(self, name: str) -> np.ndarray | None:
         if name not in self.done:
-            self.done[name], why = _run(name, self.take, self.event, self.prior, self.options)
+            self.done[name], why = self._answer(name)
             if self.done[name] is None and why:
                 self.notes.append(f"{name} on the event: {why}")
         return self.done[name]
+
+    def _answer(self, name: str) -> tuple[np.ndarray | None, str]:
+        """``_run`` of the candidate on the event (read-only), once per take content (``TakeCache``),
+        like ``_validation``."""
+        method = METHODS[name]
+        key = (self.event, name, id(method), id(self.prior), repr(sorted(for_method(name, self.options).items())))
+        return self.take.cache.get(ANSWERS, key, lambda: self._run(name) + (method, self.prior))[:2]
+
+    def _run(self, name: str) -> tuple[np.ndarray | None, str]:
+        values, why = _run(name, self.take, self.event, self.prior, self.options)
+        if values is not None:
+            values.flags.writeable = False
+        return values, why
 
 
 def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.ndarray, answers,
