@@ -3,7 +3,8 @@
 The missing-sample masks of real takes (``real_gaps/squat.c3d`` and ``nick_freeform_001.c3d``, 120 Hz,
 26 labels shared with the CMU41 set) are laid by label on the first frames of complete c3d41 takes at
 120 Hz; each method fills the result with a prior of the other c3d41 takes (built once, not timed).
-Times are medians of ``--repeats`` runs (the first run of each method builds its search trees),
+Times are medians of ``--repeats`` runs (the first run of each method builds the library's search
+trees; every run fills a new ``Take``, whose per-take cache starts empty),
 per marker-gap-second (missing samples laid / rate); the ratios against the kNN reference
 (``knn_reference``) are taken per case in the same run.
 """
@@ -73,8 +74,10 @@ def run(args) -> int:
                 if method == "knn":
                     seconds, out = _median_seconds(lambda: knn_fill(gapped, library, trees=trees), args.repeats)
                 else:
+                    # A new Take each run: its per-take cache starts empty, as in a new process.
                     seconds, result = _median_seconds(
-                        lambda: fill(gapped, method=method, prior=library), args.repeats)
+                        lambda: fill(gapped.with_positions(gapped.positions), method=method, prior=library),
+                        args.repeats)
                     out = result.positions
                 row[method] = seconds / mgs
                 per_mgs[method].append(row[method])
