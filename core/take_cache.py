@@ -71,6 +71,7 @@ PCA_MOMENTS: Slot[Any] = Slot("pca training moments", 32)  # marker set -> core.
 VALIDATIONS: Slot[tuple] = Slot("auto validations", 256, 64 * 2 ** 20, _arrays_bytes)
 ANSWERS: Slot[tuple] = Slot("auto candidate answers", 256, 64 * 2 ** 20, _arrays_bytes)
 SLOTS = (MISSING, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, VALIDATIONS, ANSWERS)
+_SLOT_NAMES = frozenset(slot.name for slot in SLOTS)
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,7 @@ class TakeCache:
         self.positions = positions
         self.origin: Origin | None = None
         self._lock = threading.Lock()
-        self._tables: dict[str, OrderedDict] = {slot.name: OrderedDict() for slot in SLOTS}
+        self._tables: dict[str, OrderedDict] = {}  # made on first use: trial takes use few slots
 
     def __reduce__(self):
         # A copied or pickled take starts with an empty cache (a lock cannot be pickled).
@@ -150,7 +151,9 @@ class TakeCache:
     def _table(self, slot: Slot) -> OrderedDict:
         table = self._tables.get(slot.name)
         if table is None:
-            raise KeyError(f"{slot.name!r} is not a take cache slot")
+            if slot.name not in _SLOT_NAMES:
+                raise KeyError(f"{slot.name!r} is not a take cache slot")
+            table = self._tables.setdefault(slot.name, OrderedDict())  # atomic: one table per slot
         return table
 
     @staticmethod
