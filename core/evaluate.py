@@ -385,6 +385,7 @@ def _check_methods(methods: Sequence[str]) -> None:
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"unknown fill method(s) {', '.join(unknown)}; known: {', '.join(ordered_methods())}")
+    list(METHODS.values())  # every method imported now, not in the first timed fill (auto runs them all)
 
 
 def _run_placement(take: Take, index: int, placement: Placement, priors: Mapping[str, object],
