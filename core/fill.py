@@ -411,7 +411,7 @@ def local_view(take: Take, event: GapEvent, frames: int | None) -> tuple[Take, G
     hi = take.n_frames if frames is None else min(take.n_frames, event.stop + frames)
     if lo == 0 and hi == take.n_frames:
         return take, event
-    local = take.with_positions(take.positions[lo:hi], same_segments=True)
+    local = take.crop(lo, hi)
     gaps = tuple(replace(g, start=g.start - lo, stop=g.stop - lo, take_frames=hi - lo) for g in event.gaps)
     return local, GapEvent(gaps)
 
@@ -507,7 +507,7 @@ class Canvas:
         if lo == 0 and hi == n:
             return self.take, event
         lo, hi = min(lo, event.start), max(hi, event.stop)
-        view = self.take.with_positions(self.take.positions[lo:hi], same_segments=True)
+        view = self.take.crop(lo, hi)
         shifted = GapEvent(tuple(Gap(g.marker, g.start - lo, g.stop - lo, hi - lo) for g in event.gaps))
         return view, shifted
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .take_cache import MISSING, SEGMENTS, TakeCache
+from .take_cache import MISSING, SEGMENTS, Crop, TakeCache
 
 _NEW_CACHE = threading.Lock()  # two threads asking a new take for its cache get the same one
 
@@ -83,6 +83,13 @@ class Take:
                 if cache is None or cache.positions is not self.positions:
                     cache = self._cache = TakeCache(self.positions)
         return cache
+
+    def crop(self, lo: int, hi: int) -> "Take":
+        """Frames ``[lo, hi)`` as a take of their own: a view of the positions (no copy), with this
+        take's segment model; its cache records the crop (``TakeCache.crop``)."""
+        out = self.with_positions(self.positions[lo:hi], same_segments=True)
+        out.cache.crop = Crop(self.cache, int(lo), int(hi))
+        return out
 
     def share_cache(self) -> "Take":
         """Use the cache of an earlier take with the same content (``take_cache.shared_cache``);

@@ -82,12 +82,22 @@ class Origin:
     rows: slice
 
 
+@dataclass(frozen=True)
+class Crop:
+    """A take made of frames ``[lo, hi)`` of another (``Take.crop``), whose cache is ``cache``."""
+
+    cache: "TakeCache"
+    lo: int
+    hi: int
+
+
 class TakeCache:
     """The cached quantities of one positions array (module docstring). Thread-safe."""
 
     def __init__(self, positions: np.ndarray | None = None):
         self.positions = positions
         self.origin: Origin | None = None
+        self.crop: Crop | None = None
         self._lock = threading.Lock()
         self._tables: dict[str, OrderedDict] = {}  # made on first use: trial takes use few slots
 
@@ -147,6 +157,17 @@ class TakeCache:
     def rebind(self, positions: np.ndarray) -> None:
         """Serve ``positions``, an array equal to the one this cache was made for (``shared_cache``)."""
         self.positions = positions
+
+    def outermost(self) -> tuple["TakeCache", tuple]:
+        """The cache of the take this one's take was cropped from (itself when not a crop), and the
+        crop in that take's frames (``()`` when not a crop): where a result of the crop may be kept
+        so that a later fill of the whole take, which makes its crops anew, finds it."""
+        cache, lo, hi = self, 0, None
+        while cache.crop is not None:
+            crop = cache.crop
+            lo, hi = crop.lo + lo, crop.lo + (crop.hi - crop.lo if hi is None else hi)
+            cache = crop.cache
+        return cache, (() if hi is None else (lo, hi))
 
     def _table(self, slot: Slot) -> OrderedDict:
         table = self._tables.get(slot.name)

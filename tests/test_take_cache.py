@@ -173,6 +173,26 @@ def test_a_take_read_again_unchanged_shares_the_earlier_cache_and_fills_the_same
     assert np.array_equal(before.positions, changed.positions, equal_nan=True)
 
 
+def test_a_refill_reuses_the_validations_of_the_crops_around_each_event(monkeypatch):
+    from core.methods import auto
+
+    take = _take(frames=600, markers=8, seed=5)
+    settings = FillSettings(workers=1, context=1.0)  # 100 samples each side: every event on a crop
+    trials = []
+    made = auto._trial_take
+    monkeypatch.setattr(auto, "_trial_take", lambda *args: trials.append(1) or made(*args))
+    first = Take(take.labels, take.positions.copy(), take.rate).share_cache()
+    before = fill_take(first, method="auto", settings=settings)
+    assert trials
+    trials.clear()
+    after = fill_take(Take(take.labels, take.positions.copy(), take.rate).share_cache(), method="auto",
+                      settings=settings)
+    assert not trials
+    assert np.array_equal(before.positions, after.positions, equal_nan=True)
+    crop = first.crop(100, 300).crop(20, 80)
+    assert crop.cache.outermost() == (first.cache, (120, 180))
+
+
 def test_a_changed_take_does_not_share_the_cache():
     take = _take(frames=300, seed=4)
     first = Take(take.labels, take.positions.copy(), take.rate).share_cache()

@@ -518,12 +518,14 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
 
 def _validation(take: Take, event: GapEvent, names: list[str], prior, opts: AutoOptions) -> Validation:
     """``self_validate`` of the event, once per take content (``TakeCache``): a later fill of the same
-    take, e.g. in a Blender session, reuses it. The key holds everything the trials depend on; the
-    entry keeps the candidate methods and the prior alive, so their identities stay unique."""
+    take, e.g. in a Blender session, reuses it (a crop of a take keeps it in the whole take's cache,
+    keyed by the crop). The key holds everything the trials depend on; the entry keeps the
+    candidate methods and the prior alive, so their identities stay unique."""
     methods = tuple(METHODS[n] for n in names)
-    key = (event, tuple(names), opts.trials, tuple(map(id, methods)), id(prior),
+    cache, crop = take.cache.outermost()
+    key = (crop, event, tuple(names), opts.trials, tuple(map(id, methods)), id(prior),
            repr(sorted(opts.passed.items())))
-    held = take.cache.get(VALIDATIONS, key,
+    held = cache.get(VALIDATIONS, key,
                           lambda: (self_validate(take, event, names, opts.trials, prior, opts.passed), methods, prior))
     return held[0]
 
@@ -546,8 +548,9 @@ class Answers:
         """``_run`` of the candidate on the event (read-only), once per take content (``TakeCache``),
         like ``_validation``."""
         method = METHODS[name]
-        key = (self.event, name, id(method), id(self.prior), repr(sorted(for_method(name, self.options).items())))
-        return self.take.cache.get(ANSWERS, key, lambda: self._run(name) + (method, self.prior))[:2]
+        cache, crop = self.take.cache.outermost()
+        key = (crop, self.event, name, id(method), id(self.prior), repr(sorted(for_method(name, self.options).items())))
+        return cache.get(ANSWERS, key, lambda: self._run(name) + (method, self.prior))[:2]
 
     def _run(self, name: str) -> tuple[np.ndarray | None, str]:
         values, why = _run(name, self.take, self.event, self.prior, self.options)
