@@ -10,7 +10,10 @@ threads compute the same entry, the first one stored is kept and returned to bot
 
 A trial take of ``auto`` (its source with a few samples hidden, same frames) records that in
 ``origin``: a method may then derive its take-wide quantities from the source's (distance
-statistics, PCA training moments) instead of computing them again.
+statistics, PCA training moments) instead of computing them again. A crop of a take (``Take.crop``,
+the views ``fill`` makes around events) records it in ``crop``, and ``shared_cache`` lets a take
+rebuilt with the same content (a Blender session reads its keys for every fill) use an earlier
+take's cache.
 """
 from __future__ import annotations
 
@@ -30,12 +33,14 @@ T = TypeVar("T")
 @dataclass(frozen=True)
 class Slot(Generic[T]):
     """One kind of cached value: at least ``entries`` are kept (the most recently used), and more
-    while their total ``size`` stays within ``max_bytes`` (None: exactly ``entries``)."""
+    while their total ``size`` stays within ``max_bytes`` (None: exactly ``entries``). A value's size
+    is taken when it is stored, or at every count when it ``grows`` (a prior gains search trees)."""
 
     name: str
     entries: int
     max_bytes: int | None = None
     size: Callable[[Any], int] | None = None
+    grows: bool = False
 
 
 def _prior_bytes(value) -> int:
@@ -64,7 +69,7 @@ MISSING: Slot[np.ndarray] = Slot("missing mask", 1)  # (frames, markers) bool, r
 SEGMENTS: Slot[Any] = Slot("segment model", 1)  # core.segments.Segments
 DISTANCE_STATISTICS: Slot[tuple] = Slot("distance statistics", 4096)  # marker -> (mean, std, count)
 VERTICAL_AXIS: Slot[int] = Slot("vertical axis", 1)  # core.normalise.vertical_axis
-OWN_PRIORS: Slot[Any] = Slot("own-take priors", 8, 256 * 2 ** 20, _prior_bytes)  # datadriven; Prior | None
+OWN_PRIORS: Slot[Any] = Slot("own-take priors", 8, 256 * 2 ** 20, _prior_bytes, grows=True)  # datadriven; Prior | None
 PCA_MOMENTS: Slot[Any] = Slot("pca training moments", 32)  # marker set -> core.methods.pca.Moments
 # auto, per event: its validation and each candidate's fill, held as tuples (value, what keeps the
 # key's identities alive ...); a few KB each for short gaps.
@@ -100,6 +105,8 @@ class TakeCache:
         self.crop: Crop | None = None
         self._lock = threading.Lock()
         self._tables: dict[str, OrderedDict] = {}  # made on first use: trial takes use few slots
+        self._sizes: dict[str, dict] = {}  # per slot with max_bytes: key -> size when stored
+        self._totals: dict[str, int] = {}  # and their sum
 
     def __reduce__(self):
         # A copied or pickled take starts with an empty cache (a lock cannot be pickled).
@@ -128,7 +135,12 @@ class TakeCache:
         """Store ``value`` unless ``key`` is held already; returns the held value."""
         table = self._table(slot)
         with self._lock:
-            value = table.setdefault(key, value)
+            if key not in table:
+                table[key] = value
+                if slot.max_bytes is not None and not slot.grows:
+                    size = self._sizes.setdefault(slot.name, {})[key] = slot.size(value)
+                    self._totals[slot.name] = self._totals.get(slot.name, 0) + size
+            value = table[key]
             table.move_to_end(key)
             self._trim(slot, table)
         return value
@@ -177,13 +189,25 @@ class TakeCache:
             table = self._tables.setdefault(slot.name, OrderedDict())  # atomic: one table per slot
         return table
 
-    @staticmethod
-    def _trim(slot: Slot, table: OrderedDict) -> None:
+    def _trim(self, slot: Slot, table: OrderedDict) -> None:
         """Drop the least recently used entries beyond ``slot``'s bound (called under the lock)."""
-        while len(table) > slot.entries:
-            if slot.max_bytes is not None and sum(slot.size(v) for v in table.values()) <= slot.max_bytes:
-                break
-            table.popitem(last=False)
+        if len(table) <= slot.entries:
+            return
+        if slot.max_bytes is None:
+            while len(table) > slot.entries:
+                table.popitem(last=False)
+            return
+        if slot.grows:  # sizes change after storing: counted anew (such slots hold few entries)
+            sizes = {key: slot.size(value) for key, value in table.items()}
+            total = sum(sizes.values())
+        else:
+            sizes = self._sizes[slot.name]
+            total = self._totals.get(slot.name, 0)
+        while len(table) > slot.entries and total > slot.max_bytes:
+            key, _ = table.popitem(last=False)
+            total -= sizes.pop(key)
+        if not slot.grows:
+            self._totals[slot.name] = total
 
 
 # Takes whose caches a process keeps for another Take of the same content (``shared_cache``).
