@@ -3,6 +3,6 @@
 from ..fill import METHODS
 
 # In the order they were always registered (``METHODS`` lists them so).
-for _name in ("datadriven", "linear", "pca", "rigid", "spline", "auto"):
+for _name in ("datadriven", "kinematic", "linear", "pattern", "pca", "rigid", "spline", "auto"):
     METHODS.declare(_name, f"{__name__}.{_name}")
 del _name
