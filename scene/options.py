@@ -11,6 +11,8 @@ METHOD_ORDER = (
     ("pca", "PCA", "Marker inter-correlation (PCA) within the take"),
     ("spline", "Spline", "Spline through the valid data either side"),
     ("linear", "Linear", "Straight line across the gap"),
+    ("kinematic", "Kinematic", "The segment turns relative to its parent across the gap, its shape and length kept"),
+    ("pattern", "Pattern", "Follows the trajectory of the most rigid visible marker, offset blended across the gap"),
 )
 
 

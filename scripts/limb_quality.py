@@ -146,7 +146,10 @@ VARIANTS = {
     "event": ({"mode": "event"}, None),
     "window": ({}, None),
     "continuity": ({}, None),
+    "kinematic": ({"candidates": ("linear", "spline", "rigid", "pca", "datadriven", "kinematic")}, None),
+    "pattern": ({"candidates": ("linear", "spline", "rigid", "pca", "datadriven", "pattern")}, None),
 }
+AUTO_ONLY = ("mode", "candidates")  # auto's own options; the others go to datadriven too
 
 
 def _quick(takes, count, shortest=0.0):
@@ -156,8 +159,8 @@ def _quick(takes, count, shortest=0.0):
 
 def run_protocol(kind: str, args, methods, options: dict, builder):
     """ev.evaluate / evaluate_masks on the protocol ``kind`` with these methods and options."""
-    auto_only = {k: v for k, v in options.items() if k == "mode"}
-    dd = {k: v for k, v in options.items() if k != "mode"}
+    auto_only = {k: v for k, v in options.items() if k in AUTO_ONLY}
+    dd = {k: v for k, v in options.items() if k not in AUTO_ONLY}
     out = []
     for method in methods:
         opts = dict(dd, **auto_only) if method == "auto" else (dict(dd) if method == "datadriven" else {})
