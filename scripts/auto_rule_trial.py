@@ -3,6 +3,7 @@
     .venv/bin/python scripts/auto_rule_trial.py c3d41 --rate 120 --scenarios single --extra kinematic
     .venv/bin/python scripts/auto_rule_trial.py masks --extra kinematic
     .venv/bin/python scripts/auto_rule_trial.py gait --extra kinematic
+    .venv/bin/python scripts/auto_rule_trial.py plausibility --baseline ""   # real_gaps: p95 mm (as "cm")
 
 Runs ``auto`` as registered (A) and ``auto`` whose one-marker events also try ``--extra`` (B) on the
 ``--quick`` subset of the protocol (the takes of ``evaluate --quick``; masks: the 4 shortest takes;
@@ -46,6 +47,11 @@ def _quick(takes, count, shortest=0.0):
 
 
 def run(kind: str, args, methods) -> list[dict]:
+    if kind == "plausibility":
+        paths = sorted(Path(ev.REAL_GAPS_FOLDER).glob("*.c3d"))
+        rows = ev.evaluate_real(paths, methods)["rows"]
+        return [dict(r, scenario=r["file"], mean_cm=r["p95_deviation_mm"] or 0.0,
+                     ms_per_gap_second=1000.0 * r["seconds"]) for r in rows]
     if kind == "masks":
         masks = {Path(p).name: ev.mask_by_label(Path(ev.MASK_FOLDER) / p)[0] for p in ev.DEFAULT_MASKS}
         takes, _, _ = ev.load_takes(ev.DEFAULT_FOLDER, 120.0)
@@ -57,14 +63,15 @@ def run(kind: str, args, methods) -> list[dict]:
                                subjects=subjects)
         return ev.evaluate(takes, methods, protocol)["cells"]
     takes, _, _ = ev.load_takes(ev.DEFAULT_FOLDER, args.rate)
-    tested = _quick(takes, 2, max(ev.DEFAULT_LENGTHS) + 2 * ev.MARGIN_SECONDS)
+    tested = None if args.all else _quick(takes, 2, max(ev.DEFAULT_LENGTHS) + 2 * ev.MARGIN_SECONDS)
     protocol = ev.Protocol(tuple(args.scenarios.split(",")), ev.DEFAULT_LENGTHS, args.placements, 0, tested=tested)
     return ev.evaluate(takes, methods, protocol)["cells"]
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("kind", choices=("c3d41", "masks", "gait"))
+    parser.add_argument("kind", choices=("c3d41", "masks", "gait", "plausibility"))
+    parser.add_argument("--all", action="store_true", help="c3d41: every take, not the --quick two")
     parser.add_argument("--rate", type=float, default=30.0)
     parser.add_argument("--scenarios", default=",".join(ev.SCENARIO_NAMES))
     parser.add_argument("--placements", type=int, default=1)
@@ -82,6 +89,8 @@ def main() -> int:
             out[arm].append({"cells": run(args.kind, args, ["auto"]), "seconds": time.perf_counter() - began})
             print(f"{arm}: {out[arm][-1]['seconds']:.0f} s", file=sys.stderr, flush=True)
     METHODS["auto"] = PLAIN
+    if args.json:
+        Path(args.json).write_text(json.dumps(out))
     key = lambda c: (c.get("scenario", c.get("mask")), c.get("length"))  # noqa: E731
     base = {(c["method"],) + key(c): c for c in out["baseline"]}
     a, b = ({key(c): c for c in out[arm][0]["cells"]} for arm in ("A", "B"))
@@ -90,10 +99,8 @@ def main() -> int:
         ms = [sorted(r["cells"][i]["ms_per_gap_second"] for r in out[arm]) for arm in ("A", "B")
               for i in [list(map(key, out[arm][0]["cells"])).index(k)]]
         ratios = [b[k]["mean_cm"] / base[(m,) + k]["mean_cm"] for m in args.baseline.split(",") if m and (m,) + k in base]
-        print(f"| {k} | {a[k]['mean_cm']:.3f} | {b[k]['mean_cm']:.3f} | {b[k]['mean_cm'] / a[k]['mean_cm']:.3f} | "
+        print(f"| {k} | {a[k]['mean_cm']:.3f} | {b[k]['mean_cm']:.3f} | {b[k]['mean_cm'] / a[k]['mean_cm'] if a[k]['mean_cm'] else float('nan'):.3f} | "
               f"{ms[0][len(ms[0]) // 2]:.0f} | {ms[1][len(ms[1]) // 2]:.0f} | " + " | ".join(f"{r:.3f}" for r in ratios) + " |")
-    if args.json:
-        Path(args.json).write_text(json.dumps(out))
     return 0
 
 
