@@ -31,12 +31,10 @@ PLAIN = METHODS["auto"]
 def with_extra(extra: tuple[str, ...]):
     """``auto`` whose one-marker events (with the default candidates) also try ``extra``."""
     def function(take, event, prior, opts):
-        if len(event.markers) == 1 and opts.candidates is None:
-            wider = dataclasses.replace(opts, candidates=auto.CANDIDATES + extra)
-            for name in ("shared", "event_index"):  # per-call state, not copied by replace
-                if hasattr(opts, name):
-                    object.__setattr__(wider, name, getattr(opts, name))
-            opts = wider
+        inner = getattr(opts, "options", opts)  # a planned event wraps its options
+        if len(event.markers) == 1 and inner.candidates is None:
+            wider = dataclasses.replace(inner, candidates=auto.CANDIDATES + extra)
+            opts = dataclasses.replace(opts, options=wider) if inner is not opts else wider
         return PLAIN.function(take, event, prior, opts)
     return dataclasses.replace(PLAIN, function=function)
 

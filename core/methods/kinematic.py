@@ -45,6 +45,7 @@ WINDOW = 3  # samples each side for the relative angular velocity
 SPAN = 1.0  # seconds: border samples no further than this from the gap
 JOINT_STD = 40.0  # mm: neighbouring learned segments are chained up to this distance std
 JOINT_RIDGE = 1e-3  # share of the frames' weight pulling the joint towards its first guess
+JOINT_FRAMES = 200  # evenly spaced frames of the take the joint is fitted on
 CMU41_PARENTS = {
     "head": "thorax", "pelvis": "thorax",
     "left_upper_arm": "thorax", "left_forearm": "left_upper_arm", "left_hand": "left_forearm",
@@ -226,8 +227,8 @@ class EventPoses:
         return self.done[s]
 
     def _joint(self, parent: int, s: int) -> tuple[np.ndarray, np.ndarray]:
-        """``joint_centre`` of the two segments over up to 400 frames of the take."""
-        frames = self.take.positions[statistic_frames(self.take.n_frames)]
+        """``joint_centre`` of the two segments over up to ``JOINT_FRAMES`` frames of the take."""
+        frames = self.take.positions[statistic_frames(self.take.n_frames, JOINT_FRAMES)]
         rp, tp = observed_poses(frames, self.chain.segments[parent], self.shapes[parent])
         rs, ts = observed_poses(frames, self.chain.segments[s], self.shapes[s])
         both = np.isfinite(tp).all(axis=1) & np.isfinite(ts).all(axis=1)
@@ -305,6 +306,9 @@ def fill_kinematic(take: Take, event: GapEvent, prior, options: KinematicOptions
             continue
         frames = np.arange(gap.start - 1, gap.stop + 1) - lo
         value = None
+        # A segment showing three markers throughout needs no chain (nor its joints): tried first.
+        shown = [int((~take.missing[gap.start:gap.stop, list(chain.segments[s])]).all(axis=0).sum()) for s in holding]
+        holding = [s for _, s in sorted(zip([n < MIN_MARKERS for n in shown], holding), key=lambda x: x[0])]
         for s in holding:
             rotation, translation = poses.pose(s)
             if np.isfinite(translation[frames]).all():
