@@ -337,3 +337,18 @@ def test_trial_takes_are_made_only_for_the_trials_run(monkeypatch):
     made.clear()
     fill(punched, gaps=gaps, method="auto", candidates=("linear", "spline"))
     assert len(made) == result.reports[0].info["auto_trials"]
+
+
+def test_one_marker_events_also_try_the_kinematic_fill_others_do_not():
+    rng = np.random.default_rng(5)
+    frames = 300
+    positions = np.stack([smooth_walk(rng, frames) for _ in range(4)], axis=1)
+    take = Take(["A", "B", "C", "D"], positions, RATE)
+    one, gaps_one = punch(take, 0, 100, 130)
+    tried = fill(one, gaps=gaps_one, method="auto").reports[0].info["auto_validation_mm"]
+    assert "kinematic" in tried and set(auto.CANDIDATES) <= set(tried)
+    both = take.positions.copy()
+    both[100:130, :2] = np.nan
+    mask = np.isnan(both).any(axis=2)
+    report = fill(take.with_positions(both), gaps=find_gaps(mask), method="auto").reports[0]
+    assert set(report.info["auto_validation_mm"]) == set(auto.CANDIDATES)

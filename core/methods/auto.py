@@ -4,7 +4,8 @@ Self-validation: the event's gap pattern (same markers, same lengths, same relat
 hidden in up to ``trials`` windows of the same take, as close as possible to the event, where those
 markers are observed throughout with at least ``TRIAL_MARGIN_SECONDS`` of data each side (for an
 edge event the take is cropped so that the trial touches the same edge). Every registered candidate
-(linear, spline, rigid, pca, datadriven; unregistered ones are skipped) fills every trial, and its
+(linear, spline, rigid, pca, datadriven, and kinematic for a one-marker event; unregistered ones
+are skipped) fills every trial, and its
 error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
 
 ``mode``:
@@ -59,6 +60,10 @@ from ..take import Take
 from ._support import event_gaps
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
+# One-marker events also try the kinematic fill (the marker's segment turned relative to its parent
+# across the gap): better single-marker fills at 30 and 120 Hz, no worse elsewhere; for events of
+# several markers it made some cells worse (docs/measurements.md).
+CANDIDATES_SINGLE = CANDIDATES + ("kinematic",)
 # Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
 FALLBACK = ("datadriven", "pca", "rigid", "spline", "linear")
 FALLBACK_SINGLE = ("rigid", "pca", "datadriven", "spline", "linear")
@@ -312,6 +317,11 @@ def pooled(scores: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(mean), mean, scores)
 
 
+def default_candidates(event: GapEvent) -> tuple[str, ...]:
+    """``CANDIDATES_SINGLE`` for a one-marker event, else ``CANDIDATES``."""
+    return CANDIDATES_SINGLE if len(event.markers) == 1 else CANDIDATES
+
+
 def fallback_order(event: GapEvent) -> tuple[str, ...]:
     """``FALLBACK_SINGLE`` for a one-marker event, else ``FALLBACK``."""
     return FALLBACK_SINGLE if len(event.markers) == 1 else FALLBACK
@@ -396,7 +406,7 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
 
 @dataclass(frozen=True)
 class AutoOptions:
-    """candidates: method names (default ``CANDIDATES``); trials: validation windows; mode: one of
+    """candidates: method names (default ``CANDIDATES``, for one-marker events ``CANDIDATES_SINGLE``); trials: validation windows; mode: one of
     ``MODES``; confidence_scale: mm of validation error at which confidence is exp(-1); passed: the
     candidates' own options, each handed the ones it accepts."""
 
@@ -477,7 +487,7 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
     planned = opts if isinstance(opts, PlannedEvent) else PlannedEvent(opts, None, -1)
     opts = planned.options
-    names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
+    names = [n for n in (opts.candidates or default_candidates(event)) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
     pattern = event.mask()
