@@ -5,7 +5,7 @@
     .venv/bin/python scripts/auto_rule_trial.py gait --extra kinematic
     .venv/bin/python scripts/auto_rule_trial.py plausibility --baseline ""   # real_gaps: p95 mm (as "cm")
 
-Runs ``auto`` as registered (A) and ``auto`` whose one-marker events also try ``--extra`` (B) on the
+Runs ``auto`` whose one-marker events try the five ``auto.CANDIDATES`` (A) and those and ``--extra`` (B) on the
 ``--quick`` subset of the protocol (the takes of ``evaluate --quick``; masks: the 4 shortest takes;
 gait: the 2 shortest trials that fit 2 s, 1 placement), alternating A and B ``--rounds`` times; prints
 per cell A, B, B / A and the fill times.
@@ -29,7 +29,8 @@ PLAIN = METHODS["auto"]
 
 
 def with_extra(extra: tuple[str, ...]):
-    """``auto`` whose one-marker events (with the default candidates) also try ``extra``."""
+    """``auto`` whose one-marker events (with the default candidates) try ``auto.CANDIDATES`` and
+    ``extra`` (none: exactly the five, whatever auto's own default for them)."""
     def function(take, event, prior, opts):
         inner = getattr(opts, "options", opts)  # a planned event wraps its options
         if len(event.markers) == 1 and inner.candidates is None:
@@ -82,7 +83,7 @@ def main() -> int:
     out = {"baseline": run(args.kind, args, args.baseline.split(",")) if args.baseline else [], "A": [], "B": []}
     for _ in range(args.rounds):
         for arm in ("A", "B"):
-            METHODS["auto"] = PLAIN if arm == "A" else with_extra(extra)
+            METHODS["auto"] = with_extra(() if arm == "A" else extra)
             began = time.perf_counter()
             out[arm].append({"cells": run(args.kind, args, ["auto"]), "seconds": time.perf_counter() - began})
             print(f"{arm}: {out[arm][-1]['seconds']:.0f} s", file=sys.stderr, flush=True)
