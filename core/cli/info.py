@@ -6,7 +6,7 @@ import sys
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("info", help="markers, frames, rate, units, missing %%")
-    parser.add_argument("file")
+    parser.add_argument("file", help="C3D file")
     parser.set_defaults(run=run)
 
 
