@@ -24,7 +24,11 @@ for path, old, new in ((package / "operators" / "fill.py", 'bl_label = "Fill Gap
 bpy.utils.load_scripts(reload_scripts=True)  # what Reload Scripts (F3) runs
 print("AFTER", bpy.types.MOCAP_GAPFILL_OT_fill_gaps.bl_label)
 print("NEW_CODE", getattr(sys.modules["mocap_gapfill.scene.gap_list"], "NEW_CODE", None))
-print("OPERATORS", hasattr(bpy.ops.mocap_gapfill, "import_c3d"), hasattr(bpy.types.Scene, "mocap_gapfill"))
+print("OPERATORS", hasattr(bpy.ops.mocap_gapfill, "import_c3d"), hasattr(bpy.types.Scene, "mocap_gapfill"), flush=True)
+# bpy 4.2 as a Python module crashes at interpreter exit after any script reload, with no add-on
+# enabled too; the probe has said all it has to say, so it leaves without the module's teardown.
+import os
+os._exit(0)
 '''
 
 
