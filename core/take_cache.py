@@ -10,7 +10,10 @@ threads compute the same entry, the first one stored is kept and returned to bot
 
 A trial take of ``auto`` (its source with a few samples hidden, same frames) records that in
 ``origin``: a method may then derive its take-wide quantities from the source's (distance
-statistics, PCA training moments) instead of computing them again.
+statistics, PCA training moments) instead of computing them again. A crop of a take (``Take.crop``,
+the views ``fill`` makes around events) records it in ``crop``, and ``shared_cache`` lets a take
+rebuilt with the same content (a Blender session reads its keys for every fill) use an earlier
+take's cache.
 """
 from __future__ import annotations
 
@@ -30,12 +33,14 @@ T = TypeVar("T")
 @dataclass(frozen=True)
 class Slot(Generic[T]):
     """One kind of cached value: at least ``entries`` are kept (the most recently used), and more
-    while their total ``size`` stays within ``max_bytes`` (None: exactly ``entries``)."""
+    while their total ``size`` stays within ``max_bytes`` (None: exactly ``entries``). A value's size
+    is taken when it is stored, or at every count when it ``grows`` (a prior gains search trees)."""
 
     name: str
     entries: int
     max_bytes: int | None = None
     size: Callable[[Any], int] | None = None
+    grows: bool = False
 
 
 def _prior_bytes(value) -> int:
@@ -47,15 +52,31 @@ def _prior_bytes(value) -> int:
     return value.positions.nbytes + held_bytes(value)
 
 
+def _arrays_bytes(value) -> int:
+    """Memory of the arrays of a held tuple: its arrays and the ``errors`` arrays of a validation."""
+    arrays = []
+    for part in value:
+        if isinstance(part, np.ndarray):
+            arrays.append(part)
+        elif isinstance(getattr(part, "errors", None), dict):
+            arrays.extend(a for a in part.errors.values() if isinstance(a, np.ndarray))
+    return sum(a.nbytes for a in arrays)
+
+
 # Every kind of per-take value, with its bound. The value types are named for readers; the
 # modules that compute them own their meaning.
 MISSING: Slot[np.ndarray] = Slot("missing mask", 1)  # (frames, markers) bool, read-only
 SEGMENTS: Slot[Any] = Slot("segment model", 1)  # core.segments.Segments
 DISTANCE_STATISTICS: Slot[tuple] = Slot("distance statistics", 4096)  # marker -> (mean, std, count)
 VERTICAL_AXIS: Slot[int] = Slot("vertical axis", 1)  # core.normalise.vertical_axis
-OWN_PRIORS: Slot[Any] = Slot("own-take priors", 8, 256 * 2 ** 20, _prior_bytes)  # datadriven; Prior | None
+OWN_PRIORS: Slot[Any] = Slot("own-take priors", 8, 256 * 2 ** 20, _prior_bytes, grows=True)  # datadriven; Prior | None
 PCA_MOMENTS: Slot[Any] = Slot("pca training moments", 32)  # marker set -> core.methods.pca.Moments
-SLOTS = (MISSING, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS)
+# auto, per event: its validation and each candidate's fill, held as tuples (value, what keeps the
+# key's identities alive ...); a few KB each for short gaps.
+VALIDATIONS: Slot[tuple] = Slot("auto validations", 256, 64 * 2 ** 20, _arrays_bytes)
+ANSWERS: Slot[tuple] = Slot("auto candidate answers", 256, 64 * 2 ** 20, _arrays_bytes)
+SLOTS = (MISSING, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, VALIDATIONS, ANSWERS)
+_SLOT_NAMES = frozenset(slot.name for slot in SLOTS)
 
 
 @dataclass(frozen=True)
@@ -66,14 +87,26 @@ class Origin:
     rows: slice
 
 
+@dataclass(frozen=True)
+class Crop:
+    """A take made of frames ``[lo, hi)`` of another (``Take.crop``), whose cache is ``cache``."""
+
+    cache: "TakeCache"
+    lo: int
+    hi: int
+
+
 class TakeCache:
     """The cached quantities of one positions array (module docstring). Thread-safe."""
 
     def __init__(self, positions: np.ndarray | None = None):
         self.positions = positions
         self.origin: Origin | None = None
+        self.crop: Crop | None = None
         self._lock = threading.Lock()
-        self._tables: dict[str, OrderedDict] = {slot.name: OrderedDict() for slot in SLOTS}
+        self._tables: dict[str, OrderedDict] = {}  # made on first use: trial takes use few slots
+        self._sizes: dict[str, dict] = {}  # per slot with max_bytes: key -> size when stored
+        self._totals: dict[str, int] = {}  # and their sum
 
     def __reduce__(self):
         # A copied or pickled take starts with an empty cache (a lock cannot be pickled).
@@ -102,7 +135,12 @@ class TakeCache:
         """Store ``value`` unless ``key`` is held already; returns the held value."""
         table = self._table(slot)
         with self._lock:
-            value = table.setdefault(key, value)
+            if key not in table:
+                table[key] = value
+                if slot.max_bytes is not None and not slot.grows:
+                    size = self._sizes.setdefault(slot.name, {})[key] = slot.size(value)
+                    self._totals[slot.name] = self._totals.get(slot.name, 0) + size
+            value = table[key]
             table.move_to_end(key)
             self._trim(slot, table)
         return value
@@ -128,16 +166,81 @@ class TakeCache:
             raise ValueError(f"a {len(self.positions)}-frame take derived from a {source.n_frames}-frame one")
         self.origin = Origin(source, rows)
 
+    def rebind(self, positions: np.ndarray) -> None:
+        """Serve ``positions``, an array equal to the one this cache was made for (``shared_cache``)."""
+        self.positions = positions
+
+    def outermost(self) -> tuple["TakeCache", tuple]:
+        """The cache of the take this one's take was cropped from (itself when not a crop), and the
+        crop in that take's frames (``()`` when not a crop): where a result of the crop may be kept
+        so that a later fill of the whole take, which makes its crops anew, finds it."""
+        cache, lo, hi = self, 0, None
+        while cache.crop is not None:
+            crop = cache.crop
+            lo, hi = crop.lo + lo, crop.lo + (crop.hi - crop.lo if hi is None else hi)
+            cache = crop.cache
+        return cache, (() if hi is None else (lo, hi))
+
     def _table(self, slot: Slot) -> OrderedDict:
         table = self._tables.get(slot.name)
         if table is None:
-            raise KeyError(f"{slot.name!r} is not a take cache slot")
+            if slot.name not in _SLOT_NAMES:
+                raise KeyError(f"{slot.name!r} is not a take cache slot")
+            table = self._tables.setdefault(slot.name, OrderedDict())  # atomic: one table per slot
         return table
 
-    @staticmethod
-    def _trim(slot: Slot, table: OrderedDict) -> None:
+    def _trim(self, slot: Slot, table: OrderedDict) -> None:
         """Drop the least recently used entries beyond ``slot``'s bound (called under the lock)."""
-        while len(table) > slot.entries:
-            if slot.max_bytes is not None and sum(slot.size(v) for v in table.values()) <= slot.max_bytes:
-                break
-            table.popitem(last=False)
+        if len(table) <= slot.entries:
+            return
+        if slot.max_bytes is None:
+            while len(table) > slot.entries:
+                table.popitem(last=False)
+            return
+        if slot.grows:  # sizes change after storing: counted anew (such slots hold few entries)
+            sizes = {key: slot.size(value) for key, value in table.items()}
+            total = sum(sizes.values())
+        else:
+            sizes = self._sizes[slot.name]
+            total = self._totals.get(slot.name, 0)
+        while len(table) > slot.entries and total > slot.max_bytes:
+            key, _ = table.popitem(last=False)
+            total -= sizes.pop(key)
+        if not slot.grows:
+            self._totals[slot.name] = total
+
+
+# Takes whose caches a process keeps for another Take of the same content (``shared_cache``).
+SHARED_TAKES = 2
+_shared: "OrderedDict[bytes, TakeCache]" = OrderedDict()
+_shared_lock = threading.Lock()
+
+
+def shared_cache(take: "Take") -> TakeCache:
+    """The cache of an earlier take with the same content (positions, labels, rate, first frame,
+    unlabelled flags), now serving ``take``; else ``take``'s own, kept for the next such take.
+
+    For a caller that rebuilds an unchanged take from elsewhere (the Blender scene reads its keys
+    for every fill): the next fill then starts with what the previous one computed. The content
+    is compared by a digest of its bytes (a few ms for a take of minutes); the earlier take gets a
+    cache of its own when next asked."""
+    digest = _digest(take)
+    with _shared_lock:
+        cache = _shared.get(digest)
+        if cache is None:
+            cache = _shared[digest] = take.cache
+        _shared.move_to_end(digest)
+        while len(_shared) > SHARED_TAKES:
+            _shared.popitem(last=False)
+        cache.rebind(take.positions)
+    return cache
+
+
+def _digest(take: "Take") -> bytes:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=20)
+    h.update(repr((tuple(take.labels), float(take.rate), int(take.first_frame), take.positions.shape)).encode())
+    h.update(np.ascontiguousarray(take.unlabelled, dtype=bool).tobytes())
+    h.update(np.ascontiguousarray(take.positions).tobytes())
+    return h.digest()

@@ -18,12 +18,12 @@ class HelpFormatter(argparse.HelpFormatter):
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """An argument parser with ``HelpFormatter`` whose argument error is one line (``--help`` still
-    gives the full usage); sub-command parsers are of this class too."""
+    """An argument parser with ``HelpFormatter`` and one-line errors; sub-command parsers are of this class too."""
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):
+        """An argument error is one line (``--help`` still gives the full usage)."""
         self.exit(2, f"error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")

@@ -4,7 +4,8 @@ Self-validation: the event's gap pattern (same markers, same lengths, same relat
 hidden in up to ``trials`` windows of the same take, as close as possible to the event, where those
 markers are observed throughout with at least ``TRIAL_MARGIN_SECONDS`` of data each side (for an
 edge event the take is cropped so that the trial touches the same edge). Every registered candidate
-(linear, spline, rigid, pca, datadriven; unregistered ones are skipped) fills every trial, and its
+(linear, spline, rigid, pca, datadriven, and kinematic for a one-marker event; unregistered ones
+are skipped) fills every trial, and its
 error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
 
 ``mode``:
@@ -56,9 +57,14 @@ from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
+from ..take_cache import ANSWERS, VALIDATIONS
 from ._support import event_gaps
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
+# One-marker events also try the kinematic fill (the marker's segment turned relative to its parent
+# across the gap): better single-marker fills at 30 and 120 Hz, no worse elsewhere; for events of
+# several markers it made some cells worse (docs/measurements.md).
+CANDIDATES_SINGLE = CANDIDATES + ("kinematic",)
 # Used without validation (and to break ties), best first on the c3d41 evaluation at 30 Hz.
 FALLBACK = ("datadriven", "pca", "rigid", "spline", "linear")
 FALLBACK_SINGLE = ("rigid", "pca", "datadriven", "spline", "linear")
@@ -312,6 +318,11 @@ def pooled(scores: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(mean), mean, scores)
 
 
+def default_candidates(event: GapEvent) -> tuple[str, ...]:
+    """``CANDIDATES_SINGLE`` for a one-marker event, else ``CANDIDATES``."""
+    return CANDIDATES_SINGLE if len(event.markers) == 1 else CANDIDATES
+
+
 def fallback_order(event: GapEvent) -> tuple[str, ...]:
     """``FALLBACK_SINGLE`` for a one-marker event, else ``FALLBACK``."""
     return FALLBACK_SINGLE if len(event.markers) == 1 else FALLBACK
@@ -396,7 +407,7 @@ def combine(pattern: np.ndarray, names: list[str], scores: np.ndarray, ranking: 
 
 @dataclass(frozen=True)
 class AutoOptions:
-    """candidates: method names (default ``CANDIDATES``); trials: validation windows; mode: one of
+    """candidates: method names (default ``CANDIDATES``, for one-marker events ``CANDIDATES_SINGLE``); trials: validation windows; mode: one of
     ``MODES``; confidence_scale: mm of validation error at which confidence is exp(-1); passed: the
     candidates' own options, each handed the ones it accepts."""
 
@@ -477,15 +488,14 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
     """Fill the event with the candidate(s) that filled the same gap best nearby (module docstring)."""
     planned = opts if isinstance(opts, PlannedEvent) else PlannedEvent(opts, None, -1)
     opts = planned.options
-    names = [n for n in (opts.candidates or CANDIDATES) if n in METHODS and n != "auto"]
+    names = [n for n in (opts.candidates or default_candidates(event)) if n in METHODS and n != "auto"]
     if not names:
         raise CannotFill("auto: no candidate fill method is available")
     pattern = event.mask()
     if planned.shared is not None:
-        check = planned.shared.validation(planned.index,
-                                          lambda: self_validate(take, event, names, opts.trials, prior, opts.passed))
+        check = planned.shared.validation(planned.index, lambda: _validation(take, event, names, prior, opts))
     else:
-        check = self_validate(take, event, names, opts.trials, prior, opts.passed)
+        check = _validation(take, event, names, prior, opts)
     notes = list(check.notes)  # the validation may be shared with other events: never changed here
     answers = Answers(take, event, prior, opts.passed, notes)
     scores = check.scores()
@@ -516,6 +526,20 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
     return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
 
 
+def _validation(take: Take, event: GapEvent, names: list[str], prior, opts: AutoOptions) -> Validation:
+    """``self_validate`` of the event, once per take content (``TakeCache``): a later fill of the same
+    take, e.g. in a Blender session, reuses it (a crop of a take keeps it in the whole take's cache,
+    keyed by the crop). The key holds everything the trials depend on; the entry keeps the
+    candidate methods and the prior alive, so their identities stay unique."""
+    methods = tuple(METHODS[n] for n in names)
+    cache, crop = take.cache.outermost()
+    key = (crop, event, tuple(names), opts.trials, tuple(map(id, methods)), id(prior),
+           repr(sorted(opts.passed.items())))
+    held = cache.get(VALIDATIONS, key,
+                          lambda: (self_validate(take, event, names, opts.trials, prior, opts.passed), methods, prior))
+    return held[0]
+
+
 class Answers:
     """Each candidate's positions for the event, computed once when first asked for."""
 
@@ -525,10 +549,24 @@ class Answers:
 
     def __call__(self, name: str) -> np.ndarray | None:
         if name not in self.done:
-            self.done[name], why = _run(name, self.take, self.event, self.prior, self.options)
+            self.done[name], why = self._answer(name)
             if self.done[name] is None and why:
                 self.notes.append(f"{name} on the event: {why}")
         return self.done[name]
+
+    def _answer(self, name: str) -> tuple[np.ndarray | None, str]:
+        """``_run`` of the candidate on the event (read-only), once per take content (``TakeCache``),
+        like ``_validation``."""
+        method = METHODS[name]
+        cache, crop = self.take.cache.outermost()
+        key = (crop, self.event, name, id(method), id(self.prior), repr(sorted(for_method(name, self.options).items())))
+        return cache.get(ANSWERS, key, lambda: self._run(name) + (method, self.prior))[:2]
+
+    def _run(self, name: str) -> tuple[np.ndarray | None, str]:
+        values, why = _run(name, self.take, self.event, self.prior, self.options)
+        if values is not None:
+            values.flags.writeable = False
+        return values, why
 
 
 def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.ndarray, answers,
