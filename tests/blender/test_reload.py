@@ -25,6 +25,9 @@ bpy.utils.load_scripts(reload_scripts=True)  # what Reload Scripts (F3) runs
 print("AFTER", bpy.types.MOCAP_GAPFILL_OT_fill_gaps.bl_label)
 print("NEW_CODE", getattr(sys.modules["mocap_gapfill.scene.gap_list"], "NEW_CODE", None))
 print("OPERATORS", hasattr(bpy.ops.mocap_gapfill, "import_c3d"), hasattr(bpy.types.Scene, "mocap_gapfill"))
+sys.stdout.flush()
+import os
+os._exit(0)  # the bpy 4.2 module can crash while tearing down after a script reload (not this add-on's)
 '''
 
 
