@@ -216,23 +216,11 @@ def session():
     LOG["pixel_scale"] = bpy.context.preferences.system.ui_scale        # with the display's DPI
     LOG["steps"].append(("imported", time.monotonic()))
 
-    # Fill Gaps from the panel's button, with PCA chosen in the panel (a few seconds spent in ~120
-    # gap events: steps to see and an Esc to time); no input event until it has ended.
+    # Fill Gaps from the panel's button, with PCA chosen in the panel (seconds spent in ~120 gap
+    # events: steps to see and an Esc to time); Esc part-way.
     bpy.context.scene.mocap_gapfill.method = 'PCA'
     yield 0.5
-    LOG["fill_started"] = start_fill()
-    LOG["steps"].append(("fill started", time.monotonic()))
-    while running() is not None:
-        yield 0.05
-    yield 1.5
-    LOG["steps"].append(("fill seen", time.monotonic()))
-
-    # Again after Remove Fill, and Esc part-way.
-    window, view3d = area('VIEW_3D')
-    with bpy.context.temp_override(window=window, area=view3d, region=region(view3d, 'UI')):
-        LOG["remove"] = sorted(bpy.ops.mocap_gapfill.remove_fill())
-    yield 0.5
-    LOG["refill_started"] = start_fill()
+    LOG["esc_fill_started"] = start_fill()
     began = time.monotonic()
     while running() is not None and (running().total == 0 or running().done < 0.3 * running().total):
         if time.monotonic() - began > 120:
@@ -247,11 +235,15 @@ def session():
     LOG["load"], LOG["cores"] = os.getloadavg()[0], os.cpu_count()
     yield 1.0
 
-    # Fill the rest, then look at a gap that was not filled.
-    LOG["fill_rest"] = start_fill()
+    # Again for the gaps left; no input event from the start until well after the fill has ended.
+    LOG["fill_started"] = start_fill()
+    LOG["steps"].append(("fill started", time.monotonic()))
     while running() is not None:
-        yield 0.1
-    yield 0.5
+        yield 0.05
+    yield 1.5
+    LOG["steps"].append(("fill seen", time.monotonic()))
+
+    # A gap that was not filled, as a click on its row selects it.
     settings = bpy.context.scene.mocap_gapfill
     reasons = [k for k, g in enumerate(settings.gaps) if g.reason]
     LOG["unfilled_rows"] = [{"marker": settings.gaps[k].marker, "status": settings.gaps[k].status,

@@ -83,7 +83,7 @@ def draws(session, cls, after=0.0, before=float("inf"), area="VIEW_3D"):
 def test_the_window_ran_the_installed_extension(session, app):
     assert session["blender"] == app.version and session["background"] is False
     assert session["install"] == session["import_squat"]["result"] == ["FINISHED"]
-    assert session["fill_started"] == session["refill_started"] == ["RUNNING_MODAL"]
+    assert session["esc_fill_started"] == session["fill_started"] == ["RUNNING_MODAL"]
     assert "/extensions/user_default/mocap_gapfill/" in session["addon_file"]
     gap = session["selected_gap"]
     assert gap["status"] == "FILLED" and gap["selected"] == [gap["marker"]]
@@ -106,21 +106,20 @@ def test_after_import_the_sidebar_shows_the_mocap_tab(session):
 def test_the_panels_redraw_by_themselves_when_a_fill_ends(session):
     """Started as the panel's button starts it, then no input event: the Gaps and Take panels are
     drawn again within 1 s of the fill's end, with the new counts."""
-    fill = session["fills"][0]
-    assert not fill["cancelled"] and fill["summary"]["gaps"] == 147, fill
+    fill = session["fills"][1]   # the gaps an Esc left
+    assert not fill["cancelled"] and 0 < fill["summary"]["gaps"] < 147, fill
     unfilled = fill["summary"]["not_filled"]
-    assert unfilled < 147
     gaps = draws(session, "MOCAP_GAPFILL_PT_gaps", after=fill["t"], before=fill["t"] + 1.0)
     assert gaps, f"no Gaps panel draw within 1 s of the fill's end ({fill['seconds']:.1f} s fill)"
     assert gaps[0]["text"][0].startswith(f"147 gaps, {unfilled} unfilled"), gaps[0]["text"]
     take = draws(session, "MOCAP_GAPFILL_PT_take", after=fill["t"], before=fill["t"] + 1.0)
     assert take and f"Gaps: 147, {unfilled} unfilled" in take[0]["text"], take[:1]
-    print(f"fill {fill['seconds']:.2f} s, {fill['summary']['filled']} of 147 filled; "
+    print(f"fill {fill['seconds']:.2f} s, {fill['summary']['filled']} of {fill['summary']['gaps']} filled; "
           f"panel drawn {gaps[0]['t'] - fill['t']:.3f} s after its end")
 
 
 def test_a_progress_bar_is_drawn_during_a_fill(session):
-    fill = session["fills"][0]
+    fill = session["fills"][1]
     during = draws(session, "MOCAP_GAPFILL_PT_fill", after=step(session, "fill started"), before=fill["t"])
     bars = [line for d in during for line in d["text"] if line.startswith("[bar] ")]
     assert session["has_progress_bar"] and bars, [d["text"] for d in during][:3]
@@ -136,7 +135,7 @@ def test_esc_stops_the_fill_within_half_a_second_and_keeps_what_is_done(session)
     with the load per core: Esc waits for the main thread's turn, the gap event in progress and
     the fill's closing work all slow down with it)."""
     esc = session["esc"]
-    fill = session["fills"][1]
+    fill = session["fills"][0]
     stop = esc["ended"] - esc["t"]
     assert fill["cancelled"] and 0 < esc["done"] < esc["total"], (esc, fill)
     summary = fill["summary"]
@@ -150,8 +149,8 @@ def test_esc_stops_the_fill_within_half_a_second_and_keeps_what_is_done(session)
 
 
 def test_the_summary_and_a_rows_reason_are_drawn(session):
-    fill = session["fills"][0]["summary"]
-    after = draws(session, "MOCAP_GAPFILL_PT_fill", after=session["fills"][0]["t"], before=step(session, "fill seen"))
+    fill = session["fills"][1]["summary"]
+    after = draws(session, "MOCAP_GAPFILL_PT_fill", after=session["fills"][1]["t"], before=step(session, "fill seen"))
     text = " ".join(after[-1]["text"])   # the box's lines are wrapped to the sidebar
     assert f"Filled {fill['filled']} of {fill['gaps']} gaps in {fill['seconds']:.1f} s" in text, text
     assert "Methods: pca " in text, text
