@@ -11,7 +11,7 @@ from ..core.c3d_io import read_c3d, write_c3d
 from ..core.errors import C3DError
 from ..core.take import restore_exact
 from ..scene import marking, take_data
-from .guard import guarded, no_take_poll, one_line
+from .guard import guarded, no_take_poll, one_line, print_report
 
 
 class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
@@ -44,9 +44,6 @@ class MOCAP_GAPFILL_OT_export_c3d(bpy.types.Operator, ExportHelper):
         return save(context, bpy.path.abspath(self.filepath), report=self.report,
                     **self.as_keywords(ignore=("filter_glob", "check_existing", "filepath")))
 
-
-def print_report(kind: set, message: str) -> None:
-    print(f"{next(iter(kind), 'INFO')}: {message}")
 
 
 def save(context, filepath, *, report=print_report, overwrite_source: bool = False) -> set:

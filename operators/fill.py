@@ -26,17 +26,13 @@ from ..core.fill import LOW_CONFIDENCE, METHODS, FillSettings, fill as core_fill
 from ..core.gaps import find_gaps
 from ..scene import gap_list, library, options, take_data
 from . import prior as prior_ops
-from .guard import guarded, no_take_poll, one_line
+from .guard import guarded, no_take_poll, one_line, print_report
 from .long_job import Job, LongJobMixin, busy_poll
 
 # Operator options the scene settings supply.
 SETTINGS = ("method", "scope", "max_gap", "prior_source", "min_confidence")
 MOST_LINES = 10  # per-gap lines of a fill report in the Info log beyond these are counted
 
-
-def print_report(kind: set, message: str) -> None:
-    """The ``report`` of the plain functions when none is given: one line on the console."""
-    print(f"{next(iter(kind), 'INFO')}: {message}")
 
 
 @dataclass

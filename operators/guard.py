@@ -22,6 +22,11 @@ def one_line(error: BaseException, path: str | None = None) -> str:
     return f"{name}: {text}" if name and name not in text else text
 
 
+def print_report(kind: set, message: str) -> None:
+    """The ``report`` of the operators' plain functions when none is given: a line on the console."""
+    print(f"{next(iter(kind), 'INFO')}: {message}")
+
+
 def guarded(method):
     """Wrap ``execute(self, context)`` or ``invoke`` / ``modal(self, context, event)``; Blender checks
     the argument count of these functions, so the wrapper spells them out."""

@@ -18,7 +18,7 @@ from ..core.body_parts import body_parts, named_part
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
 from ..scene import gap_list, marking, take_data, transaction
-from .guard import guarded, one_line
+from .guard import guarded, one_line, print_report
 
 
 class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
@@ -92,9 +92,6 @@ class MOCAP_GAPFILL_OT_import_c3d(bpy.types.Operator, ImportHelper):
         keywords = self.as_keywords(ignore=("filter_glob", "files", "directory", "filepath"))
         return load(context, paths, report=self.report, **keywords)
 
-
-def print_report(kind: set, message: str) -> None:
-    print(f"{next(iter(kind), 'INFO')}: {message}")
 
 
 def load(context, filepaths, *, report=print_report, up_axis: str = 'AUTO', scale: float = 1.0,
