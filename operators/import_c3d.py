@@ -128,7 +128,7 @@ def import_one(context, path: str, problems: list, report, *, up_axis, scale, se
                start_frame, marker_size):
     """Build one file's take (its own collection); None, the reason added to ``problems``, when it cannot."""
     try:
-        take = read_c3d(path)
+        take = read_c3d(path, notes=problems)  # the file's fill marking, where its residuals overrule it
     except (C3DError, MarkerSetError, OSError, ValueError) as error:
         problems.append(one_line(error, path))
         return None
