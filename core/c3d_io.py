@@ -93,6 +93,11 @@ _RANGE_FIELDS = 5  # point index, start, stop (0-based samples, stop exclusive),
 
 
 def read_c3d(path: str | os.PathLike, *, notes: list[str] | None = None) -> Take:
+    """The take of ``read_c3d_file``: the marker trajectories of a C3D file."""
+    return read_c3d_file(path, notes=notes)[0]
+
+
+def read_c3d_file(path: str | os.PathLike, *, notes: list[str] | None = None) -> tuple[Take, fmt.C3DFile]:
     """Read the marker trajectories of a C3D file (millimetres, NaN = missing).
 
     ``Take.filled`` lists the samples that were calculated, not measured. The residual words
@@ -103,7 +108,8 @@ def read_c3d(path: str | os.PathLike, *, notes: list[str] | None = None) -> Take
     ranges, and in files with 0 everywhere says which word-0 samples were filled -- only ever on
     word-0 samples: a range over measured samples is cut at them, an invalid row is ignored, a
     confidence outside [0, 1] is clipped. What was ignored or clipped is appended to ``notes``
-    (one line, naming the file) when a list is given."""
+    (one line, naming the file) when a list is given. Returns the take and the parsed file, which
+    ``write_c3d(template=...)`` takes as it is (a take written back is parsed once)."""
     path = os.fspath(path)
     try:
         c3d = fmt.parse(path)
@@ -130,8 +136,9 @@ def read_c3d(path: str | os.PathLike, *, notes: list[str] | None = None) -> Take
     filled = _read_filled(c3d, labels, word, missing, problems)
     if problems and notes is not None:
         notes.append(f"{path}: {FILL_GROUP} group: " + "; ".join(problems))
-    return Take(labels=labels, positions=xyz, rate=c3d.rate, first_frame=int(c3d.first_frame), units=units,
+    take = Take(labels=labels, positions=xyz, rate=c3d.rate, first_frame=int(c3d.first_frame), units=units,
                 original_labels=original, unlabelled=unlabelled, source_path=os.path.abspath(path), filled=filled)
+    return take, c3d
 
 
 def _read_filled(c3d: fmt.C3DFile, labels: list[str], word: np.ndarray, missing: np.ndarray,
@@ -270,7 +277,7 @@ def _destination(path: str, take: Take, overwrite: bool) -> str:
 
 
 def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
-              template: str | os.PathLike | None = None) -> list[str]:
+              template: str | os.PathLike | fmt.C3DFile | None = None) -> list[str]:
     """Write ``take`` to ``path`` (see the module doc for what is kept and how).
 
     The output is parsed back in memory before any file is created: a file this reader (or, by
@@ -278,13 +285,16 @@ def write_c3d(take: Take, path: str | os.PathLike, *, overwrite: bool = False,
     parameters are made and returned as notes (one line each, for the caller to show), anything
     else raises ``C3DError`` naming the file. Samples in ``take.filled`` get residual word 0 and
     their ranges go into the MOCAP_GAPFILL group. Returns the notes (empty when nothing needed
-    repair)."""
+    repair). ``template``: a path, or a file ``read_c3d_file`` parsed (not parsed again)."""
     path = os.fspath(path)
     out = _destination(path, take, overwrite)
     _check_take(take, path)
-    template_path = os.fspath(template) if template is not None else take.source_path
-    source = None
-    if template_path is not None:
+    if isinstance(template, fmt.C3DFile):  # parsed already (``read_c3d_file``)
+        template_path, source = template.path, template
+    else:
+        template_path = os.fspath(template) if template is not None else take.source_path
+        source = None
+    if source is None and template_path is not None:
         if not os.path.exists(template_path):
             raise C3DError(f"{path}: template {template_path} not found "
                            "(set take.source_path = None to write without a template)")

@@ -7,7 +7,7 @@ import bpy
 from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..core.c3d_io import read_c3d, write_c3d
+from ..core.c3d_io import read_c3d_file, write_c3d
 from ..core.errors import C3DError
 from ..core.take import restore_exact
 from ..scene import marking, take_data
@@ -70,14 +70,15 @@ def save(context, filepath, *, report=print_report, overwrite_source: bool = Fal
                           "or enable Allow Overwriting the Source File")
         return {'CANCELLED'}
     try:
+        template = None
         if source:  # unedited observed keys get the file's exact values back (keys are float32)
-            original = read_c3d(source)
+            original, template = read_c3d_file(source)  # parsed once: also the writer's template
             if original.labels == take.labels and original.n_frames == take.n_frames:
                 take.positions = restore_exact(take.positions, original.positions, take_data.unit(root))
         # filled samples: residual 0, ranges in the add-on's parameter group
         take.filled = marking.filled_ranges(root, take, generated)
         # ExportHelper already asked before replacing another existing file.
-        write_c3d(take, path, overwrite=True)
+        write_c3d(take, path, overwrite=True, template=template)
     except (C3DError, OSError, ValueError) as error:
         report({'ERROR'}, one_line(error, path))
         return {'CANCELLED'}

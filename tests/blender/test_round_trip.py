@@ -73,3 +73,20 @@ def test_a_files_own_calculated_sample_shows_as_filled_in_the_file(scene, addon,
     (row,) = scene.mocap_gapfill.gaps  # RWRA sample 338: residual 0 among measured samples
     assert (row.marker, row.start, row.status, row.method) == ("RWRA", 338, 'FILLED', "file")
     assert addon.ui.panels.status_text(row) == "filled in the file"
+
+
+def test_export_parses_the_source_file_once(scene, addon, tmp_path, monkeypatch):
+    """The source gives the exact observed values back and is the writer's template: one parse."""
+    path = data_file("real_gaps", "squat.c3d")
+    assert bpy.ops.mocap_gapfill.import_c3d(filepath=str(path)) == {'FINISHED'}
+    fmt = addon.core.c3d_format
+    real_parse, files = fmt.parse, []
+
+    def parse(name, *args, **kwargs):
+        if not args and not kwargs:  # a file on disk (the output is checked from its bytes in memory)
+            files.append(str(name))
+        return real_parse(name, *args, **kwargs)
+
+    monkeypatch.setattr(fmt, "parse", parse)
+    assert bpy.ops.mocap_gapfill.export_c3d(filepath=str(tmp_path / "out.c3d")) == {'FINISHED'}
+    assert files == [str(path)], files
