@@ -188,7 +188,7 @@ class LongJobMixin:
         wm.progress_begin(0, 100)
         self._timer = wm.event_timer_add(self.timer_interval, window=context.window)
         wm.modal_handler_add(self)
-        running.start(job, self.bl_label)
+        running.start(job, self.bl_label, self.job_steps)
         job.start()
         context.workspace.status_text_set(self.job_status)
         redraw.tag_sidebars()

@@ -3,11 +3,11 @@ it starts and cleared when it ends, read by the panels for its progress and by t
 refuse a second one. The one owner of this state is ``operators.long_job``."""
 from __future__ import annotations
 
-_active: list = []  # [(job, label of the operator running it)] or []
+_active: list = []  # [(job, label of the operator running it, what its steps are)] or []
 
 
-def start(job, label: str) -> None:
-    _active[:] = [(job, label)]
+def start(job, label: str, steps: str = "steps") -> None:
+    _active[:] = [(job, label, steps)]
 
 
 def end() -> None:
@@ -22,3 +22,8 @@ def job():
 def label() -> str:
     """The label of the operator running the job ("" when none runs)."""
     return _active[0][1] if _active else ""
+
+
+def steps() -> str:
+    """What the running job's progress counts ("gap events", "files")."""
+    return _active[0][2] if _active else "steps"

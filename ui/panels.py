@@ -338,13 +338,14 @@ class MOCAP_GAPFILL_PT_gaps_graph(GapsPanel, bpy.types.Panel):
 def progress_text(job) -> str:
     if job.total <= 0:
         return "Starting..."
-    text = f"{job.done} of {job.total} gap events"
+    text = f"{job.done} of {job.total} {running.steps()}"
     left = job.seconds_left()
     return text + (f", about {left:.0f} s left" if left is not None else "")
 
 
 def draw_progress(layout, job) -> None:
-    """A running fill: a bar (``UILayout.progress``, in every Blender from 4.2) and the Cancel button."""
+    """A running fill (or prior build): a bar (``UILayout.progress``, in every Blender from 4.2) and
+    the Cancel button."""
     col = layout.column(align=True)
     if job.cancelled:
         col.label(text="Stopping... (the gaps done are kept)", icon='CANCEL')

@@ -281,7 +281,7 @@ def test_the_fill_panel_shows_a_running_fill_with_a_cancel_button(squat, addon):
     _, _, fill_panel = panels(addon)
     job = addon.operators.long_job.Job(lambda progress: None)
     job.done, job.total = 3, 10
-    addon.scene.running.start(job, "Fill Gaps")
+    addon.scene.running.start(job, "Fill Gaps", "gap events")
     try:
         layout = draw(fill_panel)
         bars = [r for r in layout.records if r[0] == "progress"]
