@@ -97,6 +97,7 @@ def plan(context, root, choose, *, method: str, prior_source: str = 'TAKE', max_
     except take_data.SceneTakeError as error:
         report({'ERROR'}, str(error))
         return None
+    take.share_cache()  # read anew for every fill: an unchanged take keeps what earlier fills computed
     gaps = choose(take, generated)
     if isinstance(gaps, str) or not gaps:
         report({'ERROR'} if gaps else {'INFO'}, gaps or "no unfilled gaps in scope")
