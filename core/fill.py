@@ -166,6 +166,13 @@ class MethodRegistry(MutableMapping):
     def __len__(self) -> int:
         return len(set(self._methods) | set(self._modules))
 
+    def import_in_background(self) -> threading.Thread:
+        """Import every declared method on a daemon thread (an application that will fill soon,
+        e.g. the Blender add-on when it is enabled, then does not pay the import on its first fill)."""
+        thread = threading.Thread(target=lambda: list(self.values()), name="import fill methods", daemon=True)
+        thread.start()
+        return thread
+
 
 METHODS = MethodRegistry()
 

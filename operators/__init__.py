@@ -1,6 +1,7 @@
 """Operators: thin translation between Blender data (``scene``) and ``core`` (no numerics here)."""
 import bpy
 
+from ..core.fill import METHODS
 from . import export_c3d, fill, gaps, import_c3d, navigate, prior
 
 classes = (
@@ -12,4 +13,9 @@ classes = (
     *prior.classes,
 )
 
-register, unregister = bpy.utils.register_classes_factory(classes)
+_register, unregister = bpy.utils.register_classes_factory(classes)
+
+
+def register() -> None:
+    _register()
+    METHODS.import_in_background()  # loaded while a take is imported, not on the first Fill
