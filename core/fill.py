@@ -142,9 +142,11 @@ class MethodRegistry(MutableMapping):
     def __getitem__(self, name: str) -> Method:
         if name not in self._methods and name in self._modules:
             with self._lock:
-                importlib.import_module(self._modules[name])
-                if name not in self._methods:
-                    raise ImportError(f"{self._modules[name]} does not register fill method {name!r}")
+                module = self._modules.get(name)  # None once another thread has imported it
+                if name not in self._methods and module is not None:
+                    importlib.import_module(module)
+                    if name not in self._methods:
+                        raise ImportError(f"{module} does not register fill method {name!r}")
         return self._methods[name]
 
     def __setitem__(self, name: str, method: Method) -> None:
@@ -161,7 +163,8 @@ class MethodRegistry(MutableMapping):
         return name in self._methods or name in self._modules
 
     def __iter__(self):
-        return iter(list(self._methods) + [n for n in self._modules if n not in self._methods])
+        methods, modules = list(self._methods), list(self._modules)  # copies: other threads register
+        return iter(methods + [n for n in modules if n not in methods])
 
     def __len__(self) -> int:
         return len(set(self._methods) | set(self._modules))
