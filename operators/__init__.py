@@ -2,7 +2,7 @@
 import bpy
 
 from ..core.fill import METHODS
-from . import export_c3d, fill, gaps, import_c3d, navigate, prior
+from . import export_c3d, fill, gaps, import_c3d, long_job, navigate, prior
 
 classes = (
     *import_c3d.classes,
@@ -11,6 +11,7 @@ classes = (
     *fill.classes,
     *navigate.classes,
     *prior.classes,
+    *long_job.classes,
 )
 
 _register, unregister = bpy.utils.register_classes_factory(classes)
