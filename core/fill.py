@@ -172,9 +172,16 @@ class MethodRegistry(MutableMapping):
     def import_in_background(self) -> threading.Thread:
         """Import every declared method on a daemon thread (an application that will fill soon,
         e.g. the Blender add-on when it is enabled, then does not pay the import on its first fill)."""
-        thread = threading.Thread(target=lambda: list(self.values()), name="import fill methods", daemon=True)
+        thread = threading.Thread(target=self._import_all, name="import fill methods", daemon=True)
         thread.start()
         return thread
+
+    def _import_all(self) -> None:
+        for name in list(self):
+            try:
+                self[name]
+            except Exception:  # noqa: BLE001 (it fails again, with its message, where the method is used)
+                continue
 
 
 METHODS = MethodRegistry()
