@@ -203,14 +203,29 @@ class EventPoses:
     def __init__(self, take: Take, chain: Chain, lo: int, hi: int, near: int):
         self.take, self.chain, self.lo, self.hi, self.near = take, chain, lo, hi, near
         self.positions = take.positions[lo:hi]
-        self.shapes = [reference_shape(take, members, near) for members in chain.segments]
+        self._shapes: dict[int, np.ndarray | None] = {}
         self.done: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def shape(self, s: int) -> np.ndarray | None:
+        """``reference_shape`` of segment ``s`` (None when no frame shows all its markers)."""
+        if s not in self._shapes:
+            self._shapes[s] = reference_shape(self.take, self.chain.segments[s], self.near)
+        return self._shapes[s]
+
+    def observed_at(self, s: int, frames: slice) -> tuple[np.ndarray, np.ndarray] | None:
+        """Segment ``s``'s observed poses on ``frames`` of the take when it shows three markers at
+        every one of them (the same values ``pose`` gives there, without the window or the chain)."""
+        shape = self.shape(s)
+        if shape is None:
+            return None
+        rotation, translation = observed_poses(self.take.positions[frames], self.chain.segments[s], shape)
+        return (rotation, translation) if np.isfinite(translation).all() else None
 
     def pose(self, s: int) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (L, 3, 3) and translations (L, 3) of segment ``s`` (NaN where unknown)."""
         if s in self.done:
             return self.done[s]
-        shape, members = self.shapes[s], self.chain.segments[s]
+        shape, members = self.shape(s), self.chain.segments[s]
         length = self.hi - self.lo
         if shape is None:
             self.done[s] = (np.full((length, 3, 3), np.nan), np.full((length, 3), np.nan))
@@ -218,7 +233,7 @@ class EventPoses:
         rotation, translation = observed_poses(self.positions, members, shape)
         parent = self.chain.parents[s]
         hidden = np.isnan(translation).any(axis=1)
-        if hidden.any() and parent >= 0 and self.shapes[parent] is not None:
+        if hidden.any() and parent >= 0 and self.shape(parent) is not None:
             rp, tp = self.pose(parent)
             joint = self._joint(parent, s)
             for a, b in _interior_runs(hidden):
@@ -229,11 +244,11 @@ class EventPoses:
     def _joint(self, parent: int, s: int) -> tuple[np.ndarray, np.ndarray]:
         """``joint_centre`` of the two segments over up to ``JOINT_FRAMES`` frames of the take."""
         frames = self.take.positions[statistic_frames(self.take.n_frames, JOINT_FRAMES)]
-        rp, tp = observed_poses(frames, self.chain.segments[parent], self.shapes[parent])
-        rs, ts = observed_poses(frames, self.chain.segments[s], self.shapes[s])
+        rp, tp = observed_poses(frames, self.chain.segments[parent], self.shape(parent))
+        rs, ts = observed_poses(frames, self.chain.segments[s], self.shape(s))
         both = np.isfinite(tp).all(axis=1) & np.isfinite(ts).all(axis=1)
         shared = [k for k, m in enumerate(self.chain.segments[s]) if m in self.chain.segments[parent]]
-        guess_world = (self.shapes[s][shared].mean(axis=0) if shared else self.shapes[s].mean(axis=0))
+        guess_world = (self.shape(s)[shared].mean(axis=0) if shared else self.shape(s).mean(axis=0))
         # The guess in each shape's coordinates: the child's own point, carried into the parent by
         # the mean relative pose.
         guess_s = guess_world
@@ -308,12 +323,17 @@ def fill_kinematic(take: Take, event: GapEvent, prior, options: KinematicOptions
         value = None
         # A segment showing three markers throughout needs no chain (nor its joints): tried first.
         shown = [int((~take.missing[gap.start:gap.stop, list(chain.segments[s])]).all(axis=0).sum()) for s in holding]
-        holding = [s for _, s in sorted(zip([n < MIN_MARKERS for n in shown], holding), key=lambda x: x[0])]
-        for s in holding:
-            rotation, translation = poses.pose(s)
-            if np.isfinite(translation[frames]).all():
-                local = poses.shapes[s][chain.segments[s].index(gap.marker)]
-                value = rotation[frames] @ local + translation[frames]
+        order = sorted(range(len(holding)), key=lambda k: shown[k] < MIN_MARKERS)
+        holding, shown = [holding[k] for k in order], [shown[k] >= MIN_MARKERS for k in order]
+        for s, seen in zip(holding, shown):
+            # Seen throughout: its observed poses on the gap and its borders are all it takes.
+            found = poses.observed_at(s, slice(gap.start - 1, gap.stop + 1)) if seen else None
+            if found is None:
+                rotation, translation = poses.pose(s)
+                found = (rotation[frames], translation[frames])
+            if np.isfinite(found[1]).all():
+                local = poses.shape(s)[chain.segments[s].index(gap.marker)]
+                value = found[0] @ local + found[1]
                 break
         if value is None:
             reasons[gap.marker] = "kinematic: no visible ancestor segment on both sides of the gap"
