@@ -84,7 +84,8 @@ def test_readme_one_liner_fills_the_supported_gaps_of_a_real_take(installed, app
     summary = re.search(r"^(?:Info|Warning): Filled (\d+) of (\d+) gaps", proc.stdout, re.M)
     assert summary and int(summary.group(1)) > 0, proc.stdout[-3000:]
     if summary.group(1) != summary.group(2):
-        assert re.search(r"^Warning: .* frames \d+-\d+: ", proc.stdout, re.M), "no reason for an unfilled gap"
+        # each gap left is a line of the Info log (the summary, a warning, says how many)
+        assert re.search(r"^Info: .* frames \d+-\d+: ", proc.stdout, re.M), "no reason for an unfilled gap"
 
     labels, before = c3d_points(source)
     out_labels, after = c3d_points(tmp_path / "take_filled.c3d")
