@@ -14,7 +14,8 @@ It receives the original take (NaN in every gap, never earlier fills, so results
 the order of events) and returns values for the event window ``[event.start, event.stop)`` and the
 event's markers. Samples it cannot fill stay NaN and carry a reason. ``fill`` copies values only into
 missing samples, so observed samples are bit-identical to the input whatever a method returns.
-An option no method of the call knows is an error, raised before any work.
+An option no method of the call knows is an error, and so is a value outside the constraints its
+options class declares (``_parameter_constraints``, ``core.constraints``): both raised before any work.
 """
 from __future__ import annotations
 
@@ -27,13 +28,15 @@ from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Callable
+from numbers import Integral, Real
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
-from .confidence import default_confidence, event_confidence
+from .confidence import default_confidence, event_confidence, plausibility_factor
+from .constraints import Interval, validate
 from .gaps import Gap, GapEvent, find_gaps, group_events
-from .plausible import allowed, confidence_factor, partner_counts, project, range_excess, seconds_to_data
+from .plausible import allowed, partner_counts, project, range_excess, seconds_to_data
 from .take import Take
 from .threads import blas_limited
 
@@ -95,18 +98,39 @@ class Method:
         return names
 
     def parse(self, options: dict) -> Any:
-        """The options instance for a dict of keyword options; ValueError naming any unknown one."""
+        """The options instance for a dict of keyword options, checked before any work: ValueError
+        naming any unknown option, or a value outside its declared constraints (for ``auto``, the
+        other methods' options against their own declarations)."""
         unknown = sorted(set(options) - self.known_options())
         if unknown:
-            known = ", ".join(sorted(self.known_options())) or "none"
-            raise ValueError(f"unknown option(s) {', '.join(map(repr, unknown))} for fill method "
-                             f"{self.name!r}; known: {known}")
+            raise self._unknown(unknown)
         if self.options is None:
             return None
         own = {k: v for k, v in options.items() if k in self.own_options()}
+        validate(self.options, own, f"fill method {self.name!r} option")
         if self.delegates:
-            return self.options(**own, passed={k: v for k, v in options.items() if k not in own})
+            passed = {k: v for k, v in options.items() if k not in own}
+            for other in METHODS.values():
+                if other.options is not None and not other.delegates:
+                    validate(other.options, {k: v for k, v in passed.items() if k in other.own_options()},
+                             f"fill method {other.name!r} option")
+            return self.options(**own, passed=passed)
         return self.options(**own)
+
+    def declaring(self, name: str) -> "Method":
+        """The method whose options class declares option ``name`` (this one, or for ``auto`` the
+        other method that owns it); ValueError as ``parse`` for an unknown name."""
+        if name in self.own_options():
+            return self
+        for other in METHODS.values():
+            if self.delegates and not other.delegates and name in other.own_options():
+                return other
+        raise self._unknown([name])
+
+    def _unknown(self, names: list[str]) -> ValueError:
+        known = ", ".join(sorted(self.known_options())) or "none"
+        return ValueError(f"unknown option(s) {', '.join(map(repr, names))} for fill method {self.name!r}; "
+                          f"known: {known}")
 
     def run(self, take: Take, event: GapEvent, prior, parsed) -> EventFill:
         if self.options is None:
@@ -203,6 +227,14 @@ class FillSettings:
         bounds the cost per event on long takes (see ``CONTEXT_SECONDS``).
     """
 
+    _parameter_constraints: ClassVar[dict] = {
+        "max_gap": [Interval(Real, 0, None, closed="neither"), None],
+        "time_limit": [Interval(Real, 0, None, closed="left"), None],
+        "min_confidence": [Interval(Real, 0, 1, closed="both"), None],
+        "workers": [Interval(Integral, 1, None, closed="left"), None],
+        "context": [Interval(Real, 0, None, closed="neither"), None],
+    }
+
     max_gap: float | None = None
     time_limit: float | None = DEFAULT_TIME_LIMIT
     min_confidence: float | None = None
@@ -210,16 +242,7 @@ class FillSettings:
     context: float | None = CONTEXT_SECONDS
 
     def __post_init__(self) -> None:
-        if self.max_gap is not None and not (self.max_gap > 0 and math.isfinite(self.max_gap)):
-            raise ValueError(f"max gap must be a positive number of seconds, got {self.max_gap!r}")
-        if self.time_limit is not None and not (self.time_limit >= 0 and not math.isnan(self.time_limit)):
-            raise ValueError(f"time limit must be a non-negative number of seconds, got {self.time_limit!r}")
-        if self.min_confidence is not None and not 0.0 <= self.min_confidence <= 1.0:
-            raise ValueError(f"min confidence must be between 0 and 1, got {self.min_confidence!r}")
-        if self.workers is not None and not (isinstance(self.workers, int) and self.workers >= 1):
-            raise ValueError(f"workers must be a whole number >= 1, got {self.workers!r}")
-        if self.context is not None and not self.context > 0:
-            raise ValueError(f"context must be a positive number of seconds or None, got {self.context!r}")
+        validate(FillSettings, {f.name: getattr(self, f.name) for f in fields(self)}, "fill setting")
 
     def context_frames(self, rate: float) -> int | None:
         return None if self.context is None else int(math.ceil(self.context * rate))
@@ -529,7 +552,7 @@ class Canvas:
         if filled.any():
             counts = partner_counts(self.segments, self.observed, gap.marker, rows)
             seconds = record.edge_seconds if record.edge_seconds is not None else np.zeros(gap.length)
-            conf = self.confidence[rows, gap.marker] * confidence_factor(over[rows, gap.marker], counts, seconds)
+            conf = self.confidence[rows, gap.marker] * plausibility_factor(over[rows, gap.marker], counts, seconds)
             self.confidence[rows, gap.marker] = np.where(filled, conf, self.confidence[rows, gap.marker])
             info.update(confidence_mean=round(float(conf[filled].mean()), 4),
                         confidence_min=round(float(conf[filled].min()), 4),

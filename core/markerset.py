@@ -28,7 +28,8 @@ BODY_PARTS: dict[str, tuple[str, ...]] = {
     "right_leg": ("RTHI", "RKNE", "RSHN", "RANK", "RHEE", "RTOE", "RMT5"),
 }
 
-# Near-rigid clusters for rigid-body fills: markers on one bone (joint markers shared by both bones).
+# Named segments: markers on one bone (joint markers shared by both bones); read only by
+# ``core.segments``, as hints for the segment model it learns from each take.
 SEGMENTS: dict[str, tuple[str, ...]] = {
     "head": ("LFHD", "RFHD", "LBHD", "RBHD"),
     "thorax": ("C7", "T10", "CLAV", "STRN", "RBAC"),

@@ -10,9 +10,8 @@
   Every other sample stays missing with a plain-language reason.
 - ``project``: moves filled samples until the distances to their rigid partners lie in the learned
   ranges (Gauss-Seidel sweeps of pairwise distance corrections; observed samples never move).
-- ``confidence_factor``: per filled sample, exp(-range excess / ``VIOLATION_SCALE_MM``), times
-  exp(-seconds from the marker's data / ``SUPPORT_SECONDS``) in an edge gap where no partner is
-  visible.
+- ``range_excess`` and ``partner_counts``: what the confidence of a filled sample falls with
+  (``core.confidence.plausibility_factor``).
 """
 from __future__ import annotations
 
@@ -28,8 +27,6 @@ REACH_SECONDS = 2.0
 CORRELATION_HORIZON_SECONDS = 0.5
 PROJECTION_STEPS = 300  # Gauss-Seidel sweeps at most; they stop once every range holds to PROJECTION_TOLERANCE_MM
 PROJECTION_TOLERANCE_MM = 0.5
-VIOLATION_SCALE_MM = 10.0
-SUPPORT_SECONDS = 1.0
 
 
 def partner_counts(segments: Segments, observed: np.ndarray, marker: int, rows: slice) -> np.ndarray:
@@ -215,8 +212,3 @@ def range_excess(window: np.ndarray, segments: Segments, markers, frames: np.nda
         np.maximum.at(out, (at[hit], pairs[which, column]), over[hit, which])
     return out
 
-
-def confidence_factor(excess_mm: np.ndarray, partners_visible: np.ndarray, seconds: np.ndarray) -> np.ndarray:
-    """How much a filled sample's confidence falls with its range excess and its distance from support."""
-    unsupported = np.where(partners_visible == 0, seconds, 0.0)
-    return np.exp(-excess_mm / VIOLATION_SCALE_MM) * np.exp(-unsupported / SUPPORT_SECONDS)

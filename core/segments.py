@@ -8,8 +8,10 @@ Clusters are groups of markers rigid with each other pairwise (the segments). Fo
 markers sharing a ``markerset.SEGMENTS`` segment are a hint: they count as rigid up to
 ``hint_std`` mm.
 
-The model serves the fill methods (distance constraints, the plausibility projection), the support
-test for edge and long gaps (which markers of a segment are visible) and the report.
+The model serves the fill methods (distance constraints, the plausibility projection, ``rigid``'s
+donors), the support test for edge and long gaps (which markers of a segment are visible) and the
+report. It is the one source of segments: the named marker set's (``markerset.SEGMENTS``) are read
+here only, as hints (``named_mates``).
 """
 from __future__ import annotations
 
@@ -142,6 +144,11 @@ def _may_be_rigid(coords: np.ndarray, a: np.ndarray, b: np.ndarray, limit: np.nd
         spread = (np.where(seen, d - mean, 0.0) ** 2).sum(axis=0)  # count_sub · var_sub
     # A margin of one part in a million keeps rounding from pruning a pair at its limit.
     return spread <= coords.shape[1] * limit ** 2 * (1.0 + 1e-6)
+
+
+def named_mates(label: str) -> set[str]:
+    """Labels sharing a named (CMU41) segment with ``label``: the hint (empty outside the marker set)."""
+    return {other for members in SEGMENTS.values() if label in members for other in members} - {label}
 
 
 def _hinted(labels, labelled: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

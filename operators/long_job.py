@@ -13,6 +13,7 @@ from typing import Callable
 
 import bpy
 
+from ..core.progress import ConsoleProgress
 from .guard import guarded
 
 
@@ -58,28 +59,6 @@ class Job:
     @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
-
-
-class ConsoleProgress:
-    """Wraps a job's progress callback: in background mode a line every ``interval`` seconds with
-    the steps done, the time so far and an estimate of the rest (nothing for a short job)."""
-
-    def __init__(self, report, label: str, steps: str, interval: float, clock=time.perf_counter):
-        self.report, self.label, self.steps, self.interval, self.clock = report, label, steps, interval, clock
-        self.began = self.clock()
-        self.last = self.began
-
-    def __call__(self, done: int, total: int) -> bool:
-        now = self.clock()
-        if now - self.last >= self.interval and 0 < done < total:
-            self.last = now
-            print(self.line(done, total, now - self.began), flush=True)
-        return self.report(done, total)
-
-    def line(self, done: int, total: int, elapsed: float) -> str:
-        left = elapsed * (total - done) / done
-        return (f"  {self.label}: {done} of {total} {self.steps}, {elapsed:.1f} s elapsed, "
-                f"about {left:.0f} s left")
 
 
 class LongJobMixin:

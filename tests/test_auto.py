@@ -255,7 +255,7 @@ def test_modes_fill_every_sample_of_a_body_part_event(mode):
 
 def test_unknown_mode_is_refused():
     take, gaps = punch(linear_noisy_case(), 0, 300, 330)
-    with pytest.raises(ValueError, match="unknown auto mode"):
+    with pytest.raises(ValueError, match="option .mode. must be one of"):
         fill(take, gaps=gaps, method="auto", mode="nosuch")
 
 

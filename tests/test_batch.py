@@ -183,4 +183,4 @@ def test_batch_settings_reach_every_fill_with_one_thread_each(in_dir, tmp_path, 
     assert seen[-1] == batch.BATCH_SETTINGS and seen[-1].workers == 1
     run = _cli("batch", str(in_dir), str(tmp_path / "bad"), "--min-confidence", "2")
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
-    assert "min confidence" in run.stderr and not (tmp_path / "bad").exists()
+    assert "--min-confidence" in run.stderr and not (tmp_path / "bad").exists()

@@ -166,10 +166,13 @@ def test_time_limit_must_be_a_number_of_seconds(tmp_path, capsys, value):
 
 
 def test_progress_lines_are_spaced_and_estimate_the_rest(capsys):
-    from core.cli.fill import ProgressLines
+    import sys
+
+    from core.progress import ConsoleProgress
 
     times = iter([0.0, 1.0, 2.5, 3.0, 6.0, 7.0])
-    progress = ProgressLines(interval=2.0, clock=lambda: next(times))
+    progress = ConsoleProgress(label="fill", steps="gap events", interval=2.0, clock=lambda: next(times),
+                               stream=sys.stderr)
     assert all(progress(done, 10) for done in (1, 2, 3, 6, 10))
     assert capsys.readouterr().err.splitlines() == [
         "  fill: 2 of 10 gap events, 2.5 s elapsed, about 10 s left",

@@ -82,7 +82,7 @@ def test_gradient_solver_gives_the_same_fill(take):
     diff = np.linalg.norm(banded.positions[gap][:, cols] - gradient.positions[gap][:, cols], axis=2)
     assert diff.max() < 1.0  # mm
     assert gradient.reports[0].info["solver"] == "gradient"
-    with pytest.raises(ValueError, match="unknown solver"):
+    with pytest.raises(ValueError, match="option .solver. must be one of"):
         fill(punched, method="datadriven", solver="newton")
 
 
@@ -235,9 +235,11 @@ def test_search_eps_must_not_be_negative():
     from core.methods.datadriven import DataDrivenOptions
 
     assert DataDrivenOptions().search_eps == 0.3
+    from core.fill import METHODS
+
     for bad in (-0.1, float("nan")):
-        with pytest.raises(ValueError, match="search eps"):
-            DataDrivenOptions(search_eps=bad)
+        with pytest.raises(ValueError, match="search_eps"):
+            METHODS["datadriven"].parse({"search_eps": bad})
 
 
 def test_local_alignment_of_all_picks_at_once_is_each_fit_on_its_own(take, c3d41_dir):

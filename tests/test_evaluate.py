@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from core import evaluate as ev
+from core import evaluation as ev
 from core.fill import METHODS, EventFill, Method
 from core.markerset import CMU41, SCENARIOS
 from core.methods._support import empty_answer, event_gaps, rows
@@ -280,3 +280,29 @@ def test_protocol_keeps_its_sequences_immutable_and_checks_placements():
     assert protocol.scenarios == ("single",) and protocol.lengths == (0.5,) and protocol.tested == (2, 0)
     with pytest.raises(ValueError, match="placements per take"):
         ev.Protocol(per_take=0)
+
+
+def test_default_data_folders_sit_beside_the_checkout_whatever_the_working_directory(tmp_path, monkeypatch):
+    """The defaults name folders beside the checkout, not the working directory; a missing one says so."""
+    from pathlib import Path
+
+    checkout = Path(ev.__file__).resolve().parents[2]
+    monkeypatch.chdir(tmp_path)
+    for default in (ev.DEFAULT_FOLDER, ev.REAL_GAPS_FOLDER, ev.GAIT_FOLDER, ev.MASK_FOLDER):
+        expected = (checkout / str(default)).resolve()
+        if expected.is_dir():
+            assert ev.data_path(default) == expected
+    with pytest.raises(OSError, match="no such folder .*beside the checkout; point --data at a folder"):
+        ev.data_path(ev.BesideCheckout("../no-such-data-folder"))
+    with pytest.raises(OSError, match=r"^no-such-folder: no such folder \(point --gait at"):
+        ev.data_path("no-such-folder", "--gait")  # a folder the user names is taken from the working directory
+
+
+def test_evaluate_from_another_working_directory_finds_the_default_data(c3d41_dir, tmp_path, monkeypatch, capsys):
+    from pathlib import Path
+
+    if ev.data_path(ev.DEFAULT_FOLDER) != Path(c3d41_dir).resolve():
+        pytest.skip("the default data folder is not the one the tests use")
+    monkeypatch.chdir(tmp_path)
+    takes, skipped, notes = ev.load_takes(ev.DEFAULT_FOLDER, 30.0)
+    assert len(takes) >= 2 and notes

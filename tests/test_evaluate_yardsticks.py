@@ -6,8 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from core import evaluate as ev
+from core import evaluation as ev
 from core.c3d_io import read_c3d
+from core.take import Take
 from core import c3d_format as fmt
 from tests.conftest import data_dir
 from tests.test_evaluate import fake_methods, linear_take  # noqa: F401  (fixture)
@@ -91,7 +92,7 @@ def test_leave_one_subject_out_priors():
 def test_gait_limb_scenarios_remove_the_named_markers():
     labels = list(dict.fromkeys(sum(ev.GAIT_LIMBS.values(), ())))
     take = linear_take(frames=200, rate=100.0)
-    take = ev.Take(labels=labels, positions=take.positions[:, :len(labels)], rate=100.0, source_path="/x/HC001A02.c3d")
+    take = Take(labels=labels, positions=take.positions[:, :len(labels)], rate=100.0, source_path="/x/HC001A02.c3d")
     placements, _ = ev.make_placements([take], list(ev.GAIT_LIMBS), [0.5], 2, 0, groups=ev.GAIT_LIMBS)
     assert {p.scenario for p in placements} == set(ev.GAIT_LIMBS)
     for p in placements:

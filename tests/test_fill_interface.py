@@ -126,7 +126,7 @@ def test_options_of_another_method_are_rejected_but_auto_passes_them_on():
 
 def test_max_gap_must_be_a_positive_number():
     for bad in (float("nan"), 0.0, -1.0, float("inf")):
-        with pytest.raises(ValueError, match="max gap"):
+        with pytest.raises(ValueError, match="max_gap"):
             FillSettings(max_gap=bad)
 
 

@@ -43,7 +43,7 @@ def test_blas_threads_are_limited_during_a_fill_and_restored_after(spy_method):
 
 def _real_takes():
     from core.c3d_io import read_c3d
-    from core.evaluate import restrict
+    from core.evaluation import restrict
     from core.markerset import CMU41
 
     folder = data_dir("c3d41")
@@ -209,7 +209,7 @@ def test_command_line_workers(tmp_path, capsys):
         outputs.append(read_c3d(out).positions)
     assert np.array_equal(outputs[0], outputs[1], equal_nan=True)
     assert main(["fill", str(source), "-o", str(tmp_path / "x.c3d"), "--workers", "0"]) != 0
-    assert "--workers must be at least 1" in capsys.readouterr().err
+    assert "--workers must be an int in the range [1, inf)" in capsys.readouterr().err
 
 
 def test_auto_shares_one_validation_between_events_of_the_same_pattern(monkeypatch):

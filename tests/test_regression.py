@@ -62,8 +62,10 @@ def test_falls_back_to_the_mean_when_ill_posed():
 
 def test_pose_model_is_validated():
     assert DataDrivenOptions(pose_model="ridge").pose_model == "ridge"
-    with pytest.raises(ValueError, match="pose model"):
-        DataDrivenOptions(pose_model="median")
+    from core.fill import METHODS
+
+    with pytest.raises(ValueError, match="pose_model"):
+        METHODS["datadriven"].parse({"pose_model": "median"})
 
 
 def test_near_copies_are_held_out_together():

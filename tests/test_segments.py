@@ -212,9 +212,9 @@ def test_time_limit_falls_back_to_the_cheap_methods_with_a_note():
 
 @pytest.mark.parametrize("bad", [float("nan"), -1.0])
 def test_bad_limits_are_refused(bad):
-    with pytest.raises(ValueError, match="time limit"):
+    with pytest.raises(ValueError, match="time_limit"):
         FillSettings(time_limit=bad)
-    with pytest.raises(ValueError, match="min confidence"):
+    with pytest.raises(ValueError, match="min_confidence"):
         FillSettings(min_confidence=bad)
 
 

@@ -74,7 +74,7 @@ def lay_masks(take, masks: list[dict[str, np.ndarray]]):
 
 def run_long(args) -> int:
     from ..c3d_io import read_c3d
-    from ..evaluate import restrict
+    from ..evaluation import restrict
     from ..fill import EVENT_OVERLAP, FillSettings, fill
     from ..gaps import find_gaps, group_events
     from ..markerset import CMU41

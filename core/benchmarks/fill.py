@@ -71,7 +71,7 @@ def run(args) -> int:
     if args.long:
         return run_long(args)
     from ..c3d_io import read_c3d
-    from ..evaluate import restrict
+    from ..evaluation import restrict
     from ..markerset import CMU41
 
     files = sorted(f for f in os.listdir(args.data) if f.lower().endswith(".c3d"))

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ..evaluate import lay_mask, mask_by_label  # noqa: F401  (shared with evaluate --masks)
+from ..evaluation import lay_mask, mask_by_label  # noqa: F401  (shared with evaluate --masks)
 
 DEFAULT_DATA = "../shared/data"
 MASKS = ("squat.c3d", "nick_freeform_001.c3d")
@@ -40,7 +40,7 @@ def _median_seconds(function, repeats: int) -> tuple[float, object]:
 
 def run(args) -> int:
     from ..c3d_io import read_c3d
-    from ..evaluate import restrict
+    from ..evaluation import restrict
     from ..fill import fill
     from ..gaps import find_gaps
     from ..markerset import CMU41

@@ -10,7 +10,7 @@ import os
 import sys
 import time
 
-from .fill import DEFAULT_METHOD, add_fill_arguments, check_max_gap
+from .fill import DEFAULT_METHOD, add_fill_arguments, check_settings
 
 
 def add_parser(subparsers) -> None:
@@ -39,7 +39,7 @@ def add_parser(subparsers) -> None:
 def _check_args(args) -> None:
     if args.method is None:
         raise ValueError(f"no method given and the default {DEFAULT_METHOD!r} is not available")
-    check_max_gap(args.max_gap)
+    check_settings({"max_gap": args.max_gap, "min_confidence": args.min_confidence})
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
 

@@ -21,8 +21,8 @@ def _list(text: str) -> list[str]:
 
 
 def add_parser(subparsers) -> None:
-    from ..evaluate import (DEFAULT_FOLDER, DEFAULT_RATE, GAIT_FOLDER, GAIT_METHODS, MARGIN_SECONDS,
-                            REAL_GAPS_FOLDER, SCENARIO_NAMES)
+    from ..evaluation import (DEFAULT_FOLDER, DEFAULT_RATE, GAIT_FOLDER, GAIT_METHODS, MARGIN_SECONDS,
+                              REAL_GAPS_FOLDER, SCENARIO_NAMES)
 
     parser = subparsers.add_parser(
         "evaluate", help="remove known data from real takes, fill with each method, print the error table",
@@ -68,7 +68,7 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from .. import evaluate as ev
+    from .. import evaluation as ev
 
     began = time.perf_counter()
     if sum(bool(x) for x in (args.plausibility, args.masks, args.gait)) > 1:
@@ -127,9 +127,7 @@ def _write(args, results: dict, text: str) -> None:
 
 
 def _run_plausibility(ev, args, began: float) -> int:
-    folder = Path(args.plausibility)
-    if not folder.is_dir():
-        raise OSError(f"{folder}: no such folder (point --plausibility at a folder of C3D files)")
+    folder = ev.data_path(args.plausibility, "--plausibility")
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".c3d")
     if not paths:
         raise OSError(f"{folder}: no C3D files")
@@ -139,7 +137,7 @@ def _run_plausibility(ev, args, began: float) -> int:
     elapsed = time.perf_counter() - began
     results["seconds"] = elapsed
     text = "\n".join([
-        f"Plausibility on {len(paths)} real takes of {folder} (no prior, default options): 95th percentile "
+        f"Plausibility on {len(paths)} real takes of {args.plausibility} (no prior, default options): 95th percentile "
         f"of |distance - observed mean| over rigid pairs (std <= {ev.RIGID_STD_MM:g} mm where both are seen) "
         f"at filled samples; share of missing samples filled, overall and in interior gaps <= "
         f"{ev.SHORT_GAP_SECONDS:g} s.", "", ev.plausibility_table(results), "", f"Run time {elapsed:.0f} s."])

@@ -9,7 +9,6 @@ another marker set is skipped with a note (``usable_prior``). ``fill_file`` is t
 from __future__ import annotations
 
 import json
-import math
 import os
 import stat
 import sys
@@ -25,6 +24,11 @@ def _method_names() -> list[str]:
     from ..fill import METHODS
 
     return sorted(name for name in METHODS if not name.startswith("_"))
+
+
+# The fill settings the command line sets, by flag (their constraints: ``FillSettings``).
+SETTING_FLAGS = {"max_gap": "--max-gap", "min_confidence": "--min-confidence", "workers": "--workers",
+                 "time_limit": "--time-limit"}
 
 
 def add_fill_arguments(parser) -> None:
@@ -48,8 +52,11 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--prior", action="append", default=[], metavar="DIR_OR_CACHE",
                         help="prior database for datadriven/auto: a folder of C3D files, a C3D file or a "
                              "cache from 'prior build' (repeatable)")
-    parser.add_argument("--solver", choices=("banded", "gradient"), default=None,
+    parser.add_argument("--solver", default=None, metavar="{" + ",".join(_solvers()) + "}",
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
+    parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                        help="an option of the fill method (repeatable), e.g. --option window=5 for spline; "
+                             "'none', 'true', 'false' and comma-separated names are understood")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="gap events filled at once (default: all cores but one); same result for any N")
     parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
@@ -61,58 +68,57 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def fill_options(args) -> dict:
-    """Keyword arguments for ``fill_file`` from the command line (``method``, ``settings``, and
-    ``prior`` / ``solver`` when given): the one place options are built."""
+def _solvers() -> tuple[str, ...]:
+    from ..constraints import choices
+    from ..methods.datadriven import DataDrivenOptions
+
+    return choices(DataDrivenOptions, "solver")
+
+
+def check_settings(given: dict) -> dict:
+    """``given`` (setting name -> value, None for a flag not given) without the flags not given,
+    checked against ``FillSettings``' declared constraints with the flag's name in the message."""
+    from ..constraints import validate
     from ..fill import FillSettings
 
-    if getattr(args, "workers", None) is not None and args.workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {args.workers}")
-    time_limit = getattr(args, "time_limit", None)
-    if time_limit is not None and not (math.isfinite(time_limit) and time_limit >= 0):
-        raise ValueError(f"--time-limit must be a finite number of seconds, got {time_limit:g}")
-    limits = {"max_gap": args.max_gap, "min_confidence": getattr(args, "min_confidence", None),
-              "workers": getattr(args, "workers", None)}
-    if time_limit is not None:
-        limits["time_limit"] = time_limit
-    options = {"method": args.method, "settings": FillSettings(**limits)}
-    if getattr(args, "prior", None):
-        from ..prior import prior_from_paths
+    given = {name: value for name, value in given.items() if value is not None}
+    validate(FillSettings, given, "fill setting", names=SETTING_FLAGS)
+    return given
 
-        options["prior"] = prior_from_paths(args.prior)
+
+def settings_from(args):
+    """The ``FillSettings`` of the flags given (``SETTING_FLAGS``), checked before any work."""
+    from ..fill import FillSettings
+
+    return FillSettings(**check_settings({name: getattr(args, name, None) for name in SETTING_FLAGS}))
+
+
+def method_options(method: str, args) -> dict:
+    """The method's options from ``--option NAME=VALUE`` (and ``--solver``), each value read by its
+    declared constraints, all checked as ``fill`` would (``Method.parse``) before any work."""
+    from ..constraints import from_text
+    from ..fill import METHODS
+
+    spec = METHODS[method]
+    options = {}
+    for item in getattr(args, "option", None) or []:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--option {item!r}: write NAME=VALUE")
+        owner = spec.declaring(name.strip())
+        options[name.strip()] = from_text(owner.options, name.strip(), text, f"fill method {owner.name!r} option")
     if getattr(args, "solver", None):
-        options["solver"] = args.solver
+        owner = spec.declaring("solver")
+        options["solver"] = from_text(owner.options, "solver", args.solver, "", shown="--solver")
+    spec.parse(options)
     return options
 
 
-class ProgressLines:
-    """``core.fill``'s progress callback for a terminal: a line on stderr every ``interval``
-    seconds (events done, time so far, an estimate of the rest); a fill quicker than that prints
-    nothing."""
-
-    def __init__(self, interval: float = 2.0, clock=None):
-        import time
-
-        self.clock = clock or time.perf_counter
-        self.interval, self.began = interval, self.clock()
-        self.shown = self.began
-
-    def __call__(self, done: int, total: int) -> bool:
-        now = self.clock()
-        if now - self.shown >= self.interval and 0 < done < total:
-            elapsed = now - self.began
-            left = elapsed * (total - done) / done
-            print(f"  fill: {done} of {total} gap events, {elapsed:.1f} s elapsed, about {left:.0f} s left",
-                  file=sys.stderr, flush=True)
-            self.shown = now
-        return True
-
-
-def check_max_gap(value: float | None) -> None:
-    """``--max-gap`` must be a positive, finite number of seconds (NaN compared false to everything
-    and so meant "no limit"; leave the option out for that)."""
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise ValueError(f"--max-gap must be a positive finite number of seconds, got {value:g}")
+def fill_options(args) -> dict:
+    """Keyword arguments for ``fill_file`` from the command line but the prior (``method``,
+    ``settings`` and the method's options): the one place options are built, every value checked
+    before any work."""
+    return {"method": args.method, "settings": settings_from(args), **method_options(args.method, args)}
 
 
 def check_destination(path: str, overwrite: bool, what: str) -> None:
@@ -219,11 +225,17 @@ def run(args) -> int:
     if args.method is None:
         raise ValueError(f"no method given and the default {DEFAULT_METHOD!r} is not available; "
                          f"choose one of {', '.join(_method_names())}")
-    check_max_gap(args.max_gap)
-    check_paths(args.file, args.output, args.report, args.overwrite)
     options = fill_options(args)
-    options["progress"] = ProgressLines()
-    method, prior, settings = options.pop("method"), options.pop("prior", None), options.pop("settings")
+    check_paths(args.file, args.output, args.report, args.overwrite)
+    prior = None
+    if args.prior:
+        from ..prior import prior_from_paths
+
+        prior = prior_from_paths(args.prior)
+    from ..progress import ConsoleProgress
+
+    options["progress"] = ConsoleProgress(label="fill", steps="gap events", stream=sys.stderr)
+    method, settings = options.pop("method"), options.pop("settings")
     payload = fill_file(args.file, args.output, method=method, prior=prior, settings=settings,
                         overwrite=args.overwrite, options=options)
     for note in payload["notes"]:

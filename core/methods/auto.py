@@ -46,17 +46,19 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from numbers import Integral, Real
+from typing import Callable, ClassVar
 
 import numpy as np
 
 from ..arrays import column_runs, statistics_from, window_starts
-from ..confidence import event_confidence
+from ..confidence import from_error, unvalidated
+from ..constraints import Interval, Labels, StrOptions
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
-from ._support import event_gaps
+from .linear import fill_linear
 from .pca import moments_from
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
@@ -402,6 +404,14 @@ class AutoOptions:
     ``MODES``; confidence_scale: mm of validation error at which confidence is exp(-1); passed: the
     candidates' own options, each handed the ones it accepts."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "candidates": [Labels(), None],
+        "trials": [Interval(Integral, 1, None, closed="left")],
+        "mode": [StrOptions(MODES)],
+        "confidence_scale": [Interval(Real, 0, None, closed="neither")],
+        "share_trials": [bool],
+    }
+
     candidates: tuple[str, ...] | None = None
     trials: int = TRIALS
     mode: str = "blend"
@@ -410,10 +420,6 @@ class AutoOptions:
     passed: dict = field(default_factory=dict)
     shared: "SharedValidations | None" = field(default=None, init=False, compare=False, repr=False)
     event_index: int = field(default=-1, init=False, compare=False, repr=False)
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"unknown auto mode {self.mode!r}; known: {', '.join(MODES)}")
 
 
 def _pattern_key(event: GapEvent) -> tuple:
@@ -501,7 +507,7 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions) -> EventFil
     measured = check.scores(calibrated=False)  # for confidence and diagnostics
     confidence = _confidence(take, event, check, names, measured, source, opts.confidence_scale)
     interpolated = (source < 0) & pattern & np.isfinite(out).all(axis=2)
-    confidence[interpolated] = 0.5 * event_confidence(event, take.rate)[interpolated]
+    confidence[interpolated] = unvalidated(event, take.rate)[interpolated]
     choice = _choice([take.labels[m] for m in event.markers], names, ranking, source, weights)
     used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
     method = "auto:" + ("+".join(used_methods) if used_methods else ("linear" if closed else "none"))
@@ -565,22 +571,15 @@ def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.nda
 
 
 def _interpolate_rest(take: Take, event: GapEvent, out: np.ndarray) -> int:
-    """Fill, in place, the interior gap samples still missing by linear interpolation (always possible
-    with data on both sides); returns how many."""
-    count = 0
-    for column, gap in event_gaps(event):
-        rows = slice(gap.start - event.start, gap.stop - event.start)
-        todo = ~np.isfinite(out[rows, column]).all(axis=1)
-        if gap.is_edge or not todo.any():
-            continue
-        before, after = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
-        if not (np.isfinite(before).all() and np.isfinite(after).all()):
-            continue
-        t = np.arange(1, gap.length + 1, dtype=np.float64) / (gap.length + 1)
-        line = before + t[:, None] * (after - before)
-        out[rows, column][todo] = line[todo]
-        count += int(todo.sum())
-    return count
+    """Fill, in place, the gap samples still missing with the ``linear`` fill (every interior gap has
+    data on both sides; edge gaps stay missing); returns how many."""
+    todo = event.mask() & ~np.isfinite(out).all(axis=2)
+    if not todo.any():
+        return 0
+    line = fill_linear(take, event).positions
+    todo &= np.isfinite(line).all(axis=2)
+    out[todo] = line[todo]
+    return int(todo.sum())
 
 
 def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str], measured: np.ndarray,
@@ -589,7 +588,7 @@ def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str]
     profile along the gap when the trials matched the event); half fill's default without trials."""
     span, n_markers = source.shape
     confidence = np.zeros(source.shape)
-    unvalidated = 0.5 * event_confidence(event, take.rate)
+    default = unvalidated(event, take.rate)
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
@@ -602,9 +601,9 @@ def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str]
                                        measured[c, j])
                 else:
                     profile = np.full(span, measured[c, j])
-                confidence[rows_c, j] = np.exp(-profile[rows_c] / scale)
+                confidence[rows_c, j] = from_error(profile[rows_c], scale)
             else:  # no validation of this candidate here
-                confidence[rows_c, j] = unvalidated[rows_c, j]
+                confidence[rows_c, j] = default[rows_c, j]
     return confidence
 
 

@@ -29,11 +29,14 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, replace
+from numbers import Integral, Real
+from typing import ClassVar
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from ..arrays import dilate, kabsch
+from ..constraints import Interval, StrOptions
 from ..energy import Problem
 from ..fill import CannotFill, EventFill, register_method
 from ..gaps import GapEvent, group_events
@@ -66,6 +69,32 @@ SOLVERS = ("banded", "gradient")
 class DataDrivenOptions:
     """Options of the data-driven fill (module docstring). w_smooth None: 1 for one marker, 5 for more."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "k": [Interval(Integral, 1, None, closed="left")],
+        "include_self": [bool],
+        "self_margin": [Interval(Real, 0, None, closed="left")],
+        "align": [StrOptions(ALIGNS)],
+        "pose_model": [StrOptions(POSE_MODELS)],
+        "anchors": [Interval(Integral, 3, None, closed="left")],
+        "kernel": [bool],
+        "spread": [Interval(Real, 0, None, closed="neither"), None],
+        "library_penalty": [Interval(Real, 0, None, closed="neither")],
+        "w_pose": [Interval(Real, 0, None, closed="left")],
+        "w_motion": [Interval(Real, 0, None, closed="left")],
+        "w_smooth": [Interval(Real, 0, None, closed="left"), None],
+        "bones": [Interval(Real, 0, None, closed="left")],
+        "segment_weight": [Interval(Real, 0, None, closed="left")],
+        "segment_steps": [Interval(Integral, 0, None, closed="left")],
+        "reduce": [Interval(Integral, 1, None, closed="left"), None],
+        "oversample": [Interval(Integral, 1, None, closed="left")],
+        "search_eps": [Interval(Real, 0, None, closed="left")],
+        "search_rate": [Interval(Real, 0, None, closed="neither"), None],
+        "reduce_above": [Interval(Integral, 0, None, closed="left")],
+        "search_workers": [Interval(Integral, 1, None, closed="left")],
+        "solver": [StrOptions(SOLVERS)],
+        "levels": [Interval(Integral, 1, None, closed="left")],
+    }
+
     k: int = 16
     include_self: bool = True
     self_margin: float = 0.05  # seconds kept between the take's own prior frames and its gaps
@@ -89,16 +118,6 @@ class DataDrivenOptions:
     search_workers: int = 1  # threads of each kd-tree query (fill's ``workers`` runs events in parallel)
     solver: str = "banded"
     levels: int = 3
-
-    def __post_init__(self) -> None:
-        if self.align not in ALIGNS:
-            raise ValueError(f"unknown align {self.align!r}; known: {', '.join(ALIGNS)}")
-        if self.pose_model not in POSE_MODELS:
-            raise ValueError(f"unknown pose model {self.pose_model!r}; known: {', '.join(POSE_MODELS)}")
-        if self.solver not in SOLVERS:
-            raise ValueError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
-        if not self.search_eps >= 0:
-            raise ValueError(f"search eps must be a number >= 0, got {self.search_eps!r}")
 
 
 def _taken(take: Take, key, make):
@@ -404,7 +423,7 @@ def _anchor_groups(query: Query, pick: SourcePick, options: DataDrivenOptions) -
     _anchor_spreads(src, targets)  # all at once
     groups: dict[tuple[int, ...], list[int]] = {}
     for j, target in enumerate(targets):
-        chosen = _rigid_anchors(src, target, src_vis, max(3, options.anchors))
+        chosen = _rigid_anchors(src, target, src_vis, options.anchors)
         groups.setdefault(tuple(src_vis.index(c) for c in chosen), []).append(j)
     return groups
 

@@ -45,11 +45,14 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from numbers import Real
+from typing import ClassVar
 
 import numpy as np
 
 from ..arrays import cache_distance_statistics, take_distance_statistics
-from ..confidence import event_confidence
+from ..confidence import event_confidence, pca_confidence
+from ..constraints import Interval, StrOptions
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..take import Take
@@ -65,9 +68,6 @@ MIN_TRAINING_FRAMES = 3
 # would cost every PCA fill 14,400 rows. Every take of the evaluation is shorter (at most 5,920 frames).
 TRAINING_FRAMES = 6000
 TRANSFORMS = ("lstsq", "published")
-# Confidence: exp(-ERROR_PER_BORDER_ERROR * border error / CONFIDENCE_SCALE_MM).
-ERROR_PER_BORDER_ERROR = 1.5
-CONFIDENCE_SCALE_MM = 20.0
 
 
 def mean_distances(take: Take, marker: int) -> np.ndarray:
@@ -101,7 +101,8 @@ def _n_components(singular_values: np.ndarray, min_cum_sv: float) -> int:
     total = singular_values.sum()
     if total <= 0:
         return 1
-    return int(np.searchsorted(np.cumsum(singular_values), min_cum_sv * total) + 1)
+    # Rounding can leave the cumulative sum just below ``min_cum_sv`` (1.0) times the total.
+    return min(int(np.searchsorted(np.cumsum(singular_values), min_cum_sv * total) + 1), len(singular_values))
 
 
 def reconstruct(train: np.ndarray, query: np.ndarray, weights: np.ndarray, target: int,
@@ -402,16 +403,21 @@ class PcaOptions:
     """The published parameters (module docstring), ``join`` the continuous join to the data and
     ``transform`` "lstsq" or "published"."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "sigma": [Interval(Real, 0, None, closed="neither")],
+        "mm_weight": [Interval(Real, 0, None, closed="neither")],
+        "distal_threshold": [Interval(Real, 0, None, closed="left")],
+        "min_cum_sv": [Interval(Real, 0, 1, closed="right")],
+        "join": [bool],
+        "transform": [StrOptions(TRANSFORMS)],
+    }
+
     sigma: float = SIGMA
     mm_weight: float = MM_WEIGHT
     distal_threshold: float = DISTAL_THRESHOLD
     min_cum_sv: float = MIN_CUM_SV
     join: bool = True
     transform: str = "lstsq"
-
-    def __post_init__(self) -> None:
-        if self.transform not in TRANSFORMS:
-            raise ValueError(f"pca transform must be one of {', '.join(TRANSFORMS)}, got {self.transform!r}")
 
 
 @dataclass(frozen=True)
@@ -471,8 +477,7 @@ def fill_pca(take: Take, event: GapEvent, prior, options: PcaOptions) -> EventFi
         if error is not None:
             # How well the PCA explains this marker next to the gap: a diagnostic in the report.
             border_error[take.labels[event.markers[column]]] = round(float(np.linalg.norm(error, axis=1).mean()), 3)
-            expected = ERROR_PER_BORDER_ERROR * np.linalg.norm(error, axis=1).mean()
-            confidence[frames - event.start, column] = np.exp(-expected / CONFIDENCE_SCALE_MM)
+            confidence[frames - event.start, column] = pca_confidence(np.linalg.norm(error, axis=1).mean())
         else:
             confidence[:, column] = fallback_confidence[:, column]
         out[frames - event.start, column] = values

@@ -1,7 +1,7 @@
 """``rigid``: rigid-body fill from at least three visible donor markers (Vicon rigid body, QTM relational).
 
-Donors (labelled markers only): for CMU41 labels the markers sharing a segment with the missing one
-(``markerset.SEGMENTS``) come first; then, for any marker set, the markers whose distance to the
+Donors (labelled markers only): for CMU41 labels the markers sharing a named segment with the missing
+one (the segment model's hint, ``segments.named_mates``) come first; then, for any marker set, the markers whose distance to the
 missing marker varied least over the take (standard deviation of the distance up to ``max_std`` mm).
 The first ``donors`` of them (default 3) that are visible throughout the gap and not collinear are
 used; with fewer than three the gap stays missing with a reason.
@@ -23,26 +23,24 @@ really rigid report lower confidence.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Integral, Real
+from typing import ClassVar
 
 import numpy as np
 
 from ..arrays import cache_distance_statistics, kabsch, take_distance_statistics
+from ..confidence import rigid_confidence
+from ..constraints import Interval, Labels
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
-from ..markerset import SEGMENTS
+from ..segments import named_mates
 from ..take import Take
 from ._support import empty_answer, event_gaps, rows
 
 DONORS = 3
 MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
-RESIDUAL_SCALE = 10.0  # mm: fit residual at which confidence is exp(-1)
 REFERENCES = 1  # reference frames per side, nearest the gap first
 MIN_SPREAD = 5.0  # mm: donors whose second principal spread is below this are collinear
-
-
-def segment_mates(label: str) -> set[str]:
-    """Labels sharing a CMU41 segment with ``label`` (empty for labels outside the marker set)."""
-    return {other for members in SEGMENTS.values() if label in members for other in members} - {label}
 
 
 def distance_std(take: Take, marker: int) -> np.ndarray:
@@ -57,7 +55,7 @@ def distance_std(take: Take, marker: int) -> np.ndarray:
 def rank_donors(take: Take, marker: int, max_std: float = MAX_STD) -> list[int]:
     """Candidate donors for ``marker``, best first (segment mates, then by distance std)."""
     std = distance_std(take, marker)
-    mates = segment_mates(take.labels[marker])
+    mates = named_mates(take.labels[marker])
     order = sorted(range(take.n_markers), key=lambda j: (take.labels[j] not in mates, std[j]))
     # Unlabelled points (``*12``) may be different markers over time: never donors.
     return [j for j in order if j != marker and np.isfinite(std[j]) and not take.unlabelled[j]
@@ -144,6 +142,13 @@ class RigidOptions:
     donors chosen by hand (labels of the take, best first): then only these are tried, all of
     them at most (the ``donors`` count does not cut them)."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "donors": [Interval(Integral, 3, None, closed="left")],
+        "max_std": [Interval(Real, 0, None, closed="left")],
+        "references": [Interval(Integral, 1, None, closed="left")],
+        "donor_labels": [Labels(), None],
+    }
+
     donors: int = DONORS
     max_std: float = MAX_STD
     references: int = REFERENCES
@@ -155,7 +160,7 @@ def _plan_gap(take: Take, gap: Gap, visible: np.ndarray, options: RigidOptions,
     """The gap's donors and reference frames per side (before, after; one side at an edge), or why
     it cannot be filled."""
     max_std = options.max_std
-    wanted = max(3, int(options.donors)) if candidates is None else len(candidates)
+    wanted = options.donors if candidates is None else len(candidates)
     chosen = choose_donors(take, gap, wanted, max_std, visible, candidates)
     if len(chosen) < 3 and candidates is not None:
         return (f"rigid: only {len(chosen)} of the chosen donor markers are visible throughout "
@@ -164,7 +169,7 @@ def _plan_gap(take: Take, gap: Gap, visible: np.ndarray, options: RigidOptions,
         return (f"rigid: only {len(chosen)} usable donor marker(s) visible throughout the "
                 f"gap (need 3 of the same segment or within {max_std:g} mm distance std)")
     complete = visible[:, chosen].all(axis=1) & visible[:, gap.marker]
-    count = max(1, int(options.references))
+    count = options.references
     before = _references(complete, np.arange(gap.start - 1, -1, -1), count)
     after = _references(complete, np.arange(gap.stop, take.n_frames), count)
     if len(before) == 0 and len(after) == 0:
@@ -208,5 +213,5 @@ def fill_rigid(take: Take, event: GapEvent, prior, options: RigidOptions) -> Eve
             value = (1 - w) * vb + w * va
             rms = (1 - w[:, 0]) * rb + w[:, 0] * ra
         out[rows(event, gap), column] = value
-        confidence[rows(event, gap), column] = np.exp(-rms / RESIDUAL_SCALE)
+        confidence[rows(event, gap), column] = rigid_confidence(rms)
     return EventFill(out, confidence=confidence, reasons=reasons, method="rigid")

@@ -15,10 +15,13 @@ fill leaves the data with the right velocity, then relaxes to the line between t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Integral, Real
+from typing import ClassVar
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from ..constraints import Interval
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..take import Take
@@ -60,6 +63,13 @@ class SplineOptions:
     """window: observed samples each side; span: seconds the window may reach; damp_after: gaps up to
     this many seconds get the plain cubic; damping: s², None for the undamped spline."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "window": [Interval(Integral, 1, None, closed="left")],
+        "span": [Interval(Real, 0, None, closed="neither")],
+        "damp_after": [Interval(Real, 0, None, closed="left")],
+        "damping": [Interval(Real, 0, None, closed="neither"), None],
+    }
+
     window: int = WINDOW
     span: float = SPAN
     damp_after: float = DAMP_AFTER
@@ -69,7 +79,7 @@ class SplineOptions:
 @register_method("spline", SplineOptions)
 def fill_spline(take: Take, event: GapEvent, prior, options: SplineOptions) -> EventFill:
     """Fill each interior gap with a windowed cubic spline, relaxing to a line over long gaps."""
-    window = max(1, int(options.window))
+    window = options.window
     damping, damp_after = options.damping, options.damp_after
     span_samples = max(window, int(round(options.span * take.rate)))
     out = empty_answer(event)

@@ -73,8 +73,8 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     top = {n.split("/")[0] for n in names}
     assert not top & {"tests", "scripts", "dist", "out", "Makefile", "pytest.ini", "requirements.txt"}
     # Only what runs in Blender: core's command line, benchmarks and evaluation stay out.
-    assert not [n for n in names if n.startswith(("core/cli/", "core/benchmarks/"))
-                or n in ("core/evaluate.py", "core/__main__.py")]
+    assert not [n for n in names if n.startswith(("core/cli/", "core/benchmarks/", "core/evaluation/"))
+                or n == "core/__main__.py"]
     assert not [n for n in names if n.startswith(".") or "/." in n or "__pycache__" in n or n.endswith(".pyc")]
     cp = "cp" + PYTHON.replace(".", "")
     wheels = sorted(n.split("/", 1)[1].split("-")[0] for n in names if n.startswith("wheels/"))
