@@ -55,7 +55,7 @@ def moving_window(take, markers: list[int], length: int, margin: int, quantile: 
     """Start of a ``length``-sample window, fully observed with ``margin`` each side, where the
     markers travel more than in ``quantile`` of all such windows: a moving limb (not the most
     extreme moment of the take), at a reproducible place."""
-    from core.evaluate import valid_starts
+    from core.evaluation import valid_starts
 
     observed = ~take.missing[:, markers].any(axis=1)
     starts = valid_starts(observed, length, margin)
@@ -126,7 +126,7 @@ def show_real_gaps(real_path: Path, out: Path):
 def pick_known_take(c3d41: Path) -> tuple[Path, list]:
     """The CMU41 take that gets the known gap, and the other takes as its prior."""
     from core import C3DError, MarkerSetError, read_c3d
-    from core.evaluate import restrict
+    from core.evaluation import restrict
 
     files = sorted(c3d41.glob("*.c3d"))
     known_path = c3d41 / KNOWN_TAKE if (c3d41 / KNOWN_TAKE).is_file() else max(files, key=lambda p: p.stat().st_size)
@@ -178,7 +178,7 @@ def fill_known_gap(known_path: Path, others: list, out: Path) -> None:
 def score_methods(truth, punched, gaps, prior, markers: list[int], span: tuple[int, int]) -> dict:
     """Fill ``gaps`` of ``punched`` with every method; print error against ``truth`` over ``span``."""
     from core import fill
-    from core.evaluate import ordered_methods
+    from core.evaluation import ordered_methods
     from core.fill import METHODS
 
     start, stop = span

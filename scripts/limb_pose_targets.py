@@ -17,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import evaluate as ev  # noqa: E402
+from core import evaluation as ev  # noqa: E402
 from core.gaps import group_events  # noqa: E402
 from core.methods import datadriven as dd, regression as rg  # noqa: E402
 

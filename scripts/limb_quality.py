@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import evaluate as ev  # noqa: E402
+from core import evaluation as ev  # noqa: E402
 from core.markerset import mirror_label  # noqa: E402
 from core.prior import build_prior  # noqa: E402
 from core.take import Take  # noqa: E402
