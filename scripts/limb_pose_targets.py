@@ -16,10 +16,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from core import evaluation as ev  # noqa: E402
 from core.gaps import group_events  # noqa: E402
-from core.methods import datadriven as dd, regression as rg  # noqa: E402
+from core.methods import datadriven as dd  # noqa: E402
+
+import ridge_regression as rg  # noqa: E402
 
 
 def event_errors(take, punched, event, prior, rate) -> dict:

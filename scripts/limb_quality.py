@@ -4,7 +4,8 @@
     .venv/bin/python scripts/limb_quality.py masks --variants default,ridge
     .venv/bin/python scripts/limb_quality.py gait --variants default,ridge
 
-Each variant runs ``datadriven`` and ``auto`` with its options (and its prior builder) on the same
+Each variant runs ``datadriven`` and ``auto`` with its options, its data-driven variant
+(``datadriven_variants.variant``: align, pose_model) and its prior builder on the same
 placements as ``python -m core evaluate`` (same seeds, takes and ``--quick`` choice). The baselines
 (spline, pca, the paper's plain configuration of datadriven; rigid on gait) run once per protocol
 and are cached in ``out/limbs/``. Ratios are of mean errors against the best baseline of each
@@ -22,13 +23,19 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from datadriven_variants import variant  # noqa: E402
 
 from core import evaluation as ev  # noqa: E402
 from core.markerset import mirror_label  # noqa: E402
 from core.prior import build_prior  # noqa: E402
 from core.take import Take  # noqa: E402
 
-PLAIN = dict(align="heading", kernel=False, w_smooth=1.0, spread=None, library_penalty=1.0)
+# The paper's configuration: these options with its heading alignment (a variant, not an option).
+PLAIN = dict(kernel=False, w_smooth=1.0, spread=None, library_penalty=1.0)
+PLAIN_VARIANT = dict(align="heading")
+VARIANT_KEYS = ("align", "pose_model", "bones")
 MASKS = ("../shared/data/real_gaps/squat.c3d", "../shared/data/real_gaps/nick_freeform_001.c3d")
 QUICK_TAKES, QUICK_MASK_TAKES, PLACEMENTS = 2, 4, 3
 
@@ -105,7 +112,6 @@ CONTINUITY_GAIN = 1.0
 def continuity_weights(neighbours, tolerance: int = 1) -> np.ndarray:
     """Neighbour weights times 1 + CONTINUITY_GAIN x (share of the adjacent query frames whose
     neighbours hold this neighbour's continuation: same source, prior frame j ± 1 within tolerance)."""
-    from core.methods.regression import neighbour_features  # noqa: F401 (same slot layout)
     L, k = neighbours.weights.shape
     source = np.zeros((L, k), dtype=int)
     frame = np.zeros((L, k), dtype=np.int64)
@@ -157,13 +163,15 @@ def _quick(takes, count, shortest=0.0):
 def run_protocol(kind: str, args, methods, options: dict, builder):
     """ev.evaluate / evaluate_masks on the protocol ``kind`` with these methods and options."""
     auto_only = {k: v for k, v in options.items() if k == "mode"}
-    dd = {k: v for k, v in options.items() if k != "mode"}
+    dd = {k: v for k, v in options.items() if k not in ("mode", *VARIANT_KEYS)}
     out = []
     for method in methods:
         opts = dict(dd, **auto_only) if method == "auto" else (dict(dd) if method == "datadriven" else {})
+        chosen = {k: v for k, v in options.items() if k in VARIANT_KEYS and method in ("auto", "datadriven")}
         if method == "plain":
-            method, opts = "datadriven", dict(PLAIN)
-        res = _one(kind, args, method, opts, builder)
+            method, opts, chosen = "datadriven", dict(PLAIN), dict(PLAIN_VARIANT)
+        with variant(**chosen):
+            res = _one(kind, args, method, opts, builder)
         for cell in res["cells"]:
             cell["method"] = "plain" if opts == PLAIN else cell["method"]
         out.append(res)

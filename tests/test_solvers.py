@@ -1,4 +1,7 @@
 """Banded exact solve vs the paper's multi-resolution scheduled gradient descent."""
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -60,7 +63,14 @@ def test_bone_terms_through_the_iterative_solver(c3d41_dir):
     from core.c3d_io import read_c3d
 
     take = read_c3d(str(c3d41_dir / "85_02.c3d"))
-    setup = _real_problem(take, ("LWRA",), 300, 60, bones=5.0)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from datadriven_variants import add_bones
+    from core.normalise import to_z_up
+
+    setup = _real_problem(take, ("LWRA",), 300, 60)
+    query = setup.query
+    add_bones(setup.problem, query.window, to_z_up(take.positions, query.up), list(query.labels),
+              list(query.markers), list(query.visible), 5.0)
     p = setup.problem
     assert len(p.bones) > 0
     x0 = solve_banded(p)

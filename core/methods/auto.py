@@ -13,8 +13,13 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
   of a candidate is its mean over all the event's markers (per-marker errors from three short
   trials are noisy), or the marker's own where the candidate failed another marker;
 - ``"marker"``: each marker of the event takes the candidate with the lowest validation error for
-  that marker (a candidate that left any of its trial samples unfilled ranks last);
-- ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
+  that marker (a candidate that left any of its trial samples unfilled ranks last): no averaging,
+  every filled sample holds one method's values and the report (and the file's fill record) names
+  that method, for work that must state how each sample was made;
+- ``"event"``: the same with one candidate for the whole event, the lowest error over all its
+  trial samples.
+Both were measured as accurate as the blend on c3d41 limbs and a little less on real occlusion
+masks and gait_pig (docs/measurements.md), so ``blend`` stays the default.
 Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
 marker's ranking; interior samples no candidate filled are interpolated linearly at the end (always
 possible with data on both sides). Validated candidates are ranked by their validation error plus

@@ -9,17 +9,19 @@ For one gap event, in four stages driven by one ``DataDrivenOptions``:
    last) are normalised (``core.normalise``) and their k nearest prior poses are searched
    (``core.search``) in every source (library distances times ``library_penalty``);
 3. ``align``: the neighbours' positions, velocities and accelerations of the event markers are mapped
-   into the query's world frame — ``align="local"``: per event marker a rigid fit of each neighbour
-   to the query on the ``anchors`` visible markers most rigidly linked to that marker; ``"heading"``:
-   the paper's body frame — and averaged into per-frame targets (Gaussian distance weights with
+   into the query's world frame — per event marker a rigid fit of each neighbour to the query on the
+   ``anchors`` visible markers most rigidly linked to that marker — and averaged into per-frame
+   targets (Gaussian distance weights with
    ``kernel``; ``spread`` trusts the pose term where the neighbours agree, factor s² / (s² + variance))
    at the searched frames (``mean_targets``), then interpolated to every window frame (``to_window``:
    cubic splines for the targets, linear for the variance and the weights);
 4. ``event_problem``: the energy (``core.energy``) with the observed border samples fixed, minimised
    exactly by the banded solver (default) or by the paper's multi-resolution gradient descent.
 
-The paper's configuration is ``align="heading", kernel=False, w_smooth=1, spread=None,
-library_penalty=1``. Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space:
+The paper's configuration is ``kernel=False, w_smooth=1, spread=None, library_penalty=1`` with its
+body-frame (heading) alignment instead of the local one; that alignment, the local ridge regression
+and segment distance terms in the energy were measured as variants and live in
+``scripts/datadriven_variants.py`` (docs/measurements.md). Large priors (> ``reduce_above`` frames) are searched in a PCA-reduced space:
 ``oversample * k`` candidates found approximately (``search_eps``) and re-ranked exactly. The
 measurements behind each default: docs/measurements.md and the README's speed section (issue 9:
 targets at the search rate, ``reduce_above``, ``search_eps``).
@@ -40,8 +42,8 @@ from ..constraints import Interval, StrOptions
 from ..energy import Problem
 from ..fill import CannotFill, EventFill, register_method
 from ..gaps import GapEvent, group_events
-from ..markerset import RELIABLE, SEGMENTS
-from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, rotate, to_z_up, vertical_axis
+from ..markerset import RELIABLE
+from ..normalise import frame_transforms, from_z_up, normalisation_set, normalise, to_z_up, vertical_axis
 from ..plausible import project
 from ..prior import Prior, frames_prior
 from ..search import Index, get_index, held_bytes
@@ -49,7 +51,6 @@ from ..search import query as search_query
 from ..segments import Segments
 from ..solvers import solve_banded, solve_gradient
 from ..take import Take
-from . import regression
 
 PAD = 2  # observed samples each side of the event used by the finite differences
 MIN_OWN = 30  # observed frames a marker needs in the take to be learnt from its own frames
@@ -60,8 +61,6 @@ SEGMENT_STEPS = 3
 TAKE_CACHE = 8  # own-take priors (with their kd-trees) always kept per take for the next events ...
 TAKE_CACHE_BYTES = 256 * 2 ** 20  # ... and more of them while they take at most this memory
 _CACHE_LOCK = threading.Lock()  # events of one fill may run on a thread pool and share the take
-ALIGNS = ("local", "heading")
-POSE_MODELS = ("mean", "ridge")
 SOLVERS = ("banded", "gradient")
 
 
@@ -73,8 +72,6 @@ class DataDrivenOptions:
         "k": [Interval(Integral, 1, None, closed="left")],
         "include_self": [bool],
         "self_margin": [Interval(Real, 0, None, closed="left")],
-        "align": [StrOptions(ALIGNS)],
-        "pose_model": [StrOptions(POSE_MODELS)],
         "anchors": [Interval(Integral, 3, None, closed="left")],
         "kernel": [bool],
         "spread": [Interval(Real, 0, None, closed="neither"), None],
@@ -82,7 +79,6 @@ class DataDrivenOptions:
         "w_pose": [Interval(Real, 0, None, closed="left")],
         "w_motion": [Interval(Real, 0, None, closed="left")],
         "w_smooth": [Interval(Real, 0, None, closed="left"), None],
-        "bones": [Interval(Real, 0, None, closed="left")],
         "segment_weight": [Interval(Real, 0, None, closed="left")],
         "segment_steps": [Interval(Integral, 0, None, closed="left")],
         "reduce": [Interval(Integral, 1, None, closed="left"), None],
@@ -98,8 +94,6 @@ class DataDrivenOptions:
     k: int = 16
     include_self: bool = True
     self_margin: float = 0.05  # seconds kept between the take's own prior frames and its gaps
-    align: str = "local"
-    pose_model: str = "mean"  # "ridge": local ridge regression on the features (core.methods.regression)
     anchors: int = 4
     kernel: bool = True
     spread: float | None = 80.0
@@ -107,7 +101,6 @@ class DataDrivenOptions:
     w_pose: float = 1.0
     w_motion: float = 1.0
     w_smooth: float | None = None
-    bones: float = 0.0
     segment_weight: float = SEGMENT_WEIGHT
     segment_steps: int = SEGMENT_STEPS
     reduce: int | None = 12
@@ -366,24 +359,11 @@ def align(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate
     out = [np.zeros((n, neighbours.k, q, 3)) for _ in range(3)]
     picks = [pick for pick in neighbours.picks if len(pick.rows)]
     moved = [pick.source.motion(pick.frames, pick.source.indices(query.event_labels), rate) for pick in picks]
-    if options.align == "heading":
-        moved = [_heading_align(query, pick, *pva) for pick, pva in zip(picks, moved)]
-    else:
-        moved = _local_align(query, picks, options, moved)
+    moved = _local_align(query, picks, options, moved)
     for pick, pva in zip(picks, moved):
         for o, val in zip(out, pva):
             o[pick.rows, pick.slots] = val
     return out
-
-
-def _heading_align(query: Query, pick: SourcePick, p, v, a):
-    """The paper's alignment: prior body frame -> query body frame (translation, heading)."""
-    c_j, r_j = pick.index.centres[pick.frames], pick.index.rotations[pick.frames]
-    rot, cen = query.rotations[pick.window_rows], query.centres[pick.window_rows]
-    p = rotate(rotate(p - c_j[:, None, :], r_j), rot, inverse=True) + cen[:, None, :]
-    v = rotate(rotate(v, r_j), rot, inverse=True)
-    a = rotate(rotate(a, r_j), rot, inverse=True)
-    return p, v, a
 
 
 def _local_align(query: Query, picks: list[SourcePick], options: DataDrivenOptions, moved: list) -> list:
@@ -464,15 +444,6 @@ def _linear(rows: np.ndarray, values: np.ndarray, frames: np.ndarray) -> np.ndar
     return (1.0 - f) * values[left] + f * values[right]
 
 
-def pose_targets(query: Query, neighbours: Neighbours, options: DataDrivenOptions, rate: float):
-    """``mean_targets``, or with ``pose_model="ridge"`` the same targets from the local ridge
-    regression of the event markers on the features (``core.methods.regression``); the variance
-    is then the regression's held-out error."""
-    if options.pose_model == "mean":
-        return mean_targets(query, neighbours, options, rate)
-    return regression.ridge_targets(query, neighbours, align(query, neighbours, options, rate))
-
-
 @dataclass(frozen=True)
 class EventProblem:
     """Stage 4: one event's energy with the context needed to solve it and map the result back."""
@@ -493,7 +464,7 @@ class EventProblem:
 
     def coarse(self, stride: int) -> tuple[np.ndarray, np.ndarray]:
         """Velocity and acceleration targets at resolution rate / stride (the gradient solver's pyramid)."""
-        targets = pose_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
+        targets = mean_targets(self.query, self.neighbours, self.options, self.query.rate / stride)
         _, v, a, _, _ = to_window(self.neighbours.rows, len(self.query.window), targets, self.neighbours.total)
         return v, a
 
@@ -503,7 +474,7 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None,
     """Sources, search, align and the energy of one gap event (see the module docstring)."""
     query = find_sources(take, event, prior, options)
     neighbours = search(query, options)
-    targets = pose_targets(query, neighbours, options, take.rate)  # at the searched rows
+    targets = mean_targets(query, neighbours, options, take.rate)  # at the searched rows
     pose, vel, acc, var, total = to_window(neighbours.rows, len(query.window), targets, neighbours.total)
     markers = list(query.markers)
     known = query.window[:, markers]
@@ -517,9 +488,6 @@ def event_problem(take: Take, event: GapEvent, prior: Prior | None = None,
                       w_pose=options.w_pose, w_motion=options.w_motion, w_smooth=w_smooth,
                       # Trust the pose targets where the neighbours agree: factor s² / (s² + variance).
                       pose_weight=None if spread is None else spread ** 2 / (spread ** 2 + var))
-    if options.bones > 0:
-        _add_bones(problem, query.window, to_z_up(take.positions, query.up), list(query.labels), markers,
-                   list(query.visible), options.bones)
     info = {"k": int(neighbours.k), "prior_frames": int(sum(s.n_frames for s in query.sources)),
             "features": len(query.features), "mean_neighbour_distance_mm": float(neighbours.distances.mean())}
     return EventProblem(problem, query, neighbours, options, info)
@@ -621,29 +589,3 @@ def _segment_steps(x: np.ndarray, setup: EventProblem, segments: Segments, optio
         folded = replace(problem, pose=pose, pose_weight=total / np.maximum(scale, 1e-300))
         x = solve_banded(folded)
     return x
-
-
-def _add_bones(problem: Problem, window, positions, labels, markers, visible, weight):
-    """Distance terms for marker pairs of one rigid segment with at least one event marker."""
-    event_labels = [labels[m] for m in markers]
-    anchor_labels = [v for v in visible]
-    names = event_labels + anchor_labels
-    pairs, lengths = [], []
-    for members in SEGMENTS.values():
-        present = [n for n in members if n in names]
-        for i, a in enumerate(present):
-            for b in present[i + 1:]:
-                if a not in event_labels and b not in event_labels:
-                    continue
-                pa, pb = positions[:, labels.index(a)], positions[:, labels.index(b)]
-                d = np.linalg.norm(pa - pb, axis=1)
-                d = d[np.isfinite(d)]
-                if len(d) < 2:
-                    continue
-                pairs.append((names.index(a), names.index(b)))
-                lengths.append(float(np.median(d)))
-    if pairs:
-        problem.anchors = window[:, [labels.index(v) for v in anchor_labels]]
-        problem.bones = np.asarray(pairs, dtype=int)
-        problem.lengths = np.asarray(lengths)
-        problem.bone_weight = float(weight)

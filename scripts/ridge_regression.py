@@ -16,8 +16,9 @@ one source within ``DUPLICATE_SECONDS``) are held out together: held out alone, 
 predicted by its own clip's next frame and the smallest λ always looks best. Frames whose
 neighbours' features do not vary (an ill-posed fit) keep the weighted mean.
 
-Selected by ``DataDrivenOptions(pose_model="ridge")``; not the default (the measurements: README,
-"Limb quality").
+An experiment, not part of the product: ``datadriven_variants.variant(pose_model="ridge")`` puts it
+in place of the neighbours' weighted mean for ``scripts/limb_quality.py``; it was measured and not
+made the default (docs/measurements.md, "Experiment-only variants").
 """
 from __future__ import annotations
 
@@ -117,7 +118,7 @@ def neighbour_features(query, neighbours) -> tuple[np.ndarray, np.ndarray, np.nd
     """At the searched window frames (``neighbours.rows``, L of them): the query's normalised feature
     vectors (L, D) and its neighbours' (L, k, D), as the search compared them (``core.methods.datadriven``'s ``Query`` and ``Neighbours``), and each
     neighbour's source number and prior frame (L, k)."""
-    from ..normalise import normalise
+    from core.normalise import normalise
 
     rows = neighbours.rows  # the searched window frames
     L = len(rows)

@@ -1,9 +1,15 @@
-"""Local ridge regression of the data-driven fill (core.methods.regression)."""
+"""The data-driven variants kept for measurement outside the product (scripts/datadriven_variants.py):
+the local ridge regression (scripts/ridge_regression.py), the paper's heading alignment, bone terms."""
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from core.methods.datadriven import DataDrivenOptions
-from core.methods.regression import combine, near_duplicates, ridge_coefficients
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+
+from datadriven_variants import variant  # noqa: E402
+from ridge_regression import combine, near_duplicates, ridge_coefficients  # noqa: E402
 
 
 def _neighbours(rng, L=5, k=16, D=30, q=2, noise=0.0):
@@ -60,12 +66,15 @@ def test_falls_back_to_the_mean_when_ill_posed():
     assert ratio == np.inf and np.allclose(coefficients, weights)
 
 
-def test_pose_model_is_validated():
-    assert DataDrivenOptions(pose_model="ridge").pose_model == "ridge"
+def test_the_variants_are_not_options_of_the_product():
     from core.fill import METHODS
 
-    with pytest.raises(ValueError, match="pose_model"):
-        METHODS["datadriven"].parse({"pose_model": "median"})
+    for name in ("pose_model", "align", "bones"):
+        with pytest.raises(ValueError, match=f"unknown option.*{name!r}"):
+            METHODS["datadriven"].parse({name: None})
+    with pytest.raises(ValueError, match="variant"):
+        with variant(pose_model="median"):
+            pass
 
 
 def test_near_copies_are_held_out_together():
@@ -96,9 +105,19 @@ def test_datadriven_ridge_fills_a_limb_gap(c3d41_dir):
     positions = take.positions.copy()
     positions[400:520, cols] = np.nan
     punched = take.with_positions(positions)
-    result = fill(punched, method="datadriven", pose_model="ridge")
-    assert not result.unfilled and result.filled[400:520, cols].all()
-    observed = ~punched.missing
-    assert np.array_equal(result.positions[observed], punched.positions[observed])
+    from core.methods import datadriven as dd
+
+    plain = (dd._local_align, dd.mean_targets, dd.event_problem)
+    default = fill(punched, method="datadriven")
     error = lambda r: np.linalg.norm(r.positions[400:520, cols] - take.positions[400:520, cols], axis=2).mean()  # noqa: E731
-    assert error(result) < error(fill(punched, method="linear"))
+    observed = ~punched.missing
+    for chosen in ({"pose_model": "ridge"}, {"align": "heading"}, {"align": "heading", "pose_model": "ridge"}):
+        with variant(**chosen):
+            result = fill(punched, method="datadriven")
+        assert (dd._local_align, dd.mean_targets, dd.event_problem) == plain  # restored after the block
+        assert not result.unfilled and result.filled[400:520, cols].all()
+        assert np.array_equal(result.positions[observed], punched.positions[observed])
+        assert not np.array_equal(result.positions, default.positions), chosen
+        assert error(result) < error(fill(punched, method="linear"))
+    with variant():
+        assert np.array_equal(fill(punched, method="datadriven").positions, default.positions)
