@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from datadriven_variants import variant  # noqa: E402
+from datadriven_variants import variant as dd_variant  # noqa: E402
 
 from core import evaluation as ev  # noqa: E402
 from core.markerset import mirror_label  # noqa: E402
@@ -170,7 +170,7 @@ def run_protocol(kind: str, args, methods, options: dict, builder):
         chosen = {k: v for k, v in options.items() if k in VARIANT_KEYS and method in ("auto", "datadriven")}
         if method == "plain":
             method, opts, chosen = "datadriven", dict(PLAIN), dict(PLAIN_VARIANT)
-        with variant(**chosen):
+        with dd_variant(**chosen):
             res = _one(kind, args, method, opts, builder)
         for cell in res["cells"]:
             cell["method"] = "plain" if opts == PLAIN else cell["method"]
