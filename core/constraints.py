@@ -23,6 +23,8 @@ from dataclasses import dataclass, fields
 from numbers import Integral
 from typing import Any
 
+import numpy as np
+
 __all__ = ["Interval", "Labels", "StrOptions", "choices", "constraints_of", "describe", "from_text",
            "validate"]
 
@@ -39,7 +41,7 @@ class Interval:
     closed: str = "both"
 
     def __contains__(self, value: Any) -> bool:
-        if isinstance(value, bool) or not isinstance(value, self.type):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, self.type):
             return False
         if math.isnan(value) or math.isinf(value):
             return False
@@ -96,7 +98,7 @@ def _satisfies(value: Any, constraint) -> bool:
     if constraint is None:
         return value is None
     if constraint is bool:
-        return isinstance(value, bool) or type(value).__name__ == "bool_"
+        return isinstance(value, (bool, np.bool_))
     return value in constraint
 
 

@@ -251,3 +251,16 @@ def test_the_reported_cases_fail_before_any_work(stubbed):
         with pytest.raises(ValueError, match=f"option {option!r} must be an? (int|float) in the range"):
             fill(_take(), method=method, **{option: value})
         assert calls == {"method": [], "find_gaps": 0}
+
+
+def test_numpy_scalars_are_numbers_and_booleans_are_not(stubbed):
+    calls = stubbed("pca")
+    fill(_take(), method="pca", min_cum_sv=np.float64(0.9), join=np.True_, settings=FillSettings(workers=np.int64(1)))
+    assert calls["method"][-1].min_cum_sv == 0.9 and calls["method"][-1].join
+    with pytest.raises(ValueError, match="'join' must be True or False; got 1"):
+        fill(_take(), method="pca", join=1)
+    calls = stubbed("spline")
+    before = len(calls["method"])
+    with pytest.raises(ValueError, match="'window' must be an int"):
+        fill(_take(), method="spline", window=True)
+    assert len(calls["method"]) == before
