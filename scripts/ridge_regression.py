@@ -18,7 +18,7 @@ neighbours' features do not vary (an ill-posed fit) keep the weighted mean.
 
 An experiment, not part of the product: ``datadriven_variants.variant(pose_model="ridge")`` puts it
 in place of the neighbours' weighted mean for ``scripts/limb_quality.py``; it was measured and not
-made the default (docs/measurements.md, "Experiment-only variants").
+made the default (docs/evaluation.md#limb-quality, docs/measurements.md "Experiment-only variants").
 """
 from __future__ import annotations
 

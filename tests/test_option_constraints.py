@@ -144,9 +144,11 @@ def test_auto_checks_the_options_it_passes_on(method, stubbed):
     """``auto`` hands every method its own options: their constraints hold through auto too."""
     calls = stubbed("auto")
     for name, value, allowed in cases(METHODS[method].options):
-        if allowed:
-            continue
-        with pytest.raises(ValueError, match=f"{method!r} option {name!r}"):
+        owners = [m.options for m in METHODS.values() if not m.delegates and name in m.own_options()]
+        if allowed or any(_ok(value, c) for cls in owners for c in constraints_of(cls)[name]):
+            continue  # another method's declaration accepts it (rigid's and pattern's donors)
+        owner_names = "|".join(m.name for m in METHODS.values() if not m.delegates and name in m.own_options())
+        with pytest.raises(ValueError, match=f"'({owner_names})' option {name!r} must be"):
             fill(_take(), method="auto", **{name: value})
     assert calls == {"method": [], "find_gaps": 0}
 
@@ -179,7 +181,7 @@ def test_boundary_values_through_the_command_line(method, cli_spy, tmp_path, cap
         labels = any(isinstance(c, Labels) for c in constraints_of(METHODS[method].options)[name])
         if labels and not allowed:
             continue  # any text is a list of names: a lone string is only possible from Python
-        if isinstance(value, tuple) and method != "rigid":
+        if isinstance(value, tuple) and method == "auto":
             value = ("linear", "spline")  # auto's candidates
         before = len(cli_spy)
         code = main(["fill", str(SAMPLE), "-o", str(tmp_path / "out.c3d"), "--method", method,
@@ -264,3 +266,16 @@ def test_numpy_scalars_are_numbers_and_booleans_are_not(stubbed):
     with pytest.raises(ValueError, match="'window' must be an int"):
         fill(_take(), method="spline", window=True)
     assert len(calls["method"]) == before
+
+
+def test_an_option_two_methods_declare_passes_through_auto_if_one_accepts_it(stubbed):
+    """``donors``: rigid's at least 3, pattern's 1 or 2. Through auto any of those is accepted, and
+    each method run with a value it does not accept refuses it."""
+    calls = stubbed("auto")
+    for donors in (1, 2, 3, 4):
+        fill(_take(), method="auto", donors=donors, settings=FillSettings(workers=1))
+        assert calls["method"][-1].passed == {"donors": donors}
+    with pytest.raises(ValueError, match="'rigid' option 'donors' must be an int in the range \\[3, inf\\)"):
+        fill(_take(), method="auto", donors=0)
+    with pytest.raises(ValueError, match="'pattern' option 'donors'"):
+        METHODS["pattern"].parse({"donors": 3})

@@ -1,6 +1,6 @@
 """How well the fill methods do on real takes: four protocols and a renderer.
 
-- ``placements``: the protocol of DESIGN §6, known samples removed at seeded placements and compared
+- ``placements``: the protocol (docs/design.md#evaluation-protocol), known samples removed at seeded placements and compared
   (``evaluate``; also the gait_pig marker set, ``gait``);
 - ``masks``: real occlusion masks laid over complete takes (``evaluate_masks``);
 - ``real_gaps``: real gaps, no ground truth: rigid-pair distances kept (``evaluate_real``);
