@@ -117,15 +117,16 @@ class Method:
             return self.options(**own, passed=passed)
         return self.options(**own)
 
-    def declaring(self, name: str) -> "Method":
-        """The method whose options class declares option ``name`` (this one, or for ``auto`` the
-        other method that owns it); ValueError as ``parse`` for an unknown name."""
+    def declaring(self, name: str) -> list["Method"]:
+        """The methods whose options classes declare option ``name``: this one, or for ``auto`` the
+        other methods that own it; ValueError as ``parse`` for an unknown name."""
         if name in self.own_options():
-            return self
-        for other in METHODS.values():
-            if self.delegates and not other.delegates and name in other.own_options():
-                return other
-        raise self._unknown([name])
+            return [self]
+        owners = [other for other in METHODS.values()
+                  if self.delegates and not other.delegates and name in other.own_options()]
+        if not owners:
+            raise self._unknown([name])
+        return owners
 
     def _unknown(self, names: list[str]) -> ValueError:
         known = ", ".join(sorted(self.known_options())) or "none"

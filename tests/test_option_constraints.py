@@ -243,6 +243,11 @@ def test_unknown_and_malformed_command_line_options(cli_spy, tmp_path, capsys):
     assert "NAME=VALUE" in capsys.readouterr().err
     assert main(["fill", str(SAMPLE), "-o", out, "--method", "auto", "--option", "k=4"]) == 0
     assert cli_spy[-1]["options"]["k"] == 4 and not capsys.readouterr().err.count("error")
+    for donors in (1, 3):  # pattern's and rigid's, both through auto
+        assert main(["fill", str(SAMPLE), "-o", out, "--method", "auto", "--option", f"donors={donors}"]) == 0
+        assert cli_spy[-1]["options"]["donors"] == donors
+    assert main(["fill", str(SAMPLE), "-o", out, "--method", "auto", "--option", "donors=0"]) == 2
+    assert "option 'donors' must be an int" in capsys.readouterr().err
 
 
 def test_the_reported_cases_fail_before_any_work(stubbed):

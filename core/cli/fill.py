@@ -96,7 +96,6 @@ def settings_from(args):
 def method_options(method: str, args) -> dict:
     """The method's options from ``--option NAME=VALUE`` (and ``--solver``), each value read by its
     declared constraints, all checked as ``fill`` would (``Method.parse``) before any work."""
-    from ..constraints import from_text
     from ..fill import METHODS
 
     spec = METHODS[method]
@@ -105,13 +104,25 @@ def method_options(method: str, args) -> dict:
         name, sep, text = item.partition("=")
         if not sep or not name.strip():
             raise ValueError(f"--option {item!r}: write NAME=VALUE")
-        owner = spec.declaring(name.strip())
-        options[name.strip()] = from_text(owner.options, name.strip(), text, f"fill method {owner.name!r} option")
+        options[name.strip()] = _read(spec, name.strip(), text)
     if getattr(args, "solver", None):
-        owner = spec.declaring("solver")
-        options["solver"] = from_text(owner.options, "solver", args.solver, "", shown="--solver")
+        options["solver"] = _read(spec, "solver", args.solver, shown="--solver")
     spec.parse(options)
     return options
+
+
+def _read(spec, name: str, text: str, shown: str | None = None):
+    """Option ``name``'s value from ``text`` as the first method declaring it reads it (for ``auto``
+    several may: rigid's and pattern's ``donors``); the first one's error when none does."""
+    from ..constraints import from_text
+
+    errors = []
+    for owner in spec.declaring(name):
+        try:
+            return from_text(owner.options, name, text, f"fill method {owner.name!r} option", shown=shown)
+        except ValueError as error:
+            errors.append(error)
+    raise errors[0]
 
 
 def fill_options(args) -> dict:
