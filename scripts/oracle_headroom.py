@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from core import evaluate as ev  # noqa: E402
+from core import evaluation as ev  # noqa: E402
 from core import oracle  # noqa: E402
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import evaluate as ev  # noqa: E402
+from core import evaluation as ev  # noqa: E402
 from core.prior import build_prior  # noqa: E402
 
 SHOOT = "HDM_dg_"
