@@ -20,15 +20,16 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = __name__.split(".")[0]  # core in a checkout, mocap_gapfill when installed
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--source", default=str(ROOT.parent / "shared" / "data" / "gait_pig"),
                         help="folder of real takes of one marker set to copy (cycled)")
-    parser.add_argument("--files", type=int, default=100)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--files", type=int, default=100, help="files in the batch")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes of the cluster")
     parser.add_argument("--method", default="rigid", help="fill method (default rigid: fast, real work)")
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=3, help="runs per timing (median)")
 
 
 def _copies(source: Path, folder: Path, count: int) -> list[Path]:
@@ -94,10 +95,10 @@ def _process_per_file(tmp: Path, source: Path, method: str, runs: int) -> tuple[
     for r in range(runs):
         out = tmp / f"process{r}.c3d"
         seconds, done = _timed(lambda: subprocess.run(
-            [sys.executable, "-m", "core", "fill", str(source), "-o", str(out), "--method", method],
+            [sys.executable, "-m", PACKAGE, "fill", str(source), "-o", str(out), "--method", method],
             cwd=ROOT, capture_output=True, text=True))
         if done.returncode != 0:
-            raise ValueError(f"python -m core fill failed: {done.stderr.strip()}")
+            raise ValueError(f"python -m {PACKAGE} fill failed: {done.stderr.strip()}")
         times.append(seconds)
     job = Job(str(source), str(tmp / "inproc.c3d"), str(tmp / "inproc.json"), source.name)
     return times, fill_task(job, method)["seconds"]
@@ -141,6 +142,6 @@ def run(args) -> int:
     print(_line("prior build serial", p_serial))
     print(_line(f"prior build {args.workers} workers", p_distributed))
     print(f"  speed-up {statistics.median(p_serial) / statistics.median(p_distributed):.2f}x")
-    print(_line("python -m core fill process", process))
+    print(_line(f"python -m {PACKAGE} fill process", process))
     print(f"  of which the fill itself (in-process task, {files[0].name[4:]}): {inproc:.2f} s")
     return 0
