@@ -53,7 +53,8 @@ def add_parser(subparsers) -> None:
                         help="datadriven energy solver: banded (exact, default) or gradient (the paper's)")
     parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                         help="an option of the fill method (repeatable), e.g. --option window=5 for spline; "
-                             "'none', 'true', 'false' and comma-separated names are understood")
+                             "'none', 'true', 'false' and comma-separated names are understood (default: "
+                             "the method's own)")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="gap events filled at once (default: all cores but one); same result for any N")
     parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
