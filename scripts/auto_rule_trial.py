@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import evaluate as ev  # noqa: E402
+from core import evaluation as ev  # noqa: E402
 from core.fill import METHODS  # noqa: E402
 from core.methods import auto  # noqa: E402
 
@@ -47,12 +47,12 @@ def _quick(takes, count, shortest=0.0):
 
 def run(kind: str, args, methods) -> list[dict]:
     if kind == "plausibility":
-        paths = sorted(Path(ev.REAL_GAPS_FOLDER).glob("*.c3d"))
+        paths = sorted(ev.data_path(ev.REAL_GAPS_FOLDER).glob("*.c3d"))
         rows = ev.evaluate_real(paths, methods)["rows"]
         return [dict(r, scenario=r["file"], mean_cm=r["p95_deviation_mm"] or 0.0,
                      ms_per_gap_second=1000.0 * r["seconds"]) for r in rows]
     if kind == "masks":
-        masks = {Path(p).name: ev.mask_by_label(Path(ev.MASK_FOLDER) / p)[0] for p in ev.DEFAULT_MASKS}
+        masks = {Path(p).name: ev.mask_by_label(ev.data_path(ev.MASK_FOLDER) / p)[0] for p in ev.DEFAULT_MASKS}
         takes, _, _ = ev.load_takes(ev.DEFAULT_FOLDER, 120.0)
         return ev.evaluate_masks(takes, masks, methods, tested=_quick(takes, 4))["cells"]
     if kind == "gait":

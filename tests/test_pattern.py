@@ -53,7 +53,7 @@ def test_no_visible_donor_gets_a_reason_and_bad_options_are_refused():
     result = fill(take.with_positions(positions), method="pattern", donor_labels=("M2",))
     assert not result.filled[50:130, 0].any()
     assert any("donor" in r.reason for r in result.reports if r.marker == "M0")
-    with pytest.raises(ValueError, match="donors must be 1 or 2"):
+    with pytest.raises(ValueError, match=r"option .donors. must be an int in the range \[1, 2\]"):
         fill(take, method="pattern", donors=3)
     with pytest.raises(ValueError, match="not in the take"):
         fill(take.with_positions(positions), method="pattern", donor_labels=("XX",))

@@ -14,8 +14,13 @@ error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
   of a candidate is its mean over all the event's markers (per-marker errors from three short
   trials are noisy), or the marker's own where the candidate failed another marker;
 - ``"marker"``: each marker of the event takes the candidate with the lowest validation error for
-  that marker (a candidate that left any of its trial samples unfilled ranks last);
-- ``"event"``: one candidate for the whole event, the lowest error over all its trial samples.
+  that marker (a candidate that left any of its trial samples unfilled ranks last): no averaging,
+  every filled sample holds one method's values and the report (and the file's fill record) names
+  that method, for work that must state how each sample was made;
+- ``"event"``: the same with one candidate for the whole event, the lowest error over all its
+  trial samples.
+Both were measured as accurate as the blend on c3d41 limbs and a little less on real occlusion
+masks and gait_pig (docs/measurements.md), so ``blend`` stays the default.
 Samples the chosen candidates cannot fill (CannotFill, edge gaps) go to the next candidate in that
 marker's ranking; interior samples no candidate filled are interpolated linearly at the end (always
 possible with data on both sides). Validated candidates are ranked by their validation error plus
@@ -47,18 +52,20 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from numbers import Integral, Real
+from typing import Callable, ClassVar
 
 import numpy as np
 
 from ..arrays import column_runs, window_starts
-from ..confidence import event_confidence
+from ..confidence import from_error, unvalidated
+from ..constraints import Interval, Labels, StrOptions
 from ..fill import METHODS, CannotFill, EventFill, for_method, register_method
 from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
 from ..take_cache import ANSWERS, VALIDATIONS
-from ._support import event_gaps
+from .linear import fill_linear
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
 # One-marker events also try the kinematic fill (the marker's segment turned relative to its parent
@@ -411,16 +418,20 @@ class AutoOptions:
     ``MODES``; confidence_scale: mm of validation error at which confidence is exp(-1); passed: the
     candidates' own options, each handed the ones it accepts."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "candidates": [Labels(), None],
+        "trials": [Interval(Integral, 1, None, closed="left")],
+        "mode": [StrOptions(MODES)],
+        "confidence_scale": [Interval(Real, 0, None, closed="neither")],
+        "share_trials": [bool],
+    }
+
     candidates: tuple[str, ...] | None = None
     trials: int = TRIALS
     mode: str = "blend"
     confidence_scale: float = CONFIDENCE_SCALE_MM
     share_trials: bool = True
     passed: dict = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"unknown auto mode {self.mode!r}; known: {', '.join(MODES)}")
 
 
 def _pattern_key(event: GapEvent) -> tuple:
@@ -514,7 +525,7 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
     measured = check.scores(calibrated=False)  # for confidence and diagnostics
     confidence = _confidence(take, event, check, names, measured, source, opts.confidence_scale)
     interpolated = (source < 0) & pattern & np.isfinite(out).all(axis=2)
-    confidence[interpolated] = 0.5 * event_confidence(event, take.rate)[interpolated]
+    confidence[interpolated] = unvalidated(event, take.rate)[interpolated]
     choice = _choice([take.labels[m] for m in event.markers], names, ranking, source, weights)
     used_methods = sorted({m for v in choice.values() if v for m in v.split("+")}, key=lambda m: names.index(m))
     method = "auto:" + ("+".join(used_methods) if used_methods else ("linear" if closed else "none"))
@@ -606,22 +617,15 @@ def implausibility(take: Take, event: GapEvent, names: list[str], scores: np.nda
 
 
 def _interpolate_rest(take: Take, event: GapEvent, out: np.ndarray) -> int:
-    """Fill, in place, the interior gap samples still missing by linear interpolation (always possible
-    with data on both sides); returns how many."""
-    count = 0
-    for column, gap in event_gaps(event):
-        rows = slice(gap.start - event.start, gap.stop - event.start)
-        todo = ~np.isfinite(out[rows, column]).all(axis=1)
-        if gap.is_edge or not todo.any():
-            continue
-        before, after = take.positions[gap.start - 1, gap.marker], take.positions[gap.stop, gap.marker]
-        if not (np.isfinite(before).all() and np.isfinite(after).all()):
-            continue
-        t = np.arange(1, gap.length + 1, dtype=np.float64) / (gap.length + 1)
-        line = before + t[:, None] * (after - before)
-        out[rows, column][todo] = line[todo]
-        count += int(todo.sum())
-    return count
+    """Fill, in place, the gap samples still missing with the ``linear`` fill (every interior gap has
+    data on both sides; edge gaps stay missing); returns how many."""
+    todo = event.mask() & ~np.isfinite(out).all(axis=2)
+    if not todo.any():
+        return 0
+    line = fill_linear(take, event).positions
+    todo &= np.isfinite(line).all(axis=2)
+    out[todo] = line[todo]
+    return int(todo.sum())
 
 
 def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str], measured: np.ndarray,
@@ -630,7 +634,7 @@ def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str]
     profile along the gap when the trials matched the event); half fill's default without trials."""
     span, n_markers = source.shape
     confidence = np.zeros(source.shape)
-    unvalidated = 0.5 * event_confidence(event, take.rate)
+    default = unvalidated(event, take.rate)
     for j in range(n_markers):
         for c in np.unique(source[:, j][source[:, j] >= 0]):
             rows_c = source[:, j] == c
@@ -643,9 +647,9 @@ def _confidence(take: Take, event: GapEvent, check: Validation, names: list[str]
                                        measured[c, j])
                 else:
                     profile = np.full(span, measured[c, j])
-                confidence[rows_c, j] = np.exp(-profile[rows_c] / scale)
+                confidence[rows_c, j] = from_error(profile[rows_c], scale)
             else:  # no validation of this candidate here
-                confidence[rows_c, j] = unvalidated[rows_c, j]
+                confidence[rows_c, j] = default[rows_c, j]
     return confidence
 
 

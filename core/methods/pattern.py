@@ -12,10 +12,13 @@ markers; the marker moves with its donors but does not turn with them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Integral
+from typing import ClassVar
 
 import numpy as np
 
 from ..arrays import cache_distance_statistics
+from ..constraints import Interval, Labels
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..take import Take
@@ -30,12 +33,13 @@ class PatternOptions:
     """donors: how many donors per gap (1 or 2); donor_labels: the donors chosen by hand (labels of
     the take, best first): the first ``donors`` of them seen throughout the gap are used."""
 
+    _parameter_constraints: ClassVar[dict] = {
+        "donors": [Interval(Integral, 1, 2, closed="both")],
+        "donor_labels": [Labels(), None],
+    }
+
     donors: int = DONORS
     donor_labels: tuple[str, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if self.donors not in (1, 2):
-            raise ValueError(f"pattern: donors must be 1 or 2, got {self.donors!r}")
 
 
 def choose_pattern_donors(take: Take, gap: Gap, count: int, candidates: list[int] | None = None) -> list[int]:
