@@ -8,6 +8,17 @@ import numpy as np
 from ..gaps import Gap, GapEvent
 
 
+def chosen_donors(take, labels: tuple[str, ...] | None, method: str) -> list[int] | None:
+    """The columns of the donor markers chosen by hand (None when none were chosen); a label the take
+    does not have is a ``ValueError`` naming the method."""
+    if labels is None:
+        return None
+    unknown = [label for label in labels if label not in take.labels]
+    if unknown:
+        raise ValueError(f"{method}: donor marker(s) {', '.join(unknown)} are not in the take")
+    return take.indices(labels)
+
+
 def empty_answer(event: GapEvent) -> np.ndarray:
     """NaN positions for the event window and markers: (event frames, event markers, 3)."""
     return np.full((event.stop - event.start, len(event.markers), 3), np.nan)

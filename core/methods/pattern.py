@@ -22,7 +22,7 @@ from ..constraints import Interval, Labels
 from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..take import Take
-from ._support import empty_answer, event_gaps, rows
+from ._support import chosen_donors, empty_answer, event_gaps, rows
 from .rigid import distance_std
 
 DONORS = 1
@@ -57,13 +57,8 @@ def choose_pattern_donors(take: Take, gap: Gap, count: int, candidates: list[int
 @register_method("pattern", PatternOptions)
 def fill_pattern(take: Take, event: GapEvent, prior, options: PatternOptions) -> EventFill:
     """Fill each gap from its donors' trajectories plus an offset interpolated across the gap."""
-    candidates = None
-    if options.donor_labels is not None:
-        unknown = [label for label in options.donor_labels if label not in take.labels]
-        if unknown:
-            raise ValueError(f"pattern: donor marker(s) {', '.join(unknown)} are not in the take")
-        candidates = take.indices(options.donor_labels)
-    else:
+    candidates = chosen_donors(take, options.donor_labels, "pattern")
+    if candidates is None:
         cache_distance_statistics(take, event.markers)
     out = empty_answer(event)
     reasons: dict[int, str] = {}

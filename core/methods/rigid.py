@@ -35,7 +35,7 @@ from ..fill import EventFill, register_method
 from ..gaps import Gap, GapEvent
 from ..segments import named_mates
 from ..take import Take
-from ._support import empty_answer, event_gaps, rows
+from ._support import chosen_donors, empty_answer, event_gaps, rows
 
 DONORS = 3
 MAX_STD = 25.0  # mm: markers farther from rigid than this are never donors (beyond segment mates)
@@ -180,12 +180,7 @@ def _plan_gap(take: Take, gap: Gap, visible: np.ndarray, options: RigidOptions,
 @register_method("rigid", RigidOptions)
 def fill_rigid(take: Take, event: GapEvent, prior, options: RigidOptions) -> EventFill:
     """Fill each gap from the rigid motion of its donor markers (see module docstring)."""
-    candidates = None
-    if options.donor_labels is not None:
-        unknown = [label for label in options.donor_labels if label not in take.labels]
-        if unknown:
-            raise ValueError(f"rigid: donor marker(s) {', '.join(unknown)} are not in the take")
-        candidates = take.indices(options.donor_labels)
+    candidates = chosen_donors(take, options.donor_labels, "rigid")
     out = empty_answer(event)
     confidence = np.zeros(out.shape[:2])
     reasons: dict[int, str] = {}
