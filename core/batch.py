@@ -93,19 +93,11 @@ def clean_temps(jobs: Sequence[Job]) -> list[str]:
             names.setdefault(os.path.dirname(path), set()).add(os.path.basename(path))
     removed = []
     for folder, wanted in names.items():
-        removed += [os.path.join(folder, name) for name in clean_stale_temps(folder)]
-        try:
-            entries = list(os.scandir(folder))
-        except OSError:
-            continue
-        for entry in entries:
-            match = _OLD_TEMP.fullmatch(entry.name)
-            if match and match.group("name") in wanted and entry.is_file(follow_symlinks=False):
-                try:
-                    os.unlink(entry.path)
-                    removed.append(entry.path)
-                except OSError:
-                    pass
+        def earlier_report_temp(name: str, wanted=wanted) -> bool:
+            match = _OLD_TEMP.fullmatch(name)
+            return bool(match) and match.group("name") in wanted
+
+        removed += [os.path.join(folder, name) for name in clean_stale_temps(folder, earlier_report_temp)]
     return removed
 
 

@@ -19,7 +19,7 @@ import re
 import signal
 import stat
 import threading
-from typing import Iterable
+from typing import Callable, Iterable
 
 API_HINT = "pass overwrite=True to replace it"
 CLI_HINT = "pass --overwrite to replace it"
@@ -115,16 +115,17 @@ def is_stale_temp(name: str) -> bool:
     return bool(match) and int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1)))
 
 
-def clean_stale_temps(folder: str) -> list[str]:
+def clean_stale_temps(folder: str, also: Callable[[str], bool] | None = None) -> list[str]:
     """Remove the temporary files that a killed write (its process no longer running) left in
-    ``folder``; returns their names."""
+    ``folder``, and the regular files whose name ``also`` accepts; returns their names."""
     removed = []
     try:
         entries = list(os.scandir(folder))
     except OSError:
         return removed
     for entry in entries:
-        if is_stale_temp(entry.name):
+        if is_stale_temp(entry.name) or (also is not None and also(entry.name)
+                                         and entry.is_file(follow_symlinks=False)):
             try:
                 os.unlink(entry.path)
                 removed.append(entry.name)
