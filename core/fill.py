@@ -180,9 +180,11 @@ class MethodRegistry(MutableMapping):
     def __getitem__(self, name: str) -> Method:
         if name not in self._methods and name in self._modules:
             with self._lock:
-                importlib.import_module(self._modules[name])
-                if name not in self._methods:
-                    raise ImportError(f"{self._modules[name]} does not register fill method {name!r}")
+                module = self._modules.get(name)  # None once another thread has imported it
+                if name not in self._methods and module is not None:
+                    importlib.import_module(module)
+                    if name not in self._methods:
+                        raise ImportError(f"{module} does not register fill method {name!r}")
         return self._methods[name]
 
     def __setitem__(self, name: str, method: Method) -> None:
@@ -199,10 +201,25 @@ class MethodRegistry(MutableMapping):
         return name in self._methods or name in self._modules
 
     def __iter__(self):
-        return iter(list(self._methods) + [n for n in self._modules if n not in self._methods])
+        methods, modules = list(self._methods), list(self._modules)  # copies: other threads register
+        return iter(methods + [n for n in modules if n not in methods])
 
     def __len__(self) -> int:
         return len(set(self._methods) | set(self._modules))
+
+    def import_in_background(self) -> threading.Thread:
+        """Import every declared method on a daemon thread (an application that will fill soon,
+        e.g. the Blender add-on when it is enabled, then does not pay the import on its first fill)."""
+        thread = threading.Thread(target=self._import_all, name="import fill methods", daemon=True)
+        thread.start()
+        return thread
+
+    def _import_all(self) -> None:
+        for name in list(self):
+            try:
+                self[name]
+            except Exception:  # noqa: BLE001 (it fails again, with its message, where the method is used)
+                continue
 
 
 METHODS = MethodRegistry()
