@@ -181,7 +181,8 @@ def test_the_zipped_add_on_uses_no_network_installs_nothing_and_imports_relative
     names = {f.relative_to(ROOT).as_posix() for f in files}
     assert {"__init__.py", "core/fill.py", "operators/fill.py", "ui/panels.py"} <= names
     assert not names & {"core/batch.py", "core/__main__.py", "core/evaluate.py", "core/oracle.py"}
-    assert not [n for n in names if n.startswith(("core/cli/", "core/benchmarks/", "tests/", "scripts/"))]
+    assert not [n for n in names
+                if n.startswith(("core/cli/", "core/benchmarks/", "core/evaluation/", "tests/", "scripts/"))]
     bad = [f"{f.relative_to(ROOT)}: {m.group(0).strip()}" for f in files
            for m in [NETWORK_OR_INSTALL.search(f.read_text())] if m]
     assert not bad, bad
