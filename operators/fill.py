@@ -310,29 +310,46 @@ def reasons_after(reasons: dict, take, gaps, result) -> dict:
 
 
 def remove(context, *, scope: str = 'ALL', report=print_report) -> set:
-    """Delete the GENERATED keys of the fills of the active take's gaps in ``scope`` (what Remove
-    Fill does), so those gaps are missing again."""
+    """Delete the GENERATED keys of this session's fills of the active take's gaps in ``scope`` (what
+    Remove Fill does), so the take is again as it was before those fills.
+
+    The samples the file itself marked as calculated stay (they came with the take, as in
+    the tool that made them); the fill of one gap that has only those is deleted when that gap
+    is chosen explicitly (scope ``SELECTED_GAP``: the gap list row's Remove This Fill)."""
     root = take_data.active_root(context)
     try:
         gaps, keyed, generated = gap_list.observed_gaps(root)
         labels = take_data.labels(root)
+        from_file = take_data.file_calculated(root, generated)
     except (take_data.SceneTakeError, KeyError, TypeError) as error:
         report({'ERROR'}, str(error) if root is not None else "no take: import a C3D file first")
         return {'CANCELLED'}
-    gaps = [g for g in gaps if generated[g.start:g.stop, g.marker].any()]
-    chosen = gap_list.scope_gaps(context, root, gaps, scope, labels)
+    chosen = gap_list.scope_gaps(context, root, [g for g in gaps if generated[g.start:g.stop, g.marker].any()],
+                                 scope, labels)
     if isinstance(chosen, str):
         report({'ERROR'}, chosen)
         return {'CANCELLED'}
+    removable = generated & ~from_file
+    own = [g for g in chosen if removable[g.start:g.stop, g.marker].any()]
+    if own:
+        chosen = own
+    elif scope == 'SELECTED_GAP' and chosen:
+        removable = generated  # the user asked for this gap's fill and the file made it
+    else:
+        report({'INFO'}, "nothing filled in this session to remove (the samples the file calculated are kept)")
+        return {'CANCELLED'}
     records, reasons = take_data.fill_records(root), take_data.reasons(root)
     for gap in chosen:
-        for key in [k for k in (*records, *reasons) if gap_list.key_in(k, gap)]:
-            records.pop(key, None)
-            reasons.pop(key, None)
+        for key in [k for k in records if gap_list.key_in(k, gap)]:
+            if removable is generated or not records[key].get("from_file"):
+                records.pop(key)
+        for key in [k for k in reasons if gap_list.key_in(k, gap)]:
+            reasons.pop(key)
     removed = 0
     objects = take_data.markers(root)
-    for marker, drop in gap_list.gap_masks(chosen, len(keyed)).items():
-        removed += int((generated[:, marker] & drop).sum())
+    for marker, span in gap_list.gap_masks(chosen, len(keyed)).items():
+        drop = span & removable[:, marker]
+        removed += int(drop.sum())
         take_data.rewrite(root, marker, drop, obj=objects[marker])
     root[take_data.FILLS] = records
     root[take_data.REASONS] = reasons
@@ -356,8 +373,11 @@ class MOCAP_GAPFILL_OT_remove_fill(bpy.types.Operator):
     def poll(cls, context):
         if not (no_take_poll(cls, context) and busy_poll(cls, context)):
             return False
-        if not take_data.has_fills(take_data.active_root(context)):
-            cls.poll_message_set("Nothing is filled in this take")
+        root = take_data.active_root(context)
+        if not take_data.has_fills(root):
+            cls.poll_message_set("Nothing to remove: the take has only the fills its file came with "
+                                 "(a gap list row's X removes one)" if take_data.has_fills(root, True)
+                                 else "Nothing is filled in this take")
             return False
         return True
 

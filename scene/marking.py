@@ -73,9 +73,18 @@ def records_from_ranges(take: Take, generated: np.ndarray) -> dict:
             continue
         inside = [r for r in ranges.get(gap.marker, ()) if r.start < gap.stop and r.stop > gap.start]
         known = [r.confidence for r in inside if not math.isnan(r.confidence)]
-        # from_file: another fill of this session keeps these samples (they came with the take)
-        record = {"method": inside[0].method if inside and inside[0].method else "file", "from_file": True}
+        # from_file: a fill of this session keeps these samples (they came with the take) and Remove
+        # Fill leaves them; runs: exactly which samples (a later fill of the gap's missing rest gets
+        # its own record, and its keys lie within this gap)
+        record = {"method": inside[0].method if inside and inside[0].method else "file", "from_file": True,
+                  "runs": _runs(generated[gap.start:gap.stop, gap.marker], gap.start)}
         if known:  # another tool's fill (residual 0) says nothing about confidence
             record["confidence"] = float(np.mean(known))
         records[take_data.gap_key(gap.marker, gap.start, gap.stop)] = record
     return records
+
+
+def _runs(mask: np.ndarray, offset: int) -> list[int]:
+    """[start, stop, start, stop, ...] (sample indices + ``offset``) of the runs of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return [int(e) + offset for e in edges]

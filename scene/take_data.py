@@ -254,19 +254,30 @@ def read_for_fill(root) -> tuple[Take, np.ndarray]:
     """The take a fill starts from, and the mask of GENERATED samples it may replace.
 
     Filled samples are NaN (a new fill replaces this session's fills), except those the file
-    itself marked as calculated (records ``from_file``): like ``python -m core fill`` on the file,
-    a fill keeps them as data; Remove Fill deletes them on request.
+    itself marked as calculated (``file_calculated``): like ``python -m core fill`` on the file,
+    a fill keeps them as data.
     """
     take, generated = read(root, include_generated=True)
-    kept = np.zeros_like(generated)
-    for key, record in fill_records(root).items():
-        if record.get("from_file"):
-            marker, start, stop = (int(part) for part in key.split("|"))
-            if marker < kept.shape[1]:
-                kept[start:stop, marker] = generated[start:stop, marker]
-    replaceable = generated & ~kept
+    replaceable = generated & ~file_calculated(root, generated)
     positions = np.where(replaceable[..., None], np.nan, take.positions)
     return take.with_positions(positions), replaceable
+
+
+def file_calculated(root, generated: np.ndarray) -> np.ndarray:
+    """(frames, markers) bool: the samples of ``generated`` that the file itself marked as calculated
+    (fill records ``from_file``, their ``runs``), not a fill of this session. Fill Gaps keeps them
+    as data and Remove Fill leaves them; only removing their gap's row explicitly deletes them."""
+    kept = np.zeros(generated.shape, dtype=bool)
+    for key, record in fill_records(root).items():
+        if not record.get("from_file"):
+            continue
+        marker, start, stop = (int(part) for part in key.split("|"))
+        if marker >= kept.shape[1]:
+            continue
+        runs = [int(r) for r in record.get("runs", (start, stop))]  # a take imported before runs: the gap
+        for first, last in zip(runs[::2], runs[1::2]):
+            kept[first:last, marker] = generated[first:last, marker]
+    return kept
 
 
 # ---- writing fills back ----------------------------------------------------------------------------
@@ -375,7 +386,10 @@ def reasons(root) -> dict:
     return found.to_dict() if found is not None and hasattr(found, "to_dict") else {}
 
 
-def has_fills(root) -> bool:
-    """Whether a fill of this take is recorded (cheap: for polls)."""
+def has_fills(root, from_file: bool = False) -> bool:
+    """Whether a fill of this session is recorded in this take (cheap: for polls); ``from_file``:
+    or one the file came with."""
     records = root.get(FILLS) if root is not None else None
-    return records is not None and len(records) > 0
+    if records is None:
+        return False
+    return any(from_file or not (hasattr(record, "get") and record.get("from_file")) for record in records.values())

@@ -1,6 +1,7 @@
 """Import of a file whose MOCAP_GAPFILL group lies: only samples with residual 0 get GENERATED keys,
-so Remove Fill deletes no key of a measured sample (residual > 0), and the calculated samples of a
-file whose rows are all invalid are still removable."""
+so removing the file's fills deletes no key of a measured sample (residual > 0), and the calculated
+samples of a file whose rows are all invalid are still removable (row by row: Remove Fill itself
+keeps the fills a file came with)."""
 from __future__ import annotations
 
 import numpy as np
@@ -42,7 +43,13 @@ def _keys_after_remove_fill(path):
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
     root = take_data.active_root(bpy.context)
     _, generated = take_data.read(root)
-    bpy.ops.mocap_gapfill.remove_fill(scope='ALL')
+    assert not bpy.ops.mocap_gapfill.remove_fill.poll()  # no fill of this session: the file's are kept
+    rows = bpy.context.scene.mocap_gapfill.gaps
+    for _ in range(len(rows)):  # each filled row explicitly (the list is rebuilt after each)
+        index = next((k for k, row in enumerate(rows) if row.status != 'UNFILLED'), None)
+        if index is None:
+            break
+        assert bpy.ops.mocap_gapfill.remove_gap_fill(index=index) == {'FINISHED'}
     after, _ = take_data.read(root)
     return generated, ~after.missing
 
@@ -60,5 +67,5 @@ def test_remove_fill_after_a_hostile_group_keeps_every_measured_key(scene, tmp_p
     assert measured.sum() > 10_000 and calculated[100:160, [3, 10, 20]].all()
     generated, kept = _keys_after_remove_fill(path)
     np.testing.assert_array_equal(generated, calculated)  # GENERATED keys exactly on the residual-0 samples
-    assert kept[measured].all()  # Remove Fill deleted no measured key
-    assert not kept[calculated].any()  # and it removed every calculated one
+    assert kept[measured].all()  # removing the file's fills deleted no measured key
+    assert not kept[calculated].any()  # and removed every calculated one
