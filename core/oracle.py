@@ -1,6 +1,6 @@
 """Headroom of ``auto``'s choice: every candidate's error on every evaluation event, and the best in hindsight.
 
-For the placements of an evaluation protocol (``core.evaluate``: same takes, seeds and priors), each
+For the placements of an evaluation protocol (``core.evaluation``: same takes, seeds and priors), each
 event is filled by every candidate method on its own and by ``auto``; per event and marker the mean
 error over the removed samples is kept. From these, per (scenario, length) cell, pooled over the
 removed samples like the evaluation's cells:
@@ -23,7 +23,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .evaluate import (Protocol, leave_one_out_priors, make_placements, punch, take_name)
+from .evaluation import Protocol, leave_one_out_priors, make_placements, punch, take_name
 from .fill import METHODS, fill
 from .take import Take
 

@@ -35,7 +35,7 @@ def take_file(c3d41_dir, tmp_path):
 @pytest.fixture
 def no_evaluation(monkeypatch):
     """evaluate's work (loading the takes) must not start: it fails the test if it does."""
-    from core import evaluate
+    from core import evaluation as evaluate
 
     def started(*args, **kwargs):
         raise AssertionError("the evaluation started before its output was checked")

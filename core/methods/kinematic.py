@@ -28,6 +28,7 @@ stay missing with a reason.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -300,6 +301,8 @@ def _interior_runs(hidden: np.ndarray) -> list[tuple[int, int]]:
 @dataclass(frozen=True)
 class KinematicOptions:
     """No options: the chain and its segments come from the take (module docstring)."""
+
+    _parameter_constraints: ClassVar[dict] = {}
 
 
 @register_method("kinematic", KinematicOptions)
