@@ -144,7 +144,7 @@ class MOCAP_GAPFILL_OT_fill_gap(GapRowMixin, fill_ops.FillJobMixin, bpy.types.Op
 
 
 class MOCAP_GAPFILL_OT_remove_gap_fill(GapRowMixin, bpy.types.Operator):
-    """Delete the fill of this gap only, so it is missing again"""
+    """Delete the fill of this gap only: the one made in Blender, else the one its file came with"""
 
     bl_idname = "mocap_gapfill.remove_gap_fill"
     bl_label = "Remove This Fill"
