@@ -268,16 +268,20 @@ def file_calculated(root, generated: np.ndarray) -> np.ndarray:
     (fill records ``from_file``, their ``runs``), not a fill of this session. Fill Gaps keeps them
     as data and Remove Fill leaves them; only removing their gap's row explicitly deletes them."""
     kept = np.zeros(generated.shape, dtype=bool)
+    own = np.zeros(generated.shape, dtype=bool)
     for key, record in fill_records(root).items():
-        if not record.get("from_file"):
-            continue
         marker, start, stop = (int(part) for part in key.split("|"))
         if marker >= kept.shape[1]:
             continue
-        runs = [int(r) for r in record.get("runs", (start, stop))]  # a take imported before runs: the gap
+        if not record.get("from_file"):
+            own[start:stop, marker] = True
+            continue
+        runs = [int(r) for r in record.get("runs", (start, stop))]
         for first, last in zip(runs[::2], runs[1::2]):
             kept[first:last, marker] = generated[first:last, marker]
-    return kept
+    # a take imported before records had runs: its file record spans the whole gap, this session's
+    # fills inside it have their own records
+    return kept & ~own
 
 
 # ---- writing fills back ----------------------------------------------------------------------------

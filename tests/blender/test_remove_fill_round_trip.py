@@ -58,7 +58,7 @@ def _assert_same(before, after):
         np.testing.assert_array_equal(kind1, kind0, err_msg=f"marker {n // 3} axis {n % 3}: key types differ")
 
 
-def _import_fill_remove(path, method, rounds=1):
+def _import_fill_remove(path, method, rounds=1, old_records=False):
     import bpy
 
     from mocap_gapfill.scene import take_data
@@ -69,6 +69,9 @@ def _import_fill_remove(path, method, rounds=1):
     imported, generated = take_data.read(root)
     np.testing.assert_array_equal(generated, file_take.generated)  # the file's calculated samples: GENERATED
     before = _state(root)
+    if old_records:  # as imported before the records said which samples the file calculated
+        root[take_data.FILLS] = {k: {n: v for n, v in r.items() if n != "runs"}
+                                 for k, r in take_data.fill_records(root).items()}
     for _ in range(rounds):
         _fill_remove(root, method, file_take, imported, generated, before)
     return root
@@ -106,6 +109,10 @@ def test_fill_then_remove_fill_gives_back_the_imported_synthetic_take(scene, syn
     assert bpy.ops.mocap_gapfill.remove_gap_fill(index=row) == {'FINISHED'}
     take, generated = take_data.read(root)
     assert take.missing[130:150, 1].all() and generated.sum() == 25
+
+
+def test_fill_then_remove_fill_round_trips_a_take_imported_with_older_records(scene, synthetic_file):
+    _import_fill_remove(synthetic_file, 'LINEAR', rounds=2, old_records=True)
 
 
 def test_fill_then_remove_fill_gives_back_the_imported_real_take(scene):
