@@ -7,6 +7,7 @@ shown: a user sees the command's own lines only. Pass ``-W`` (or set ``PYTHONWAR
 """
 from __future__ import annotations
 
+import argparse
 import importlib
 import sys
 import warnings
@@ -30,12 +31,20 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
 
 
+class _LazyVersion(argparse._VersionAction):
+    """``--version``, with the version looked up only when asked for (not at every start)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        self.version = f"%(prog)s {version()}"
+        super().__call__(parser, namespace, values, option_string)
+
+
 def build_parser(argv: list[str] | None = None) -> ArgumentParser:
     """The command line: the full parser of the command ``argv`` names (every command's when it names
     none, e.g. for ``--help``), and a bare entry for each other command."""
     parser = ArgumentParser(prog=program(), description="Mocap Gap Fill: fill gaps in C3D marker data.",
                             epilog=f"'{program()} COMMAND --help' lists a command's options and their defaults.")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    parser.add_argument("--version", action=_LazyVersion, help="print the version and exit")
     subparsers = parser.add_subparsers(dest="command", required=True)
     wanted = _command([] if argv is None else argv)
     for name in COMMANDS:

@@ -6,8 +6,6 @@ distribution's metadata, which the build took from the manifest (``setup.py``).
 """
 from __future__ import annotations
 
-import tomllib
-from importlib import metadata
 from pathlib import Path
 
 DISTRIBUTION = "mocap-gapfill"
@@ -16,6 +14,11 @@ MANIFEST = Path(__file__).resolve().parent.parent / "blender_manifest.toml"
 
 def version() -> str:
     """The version string, e.g. ``"0.2.0"``."""
+    # Imported here: every command's start builds the parser, and importlib.metadata alone costs
+    # about as much as reading a small C3D file.
+    import tomllib
+    from importlib import metadata
+
     if __name__.split(".")[0] != "mocap_gapfill" and MANIFEST.is_file():
         with MANIFEST.open("rb") as file:
             return str(tomllib.load(file)["version"])
