@@ -208,8 +208,9 @@ class MethodRegistry(MutableMapping):
         return len(set(self._methods) | set(self._modules))
 
     def import_in_background(self) -> threading.Thread:
-        """Import every declared method on a daemon thread (an application that will fill soon,
-        e.g. the Blender add-on when it is enabled, then does not pay the import on its first fill)."""
+        """Import every declared method on a background thread, returned so the caller can wait for
+        it (an application that will fill soon, e.g. the Blender add-on when it is enabled, then does
+        not pay the import on its first fill)."""
         thread = threading.Thread(target=self._import_all, name="import fill methods")  # not a daemon: an exit waits for it
         thread.start()
         return thread

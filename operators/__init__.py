@@ -14,9 +14,19 @@ classes = (
     *long_job.classes,
 )
 
-_register, unregister = bpy.utils.register_classes_factory(classes)
+_register, _unregister = bpy.utils.register_classes_factory(classes)
+_method_import = None  # the background import of the fill methods that register() started
 
 
 def register() -> None:
+    global _method_import
     _register()
-    METHODS.import_in_background()  # loaded while a take is imported, not on the first Fill
+    _method_import = METHODS.import_in_background()  # loaded while a take is imported, not on the first Fill
+
+
+def unregister() -> None:
+    # Reload Scripts unregisters, then imports the add-on's modules again: an import still running
+    # on the background thread would deadlock with it on the package's module locks.
+    if _method_import is not None:
+        _method_import.join()
+    _unregister()
