@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from ..core.arrays import runs
 from ..core.gaps import find_gaps
 from ..core.take import Take
 from . import key_cache, keys, take_data
@@ -86,5 +87,5 @@ def records_from_ranges(take: Take, generated: np.ndarray) -> dict:
 
 def _runs(mask: np.ndarray, offset: int) -> list[int]:
     """[start, stop, start, stop, ...] (sample indices + ``offset``) of the runs of True in ``mask``."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    return [int(e) + offset for e in edges]
+    starts, stops = runs(mask)
+    return [int(e) + offset for e in np.column_stack((starts, stops)).ravel()]
