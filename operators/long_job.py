@@ -89,6 +89,7 @@ def busy_poll(cls, context) -> bool:
     return True
 
 
+STOP_WAIT = 0.5  # seconds the window waits for the step in progress after Esc (a gap event: ~10-150 ms)
 REDRAW_INTERVAL = 0.25  # seconds: the sidebars show a job's progress at most this often (drawing holds the GIL)
 MOUSE_EVENTS = {'MOUSEMOVE', 'INBETWEEN_MOUSEMOVE', 'LEFTMOUSE', 'WHEELUPMOUSE', 'WHEELDOWNMOUSE',
                 'TRACKPADPAN', 'TRACKPADZOOM'}
@@ -177,26 +178,37 @@ class LongJobMixin:
     def modal(self, context, event):
         job = self._job
         try:
-            if event.type == 'ESC' and event.value == 'PRESS' and not job.cancelled:
+            if event.type == 'ESC' and event.value == 'PRESS':
                 job.cancel()
-                self.report({'INFO'}, f"stopping {self.bl_label}...")
-                redraw.tag_sidebars()
-            if event.type != 'TIMER':
-                if not job.running or over_sidebar(context, event):
-                    return {'PASS_THROUGH'}
-                return {'RUNNING_MODAL'}
-            context.window_manager.progress_update(int(100 * job.fraction))
-            now = time.perf_counter()
-            if job.done != getattr(self, "_shown", -1) and now - getattr(self, "_drawn", 0.0) >= REDRAW_INTERVAL:
-                self._shown, self._drawn = job.done, now  # a progress step: the panels' bar and counts
-                redraw.tag_sidebars()
+            if job.cancelled and job.running:
+                self._wait_for_stop(job)
             if job.running:
-                return {'RUNNING_MODAL'}
+                return self._while_running(context, event, job)
         except Exception:
             self._end_modal(context)
             raise
         self._end_modal(context)
         return self.job_finish(context, job)
+
+    def _wait_for_stop(self, job: Job) -> None:
+        """After Esc or Cancel: wait here for the step in progress to end, so the result is written
+        in this call rather than one timer step and one redraw later; say so if it takes longer."""
+        job.wait(STOP_WAIT)
+        if job.running and not getattr(self, "_told_stopping", False):
+            self._told_stopping = True
+            self.report({'INFO'}, f"stopping {self.bl_label}...")
+            redraw.tag_sidebars()
+
+    def _while_running(self, context, event, job: Job) -> set:
+        """Mouse events over a sidebar pass (its Cancel button); a timer step shows the progress."""
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'} if over_sidebar(context, event) else {'RUNNING_MODAL'}
+        context.window_manager.progress_update(int(100 * job.fraction))
+        now = time.perf_counter()
+        if job.done != getattr(self, "_shown", -1) and now - getattr(self, "_drawn", 0.0) >= REDRAW_INTERVAL:
+            self._shown, self._drawn = job.done, now  # a progress step: the panels' bar and counts
+            redraw.tag_sidebars()
+        return {'RUNNING_MODAL'}
 
     def cancel(self, context):
         """Blender ends the modal operator (file load, window closed): stop the work, drop its result."""

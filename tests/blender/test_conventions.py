@@ -97,6 +97,8 @@ def _fake_operator(addon, job, finish=None):
     op = SimpleNamespace(_job=job, _timer="timer", bl_label="Test Job", report=lambda kind, text: reports.append(text),
                          job_finish=finish or (lambda context, job: {'FINISHED'}))
     op._end_modal = lambda context: mixin._end_modal(op, context)
+    op._wait_for_stop = lambda job: mixin._wait_for_stop(op, job)
+    op._while_running = lambda context, event, job: mixin._while_running(op, context, event, job)
     return op, context, reports
 
 
@@ -124,6 +126,21 @@ def test_cancel_stops_the_work_and_ends_the_progress_display(addon):
     assert not job.running and job.cancelled and job.error is None
     assert ("timer_remove", "timer") in context.window_manager.calls
     assert ("progress_end",) in context.window_manager.calls
+
+
+def test_esc_ends_the_fill_in_the_same_call_once_the_step_in_progress_ends(addon):
+    """The window does not wait a timer step and a redraw after Esc: the modal call that gets the
+    key waits for the work's next progress check and writes the result."""
+    job = _stoppable_job(addon)
+    finished = []
+    op, context, reports = _fake_operator(addon, job, finish=lambda context, job: finished.append(job.done) or {'FINISHED'})
+    try:
+        result = addon.operators.long_job.LongJobMixin.modal(op, context, SimpleNamespace(type='ESC', value='PRESS'))
+    finally:
+        job.cancel()
+        job.wait(5)
+    assert result == {'FINISHED'} and finished and job.cancelled and job.error is None
+    assert reports == [] and ("timer_remove", "timer") in context.window_manager.calls
 
 
 def test_an_error_while_finishing_is_one_report_and_ends_the_modal(addon):

@@ -57,7 +57,7 @@ class LoggingLayout:
             text = self._record["text"]
             if name == "label":
                 text.append(kwargs.get("text", args[0] if args else ""))
-            elif name == "progress":
+            elif name == "progress" or (name == "prop" and args[1:2] == ("mocap_gapfill_progress",)):
                 text.append("[bar] " + kwargs.get("text", ""))
             elif name in ("operator", "prop", "menu", "popover") and kwargs.get("text"):
                 text.append(kwargs["text"])
@@ -155,7 +155,7 @@ def install():
         elif isinstance(cls, type) and issubclass(cls, bpy.types.UIList):
             log_draws(cls, "draw_item")
     log_fills(addon().operators.fill)
-    LOG["has_progress_bar"] = "progress" in bpy.types.UILayout.bl_rna.functions
+    LOG["has_progress_bar"] = "mocap_gapfill_progress" in bpy.types.WindowManager.bl_rna.properties
     for obj in list(bpy.data.objects):       # the startup cube, camera and light
         bpy.data.objects.remove(obj)
 
