@@ -191,11 +191,13 @@ class LongJobMixin:
         return self.job_finish(context, job)
 
     def _wait_for_stop(self, job: Job) -> None:
-        """After Esc or Cancel: wait here for the step in progress to end, so the result is written
-        in this call rather than one timer step and one redraw later; say so if it takes longer."""
+        """After Esc or Cancel, once: wait here for the step in progress to end, so the result is
+        written in this call rather than one timer step and one redraw later; say so if it takes longer."""
+        if getattr(self, "_waited_for_stop", False):
+            return
+        self._waited_for_stop = True
         job.wait(STOP_WAIT)
-        if job.running and not getattr(self, "_told_stopping", False):
-            self._told_stopping = True
+        if job.running:
             self.report({'INFO'}, f"stopping {self.bl_label}...")
             redraw.tag_sidebars()
 
@@ -206,7 +208,7 @@ class LongJobMixin:
         context.window_manager.progress_update(int(100 * job.fraction))
         now = time.perf_counter()
         if job.done != getattr(self, "_shown", -1) and now - getattr(self, "_drawn", 0.0) >= REDRAW_INTERVAL:
-            self._shown, self._drawn = job.done, now  # a progress step: the panels' bar and counts
+            self._shown, self._drawn = job.done, now  # a progress step: the bar and the panels' counts
             redraw.tag_sidebars()
         return {'RUNNING_MODAL'}
 

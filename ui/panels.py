@@ -343,15 +343,14 @@ def progress_text(job) -> str:
     return text + (f", about {left:.0f} s left" if left is not None else "")
 
 
-def draw_progress(layout, context, job) -> None:
-    """A running fill (or prior build): a bar with the steps done and the time left, and the Cancel
-    button. The bar is a slider of the window manager's read-only progress property (see
-    ``ui.properties.JOB_PROGRESS`` for why not ``UILayout.progress``)."""
+def draw_progress(layout, job) -> None:
+    """A running fill (or prior build): a bar (``UILayout.progress``, in every Blender from 4.2) and
+    the Cancel button."""
     col = layout.column(align=True)
     if job.cancelled:
         col.label(text="Stopping... (the gaps done are kept)", icon='CANCEL')
         return
-    col.prop(context.window_manager, "mocap_gapfill_progress", text=progress_text(job), slider=True)
+    col.progress(factor=job.fraction, type='BAR', text=progress_text(job))
     row = col.row(align=True)
     row.scale_y = 1.4
     row.operator("mocap_gapfill.cancel_job", text="Cancel (Esc)", icon='CANCEL')
@@ -397,7 +396,7 @@ class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
             layout.label(text=library.summary(), icon='ASSET_MANAGER')
         job = running.job()
         if job is not None:
-            draw_progress(layout, context, job)
+            draw_progress(layout, job)
         else:
             row = layout.row(align=True)
             row.scale_y = 1.4

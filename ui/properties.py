@@ -5,7 +5,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
-from ..scene import gap_list, options, running, take_data
+from ..scene import gap_list, options, take_data
 
 STATUS = (
     ('UNFILLED', "Unfilled", "No key on these samples"),
@@ -131,25 +131,11 @@ classes = (MOCAP_GAPFILL_PG_gap, MOCAP_GAPFILL_PG_settings)
 _register, _unregister = bpy.utils.register_classes_factory(classes)
 
 
-def _job_percent(self) -> float:
-    job = running.job()
-    return 100.0 * job.fraction if job is not None else 0.0
-
-
-# The running job's progress, drawn as a slider bar: ``UILayout.progress`` inside an overlapping
-# sidebar makes Blender redraw the whole 3D Viewport with each progress step, which under a software
-# GPU holds the main thread (and Esc) for tenths of a second per step.
-JOB_PROGRESS = FloatProperty(name="Progress", subtype='PERCENTAGE', min=0.0, max=100.0, precision=0,
-                             get=_job_percent, description="How much of the running job is done")
-
-
 def register() -> None:
     _register()
     bpy.types.Scene.mocap_gapfill = PointerProperty(type=MOCAP_GAPFILL_PG_settings)
-    bpy.types.WindowManager.mocap_gapfill_progress = JOB_PROGRESS
 
 
 def unregister() -> None:
-    del bpy.types.WindowManager.mocap_gapfill_progress
     del bpy.types.Scene.mocap_gapfill
     _unregister()

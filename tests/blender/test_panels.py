@@ -284,9 +284,8 @@ def test_the_fill_panel_shows_a_running_fill_with_a_cancel_button(squat, addon):
     addon.scene.running.start(job, "Fill Gaps", "gap events")
     try:
         layout = draw(fill_panel)
-        bars = [r for r in layout.records if r[:2] == ("prop", "mocap_gapfill_progress")]
-        assert bars and bars[0][2].startswith("3 of 10 gap events"), layout.records
-        assert bars[0][3] == bpy.context.window_manager and bars[0][3].mocap_gapfill_progress == pytest.approx(30.0)
+        bars = [r for r in layout.records if r[0] == "progress"]
+        assert bars and bars[0][1].startswith("3 of 10 gap events") and bars[0][2] == 0.3, layout.records
         assert "mocap_gapfill.cancel_job" in layout.operators()
         assert "mocap_gapfill.fill_gaps" not in layout.operators()
         assert not bpy.ops.mocap_gapfill.fill_gaps.poll()  # one job at a time

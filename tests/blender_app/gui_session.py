@@ -57,7 +57,7 @@ class LoggingLayout:
             text = self._record["text"]
             if name == "label":
                 text.append(kwargs.get("text", args[0] if args else ""))
-            elif name == "progress" or (name == "prop" and args[1:2] == ("mocap_gapfill_progress",)):
+            elif name == "progress":
                 text.append("[bar] " + kwargs.get("text", ""))
             elif name in ("operator", "prop", "menu", "popover") and kwargs.get("text"):
                 text.append(kwargs["text"])
@@ -155,7 +155,7 @@ def install():
         elif isinstance(cls, type) and issubclass(cls, bpy.types.UIList):
             log_draws(cls, "draw_item")
     log_fills(addon().operators.fill)
-    LOG["has_progress_bar"] = "mocap_gapfill_progress" in bpy.types.WindowManager.bl_rna.properties
+    LOG["has_progress_bar"] = "progress" in bpy.types.UILayout.bl_rna.functions
     for obj in list(bpy.data.objects):       # the startup cube, camera and light
         bpy.data.objects.remove(obj)
 
@@ -201,6 +201,10 @@ def session():
     yield 0.5
     install()
     window, view3d = area('VIEW_3D')
+    # No viewport anti-aliasing: under Xvfb's software GPU (llvmpipe) its accumulation re-renders the
+    # viewport frame after frame for seconds after any change, 0.3-0.9 s a frame on a shared 2-core
+    # machine, and every input (Esc too) waits for the frame in progress; a real GPU takes milliseconds.
+    bpy.context.preferences.system.viewport_aa = 'OFF'
     view3d.spaces.active.show_region_ui = True      # N: the sidebar, at its default width, on its first tab
     view3d.spaces.active.overlay.show_relationship_lines = False   # marker -> root lines hide the body
     yield 0.5
