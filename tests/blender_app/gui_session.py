@@ -106,6 +106,7 @@ def log_draws(cls, method):
         args = (self, context, LoggingLayout(layout, record), data, item, icon, active_data, active_propname,
                 index, flt_flag)
         original(*args[:n_args])
+        record["index"] = index
         record["text_px"] = [font_px(text) for text in record["text"]]
         LOG["draws"].append(record)
 
@@ -316,6 +317,21 @@ def session():
     yield 1.5
     LOG["rolling_rows"] = len(bpy.context.scene.mocap_gapfill.gaps)
     LOG["rolling_gap_index"] = bpy.context.scene.mocap_gapfill.gap_index
+
+    # Ctrl+Alt+Right with the mouse in the viewport, as an animator walks through the gaps.
+    window, view3d = area('VIEW_3D')
+    main = region(view3d)
+    window.event_simulate(type='MOUSEMOVE', value='NOTHING', x=main.x + main.width // 2, y=main.y + main.height // 2)
+    yield 0.5
+    LOG["jumps"] = []
+    for _ in range(8):
+        LOG["steps"].append(("jump", time.monotonic()))
+        with bpy.context.temp_override(window=window, area=view3d, region=main):   # Ctrl+Alt+Right
+            LOG.setdefault("jump_results", []).append(sorted(bpy.ops.mocap_gapfill.jump_to_gap(direction='NEXT')))
+        yield 0.6
+        settings = bpy.context.scene.mocap_gapfill
+        LOG["jumps"].append({"t": time.monotonic(), "gap_index": settings.gap_index,
+                             "frame": bpy.context.scene.frame_current})
     LOG["steps"].append(("end", time.monotonic()))
 
 

@@ -207,6 +207,18 @@ def test_import_report_panels_and_list_give_one_gap_count(session):
     print(f"03_rolling: {n} gaps in the report, the Take panel and the list; {unfilled} unfilled")
 
 
+def test_each_jump_moves_the_playhead_on_and_shows_its_row(session):
+    """Ctrl+Alt+Right (the keymap's operator in the viewport) eight times on 03_rolling: the playhead
+    moves forward each time, and the row made active is among the rows the list draws next."""
+    jumps, steps = session["jumps"], [t for name, t in session["steps"] if name == "jump"]
+    assert session["jump_results"] == [["FINISHED"]] * len(jumps) and len(jumps) == 8
+    frames = [jump["frame"] for jump in jumps]
+    assert frames == sorted(frames) and len(set(frames)) == len(frames), frames
+    for k, jump in enumerate(jumps):
+        rows = draws(session, "MOCAP_GAPFILL_UL_gaps", after=steps[k], before=jump["t"])
+        assert rows and jump["gap_index"] in {row["index"] for row in rows}, (k, jump)
+
+
 def test_a_c3d_file_handler_accepts_the_3d_viewport(session):
     handler = session["file_handler"]
     assert handler["registered"] and ".c3d" in handler["extensions"].split(";"), handler
