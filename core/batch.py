@@ -25,7 +25,7 @@ from types import SimpleNamespace
 from typing import Callable, Sequence
 
 from .fill import FillSettings
-from .prior import SourcePart, c3d_files, default_labels, source_part
+from .prior import SourcePart, default_labels, source_part
 
 # Each worker process runs one task at a time on its core: its fill uses one thread.
 BATCH_SETTINGS = FillSettings(workers=1)
@@ -57,7 +57,9 @@ def plan_jobs(in_dir: str | os.PathLike, out_dir: str | os.PathLike,
         if folder.exists() and not folder.is_dir():
             raise ValueError(f"{folder}: the {what} is not a folder")
     jobs = []
-    for source in c3d_files([in_dir]):
+    # Each file by its path under ``in_dir``, not its resolved one: a symbolic link to a take
+    # elsewhere is a job under the link's name (its target is what is read).
+    for source in sorted(p for p in in_dir.rglob("*") if p.suffix.lower() == ".c3d" and p.is_file()):
         if out_dir in source.parents or report_dir in source.parents:
             continue
         relative = source.relative_to(in_dir)

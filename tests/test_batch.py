@@ -184,3 +184,20 @@ def test_batch_settings_reach_every_fill_with_one_thread_each(in_dir, tmp_path, 
     run = _cli("batch", str(in_dir), str(tmp_path / "bad"), "--min-confidence", "2")
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
     assert "--min-confidence" in run.stderr and not (tmp_path / "bad").exists()
+
+
+def test_a_symbolic_link_to_a_take_elsewhere_is_a_job_under_its_own_name(tmp_path, in_dir):
+    """A studio links takes into a batch folder: the link's name is the job, its target is read."""
+    from core import batch
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (in_dir / "a.c3d").rename(elsewhere / "take.c3d")
+    (in_dir / "linked.c3d").symlink_to(elsewhere / "take.c3d")
+    jobs = batch.plan_jobs(in_dir, tmp_path / "out")
+    assert [job.relative for job in jobs] == ["b.c3d", "linked.c3d", "sub/c.c3d"]
+    linked = jobs[1]
+    assert Path(linked.output) == (tmp_path / "out" / "linked.c3d").resolve()
+    assert Path(linked.source).resolve() == (elsewhere / "take.c3d").resolve()
+    rows = batch.run_serial([linked], method="linear")
+    assert rows[0]["status"] == "filled" and Path(linked.output).is_file()
