@@ -10,13 +10,19 @@ With ``cache`` (a folder), each marker set's prior is kept there as a prior cach
 """
 from __future__ import annotations
 
+import json
 import os
+import threading
 import zlib
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from .prior import Prior, _source_block, assemble_prior, default_labels, merge_priors, source_part, update_prior
+from . import files as files_module
+from .errors import C3DError
+from .prior import (Prior, _source_block, _stat, _unchanged, assemble_prior, default_labels, load_prior, merge_priors,
+                    read_manifest, source_part, update_prior)
 from .take import Take
 
 
@@ -111,3 +117,148 @@ def fill_with_shoot(job, method: str, prior: ShootPrior | None = None, settings=
     from .batch import fill_task
 
     return fill_task(job, method, prior.for_file(job.source) if prior is not None else None, settings)
+
+
+# ------------------------------------------------------------------------ the other takes of a folder
+
+FOLDER_PRIORS_KEPT = 2  # left-out priors kept for the process, with the search trees earlier fills built
+_folder_priors: "OrderedDict[tuple, Prior]" = OrderedDict()  # owner: ``folder_prior``
+_folder_lock = threading.Lock()
+
+
+@dataclass(frozen=True)
+class FolderPrior:
+    """``folder_prior``'s answer: the prior of the other takes of the folder (None when none is
+    usable, ``reason`` says why), how many takes it holds, and whether the cache was reused as it was."""
+
+    prior: Prior | None
+    folder: str
+    takes: int
+    cached: bool
+    reason: str = ""
+
+
+def folder_files(path: str | os.PathLike) -> list[str]:
+    """The C3D files directly in the folder of ``path`` (not its subfolders: another session), sorted."""
+    folder = os.path.dirname(os.path.abspath(path))
+    with os.scandir(folder) as entries:
+        found = [e.path for e in entries if e.name.lower().endswith(".c3d") and e.is_file()]
+    return sorted(found)
+
+
+def other_takes(path: str | os.PathLike) -> list[str]:
+    """``folder_files`` without the file read from ``path`` itself."""
+    own = _path(path)
+    return [f for f in folder_files(path) if _path(f) != own]
+
+
+def _cache_stem(folder: str, key: tuple[str, ...], cache: str | os.PathLike) -> Path:
+    crc = zlib.crc32
+    return Path(cache) / f"folder-{crc(os.path.abspath(folder).encode()):08x}-{crc(' '.join(key).encode()):08x}"
+
+
+def _same(record: dict | None) -> bool:
+    """Whether the file of a cached record (path, size, mtime) is still as it was."""
+    return record is not None and _unchanged(record)
+
+
+def _read_index(path: Path) -> dict[str, dict]:
+    """The files a folder prior left out (another marker set, unreadable), by real path; {} if none."""
+    try:
+        records = json.loads(path.read_text(encoding="utf-8"))["skipped"]
+        return {r["path"]: r for r in records if isinstance(r, dict) and isinstance(r.get("path"), str)}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}  # no index or a broken one: the files it named are read again
+
+
+def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable) -> tuple[list[Take], dict[str, dict]]:
+    """Of ``files`` (real paths), the takes with the marker set ``key``, and why each other file is left out."""
+    members, skipped = [], {}
+    for path in files:
+        try:
+            take = read(path)
+        except (C3DError, OSError, ValueError) as error:
+            skipped[path] = {**_stat(path), "path": path, "why": f"unreadable ({(str(error).strip().splitlines() or [type(error).__name__])[0]})"}
+            continue
+        if marker_set(take) == key:
+            take.source_path = path
+            members.append(take)
+        else:
+            skipped[path] = {**_stat(path), "path": path, "why": "another marker set"}
+    return members, skipped
+
+
+def folder_prior(take: Take, cache: str | os.PathLike, read: Callable | None = None) -> FolderPrior:
+    """The prior of the other takes in the folder of ``take``'s file with its marker set, the take
+    itself left out, kept as a cache in the folder ``cache`` (never in the take's folder).
+
+    The cache holds every take of the folder with that marker set (so it serves each of them) and
+    an index of the files left out; while no file of the folder is new, changed (size, mtime) or
+    gone, nothing is read again. ``read`` reads a C3D file (``core.c3d_io.read_c3d``)."""
+    if not take.source_path:
+        return FolderPrior(None, "", 0, False, "the take has no source file, so no folder")
+    folder = os.path.dirname(os.path.abspath(take.source_path))
+    if not other_takes(take.source_path):
+        return FolderPrior(None, folder, 0, False, f"no other C3D take in {folder}")
+    key = marker_set(take)
+    stem = _cache_stem(folder, key, cache)
+    npz, index = stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
+    files = sorted({_path(f) for f in folder_files(take.source_path)})
+    try:
+        manifest = read_manifest(npz) if npz.is_file() else None
+    except ValueError:
+        manifest = None  # a broken cache of ours is rebuilt
+        npz.unlink()
+    cached = {s["path"]: s for s in manifest["sources"]} if manifest else {}
+    skipped = _read_index(index)
+    unchanged = {f for f in files if _same(cached.get(f)) or _same(skipped.get(f))}
+    reused = len(unchanged) == len(files) and set(cached) | set(skipped) <= set(files)
+    if reused and manifest is not None:
+        prior = load_prior(npz)
+    else:
+        members, new_skipped = _read_new([f for f in files if f not in unchanged], key,
+                                         read or _read_c3d)
+        skipped = {f: r for f, r in skipped.items() if f in unchanged} | new_skipped
+        keep = [f for f in files if f in unchanged and f in cached] + [t.source_path for t in members]
+        labels = tuple(manifest["labels"]) if manifest and any(f in cached for f in keep) else (
+            default_labels(members) if members else None)
+        prior = (update_prior(keep, npz, labels, keep_others=False, reader=_reader(members), allow_empty=True)
+                 if keep else None)
+        files_module.atomic_write(str(index), [json.dumps({"folder": folder, "skipped": list(skipped.values())},
+                                                          indent=1).encode()])
+    return _left_out(prior, npz, take, folder, reused, skipped)
+
+
+def _left_out(prior: Prior | None, npz: Path, take: Take, folder: str, reused: bool,
+              skipped: dict[str, dict]) -> FolderPrior:
+    """The folder's prior without ``take``'s own frames (kept for the process), or why there is none."""
+    own = _path(take.source_path)
+    if prior is not None:
+        stamp = (str(npz), os.stat(npz).st_mtime_ns, os.stat(npz).st_size, own)
+        with _folder_lock:
+            kept = _folder_priors.get(stamp)
+            if kept is not None:
+                _folder_priors.move_to_end(stamp)
+        if kept is None:
+            kept = leave_out(prior, own)
+            if kept is not None and kept.n_frames > 0:
+                with _folder_lock:
+                    kept = _folder_priors.setdefault(stamp, kept)
+                    while len(_folder_priors) > FOLDER_PRIORS_KEPT:
+                        _folder_priors.popitem(last=False)
+        if kept is not None and kept.n_frames > 0:
+            return FolderPrior(kept, folder, len(kept.sources), reused)
+        if kept is not None:
+            return FolderPrior(None, folder, 0, reused, f"no frame of the other takes in {folder} has every "
+                                                        f"one of the {len(prior.labels)} prior markers")
+    left = sorted(skipped.values(), key=lambda r: r["path"])
+    listed = ", ".join(f"{os.path.basename(r['path'])}: {r['why']}" for r in left[:3])
+    more = f" and {len(left) - 3} more" if len(left) > 3 else ""
+    return FolderPrior(None, folder, 0, reused, f"no other take in {folder} has this take's marker set "
+                                                f"({len(marker_set(take))} markers; {listed}{more})")
+
+
+def _read_c3d(path: str) -> Take:
+    from .c3d_io import read_c3d
+
+    return read_c3d(path)

@@ -38,7 +38,8 @@ MOST_LINES = 10  # per-gap lines of a fill report in the Info log beyond these a
 @dataclass
 class FillPlan:
     """What one fill works on: the take as read for filling, the gaps chosen, the method, its prior
-    and settings, and extra ``core.fill`` options (hand-picked rigid donors)."""
+    and settings, and extra ``core.fill`` options (hand-picked donors). ``build_prior`` (the other
+    takes in the take's folder) makes the prior inside the job; its answer is kept in ``folder``."""
 
     root: object
     take: object
@@ -47,10 +48,16 @@ class FillPlan:
     prior: object
     settings: FillSettings
     options: dict = field(default_factory=dict)
+    build_prior: object = None
+    folder: object = None
 
     def job(self) -> Job:
-        """A job running ``core.fill`` once over the plan's gaps; cancelling it leaves the rest unfilled."""
+        """A job running ``core.fill`` once over the plan's gaps (after building the prior, when it is
+        built here); cancelling it leaves the rest unfilled."""
         def work(progress):
+            if self.build_prior is not None:
+                self.folder = self.build_prior()
+                self.prior = self.folder.prior
             return core_fill(self.take, self.gaps, method=self.method, prior=self.prior, settings=self.settings,
                              progress=progress, **self.options)
 
@@ -107,10 +114,12 @@ def plan(context, root, choose, *, method: str, prior_source: str = 'TAKE', max_
         prior = prior_ops.prior_for_fill(context, take, prior_source, method, notes)
         for note in notes:  # a library of another marker set is named, not an error
             report({'WARNING'}, note)
+        build = prior_ops.folder_prior_builder(take, method) if prior_source == 'FOLDER' else None
     except (C3DError, MarkerSetError, OSError, ValueError) as error:
         report({'ERROR'}, f"prior: {one_line(error)}")
         return None
-    return FillPlan(root, take, gaps, method, prior, fill_settings(context, max_gap, min_confidence), options or {})
+    return FillPlan(root, take, gaps, method, prior, fill_settings(context, max_gap, min_confidence), options or {},
+                    build_prior=build)
 
 
 def reason_kind(reason: str) -> str:
@@ -150,10 +159,16 @@ def finish(context, fill_plan: FillPlan, job: Job, report=print_report) -> set:
     """Write ``job``'s result into the take, refresh the gap list, keep the summary for the Fill
     panel and report: the gaps not filled line by line (the Info log), then the summary (the status
     bar); INFO for a complete fill, WARNING when gaps are left or low confidence."""
+    source = fill_plan.take.source_path or ""
+    if isinstance(job.error, prior_ops.FolderPriorError):
+        report({'ERROR'}, f"prior: {library.keep_folder_line(source, one_line(job.error))}")
+        return {'CANCELLED'}
     if job.error is not None:
         kind = "marker set" if isinstance(job.error, MarkerSetError) else "fill failed"
         report({'ERROR'}, f"{kind}: {one_line(job.error)}")
         return {'CANCELLED'}
+    if fill_plan.folder is not None:
+        report({'INFO'}, library.keep_folder_line(source, prior_ops.folder_prior_line(fill_plan.folder)))
     root, result = fill_plan.root, job.result
     written = write_result(root, fill_plan.take, fill_plan.gaps, result)
     summary = summary_of(result, written, fill_plan.method, job.seconds, job.cancelled)
@@ -173,7 +188,9 @@ def finish(context, fill_plan: FillPlan, job: Job, report=print_report) -> set:
 def fill(context, *, method: str = 'AUTO', scope: str = 'ALL', max_gap: float = 0.0, prior_source: str = 'TAKE',
          min_confidence: float = 0.0, report=print_report, progress=None) -> set:
     """Fill the active take's gaps in ``scope`` straight through (what Fill Gaps does), reporting with
-    ``report(kind, message)``; ``progress(done, total)`` returning False stops it."""
+    ``report(kind, message)``; ``progress(done, total)`` returning False stops it. ``prior_source``
+    is the panel's Prior: 'TAKE', 'LIBRARY' or 'FOLDER' (the other takes in the folder of the take's
+    file with its marker set, the take left out; cached beside the library cache)."""
     root = take_data.active_root(context)
     fill_plan = plan(context, root, scope_chooser(context, root, scope), method=method, prior_source=prior_source,
                      max_gap=max_gap, min_confidence=min_confidence, report=report)

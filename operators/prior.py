@@ -1,5 +1,6 @@
 """The prior library: building / updating its cache from the folders in the preferences, the folder
-list's operators, and the prior a fill uses ("this take" or "library + this take").
+list's operators, and the prior a fill uses ("this take", "library + this take" or "the other takes
+in this take's folder", the last built or reused inside the fill's job).
 
 Where the cache lives is ``scene.library``'s business; building it is a ``long_job.Job`` (a thread
 interactively, straight through in scripts).
@@ -11,6 +12,7 @@ import os
 import bpy
 
 from ..core import prior as core_prior
+from ..core import shoot as core_shoot
 from ..core.errors import MarkerSetError
 from ..scene import library
 from .guard import guarded, one_line
@@ -42,6 +44,40 @@ def prior_for_fill(context, take, source: str, method: str, notes: list | None =
         notes.append(f"{text}; filled from this take's own frames instead")
         return None
     return prior  # the data-driven method adds this take's own complete frames (with a margin) itself
+
+
+class FolderPriorError(ValueError):
+    """The take's folder offers no prior; the message says why."""
+
+
+def folder_prior_builder(take, method: str):
+    """For "Other Takes in This Folder": ``build()`` giving the folder's ``core.shoot.FolderPrior``
+    (the take left out; read or reused from the cache, so it runs in the fill's job), None for a
+    method without a prior, or a ``FolderPriorError`` at once when the folder holds no other C3D file
+    (found by listing it; no take is read)."""
+    if method not in PRIOR_METHODS:
+        return None
+    source = take.source_path or ""
+    line = library.refresh_folder(source)
+    if not source or not os.path.isfile(source) or not core_shoot.other_takes(source):
+        raise FolderPriorError(line)
+    cache = library.folder_cache_dir()  # on the main thread: bpy.utils finds the user folder
+
+    def build():
+        answer = core_shoot.folder_prior(take, cache)
+        if answer.prior is None:
+            raise FolderPriorError(answer.reason)
+        return answer
+
+    return build
+
+
+def folder_prior_line(answer) -> str:
+    """The report of the folder prior a fill used."""
+    prior = answer.prior
+    return (f"Prior: the {answer.takes} other take{'s' if answer.takes != 1 else ''} of this marker set in "
+            f"{os.path.basename(answer.folder) or answer.folder} ({prior.n_frames:,} frames"
+            f"{', cache reused' if answer.cached else ', cache updated'})")
 
 
 def _folders_poll(cls, context) -> bool:

@@ -6,8 +6,12 @@ running as an extension (a legacy add-on or the test suite) that call fails and 
 Blender's user config folder, ``<config>/mocap_gapfill/prior``. ``MOCAP_GAPFILL_PRIOR_DIR`` overrides
 both (tests and batch jobs use it).
 
+The priors of "Other Takes in This Folder" (``core.shoot.folder_prior``) are cached in the
+``folders`` folder beside the library cache, never in the take's folder.
+
 Panels never touch the disk while drawing: ``summary`` returns the line computed by
-``refresh_summary`` (on register, after a build, after a fill loaded the cache).
+``refresh_summary`` (on register, after a build, after a fill loaded the cache), ``folder_line``
+the one ``refresh_folder`` / ``keep_folder_line`` kept for a take's file.
 """
 from __future__ import annotations
 
@@ -16,11 +20,14 @@ import os
 import bpy
 
 from ..core import prior as core_prior
+from ..core import shoot as core_shoot
 
 ADDON = __package__.rpartition(".")[0]  # "mocap_gapfill" or "bl_ext.<repo>.mocap_gapfill"
 CACHE_NAME = "library.npz"
 NOT_CHECKED = "library prior: not checked yet (Build / Update Prior in the preferences)"
+FOLDERS_NAME = "folders"
 _summaries: dict[str, str] = {}  # cache path -> summary line
+_folder_lines: dict[str, str] = {}  # a take's source file -> what its folder offers as a prior
 
 
 def cache_dir(create: bool = True) -> str:
@@ -77,3 +84,38 @@ def refresh_summary() -> str:
 def summary() -> str:
     """The kept summary of the current cache path (no disk access: safe in ``draw``)."""
     return _summaries.get(cache_path(create=False), NOT_CHECKED)
+
+
+def folder_cache_dir(create: bool = True) -> str:
+    """Where the priors of the other takes in a take's folder are cached: beside the library cache."""
+    path = os.path.join(cache_dir(create), FOLDERS_NAME)
+    if create:
+        os.makedirs(path, exist_ok=True)
+    return path
+
+
+def refresh_folder(source: str) -> str:
+    """What the folder of the take file ``source`` offers as a prior (lists the folder; reads no take),
+    kept for ``folder_line``."""
+    if not source or not os.path.isfile(source):
+        line = "no prior from the folder: the take's file is not found"
+    else:
+        try:
+            others = len(core_shoot.other_takes(source))
+        except OSError as error:
+            others, line = 0, f"no prior from the folder: cannot list it ({error.strerror or error})"
+        else:
+            name = os.path.basename(os.path.dirname(os.path.abspath(source))) or source
+            line = (f"{others} other C3D file{'s' if others != 1 else ''} in {name}; the prior is built at the "
+                    f"first fill, then reused" if others else f"no other C3D take in {name}: nothing to use")
+    return keep_folder_line(source, line)
+
+
+def keep_folder_line(source: str, line: str) -> str:
+    _folder_lines[source] = line
+    return line
+
+
+def folder_line(source: str) -> str | None:
+    """The kept line of ``source``'s folder (no disk access: safe in ``draw``); None when not checked."""
+    return _folder_lines.get(source)

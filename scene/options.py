@@ -34,4 +34,7 @@ SCOPES = (
 PRIOR_SOURCES = (
     ('TAKE', "This Take", "The take's own complete frames are the prior (no library needed)"),
     ('LIBRARY', "Library + This Take", "The prior library cache (Preferences) plus this take's complete frames"),
+    ('FOLDER', "Other Takes in This Folder", "The other C3D takes in the folder of this take's file with its marker "
+                                             "set (the shoot; built at the first fill and cached), plus this take's "
+                                             "complete frames"),
 )

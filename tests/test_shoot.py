@@ -1,4 +1,5 @@
 """The shoot as the library: each take's prior holds every other take of its marker set, never itself."""
+import dataclasses
 import os
 
 import numpy as np
@@ -66,3 +67,49 @@ def test_batch_fills_each_file_with_its_shoot_prior_and_caches_it(tmp_path, monk
     rows = run_serial(jobs, method="datadriven", prior=shoot, task=fill_with_shoot)
     assert [r["status"] for r in rows] == ["filled"] * 3
     assert len(seen) == 3 and all(name not in sources and len(sources) == 2 for name, sources in seen)
+
+
+def test_a_folder_prior_leaves_the_take_out_and_reads_nothing_while_the_folder_is_unchanged(tmp_path):
+    from core.shoot import folder_prior
+
+    folder, cache = tmp_path / "session", tmp_path / "cache"
+    folder.mkdir()
+    takes = _shoot(folder)
+    for take in takes:
+        write_c3d(dataclasses.replace(take, source_path=None), take.source_path)
+    (folder / "broken.c3d").write_bytes(b"not a c3d file")
+    (folder / "sub").mkdir()
+    write_c3d(dataclasses.replace(takes[0], source_path=None), folder / "sub" / "elsewhere.c3d")  # another session: not used
+    reads = []
+
+    def read(path):
+        reads.append(os.path.basename(path))
+        from core.c3d_io import read_c3d
+        return read_c3d(path)
+
+    answer = folder_prior(takes[1], cache, read)
+    assert not answer.cached and _sources(answer.prior) == ["t0.c3d", "t2.c3d"]
+    assert sorted(reads) == ["alone.c3d", "broken.c3d", "t0.c3d", "t1.c3d", "t2.c3d"]
+    assert sorted(os.listdir(folder)) == ["alone.c3d", "broken.c3d", "sub", "t0.c3d", "t1.c3d", "t2.c3d"]
+    reads.clear()
+    again = folder_prior(takes[0], cache, read)  # another take of the folder: the same cache serves it
+    assert again.cached and reads == [] and _sources(again.prior) == ["t1.c3d", "t2.c3d"]
+    assert folder_prior(takes[0], cache, read).prior is again.prior  # kept with its search trees
+    alone = folder_prior(takes[3], cache, read)
+    assert alone.prior is None and "marker set" in alone.reason and "t0.c3d: another marker set" in alone.reason
+    reads.clear()
+    os.utime(folder / "t2.c3d", (1, 1))
+    answer = folder_prior(takes[1], cache, read)
+    assert not answer.cached and reads == ["t2.c3d"]
+    os.remove(folder / "t0.c3d")
+    assert _sources(folder_prior(takes[1], cache, read).prior) == ["t2.c3d"]
+
+
+def test_a_take_alone_in_its_folder_has_no_folder_prior(tmp_path):
+    from core.shoot import folder_prior
+
+    take = _take(tmp_path / "only.c3d", ["A", "B", "C"], 30, 1)
+    write_c3d(dataclasses.replace(take, source_path=None), take.source_path)
+    answer = folder_prior(take, tmp_path / "cache")
+    assert answer.prior is None and "no other C3D take" in answer.reason
+    assert not (tmp_path / "cache").exists()

@@ -323,6 +323,7 @@ def draw_selected(context, layout, item) -> None:
     op = layout.operator("mocap_gapfill.fill_gap", text="Rigid from Selected", icon='CON_CHILDOF')
     op.method = 'RIGID'
     op.selected_donors = True
+    layout.operator("mocap_gapfill.pattern_fill_selected", icon='TRACKING')
 
 
 class MOCAP_GAPFILL_PT_gaps(GapsPanel, bpy.types.Panel):
@@ -374,12 +375,20 @@ def summary_lines(summary: dict) -> list[tuple[str, str]]:
     return lines
 
 
-def prop_row(layout, data, name: str, expand: bool = False) -> None:
-    """The property's name in the left half, its value in the right: "Min Confidence" fits at the
-    default sidebar width (the property-split layout's narrower label column cut it)."""
-    split = layout.split(factor=0.5, align=True)
+def prop_row(layout, data, name: str, expand: bool = False, factor: float = 0.5) -> None:
+    """The property's name in the left half (``factor``), its value in the right: "Min Confidence"
+    fits at the default sidebar width (the property-split layout's narrower label column cut it)."""
+    split = layout.split(factor=factor, align=True)
     split.label(text=type(data).bl_rna.properties[name].name)
     split.column(align=True).prop(data, name, **({"expand": True} if expand else {"text": ""}))
+
+
+def draw_folder_line(context, layout) -> None:
+    """What the take's folder offers as a prior (the kept line: drawing reads no folder)."""
+    line = library.folder_line(str(take_data.active_root(context).get("mocap_source", "")))
+    bad = line is not None and line.startswith("no ")
+    wrapped_labels(layout, line or "Other takes in this folder: checked at the first fill", list_width(context),
+                   context, icon='ERROR' if bad else 'FILE_FOLDER')
 
 
 class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
@@ -391,9 +400,11 @@ class MOCAP_GAPFILL_PT_fill(TakePanel, bpy.types.Panel):
         col = layout.column(align=True)
         for name in ("method", "scope", "max_gap", "min_confidence"):
             prop_row(col, settings, name)
-        prop_row(layout, settings, "prior_source", expand=True)
+        prop_row(layout, settings, "prior_source", expand=True, factor=0.3)  # "Other Takes in This Folder" fits
         if settings.prior_source == 'LIBRARY':
             layout.label(text=library.summary(), icon='ASSET_MANAGER')
+        elif settings.prior_source == 'FOLDER':
+            draw_folder_line(context, layout)
         job = running.job()
         if job is not None:
             draw_progress(layout, job)

@@ -5,7 +5,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
-from ..scene import gap_list, options, take_data
+from ..scene import gap_list, library, options, take_data
 
 STATUS = (
     ('UNFILLED', "Unfilled", "No key on these samples"),
@@ -86,6 +86,13 @@ def _redraw_viewports(self, context):
             area.tag_redraw()
 
 
+def _prior_source_update(self, context):
+    """Choosing the other takes in this folder lists the folder once (the panel shows what it holds)."""
+    root = take_data.active_root(context)
+    if self.prior_source == 'FOLDER' and root is not None:
+        library.refresh_folder(str(root.get("mocap_source", "")))
+
+
 class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     take: PointerProperty(name="Take", type=bpy.types.Object, poll=_take_poll,
                           description="Root empty of the take the panel shows")
@@ -113,7 +120,7 @@ class MOCAP_GAPFILL_PG_settings(bpy.types.PropertyGroup):
     scope: EnumProperty(name="Scope", items=options.SCOPES, default='ALL')
     max_gap: FloatProperty(name="Max Gap", default=0.0, min=0.0, soft_max=10.0, unit='TIME_ABSOLUTE',
                            description="Leave gaps longer than this many seconds unfilled (0: no limit)")
-    prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE')
+    prior_source: EnumProperty(name="Prior", items=options.PRIOR_SOURCES, default='TAKE', update=_prior_source_update)
     min_confidence: FloatProperty(name="Min Confidence", default=0.0, min=0.0, max=1.0, precision=2, step=5,
                                   description="Leave gaps whose fill has a lower mean confidence unfilled "
                                               "(0: fill every gap the method can)")

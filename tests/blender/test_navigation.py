@@ -109,7 +109,7 @@ def test_rigid_body_from_the_selected_markers(squat, addon):
     gap = next(g for g in addon.core.find_gaps(observed.missing) if g.marker == m and g.start == 24)
     expected = addon.core.fill(observed, [gap], method="rigid", donor_labels=sorted(donors))
     np.testing.assert_allclose(take.positions[24:57, m], expected.positions[24:57, m], atol=1e-3)
-    with pytest.raises(RuntimeError, match="Rigid Body only"):
+    with pytest.raises(RuntimeError, match="Rigid Body and Pattern only"):
         bpy.ops.mocap_gapfill.fill_gap(index=index, method='LINEAR', selected_donors=True)
 
 
