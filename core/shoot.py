@@ -129,13 +129,15 @@ _folder_lock = threading.Lock()
 @dataclass(frozen=True)
 class FolderPrior:
     """``folder_prior``'s answer: the prior of the other takes of the folder (None when none is
-    usable, ``reason`` says why), how many takes it holds, and whether the cache was reused as it was."""
+    usable, ``reason`` says why; ``stopped`` when the caller asked to stop), how many takes it
+    holds, and whether the cache was reused as it was."""
 
     prior: Prior | None
     folder: str
     takes: int
     cached: bool
     reason: str = ""
+    stopped: bool = False
 
 
 def folder_files(path: str | os.PathLike) -> list[str]:
@@ -171,10 +173,14 @@ def _read_index(path: Path) -> dict[str, dict]:
         return {}  # no index or a broken one: the files it named are read again
 
 
-def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable) -> tuple[list[Take], dict[str, dict]]:
-    """Of ``files`` (real paths), the takes with the marker set ``key``, and why each other file is left out."""
+def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable,
+              progress: Callable[[int, int], bool]) -> tuple[list[Take], dict[str, dict]] | None:
+    """Of ``files`` (real paths), the takes with the marker set ``key``, and why each other file is
+    left out; None when ``progress`` asked to stop."""
     members, skipped = [], {}
     for path in files:
+        if progress(0, 0) is False:  # (0, 0): no steps counted, only asked whether to go on
+            return None
         try:
             take = read(path)
         except (C3DError, OSError, ValueError) as error:
@@ -188,13 +194,15 @@ def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable) -> tup
     return members, skipped
 
 
-def folder_prior(take: Take, cache: str | os.PathLike, read: Callable | None = None) -> FolderPrior:
+def folder_prior(take: Take, cache: str | os.PathLike, read: Callable | None = None,
+                 progress: Callable[[int, int], bool] | None = None) -> FolderPrior:
     """The prior of the other takes in the folder of ``take``'s file with its marker set, the take
     itself left out, kept as a cache in the folder ``cache`` (never in the take's folder).
 
     The cache holds every take of the folder with that marker set (so it serves each of them) and
     an index of the files left out; while no file of the folder is new, changed (size, mtime) or
-    gone, nothing is read again. ``read`` reads a C3D file (``core.c3d_io.read_c3d``)."""
+    gone, nothing is read again. ``read`` reads a C3D file (``core.c3d_io.read_c3d``); ``progress``
+    is asked before each file is read and returning False stops (no prior, nothing written)."""
     if not take.source_path:
         return FolderPrior(None, "", 0, False, "the take has no source file, so no folder")
     folder = os.path.dirname(os.path.abspath(take.source_path))
@@ -216,8 +224,11 @@ def folder_prior(take: Take, cache: str | os.PathLike, read: Callable | None = N
     if reused and manifest is not None:
         prior = load_prior(npz)
     else:
-        members, new_skipped = _read_new([f for f in files if f not in unchanged], key,
-                                         read or _read_c3d)
+        answer = _read_new([f for f in files if f not in unchanged], key, read or _read_c3d,
+                           progress or (lambda done, total: True))
+        if answer is None:
+            return FolderPrior(None, folder, 0, False, f"stopped while reading the takes in {folder}", stopped=True)
+        members, new_skipped = answer
         skipped = {f: r for f, r in skipped.items() if f in unchanged} | new_skipped
         keep = [f for f in files if f in unchanged and f in cached] + [t.source_path for t in members]
         labels = tuple(manifest["labels"]) if manifest and any(f in cached for f in keep) else (

@@ -56,7 +56,7 @@ class FillPlan:
         built here); cancelling it leaves the rest unfilled."""
         def work(progress):
             if self.build_prior is not None:
-                self.folder = self.build_prior()
+                self.folder = self.build_prior(progress)
                 self.prior = self.folder.prior
             return core_fill(self.take, self.gaps, method=self.method, prior=self.prior, settings=self.settings,
                              progress=progress, **self.options)
@@ -161,7 +161,10 @@ def finish(context, fill_plan: FillPlan, job: Job, report=print_report) -> set:
     bar); INFO for a complete fill, WARNING when gaps are left or low confidence."""
     source = fill_plan.take.source_path or ""
     if isinstance(job.error, prior_ops.FolderPriorError):
-        report({'ERROR'}, f"prior: {library.keep_folder_line(source, one_line(job.error))}")
+        if isinstance(job.error, prior_ops.FolderPriorStopped):  # asked for, not an error
+            report({'WARNING'}, f"{one_line(job.error)}: nothing filled")
+        else:
+            report({'ERROR'}, f"prior: {library.keep_folder_line(source, one_line(job.error))}")
         return {'CANCELLED'}
     if job.error is not None:
         kind = "marker set" if isinstance(job.error, MarkerSetError) else "fill failed"

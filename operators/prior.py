@@ -50,9 +50,14 @@ class FolderPriorError(ValueError):
     """The take's folder offers no prior; the message says why."""
 
 
+class FolderPriorStopped(FolderPriorError):
+    """The fill was stopped while the folder's takes were read."""
+
+
 def folder_prior_builder(take, method: str):
-    """For "Other Takes in This Folder": ``build()`` giving the folder's ``core.shoot.FolderPrior``
-    (the take left out; read or reused from the cache, so it runs in the fill's job), None for a
+    """For "Other Takes in This Folder": ``build(progress)`` giving the folder's ``core.shoot.FolderPrior``
+    (the take left out; read or reused from the cache, so it runs in the fill's job, and a job
+    cancelled meanwhile stops it between two files), None for a
     method without a prior, or a ``FolderPriorError`` at once when the folder holds no other C3D file
     (found by listing it; no take is read)."""
     if method not in PRIOR_METHODS:
@@ -63,10 +68,10 @@ def folder_prior_builder(take, method: str):
         raise FolderPriorError(line)
     cache = library.folder_cache_dir()  # on the main thread: bpy.utils finds the user folder
 
-    def build():
-        answer = core_shoot.folder_prior(take, cache)
+    def build(progress):
+        answer = core_shoot.folder_prior(take, cache, progress=progress)
         if answer.prior is None:
-            raise FolderPriorError(answer.reason)
+            raise (FolderPriorStopped if answer.stopped else FolderPriorError)(answer.reason)
         return answer
 
     return build

@@ -105,6 +105,19 @@ def test_a_folder_prior_leaves_the_take_out_and_reads_nothing_while_the_folder_i
     assert _sources(folder_prior(takes[1], cache, read).prior) == ["t2.c3d"]
 
 
+def test_a_folder_prior_stops_when_asked_and_writes_nothing(tmp_path):
+    from core.shoot import folder_prior
+
+    takes = _shoot(tmp_path / "session")
+    (tmp_path / "session").mkdir()
+    for take in takes:
+        write_c3d(dataclasses.replace(take, source_path=None), take.source_path)
+    asked = []
+    answer = folder_prior(takes[0], tmp_path / "cache", progress=lambda done, total: asked.append(1) is not None)
+    assert answer.prior is None and answer.stopped and "stopped" in answer.reason and len(asked) == 1
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
 def test_a_take_alone_in_its_folder_has_no_folder_prior(tmp_path):
     from core.shoot import folder_prior
 

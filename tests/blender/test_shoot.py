@@ -43,8 +43,8 @@ def _record_answers(addon, monkeypatch):
     answers = []
     build = addon.core.shoot.folder_prior
 
-    def recording(take, cache, read=None):
-        answers.append((take.source_path, str(cache), build(take, cache, read)))
+    def recording(take, cache, read=None, progress=None):
+        answers.append((take.source_path, str(cache), build(take, cache, read, progress)))
         return answers[-1][2]
 
     monkeypatch.setattr(addon.core.shoot, "folder_prior", recording)
@@ -92,6 +92,20 @@ def test_the_folder_prior_leaves_the_take_out_and_is_reused_from_the_cache(scene
     assert bpy.ops.mocap_gapfill.remove_fill() == {'FINISHED'}
     assert bpy.ops.mocap_gapfill.fill_gaps(method='DATADRIVEN', prior_source='FOLDER') == {'FINISHED'}
     assert not answers[-1][2].cached and answers[-1][2].takes == 2
+
+
+def test_a_fill_stopped_while_the_folder_is_read_fills_nothing(scene, addon, prior_dir, shoot_folder):
+    path, _ = _gappy_walk(addon, shoot_folder)
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
+    before = addon.scene.take_data.read(scene.mocap_gapfill.take)[1]
+    reports = []
+    result = addon.operators.fill.fill(bpy.context, method='DATADRIVEN', prior_source='FOLDER',
+                                       progress=lambda done, total: False, report=lambda kind, text: reports.append(
+                                           (kind, text)))
+    assert result == {'CANCELLED'}
+    assert reports == [({'WARNING'}, f"stopped while reading the takes in {shoot_folder}: nothing filled")]
+    np.testing.assert_array_equal(addon.scene.take_data.read(scene.mocap_gapfill.take)[1], before)
+    assert not any(prior_dir.rglob("folder-*"))  # nothing half-built kept
 
 
 def test_a_folder_without_another_usable_take_is_reported(scene, addon, prior_dir, tmp_path):
