@@ -173,6 +173,10 @@ def _read_index(path: Path) -> dict[str, dict]:
         return {}  # no index or a broken one: the files it named are read again
 
 
+def _first_line(error: BaseException) -> str:
+    return (str(error).strip().splitlines() or [type(error).__name__])[0]
+
+
 def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable,
               progress: Callable[[int, int], bool]) -> tuple[list[Take], dict[str, dict]] | None:
     """Of ``files`` (real paths), the takes with the marker set ``key``, and why each other file is
@@ -184,7 +188,7 @@ def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable,
         try:
             take = read(path)
         except (C3DError, OSError, ValueError) as error:
-            skipped[path] = {**_stat(path), "path": path, "why": f"unreadable ({(str(error).strip().splitlines() or [type(error).__name__])[0]})"}
+            skipped[path] = {**_stat(path), "path": path, "why": f"unreadable ({_first_line(error)})"}
             continue
         if marker_set(take) == key:
             take.source_path = path
@@ -222,51 +226,58 @@ def folder_prior(take: Take, cache: str | os.PathLike, read: Callable | None = N
     unchanged = {f for f in files if _same(cached.get(f)) or _same(skipped.get(f))}
     reused = len(unchanged) == len(files) and set(cached) | set(skipped) <= set(files)
     if reused and manifest is not None:
-        prior = load_prior(npz)
-    else:
-        answer = _read_new([f for f in files if f not in unchanged], key, read or _read_c3d,
-                           progress or (lambda done, total: True))
-        if answer is None:
-            return FolderPrior(None, folder, 0, False, f"stopped while reading the takes in {folder}", stopped=True)
-        members, new_skipped = answer
-        skipped = {f: r for f, r in skipped.items() if f in unchanged} | new_skipped
-        keep = [f for f in files if f in unchanged and f in cached] + [t.source_path for t in members]
-        labels = tuple(manifest["labels"]) if manifest and any(f in cached for f in keep) else (
-            default_labels(members) if members else None)
-        prior = (update_prior(keep, npz, labels, keep_others=False, reader=_reader(members), allow_empty=True)
-                 if keep else None)
-        files_module.atomic_write(str(index), [json.dumps({"folder": folder, "skipped": list(skipped.values())},
-                                                          indent=1).encode()])
-    return _left_out(prior, npz, take, folder, reused, skipped)
+        return _left_out(lambda: load_prior(npz), npz, take, folder, True, skipped)
+    answer = _read_new([f for f in files if f not in unchanged], key, read or _read_c3d,
+                       progress or (lambda done, total: True))
+    if answer is None:
+        return FolderPrior(None, folder, 0, False, f"stopped while reading the takes in {folder}", stopped=True)
+    members, new_skipped = answer
+    skipped = {f: r for f, r in skipped.items() if f in unchanged} | new_skipped
+    keep = [f for f in files if f in unchanged and f in cached] + [t.source_path for t in members]
+    labels = tuple(manifest["labels"]) if manifest and any(f in cached for f in keep) else (
+        default_labels(members) if members else None)
+    prior = None
+    if keep:
+        prior = update_prior(keep, npz, labels, keep_others=False, reader=_reader(members), allow_empty=True)
+    elif npz.exists():
+        npz.unlink()  # no take of the set is left: an older cache must not be found again
+    files_module.atomic_write(str(index), [json.dumps({"folder": folder, "skipped": list(skipped.values())},
+                                                      indent=1).encode()])
+    return _left_out(lambda: prior, npz, take, folder, False, skipped)
 
 
-def _left_out(prior: Prior | None, npz: Path, take: Take, folder: str, reused: bool,
+def _left_out(load: Callable[[], Prior | None], npz: Path, take: Take, folder: str, reused: bool,
               skipped: dict[str, dict]) -> FolderPrior:
-    """The folder's prior without ``take``'s own frames (kept for the process), or why there is none."""
+    """The folder's prior (``load()``, called only when the process has not kept the answer) without
+    ``take``'s own frames, or why there is none."""
     own = _path(take.source_path)
-    if prior is not None:
-        stamp = (str(npz), os.stat(npz).st_mtime_ns, os.stat(npz).st_size, own)
+    kept, labels = None, ()
+    if npz.is_file():
+        info = os.stat(npz)
+        stamp = (str(npz), info.st_mtime_ns, info.st_size, own)
         with _folder_lock:
             kept = _folder_priors.get(stamp)
             if kept is not None:
                 _folder_priors.move_to_end(stamp)
         if kept is None:
-            kept = leave_out(prior, own)
+            prior = load()
+            labels = prior.labels if prior is not None else ()
+            kept = leave_out(prior, own) if prior is not None else None
             if kept is not None and kept.n_frames > 0:
                 with _folder_lock:
                     kept = _folder_priors.setdefault(stamp, kept)
                     while len(_folder_priors) > FOLDER_PRIORS_KEPT:
                         _folder_priors.popitem(last=False)
-        if kept is not None and kept.n_frames > 0:
-            return FolderPrior(kept, folder, len(kept.sources), reused)
-        if kept is not None:
-            return FolderPrior(None, folder, 0, reused, f"no frame of the other takes in {folder} has every "
-                                                        f"one of the {len(prior.labels)} prior markers")
+    if kept is not None and kept.n_frames > 0:
+        return FolderPrior(kept, folder, len(kept.sources), reused)
+    if kept is not None:
+        return FolderPrior(None, folder, 0, reused, f"no frame of the other takes in {folder} has every "
+                                                    f"one of the {len(labels)} prior markers")
     left = sorted(skipped.values(), key=lambda r: r["path"])
-    listed = ", ".join(f"{os.path.basename(r['path'])}: {r['why']}" for r in left[:3])
+    listed = "".join(f"; {os.path.basename(r['path'])}: {r['why']}" for r in left[:3])
     more = f" and {len(left) - 3} more" if len(left) > 3 else ""
     return FolderPrior(None, folder, 0, reused, f"no other take in {folder} has this take's marker set "
-                                                f"({len(marker_set(take))} markers; {listed}{more})")
+                                                f"({len(marker_set(take))} markers{listed}{more})")
 
 
 def _read_c3d(path: str) -> Take:

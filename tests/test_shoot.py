@@ -3,6 +3,7 @@ import dataclasses
 import os
 
 import numpy as np
+import pytest
 
 from core.batch import plan_jobs, run_serial
 from core.c3d_io import write_c3d
@@ -69,7 +70,8 @@ def test_batch_fills_each_file_with_its_shoot_prior_and_caches_it(tmp_path, monk
     assert len(seen) == 3 and all(name not in sources and len(sources) == 2 for name, sources in seen)
 
 
-def test_a_folder_prior_leaves_the_take_out_and_reads_nothing_while_the_folder_is_unchanged(tmp_path):
+def test_a_folder_prior_leaves_the_take_out_and_reads_nothing_while_the_folder_is_unchanged(tmp_path, monkeypatch):
+    import core.shoot
     from core.shoot import folder_prior
 
     folder, cache = tmp_path / "session", tmp_path / "cache"
@@ -94,7 +96,9 @@ def test_a_folder_prior_leaves_the_take_out_and_reads_nothing_while_the_folder_i
     reads.clear()
     again = folder_prior(takes[0], cache, read)  # another take of the folder: the same cache serves it
     assert again.cached and reads == [] and _sources(again.prior) == ["t1.c3d", "t2.c3d"]
-    assert folder_prior(takes[0], cache, read).prior is again.prior  # kept with its search trees
+    with monkeypatch.context() as patch:
+        patch.setattr(core.shoot, "load_prior", lambda path: pytest.fail(f"{path} loaded again"))
+        assert folder_prior(takes[0], cache, read).prior is again.prior  # kept with its search trees
     alone = folder_prior(takes[3], cache, read)
     assert alone.prior is None and "marker set" in alone.reason and "t0.c3d: another marker set" in alone.reason
     reads.clear()
