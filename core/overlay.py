@@ -6,7 +6,8 @@ Pure numpy (the Blender draw handler only uploads the arrays to the GPU), so it 
 Colours (RGBA; the README tells users what they mean):
 - observed samples: white dots joined by a thin white line;
 - filled (GENERATED) samples: dots and lines in their method's colour (``METHOD_COLOURS``: Data-driven
-  blue, Rigid Body green, PCA violet, Spline orange, Linear yellow; Auto by the method it chose;
+  blue, Rigid Body green, PCA violet, Spline orange, Linear yellow, Kinematic tan, Pattern cyan;
+  Auto by the method it chose;
   grey when the file says "generated" without naming a method) with alpha rising from 0.35 at
   the low-confidence threshold to 1 at confidence 1;
 - low-confidence fills (below ``OverlayStyle.low_confidence``): red at full alpha, whatever the
@@ -30,6 +31,8 @@ METHOD_COLOURS: dict[str, tuple[float, float, float]] = {
     "pca": (0.70, 0.40, 1.0),
     "spline": (1.0, 0.60, 0.10),
     "linear": (1.0, 0.90, 0.20),
+    "kinematic": (0.80, 0.55, 0.35),
+    "pattern": (0.20, 0.90, 0.90),
     "other": (0.70, 0.70, 0.70),
 }
 

@@ -125,3 +125,11 @@ def test_red_marks_exactly_the_gaps_core_reports_low_confidence():
         g = trajectory_overlay(positions, generated, [FillRange(1, 20, 25, "pca", confidence)], [1], 22, 5)
         colour = colour_of(g, 1, 22)
         assert (colour == tuple(np.round(np.float32(STYLE.low_confidence_colour), 4))) is red
+
+
+def test_every_fill_method_has_a_colour_of_its_own():
+    from core.fill import METHODS
+
+    methods = set(METHODS) - {"auto"}  # auto is drawn in the colour of the method it chose
+    assert methods <= set(METHOD_COLOURS), methods - set(METHOD_COLOURS)
+    assert len(set(METHOD_COLOURS.values())) == len(METHOD_COLOURS)
