@@ -3,7 +3,7 @@ functions (what its operators call).
 
 In Blender (the extension installed and enabled):
     blender -b --python scripts/batch_fill.py -- IN_DIR OUT_DIR [--method auto] [--max-gap 2]
-        [--min-confidence 0.3] [--library]
+        [--min-confidence 0.3] [--library | --shoot-prior]
 With the bpy module (registers this checkout as the add-on):
     python scripts/batch_fill.py IN_DIR OUT_DIR [options]
 
@@ -11,7 +11,9 @@ The arguments are checked once, before any file is read (an unknown method, --li
 built library, a bad --max-gap: one error line, exit status 2). While a file is filled, a line every
 2 s gives the gap events done, the time so far and an estimate of the rest; then one line per file
 and a summary; exit status 1 when a file failed. Input files are never replaced: each output goes to
-OUT_DIR under the same relative path.
+OUT_DIR under the same relative path. ``--shoot-prior`` is the Fill panel's Prior "Other Takes in
+This Folder": each file's prior is the other C3D files of its own folder with its marker set (the
+file itself left out), read once for the folder and cached beside the library cache.
 """
 from __future__ import annotations
 
@@ -164,7 +166,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--max-gap", type=seconds, default=0.0, help="leave gaps longer than this many seconds (0: no limit)")
     parser.add_argument("--min-confidence", type=unit_interval, default=0.0,
                         help="leave gaps whose fill has a lower mean confidence unfilled (0: off, the default)")
-    parser.add_argument("--library", action="store_true", help="use the prior library (Preferences) + each take")
+    priors = parser.add_mutually_exclusive_group()
+    priors.add_argument("--library", action="store_true", help="use the prior library (Preferences) + each take")
+    priors.add_argument("--shoot-prior", action="store_true",
+                        help="use the other C3D takes in each file's folder with its marker set (the file left "
+                             "out) + each take: the Fill panel's Prior Other Takes in This Folder")
     args = parser.parse_args(argv)
     ensure_addon()
     problem = argument_error(args)
@@ -186,8 +192,8 @@ def main(argv: list[str]) -> int:
         start = time.perf_counter()
         prefix = f"[{number}/{len(files)}] {source.relative_to(inputs)}"
         try:
-            counts = fill_file(source, target, args.method, args.max_gap, 'LIBRARY' if args.library else 'TAKE',
-                               args.min_confidence)
+            prior = 'LIBRARY' if args.library else 'FOLDER' if args.shoot_prior else 'TAKE'
+            counts = fill_file(source, target, args.method, args.max_gap, prior, args.min_confidence)
         except (RuntimeError, TypeError) as error:  # operator error reports; a method not available
             failed += 1
             print(f"{prefix}: error: {_error_text(error)}", flush=True)

@@ -45,6 +45,34 @@ def test_batch_fills_a_folder(tmp_path):
     assert valid.sum() > np.isfinite(original[:3]).all(axis=0).sum()  # gaps were filled
 
 
+def test_batch_with_the_shoot_prior_keeps_one_cache_for_the_folder(tmp_path, addon):
+    """--shoot-prior: each file's prior is the other takes of its folder, one cache for the folder."""
+    import ezc3d
+
+    inputs, cache = tmp_path / "in", tmp_path / "cache"
+    inputs.mkdir()
+    core = addon.core
+    walk = core.read_c3d(str(data_file("c3d41", "02_01.c3d")))
+    positions = walk.positions.copy()
+    positions[100:160, walk.index("LELB")] = np.nan
+    core.write_c3d(walk.with_positions(positions), str(inputs / "walk_gap.c3d"))
+    for name in ("HDM_dg_06-03_03_120.c3d", "cmu_dribble_shoot_basketball.c3d"):
+        os.symlink(data_file("c3d41", name), inputs / name)
+    out = tmp_path / "out"
+    env = dict(os.environ, MOCAP_GAPFILL_PRIOR_DIR=str(cache))
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(inputs), str(out), "--method", "datadriven",
+                           "--shoot-prior"], capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.splitlines()[-1].startswith("3 files: 3 written, 0 failed"), proc.stdout
+    assert sorted(p.suffix for p in (cache / "folders").iterdir()) == [".json", ".npz"]  # one cache, the folder's
+    assert sorted(os.listdir(inputs)) == ["HDM_dg_06-03_03_120.c3d", "cmu_dribble_shoot_basketball.c3d",
+                                          "walk_gap.c3d"]
+    points = ezc3d.c3d(str(out / "walk_gap.c3d"))["data"]["points"]
+    labels = ezc3d.c3d(str(out / "walk_gap.c3d"))["parameters"]["POINT"]["LABELS"]["value"]
+    elbow = next(i for i, label in enumerate(labels) if label.rpartition(":")[2] == "LELB")
+    assert np.isfinite(points[:3, elbow, 100:160]).all()
+
+
 def test_batch_refuses_writing_into_its_input(tmp_path):
     inputs = tmp_path / "in"
     inputs.mkdir()
