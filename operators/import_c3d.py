@@ -17,7 +17,7 @@ from ..core import axes
 from ..core.body_parts import body_parts, named_part
 from ..core.c3d_io import read_c3d
 from ..core.errors import C3DError, MarkerSetError
-from ..scene import gap_list, marking, take_data, transaction
+from ..scene import gap_list, library, marking, take_data, transaction
 from .guard import guarded, one_line, print_report
 
 
@@ -118,6 +118,8 @@ def load(context, filepaths, *, report=print_report, up_axis: str = 'AUTO', scal
             set_scene_from_take(context.scene, root)
         select_only(context, root)
         gap_list.refresh(context.scene, root)
+    if context.scene.mocap_gapfill.prior_source == 'FOLDER':  # the Fill box says what the folder holds
+        library.refresh_folder(str(root.get("mocap_source", "")))
     if len(filepaths) > 1:
         report({'INFO'}, f"Imported {len(roots)} of {len(filepaths)} files, one collection each")
     show_mocap_tab(context)

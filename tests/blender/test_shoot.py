@@ -120,6 +120,15 @@ def test_a_folder_without_another_usable_take_is_reported(scene, addon, prior_di
     layout = Layout()
     fill_panel.draw(SimpleNamespace(layout=layout), bpy.context)
     assert any("no other C3D take in alone" in label for label in layout.labels())
+    other = tmp_path / "other"
+    other.mkdir()
+    os.symlink(data_file("c3d41", "02_01.c3d"), other / "walk.c3d")
+    os.symlink(data_file("c3d41", "85_02.c3d"), other / "jumps.c3d")
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(other / "walk.c3d"))  # the setting stays: listed at import
+    layout = Layout()
+    fill_panel.draw(SimpleNamespace(layout=layout), bpy.context)
+    assert any("1 other C3D file in other" in label for label in layout.labels()), layout.labels()
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
     with pytest.raises(RuntimeError) as excinfo:
         bpy.ops.mocap_gapfill.fill_gaps(method='DATADRIVEN')
     assert_error_report(excinfo, "prior", "no other C3D take")
