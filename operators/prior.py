@@ -55,11 +55,11 @@ class FolderPriorStopped(FolderPriorError):
 
 
 def folder_prior_builder(take, method: str):
-    """For "Other Takes in This Folder": ``build(progress)`` giving the folder's ``core.shoot.FolderPrior``
-    (the take left out; read or reused from the cache, so it runs in the fill's job, and a job
-    cancelled meanwhile stops it between two files), None for a
-    method without a prior, or a ``FolderPriorError`` at once when the folder holds no other C3D file
-    (found by listing it; no take is read)."""
+    """For "Other Takes in This Folder": ``build(progress)`` giving the folder's
+    ``core.shoot.FolderPrior`` (the take left out; read or reused from the cache, so it runs in the
+    fill's job, and a job cancelled meanwhile stops it between two files); None for a method without
+    a prior; a ``FolderPriorError`` at once when the take's file or any other C3D file in its folder
+    is missing (found by listing the folder; no take is read)."""
     if method not in PRIOR_METHODS:
         return None
     source = take.source_path or ""
