@@ -219,3 +219,20 @@ def test_the_pattern_button_is_in_the_selected_gap_box_and_undoable(squat, addon
     rna = bpy.ops.mocap_gapfill.pattern_fill_selected.get_rna_type()
     assert rna.name == "Pattern Fill from Selected Markers"
     assert {'REGISTER', 'UNDO'} <= set(addon.operators.navigate.MOCAP_GAPFILL_OT_pattern_fill_selected.bl_options)
+
+
+def test_drawing_the_folder_prior_never_touches_the_disk(scene, addon, prior_dir, shoot_folder, monkeypatch):
+    path, _ = _gappy_walk(addon, shoot_folder)
+    bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
+    scene.mocap_gapfill.prior_source = 'FOLDER'
+
+    def no_disk(*args, **kwargs):
+        raise AssertionError("disk access while drawing")
+
+    for name in ("isfile", "exists", "isdir", "getsize"):
+        monkeypatch.setattr(os.path, name, no_disk)
+    monkeypatch.setattr(os, "scandir", no_disk)
+    monkeypatch.setattr(os, "stat", no_disk)
+    layout = Layout()
+    addon.ui.panels.MOCAP_GAPFILL_PT_fill.draw(SimpleNamespace(layout=layout), bpy.context)
+    assert any("2 other C3D files in session" in label for label in layout.labels()), layout.labels()
