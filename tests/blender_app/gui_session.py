@@ -201,6 +201,10 @@ def session():
     yield 0.5
     install()
     window, view3d = area('VIEW_3D')
+    # No viewport anti-aliasing: under Xvfb's software GPU (llvmpipe) its accumulation re-renders the
+    # viewport frame after frame for seconds after any change, 0.3-0.9 s a frame on a shared 2-core
+    # machine, and every input (Esc too) waits for the frame in progress; a real GPU takes milliseconds.
+    bpy.context.preferences.system.viewport_aa = 'OFF'
     view3d.spaces.active.show_region_ui = True      # N: the sidebar, at its default width, on its first tab
     view3d.spaces.active.overlay.show_relationship_lines = False   # marker -> root lines hide the body
     yield 0.5
