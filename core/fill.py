@@ -224,6 +224,11 @@ class MethodRegistry(MutableMapping):
 
 
 METHODS = MethodRegistry()
+# The built-in methods, declared here so that any way into the fill machinery knows them all; each
+# module of core.methods registers its method when it is imported (in this order they are listed).
+for _name in ("datadriven", "kinematic", "linear", "pattern", "pca", "rigid", "spline", "auto"):
+    METHODS.declare(_name, f"{__package__}.methods.{_name}")
+del _name
 
 
 def register_method(name: str, options: type | None = None, delegates: bool = False,

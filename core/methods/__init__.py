@@ -1,8 +1,3 @@
-"""Fill methods, declared by name: each module is imported (and registers itself in
-``core.fill.METHODS``) the first time its method is used."""
-from ..fill import METHODS
-
-# In the order they were always registered (``METHODS`` lists them so).
-for _name in ("datadriven", "kinematic", "linear", "pattern", "pca", "rigid", "spline", "auto"):
-    METHODS.declare(_name, f"{__name__}.{_name}")
-del _name
+"""Fill methods, one module each, declared by name in ``core.fill.METHODS``: a module is imported
+(and registers its method) the first time its method is used."""
+from ..fill import METHODS  # noqa: F401 (importing the package declares every built-in method)
