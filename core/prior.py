@@ -31,6 +31,7 @@ from .errors import MarkerSetError
 from .markerset import CMU41
 from .normalise import to_z_up, vertical_axis
 from .take import Take
+from .take_cache import Z_UP32
 
 CACHE_VERSION = 1
 DEFAULT_LEVELS = 3
@@ -204,15 +205,33 @@ def frames_prior(take: Take, labels: Sequence[str], keep: np.ndarray, up: int, l
     other frames hidden, in the same memory order, without copying those other frames."""
     cols = take.indices(labels)
     # Only finite samples count as observed, as in build_prior (``missing`` marks NaN only).
-    keep = np.asarray(keep, dtype=bool) & np.isfinite(take.positions[:, cols]).all(axis=(1, 2))
+    keep = np.asarray(keep, dtype=bool) & take.finite[:, cols].all(axis=1)
     runs = _complete_runs(keep, min_clip)
     if runs:
-        block = np.concatenate([to_z_up(take.positions[a:b][:, cols], up) for a, b in runs]).astype(np.float32)
+        rows = np.concatenate([np.arange(a, b) for a, b in runs])
+        block = z_up32(take, up)[rows][:, cols]  # in this order: build_prior's memory order (marker-major)
     else:
         block = np.zeros((0, len(labels), 3), np.float32)
     info = _stat(take.source_path)
     info.update(frames=int(take.n_frames), kept=int(block.shape[0]), up=int(up))
     return assemble_prior(labels, [SourcePart(block, tuple(b - a for a, b in runs), float(take.rate), info)], levels)
+
+
+def z_up32(take: Take, up: int) -> np.ndarray:
+    """The take's positions Z-up (``to_z_up``) in float32, read-only, once per take and axis: what a
+    prior of its frames is gathered from (the same values as converting the gathered frames).
+
+    A trial take (``TakeCache.origin``) answers with its source's: the two differ only at the
+    samples the trial hides, which are not finite in the trial take, and a prior gathers only
+    finite samples of it."""
+    while take.cache.origin is not None:
+        take = take.cache.origin.take
+    return take.cache.get(Z_UP32, int(up), lambda: _read_only(to_z_up(take.positions, up).astype(np.float32)))
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
 
 def _stat(path: str | None) -> dict:

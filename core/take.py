@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .take_cache import MISSING, SEGMENTS, Crop, TakeCache
+from .take_cache import FINITE, MISSING, SEGMENTS, Crop, TakeCache
 
 _NEW_CACHE = threading.Lock()  # two threads asking a new take for its cache get the same one
 
@@ -106,11 +106,25 @@ class Take:
         Computed once per take (methods ask for it once per gap event) and recomputed when
         ``positions`` is replaced; positions changed in place are not seen: use ``with_positions``.
         """
-        return self.cache.get(MISSING, None, self._missing)
+        return self.cache.get(MISSING, None, lambda: self._derived_mask(MISSING, _nan_mask))
 
-    def _missing(self) -> np.ndarray:
-        p = self.positions  # one pass per coordinate: several times faster than .any(axis=2)
-        mask = np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])
+    @property
+    def finite(self) -> np.ndarray:
+        """(frames, markers) bool, read-only: True where all three coordinates of a sample are finite
+        (``missing`` marks NaN only: an infinite sample is neither). Computed once per take, like
+        ``missing``."""
+        return self.cache.get(FINITE, None, lambda: self._derived_mask(FINITE, _finite_mask))
+
+    def _derived_mask(self, slot, mask_of) -> np.ndarray:
+        """``mask_of(positions)``; for a trial take (``TakeCache.origin``: its source with samples
+        hidden in some rows only) its source's mask with those rows computed anew."""
+        origin = self.cache.origin
+        if origin is None:
+            mask = mask_of(self.positions)
+        else:
+            source = origin.take.missing if slot is MISSING else origin.take.finite
+            mask = source.copy()
+            mask[origin.rows] = mask_of(self.positions[origin.rows])
         mask.flags.writeable = False
         return mask
 
@@ -162,6 +176,14 @@ class Take:
             if segments is not None:
                 out.cache.put(SEGMENTS, None, segments)
         return out
+
+
+def _nan_mask(p: np.ndarray) -> np.ndarray:
+    return np.isnan(p[..., 0]) | np.isnan(p[..., 1]) | np.isnan(p[..., 2])  # several times faster than .any(axis=2)
+
+
+def _finite_mask(p: np.ndarray) -> np.ndarray:
+    return np.isfinite(p[..., 0]) & np.isfinite(p[..., 1]) & np.isfinite(p[..., 2])
 
 
 def restore_exact(positions: np.ndarray, reference: np.ndarray, key_scale: float) -> np.ndarray:

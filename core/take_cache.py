@@ -66,6 +66,8 @@ def _arrays_bytes(value) -> int:
 # Every kind of per-take value, with its bound. The value types are named for readers; the
 # modules that compute them own their meaning.
 MISSING: Slot[np.ndarray] = Slot("missing mask", 1)  # (frames, markers) bool, read-only
+FINITE: Slot[np.ndarray] = Slot("finite mask", 1)  # (frames, markers) bool, read-only
+Z_UP32: Slot[np.ndarray] = Slot("z-up float32 positions", 1)  # vertical axis -> (frames, markers, 3), read-only
 SEGMENTS: Slot[Any] = Slot("segment model", 1)  # core.segments.Segments
 DISTANCE_STATISTICS: Slot[tuple] = Slot("distance statistics", 4096)  # marker -> (mean, std, count)
 VERTICAL_AXIS: Slot[int] = Slot("vertical axis", 1)  # core.normalise.vertical_axis
@@ -75,7 +77,7 @@ PCA_MOMENTS: Slot[Any] = Slot("pca training moments", 32)  # marker set -> core.
 # key's identities alive ...); a few KB each for short gaps.
 VALIDATIONS: Slot[tuple] = Slot("auto validations", 256, 64 * 2 ** 20, _arrays_bytes)
 ANSWERS: Slot[tuple] = Slot("auto candidate answers", 256, 64 * 2 ** 20, _arrays_bytes)
-SLOTS = (MISSING, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, VALIDATIONS, ANSWERS)
+SLOTS = (MISSING, FINITE, Z_UP32, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, VALIDATIONS, ANSWERS)
 _SLOT_NAMES = frozenset(slot.name for slot in SLOTS)
 
 

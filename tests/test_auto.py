@@ -326,9 +326,9 @@ def test_trial_takes_are_made_only_for_the_trials_run(monkeypatch):
     made = []
     original = auto._trial_take
 
-    def counted(take, trial, markers, pattern):
+    def counted(take, trial, markers, pattern, *shared):
         made.append(trial.start)
-        return original(take, trial, markers, pattern)
+        return original(take, trial, markers, pattern, *shared)
 
     monkeypatch.setattr(auto, "_trial_take", counted)
     punched, gaps = punch(_exact_line_case(), 0, 200, 230)

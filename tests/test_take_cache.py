@@ -203,3 +203,79 @@ def test_a_changed_take_does_not_share_the_cache():
     assert other.cache is not first.cache and len(other.cache) == 0
     relabelled = Take([f"X{i}" for i in range(take.n_markers)], take.positions.copy(), take.rate).share_cache()
     assert relabelled.cache is not first.cache
+
+
+def test_the_finite_mask_and_the_z_up_float32_positions_are_rebuilt_when_the_positions_change():
+    from core.normalise import to_z_up
+    from core.prior import z_up32
+    from core.take_cache import FINITE, Z_UP32
+
+    take = _take()
+    take.positions[30, 1, 0] = np.inf  # finite marks it, missing does not
+    old_finite, old_z = take.finite, z_up32(take, 1)
+    assert take.cache.held(FINITE) == 1 and take.cache.held(Z_UP32) == 1
+    assert not old_finite[30, 1] and not take.missing[30, 1] and not old_finite.flags.writeable
+    moved = take.positions.copy()
+    moved[30, 1, 0] = 5.0
+    moved[10:20, 4] = np.nan
+    take.positions = moved
+    assert take.finite[30, 1] and not take.finite[10:20, 4].any() and old_finite[10:20, 4].all()
+    new_z = z_up32(take, 1)
+    assert new_z is not old_z
+    assert np.array_equal(new_z, to_z_up(moved, 1).astype(np.float32), equal_nan=True)
+
+
+def _trials(take, starts):
+    """Trials of the whole take at ``starts``."""
+    from core.methods import auto
+
+    return [auto.Trial(start, 0, take.n_frames) for start in starts]
+
+
+def test_trial_takes_of_the_whole_take_share_one_copy_each_showing_its_own_pattern():
+    from core.methods import auto
+
+    take = _take(frames=600)
+    source = take.positions.copy()
+    markers = [0, 3]
+    pattern = np.zeros((20, 2), dtype=bool)
+    pattern[2:18, 0] = pattern[5:20, 1] = True
+    trials = _trials(take, [40, 300, 450])
+    made = auto.TrialTakes(take, trials, markers, pattern)
+    seen = {}
+    for k in (0, 1, 0, 2, 1, 2, 0):
+        trial_take, event, truth = made[k]
+        expected = source.copy()
+        block = expected[trials[k].start:trials[k].start + 20]
+        block[:, markers] = np.where(pattern[..., None], np.nan, block[:, markers])
+        assert np.array_equal(trial_take.positions, expected, equal_nan=True), k
+        assert np.array_equal(trial_take.missing, np.isnan(expected).any(axis=2))  # its cache: its own pattern
+        assert np.array_equal(truth, source[trials[k].start:trials[k].start + 20][:, markers])
+        assert seen.setdefault(k, trial_take) is trial_take  # made once, kept with its cache
+    assert len({id(t.positions) for t in seen.values()}) == 1  # one copy of the take for every trial
+    assert np.array_equal(take.positions, source, equal_nan=True)  # the source is never touched
+
+
+def test_a_trial_takes_masks_and_own_prior_are_those_of_a_take_of_its_positions():
+    """A trial take derives its missing and finite masks from its source's and gathers its own-take
+    prior from the source's Z-up float32 positions: the same as a fresh take of its positions."""
+    from core.methods import auto
+    from core.prior import frames_prior
+
+    take = _take(frames=600)
+    take.positions[100, 1, 2] = np.inf
+    take.positions[320, 5, 0] = np.inf  # inside the trial's rows
+    markers = [1, 5]
+    pattern = np.ones((30, 2), dtype=bool)
+    pattern[:4, 1] = False
+    take.missing, take.finite  # noqa: B018 (the source's masks first, as in a fill)
+    trial_take, _, _ = auto.TrialTakes(take, _trials(take, [300]), markers, pattern)[0]
+    assert trial_take.cache.origin is not None
+    fresh = Take(take.labels, trial_take.positions.copy(), take.rate)
+    assert np.array_equal(trial_take.missing, fresh.missing) and np.array_equal(trial_take.finite, fresh.finite)
+    keep = np.ones(600, dtype=bool)
+    keep[500:505] = False
+    for up in (2, 0):
+        got, want = frames_prior(trial_take, take.labels, keep, up), frames_prior(fresh, take.labels, keep, up)
+        assert np.array_equal(got.positions, want.positions) and got.positions.strides == want.positions.strides
+        assert np.array_equal(got.clips, want.clips) and got.n_frames < 600 - 30

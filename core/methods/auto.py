@@ -158,18 +158,65 @@ def _run(name: str, take: Take, event: GapEvent, prior, options: dict) -> tuple[
     return np.asarray(answer.positions, dtype=np.float64), ""
 
 
-def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarray):
-    """The take cropped to the trial with the pattern hidden at it, the trial's event, and the truth."""
+def _trial_take(take: Take, trial: Trial, markers: list[int], pattern: np.ndarray,
+                positions: np.ndarray | None = None):
+    """The take cropped to the trial with the pattern hidden at it, the trial's event, and the truth.
+
+    ``positions``: for a trial of the whole take, a copy of its positions with no other pattern
+    hidden, in which this one is hidden (``TrialTakes``); default a new copy of the trial's frames."""
     span = pattern.shape[0]
-    positions = take.positions[trial.lo:trial.hi].copy()
     a = trial.start - trial.lo
-    truth = positions[a:a + span][:, markers].copy()
-    block = positions[a:a + span]
-    block[:, markers] = np.where(pattern[..., None], np.nan, block[:, markers])
+    truth = take.positions[trial.start:trial.start + span][:, markers]  # fancy indexing: a copy
+    if positions is None:
+        positions = take.positions[trial.lo:trial.hi].copy()
+    _hide(positions, a, markers, pattern)
     trial_take = take.with_positions(positions, same_segments=True)
     if trial.lo == 0 and trial.hi == take.n_frames:  # the methods' take-wide sums once per event, not per trial
         trial_take.cache.derive(take, slice(a, a + span))
     return trial_take, _pattern_event(pattern, markers, a, trial_take.n_frames), truth
+
+
+def _hide(positions: np.ndarray, start: int, markers: list[int], pattern: np.ndarray) -> None:
+    """NaN, in place, at the samples of ``pattern`` (frames, markers) from frame ``start`` on."""
+    block = positions[start:start + pattern.shape[0]]
+    block[:, markers] = np.where(pattern[..., None], np.nan, block[:, markers])
+
+
+class TrialTakes:
+    """The trial takes of one event's validation (``_trial_take``), each made when first asked for
+    and then kept with its cache, which the candidates share.
+
+    The trials of the whole take (not cropped to an edge) share one copy of its positions: asking
+    for one hides its pattern there and puts back the samples of the one asked for before, so a
+    trial costs its pattern's samples rather than a copy of the take. A trial take of the whole take
+    is therefore valid until another trial is asked for (``validate`` uses one at a time); what
+    its cache holds was computed while its own pattern was hidden and stays true of it."""
+
+    def __init__(self, take: Take, trials: list[Trial], markers: list[int], pattern: np.ndarray):
+        self.take, self.trials, self.markers, self.pattern = take, trials, markers, pattern
+        self._made: dict[int, tuple] = {}
+        self._positions: np.ndarray | None = None  # the shared copy of the whole take's positions
+        self._shown: int | None = None  # the trial whose pattern it holds
+
+    def __getitem__(self, k: int) -> tuple:
+        trial = self.trials[k]
+        if trial.lo != 0 or trial.hi != self.take.n_frames:  # an edge trial: a crop of its own
+            if k not in self._made:
+                self._made[k] = _trial_take(self.take, trial, self.markers, self.pattern)
+            return self._made[k]
+        if self._shown != k:
+            if self._positions is None:
+                self._positions = self.take.positions.copy()
+            elif self._shown is not None:
+                shown = self.trials[self._shown].start
+                rows = slice(shown, shown + self.pattern.shape[0])
+                self._positions[rows] = self.take.positions[rows]
+            if k in self._made:
+                _hide(self._positions, trial.start, self.markers, self.pattern)
+            self._shown = k
+        if k not in self._made:
+            self._made[k] = _trial_take(self.take, trial, self.markers, self.pattern, self._positions)
+        return self._made[k]
 
 
 def _pattern_event(pattern: np.ndarray, markers: list[int], start: int, n_frames: int) -> GapEvent:
@@ -205,12 +252,10 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     rule_out, good_enough = shortcuts.rule_out, shortcuts.good_enough
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
     notes: list[str] = []
-    made: dict[int, tuple] = {}  # trial takes are made when first used: validation may stop early
+    made = TrialTakes(take, trials, list(event.markers), pattern)  # made when first used: validation may stop early
 
     def run(name: str, k: int) -> bool:
         """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
-        if k not in made:
-            made[k] = _trial_take(take, trials[k], list(event.markers), pattern)
         trial_take, trial_event, truth = made[k]
         got, why = _run(name, trial_take, trial_event, prior, options)
         err = np.full(pattern.shape, np.inf)
