@@ -92,7 +92,7 @@ def take_distance_statistics(take, marker: int) -> tuple[np.ndarray, np.ndarray,
     arrays, in the take's cache). A trial take (``TakeCache.derive``) answers with its source's
     statistics: take-wide figures that a hidden trial window hardly changes, computed once per event
     instead of once per trial and candidate."""
-    take = _statistics_owner(take)
+    take = statistics_owner(take)
     return take.cache.get(DISTANCE_STATISTICS, int(marker),
                           lambda: _read_only(distance_statistics(take.positions, marker)))
 
@@ -104,7 +104,7 @@ STATISTIC_BATCH = 8
 def cache_distance_statistics(take, markers) -> None:
     """Compute ``take_distance_statistics`` of all ``markers`` not cached yet in one batch
     (``distance_statistics_of``): the fill methods ask for every marker of an event."""
-    take = _statistics_owner(take)
+    take = statistics_owner(take)
     cache = take.cache
     wanted = cache.missing_keys(DISTANCE_STATISTICS, (int(m) for m in markers))
     for first in range(0, len(wanted), STATISTIC_BATCH):
@@ -114,7 +114,7 @@ def cache_distance_statistics(take, markers) -> None:
             cache.put(DISTANCE_STATISTICS, marker, _read_only((mean[i], std[i], count[i])))
 
 
-def _statistics_owner(take):
+def statistics_owner(take):
     """The take whose distance statistics ``take`` uses: its trial source, if any, recursively."""
     while take.cache.origin is not None:
         take = take.cache.origin.take

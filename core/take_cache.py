@@ -73,11 +73,13 @@ DISTANCE_STATISTICS: Slot[tuple] = Slot("distance statistics", 4096)  # marker -
 VERTICAL_AXIS: Slot[int] = Slot("vertical axis", 1)  # core.normalise.vertical_axis
 OWN_PRIORS: Slot[Any] = Slot("own-take priors", 8, 256 * 2 ** 20, _prior_bytes, grows=True)  # datadriven; Prior | None
 PCA_MOMENTS: Slot[Any] = Slot("pca training moments", 32)  # marker set -> core.methods.pca.Moments
+KINEMATIC_CHAINS: Slot[tuple] = Slot("kinematic chains", 4)  # id(segments) -> (kinematic.Chain, segments)
 # auto, per event: its validation and each candidate's fill, held as tuples (value, what keeps the
 # key's identities alive ...); a few KB each for short gaps.
 VALIDATIONS: Slot[tuple] = Slot("auto validations", 256, 64 * 2 ** 20, _arrays_bytes)
 ANSWERS: Slot[tuple] = Slot("auto candidate answers", 256, 64 * 2 ** 20, _arrays_bytes)
-SLOTS = (MISSING, FINITE, Z_UP32, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, VALIDATIONS, ANSWERS)
+SLOTS = (MISSING, FINITE, Z_UP32, SEGMENTS, DISTANCE_STATISTICS, VERTICAL_AXIS, OWN_PRIORS, PCA_MOMENTS, KINEMATIC_CHAINS, VALIDATIONS,
+         ANSWERS)
 _SLOT_NAMES = frozenset(slot.name for slot in SLOTS)
 
 

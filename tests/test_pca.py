@@ -199,7 +199,7 @@ def test_a_trial_never_sees_its_hidden_truth(monkeypatch):
     (the take-wide distance statistics, which do see them, are the trial's own here)."""
     from core import arrays
 
-    monkeypatch.setattr(arrays, "_statistics_owner", lambda take: take)
+    monkeypatch.setattr(arrays, "statistics_owner", lambda take: take)
     source, hidden = _trial_setup()
     event = GapEvent((Gap(3, 500, 560, take_frames=source.n_frames),))
     fills = []

@@ -279,3 +279,20 @@ def test_a_trial_takes_masks_and_own_prior_are_those_of_a_take_of_its_positions(
         got, want = frames_prior(trial_take, take.labels, keep, up), frames_prior(fresh, take.labels, keep, up)
         assert np.array_equal(got.positions, want.positions) and got.positions.strides == want.positions.strides
         assert np.array_equal(got.clips, want.clips) and got.n_frames < 600 - 30
+
+
+def test_the_kinematic_chain_is_found_once_per_take_for_its_trials_and_anew_when_positions_change(monkeypatch):
+    from core.methods import kinematic
+    from core.take_cache import KINEMATIC_CHAINS
+
+    found = []
+    original = kinematic.find_chain
+    monkeypatch.setattr(kinematic, "find_chain", lambda take: found.append(take) or original(take))
+    take = _take(frames=600, markers=8, seed=2)
+    take.positions[400:420, 5] = np.nan  # two one-marker events: kinematic is a candidate of both
+    before = fill_take(take, method="auto", settings=FillSettings(workers=1))
+    assert any(r.info.get("auto_validation_mm", {}).get("kinematic") is not None for r in before.reports)
+    assert len(found) == 1 and take.cache.held(KINEMATIC_CHAINS) == 1  # not once per trial and event
+    take.positions = take.positions.copy()
+    fill_take(take, method="auto", settings=FillSettings(workers=1))
+    assert len(found) == 2  # a new cache: found again

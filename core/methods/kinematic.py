@@ -33,11 +33,12 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..arrays import kabsch, statistic_frames, take_distance_statistics
+from ..arrays import kabsch, statistic_frames, statistics_owner, take_distance_statistics
 from ..fill import EventFill, register_method
 from ..gaps import GapEvent
 from ..markerset import SEGMENTS
 from ..take import Take
+from ..take_cache import KINEMATIC_CHAINS
 from ._support import EDGE_REASON, empty_answer, event_gaps, rows
 from .spline import DAMP_AFTER, DAMPING, border_velocities, damped_hermite
 
@@ -90,6 +91,16 @@ def find_chain(take: Take) -> Chain:
             parents.append(names.index(parent) if parent is not None else -1)
         return Chain(tuple(named.values()), tuple(parents))
     return _learned_chain(take)
+
+
+def take_chain(take: Take) -> Chain:
+    """``find_chain``, once per segment model and distance statistics: kept in the cache of the take
+    that owns the statistics (a trial take's source, ``arrays.statistics_owner``), keyed by the
+    segment model (which the entry keeps alive, so its identity stays unique); what else it reads,
+    the labels, a trial take shares with its source."""
+    segments = take.segments
+    owner = statistics_owner(take)
+    return owner.cache.get(KINEMATIC_CHAINS, id(segments), lambda: (find_chain(take), segments))[0]
 
 
 def _learned_chain(take: Take) -> Chain:
@@ -308,7 +319,7 @@ class KinematicOptions:
 @register_method("kinematic", KinematicOptions)
 def fill_kinematic(take: Take, event: GapEvent, prior, options: KinematicOptions) -> EventFill:
     """Fill each gap from its segment's pose, interpolated relative to its parent where hidden."""
-    chain = find_chain(take)
+    chain = take_chain(take)
     span = max(WINDOW, int(round(SPAN * take.rate)))
     lo, hi = max(0, event.start - span), min(take.n_frames, event.stop + span)
     poses = EventPoses(take, chain, lo, hi, (event.start + event.stop) // 2)
