@@ -352,3 +352,29 @@ def test_one_marker_events_also_try_the_kinematic_fill_others_do_not():
     mask = np.isnan(both).any(axis=2)
     report = fill(take.with_positions(both), gaps=find_gaps(mask), method="auto").reports[0]
     assert set(report.info["auto_validation_mm"]) == set(auto.CANDIDATES)
+
+
+def _thorax_and_head(frames: int, bump_at: tuple[int, int] | None) -> Take:
+    """The CMU41 thorax and head markers on one body turning and moving smoothly (0.3 mm noise);
+    with ``bump_at``, STRN moves 30 mm off the body and back over those frames."""
+    from scipy.spatial.transform import Rotation
+    labels = ["C7", "T10", "CLAV", "STRN", "RBAC", "LFHD", "RFHD", "LBHD", "RBHD"]
+    shape = np.array([[0, -80, 1450], [0, -90, 1200], [0, 80, 1400], [0, 100, 1250], [-90, -80, 1300],
+                      [-60, 90, 1650], [60, 90, 1650], [-60, -60, 1640], [60, -60, 1640]], float)
+    t = np.arange(frames) / RATE
+    turn = Rotation.from_rotvec(0.6 * np.sin(0.7 * t)[:, None] * np.array([0, 0, 1.0])).as_matrix()
+    positions = np.einsum("nij,kj->nki", turn, shape) + np.stack([400 * t, 100 * np.sin(t), 0 * t], axis=1)[:, None]
+    positions += np.random.default_rng(3).normal(0, 0.3, positions.shape)
+    if bump_at is not None:
+        a, b = bump_at
+        positions[a:b, 3, 0] += 30 * np.sin(np.linspace(0, np.pi, b - a))
+    return Take(labels, positions, RATE)
+
+
+@pytest.mark.parametrize("bump, tried", [(False, True), (True, False)])
+def test_kinematic_is_left_out_where_its_segment_deforms_more_than_in_the_trials(bump, tried):
+    take = _thorax_and_head(360, (150, 180) if bump else None)
+    punched, gaps = punch(take, 2, 150, 180)  # CLAV, carried by the other thorax markers
+    info = fill(punched, gaps=gaps, method="auto").reports[0].info
+    assert ("kinematic" in info["auto_validation_mm"]) is tried
+    assert ("segment deforms" in info["auto_note"]) is not tried

@@ -4,8 +4,9 @@ Self-validation: the event's gap pattern (same markers, same lengths, same relat
 hidden in up to ``trials`` windows of the same take, as close as possible to the event, where those
 markers are observed throughout with at least ``TRIAL_MARGIN_SECONDS`` of data each side (for an
 edge event the take is cropped so that the trial touches the same edge). Every registered candidate
-(linear, spline, rigid, pca, datadriven, and kinematic for a one-marker event; unregistered ones
-are skipped) fills every trial, and its
+(linear, spline, rigid, pca, datadriven, and kinematic for a one-marker event unless the markers
+carrying it deform across the event by more than ``DEFORMATION_RATIO`` times the most they did in
+any trial; unregistered ones are skipped) fills every trial, and its
 error there (mean Euclidean distance to the hidden truth, per marker) ranks it.
 
 ``mode``:
@@ -65,6 +66,7 @@ from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
 from ..take_cache import ANSWERS, VALIDATIONS
+from . import kinematic
 from .linear import fill_linear
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
@@ -105,6 +107,10 @@ GOOD_ENOUGH_MM = 1.0
 # Ranking adds this many mm of score per mm of a candidate's mean excess over the take's rigid-pair
 # distance ranges on the event: validation error and plausibility together.
 PLAUSIBILITY_WEIGHT = 1.0
+# The kinematic fill carries a marker whose segment is seen with the segment's other markers, as if
+# rigid. Where those deform across a one-marker event by more than this times the most they did
+# across any trial, the trials understate its error there and it is left out (docs/evaluation.md).
+DEFORMATION_RATIO = 1.5
 
 
 @dataclass(frozen=True)
@@ -306,6 +312,9 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
                 notes.append(f"no {span / take.rate:.2f} s window for validation; trials of {short / take.rate:.2f} s")
             short //= 2
     errors: dict[str, np.ndarray] = {}
+    if found and trial_pattern is pattern and "kinematic" in names and not _segment_as_rigid(take, event, found, span):
+        names = [n for n in names if n != "kinematic"]
+        notes.append("kinematic: the marker's segment deforms more across the gap than in the trials; not tried")
     if found:
         # Shortened trials rank by the fixed order, not by error: there only failures rule out.
         matched = trial_pattern is pattern
@@ -316,6 +325,20 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
         notes.append("no window for validation; fallback order "
                      + " > ".join(n for n in fallback_order(event) if n in names))
     return Validation(names, found, trial_pattern, trial_pattern is pattern, ratio, errors, notes)
+
+
+def _segment_as_rigid(take: Take, event: GapEvent, trials: list[Trial], span: int) -> bool:
+    """False when the one marker of the event is carried by markers of its segment (``kinematic``)
+    that deform across the event by more than ``DEFORMATION_RATIO`` times the most they did across
+    any of the trials."""
+    if len(event.markers) != 1:
+        return True
+    at = slice(event.start, event.stop)
+    carriers = kinematic.carrying_markers(take, kinematic.find_chain(take), event.markers[0], at)
+    if carriers is None:
+        return True
+    most = max(kinematic.deformation(take.positions, carriers, slice(t.start, t.start + span)) for t in trials)
+    return kinematic.deformation(take.positions, carriers, at) <= DEFORMATION_RATIO * max(most, GOOD_ENOUGH_MM)
 
 
 def pooled(scores: np.ndarray) -> np.ndarray:
@@ -507,6 +530,7 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
         check = planned.shared.validation(planned.index, lambda: _validation(take, event, names, prior, opts))
     else:
         check = _validation(take, event, names, prior, opts)
+    names = check.names  # the validation may leave a candidate out
     notes = list(check.notes)  # the validation may be shared with other events: never changed here
     answers = Answers(take, event, prior, opts.passed, notes)
     scores = check.scores()

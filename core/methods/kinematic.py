@@ -128,6 +128,32 @@ def _link_std(take: Take, a: tuple[int, ...], b: tuple[int, ...]) -> float:
     return best
 
 
+def carrying_markers(take: Take, chain: Chain, marker: int, frames: slice) -> list[int] | None:
+    """The markers that carry ``marker`` across ``frames`` when its segment is seen there (the fill's
+    first segment of the marker showing ``MIN_MARKERS`` others throughout): those others; None when
+    the chain has to bridge the gap instead."""
+    for s in chain.of_marker(marker):
+        others = [m for m in chain.segments[s] if m != marker]
+        seen = [m for m in others if not take.missing[frames, m].any()]
+        if len(seen) >= MIN_MARKERS:
+            return seen
+    return None
+
+
+def deformation(positions: np.ndarray, markers: list[int], frames: slice) -> float:
+    """The largest range (mm) over ``frames`` of the distance between two of ``markers`` (samples
+    where either is missing left out; 0 when no pair is seen together)."""
+    points = positions[frames][:, markers]
+    distance = np.linalg.norm(points[:, :, None] - points[:, None], axis=3)
+    upper = np.triu_indices(len(markers), 1)
+    pairs = distance[:, upper[0], upper[1]]
+    seen = np.isfinite(pairs).any(axis=0)
+    if not seen.any():
+        return 0.0
+    pairs = pairs[:, seen]
+    return float((np.nanmax(pairs, axis=0) - np.nanmin(pairs, axis=0)).max())
+
+
 # --- poses --------------------------------------------------------------------------------------
 
 def reference_shape(take: Take, members: tuple[int, ...], near: int) -> np.ndarray | None:
