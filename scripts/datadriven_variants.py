@@ -11,7 +11,10 @@ variants"); ``scripts/limb_quality.py`` measures them again with::
 - ``pose_model="ridge"``: pose targets from a local ridge regression on the features
   (``ridge_regression``) instead of the neighbours' weighted mean;
 - ``bones``: segment distance terms of this weight in the energy (``core.energy``'s ``bones``), for
-  marker pairs of one named segment with an event marker; the gradient solver minimises them.
+  marker pairs of one named segment with an event marker; the gradient solver minimises them;
+- ``part``: body-part search features: the neighbours are searched on the visible markers of the
+  segments within ``part`` steps of the missing part's segments along the kinematic chain
+  (``kinematic.find_chain``) instead of every reliable visible marker (fewer than three: as before).
 
 ``variant`` replaces the data-driven module's functions for the time of the ``with`` block (for
 every thread: run one variant at a time).
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import sys
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.markerset import SEGMENTS  # noqa: E402
 from core.methods import datadriven as dd  # noqa: E402
+from core.methods import kinematic  # noqa: E402
 from core.normalise import rotate, to_z_up  # noqa: E402
 
 import ridge_regression  # noqa: E402
@@ -90,13 +95,40 @@ def with_bones(event_problem, weight: float):
     return wrapped
 
 
+def near_part(take, markers, steps: int) -> set[int]:
+    """The markers of the chain's segments within ``steps`` links of a segment holding one of ``markers``."""
+    chain = kinematic.find_chain(take)
+    links = [set() for _ in chain.segments]
+    for s, parent in enumerate(chain.parents):
+        if parent >= 0:
+            links[s].add(parent)
+            links[parent].add(s)
+    reached = {s for s, members in enumerate(chain.segments) if set(members) & set(markers)}
+    frontier = set(reached)
+    for _ in range(steps):
+        frontier = {t for s in frontier for t in links[s]} - reached
+        reached |= frontier
+    return {m for s in reached for m in chain.segments[s]}
+
+
+def with_part(find_sources, steps: int):
+    """``datadriven.find_sources`` searching on the visible markers near the missing part."""
+    def wrapped(take, event, prior, options):
+        query = find_sources(take, event, prior, options)
+        near = near_part(take, event.markers, steps)
+        features = tuple(v for v in query.visible if take.labels.index(v) in near)
+        return replace(query, features=features) if len(features) >= 3 else query
+
+    return wrapped
+
+
 @contextmanager
-def variant(align: str = "local", pose_model: str = "mean", bones: float = 0.0):
+def variant(align: str = "local", pose_model: str = "mean", bones: float = 0.0, part: int | None = None):
     """The data-driven fill with these variants for the time of the block (the defaults change nothing)."""
-    if align not in ALIGNS or pose_model not in POSE_MODELS or not bones >= 0:
+    if align not in ALIGNS or pose_model not in POSE_MODELS or not bones >= 0 or not (part is None or part >= 0):
         raise ValueError(f"variant: align {align!r} (of {ALIGNS}), pose_model {pose_model!r} (of {POSE_MODELS}), "
-                         f"bones {bones!r} (>= 0)")
-    saved = {name: getattr(dd, name) for name in ("_local_align", "mean_targets", "event_problem")}
+                         f"bones {bones!r} (>= 0), part {part!r} (None or >= 0)")
+    saved = {name: getattr(dd, name) for name in ("_local_align", "mean_targets", "event_problem", "find_sources")}
     try:
         if align == "heading":
             dd._local_align = heading_align
@@ -104,6 +136,8 @@ def variant(align: str = "local", pose_model: str = "mean", bones: float = 0.0):
             dd.mean_targets = ridge_targets
         if bones > 0:
             dd.event_problem = with_bones(saved["event_problem"], bones)
+        if part is not None:
+            dd.find_sources = with_part(saved["find_sources"], part)
         yield
     finally:
         for name, function in saved.items():

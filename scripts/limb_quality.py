@@ -35,7 +35,7 @@ from core.take import Take  # noqa: E402
 # The paper's configuration: these options with its heading alignment (a variant, not an option).
 PLAIN = dict(kernel=False, w_smooth=1.0, spread=None, library_penalty=1.0)
 PLAIN_VARIANT = dict(align="heading")
-VARIANT_KEYS = ("align", "pose_model", "bones")
+VARIANT_KEYS = ("align", "pose_model", "bones", "part")
 MASKS = ("../shared/data/real_gaps/squat.c3d", "../shared/data/real_gaps/nick_freeform_001.c3d")
 QUICK_TAKES, QUICK_MASK_TAKES, PLACEMENTS = 2, 4, 3
 
@@ -154,6 +154,8 @@ VARIANTS = {
     "continuity": ({}, None),
     "kinematic": ({"candidates": ("linear", "spline", "rigid", "pca", "datadriven", "kinematic")}, None),
     "pattern": ({"candidates": ("linear", "spline", "rigid", "pca", "datadriven", "pattern")}, None),
+    "part1": ({"part": 1}, None),
+    "part2": ({"part": 2}, None),
 }
 AUTO_ONLY = ("mode", "candidates")  # auto's own options; the others go to datadriven too
 
