@@ -379,7 +379,7 @@ def _segment_as_rigid(take: Take, event: GapEvent, trials: list[Trial], span: in
     if len(event.markers) != 1:
         return True
     at = slice(event.start, event.stop)
-    carriers = kinematic.carrying_markers(take, kinematic.find_chain(take), event.markers[0], at)
+    carriers = kinematic.carrying_markers(take, kinematic.take_chain(take), event.markers[0], at)
     if carriers is None:
         return True
     most = max(kinematic.deformation(take.positions, carriers, slice(t.start, t.start + span)) for t in trials)
