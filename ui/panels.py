@@ -303,12 +303,22 @@ class GapsPanel(TakePanel):
             return
         draw_list_filter(layout, settings)
         layout.template_list("MOCAP_GAPFILL_UL_gaps", "", settings, "gaps", settings, "gap_index", rows=8)
-        if 0 <= settings.gap_index < n_gaps:
+        selected = 0 <= settings.gap_index < n_gaps
+        # Right under the list, before the selected row's details (as many lines as its reason): the
+        # jump buttons stay under the cursor when clicked again and again.
+        row = layout.row(align=True)
+        row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_LEFT').direction = 'PREVIOUS'
+        row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_RIGHT').direction = 'NEXT'
+        if selected:
+            row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap", icon='MOD_SMOOTH')
             draw_selected(context, layout, settings.gaps[settings.gap_index])
+        else:
+            row.label(text="Click a row to fill it")
 
 
 def draw_selected(context, layout, item) -> None:
-    """The selected row in full, wrapped: marker, frames, status and why it is not (well) filled."""
+    """The selected row in full, wrapped: marker, frames, status and why it is not (well) filled,
+    then its fills from selected markers."""
     width = list_width(context)
     col = layout.column(align=True)
     col.label(text=f"{item.marker} ({item.body_part.replace('_', ' ')})")
@@ -316,10 +326,6 @@ def draw_selected(context, layout, item) -> None:
     wrapped_labels(col, f"Status: {status_text(item)}", width, context)
     if item.reason:
         wrapped_labels(col, f"Why: {item.reason}", width, context)
-    row = layout.row(align=True)
-    row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_LEFT').direction = 'PREVIOUS'
-    row.operator("mocap_gapfill.jump_to_gap", text="", icon='TRIA_RIGHT').direction = 'NEXT'
-    row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap", icon='MOD_SMOOTH')
     op = layout.operator("mocap_gapfill.fill_gap", text="Rigid from Selected", icon='CON_CHILDOF')
     op.method = 'RIGID'
     op.selected_donors = True

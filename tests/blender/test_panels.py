@@ -326,3 +326,23 @@ def test_a_new_take_starts_with_the_whole_list(squat, addon):
     assert ", 1 gaps, 1 filled in the file " in reports[-1] and len(settings.gaps) == 1, reports
     take = draw(panels(addon)[0]).labels()
     assert "Gaps: 1, 0 unfilled" in take
+
+
+def test_the_jump_buttons_stay_in_place_from_row_to_row(squat, addon):
+    """Clicking the next-gap button again and again: what is drawn above it is the same whichever row
+    is selected (the selected row's wrapped details, as long as its reason, are below it)."""
+    _, gaps_panel, _ = panels(addon)
+    settings = bpy.context.scene.mocap_gapfill
+    assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}
+    with_reason = next(k for k, g in enumerate(settings.gaps) if g.reason)
+    without = next(k for k, g in enumerate(settings.gaps) if not g.reason)
+
+    def above_the_jump_buttons(index):
+        settings.gap_index = index
+        records = draw(gaps_panel).records
+        jump = next(k for k, r in enumerate(records) if r[0] == "operator" and r[1] == "mocap_gapfill.jump_to_gap")
+        return [r[:2] for r in records[:jump]]
+
+    above = above_the_jump_buttons(with_reason)
+    assert ("template_list", "MOCAP_GAPFILL_UL_gaps") in above
+    assert above == above_the_jump_buttons(without) == above_the_jump_buttons(-1)
