@@ -66,7 +66,6 @@ from ..gaps import Gap, GapEvent, group_events
 from ..plausible import range_excess
 from ..take import Take
 from ..take_cache import ANSWERS, VALIDATIONS
-from . import kinematic
 from .linear import fill_linear
 
 CANDIDATES = ("linear", "spline", "rigid", "pca", "datadriven")
@@ -333,6 +332,8 @@ def _segment_as_rigid(take: Take, event: GapEvent, trials: list[Trial], span: in
     any of the trials."""
     if len(event.markers) != 1:
         return True
+    from . import kinematic  # the candidate's own module: loaded for its trials anyway, not with auto
+
     at = slice(event.start, event.stop)
     carriers = kinematic.carrying_markers(take, kinematic.find_chain(take), event.markers[0], at)
     if carriers is None:
