@@ -81,3 +81,35 @@ def data_file(*parts) -> Path:
     if not path.exists():
         pytest.skip(f"real data not found: {path} (place the shared data folder beside the checkout)")
     return path
+
+
+@pytest.fixture
+def squat(scene, addon):
+    """real_gaps/squat.c3d imported; its root."""
+    path = data_file("real_gaps", "squat.c3d")
+    assert bpy.ops.mocap_gapfill.import_c3d(filepath=str(path)) == {'FINISHED'}
+    return scene.mocap_gapfill.take
+
+
+def select_markers(addon, root, labels) -> None:
+    """Select exactly the markers named ``labels`` of ``root``'s take, the first one active."""
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(False)
+    objects = {o[addon.scene.take_data.LABEL]: o for o in addon.scene.take_data.markers(root)}
+    for label in labels:
+        objects[label].select_set(True)
+    if labels:
+        bpy.context.view_layer.objects.active = objects[labels[0]]
+
+
+def forbid_disk(monkeypatch, *also) -> None:
+    """Make the file-system calls a draw could make (and the ``(owner, name)`` pairs in ``also``)
+    raise, for tests that drawing reads nothing from the disk."""
+    def no_disk(*args, **kwargs):
+        raise AssertionError("disk access while drawing")
+
+    for name in ("isfile", "exists", "getsize", "isdir"):
+        monkeypatch.setattr(os.path, name, no_disk)
+    monkeypatch.setattr(os, "stat", no_disk)
+    for owner, name in also:
+        monkeypatch.setattr(owner, name, no_disk)

@@ -8,29 +8,12 @@ import bpy
 import numpy as np
 import pytest
 
-from .conftest import data_file
-
-
-@pytest.fixture
-def squat(scene, addon):
-    path = data_file("real_gaps", "squat.c3d")
-    assert bpy.ops.mocap_gapfill.import_c3d(filepath=str(path)) == {'FINISHED'}
-    return scene.mocap_gapfill.take
-
-
-def _select(addon, root, labels):
-    for obj in bpy.context.view_layer.objects:
-        obj.select_set(False)
-    objects = {o[addon.scene.take_data.LABEL]: o for o in addon.scene.take_data.markers(root)}
-    for label in labels:
-        objects[label].select_set(True)
-    if labels:
-        bpy.context.view_layer.objects.active = objects[labels[0]]
+from .conftest import select_markers
 
 
 def test_jump_to_gap_lands_on_the_first_gaps_start(squat, addon):
     scene, root = bpy.context.scene, squat
-    _select(addon, root, [])
+    select_markers(addon, root, [])
     bpy.context.view_layer.objects.active = root
     first = min(g.frame_start for g in scene.mocap_gapfill.gaps)
     scene.frame_set(scene.frame_start - 1)
@@ -51,7 +34,7 @@ def test_jump_to_gap_follows_the_selected_markers_and_skips_filled_gaps(squat, a
     rows = scene.mocap_gapfill.gaps
     label = "ROHAND"  # gaps at samples 24-56, 61, 200 ...
     own = sorted(g.frame_start for g in rows if g.marker == label)
-    _select(addon, root, [label])
+    select_markers(addon, root, [label])
     scene.frame_set(scene.frame_start - 1)
     assert bpy.ops.mocap_gapfill.jump_to_gap() == {'FINISHED'}
     assert scene.frame_current == own[0]
@@ -95,11 +78,11 @@ def test_rigid_body_from_the_selected_markers(squat, addon):
     scene, root = bpy.context.scene, squat
     rows = scene.mocap_gapfill.gaps
     index = next(i for i, g in enumerate(rows) if g.marker == "ROHAND" and g.start == 24)
-    _select(addon, root, ["ROHAND", "ROWR"])
+    select_markers(addon, root, ["ROHAND", "ROWR"])
     with pytest.raises(RuntimeError, match="at least 3 donor"):
         bpy.ops.mocap_gapfill.fill_gap(index=index, method='RIGID', selected_donors=True)
     donors = ["ROWR", "RIWR", "RWRE", "RIHAND"]
-    _select(addon, root, ["ROHAND", *donors])
+    select_markers(addon, root, ["ROHAND", *donors])
     assert bpy.ops.mocap_gapfill.fill_gap(index=index, method='RIGID', selected_donors=True) == {'FINISHED'}
     take, generated = addon.scene.take_data.read(root)
     m = take.index("ROHAND")
@@ -149,7 +132,7 @@ def test_overlay_colours_per_sample_after_a_fill(squat, addon):
     label = "ROHAND"
     m = take.index(label)
     row = next(g for g in scene.mocap_gapfill.gaps if g.marker == label and g.status == 'FILLED')
-    _select(addon, root, [label])
+    select_markers(addon, root, [label])
     start = addon.scene.take_data.frame_start(root)
     scene.frame_set(start + (row.start + row.stop) // 2)
     scene.mocap_gapfill.overlay_window = 200
@@ -254,7 +237,7 @@ def test_overlay_draw_hands_the_arrays_to_the_gpu(squat, addon, monkeypatch):
     monkeypatch.setitem(sys.modules, "gpu_extras", extras)
     monkeypatch.setitem(sys.modules, "gpu_extras.batch", batch_module)
     scene = bpy.context.scene
-    _select(addon, squat, ["ROHAND"])
+    select_markers(addon, squat, ["ROHAND"])
     scene.frame_set(addon.scene.take_data.frame_start(squat) + 40)
     addon.ui.overlay.draw()
     assert calls == []  # Show Fills is off

@@ -4,9 +4,8 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import bpy
-import pytest
 
-from .conftest import data_file
+from .conftest import data_file, forbid_disk
 from .layout_recorder import Layout
 
 
@@ -34,13 +33,6 @@ def test_no_take(scene, addon):
     assert "No take in the scene" in layout.labels()
     assert "mocap_gapfill.import_c3d" in layout.operators()
     assert "mocap_gapfill.export_c3d" not in layout.operators()
-
-
-@pytest.fixture
-def squat(scene):
-    path = data_file("real_gaps", "squat.c3d")
-    bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
-    return scene.mocap_gapfill.take
 
 
 def test_with_gaps(squat, addon):
@@ -83,14 +75,7 @@ def test_drawing_never_touches_the_disk(squat, addon, monkeypatch):
     settings.prior_source = 'LIBRARY'
     prefs = bpy.context.preferences.addons[addon.__name__].preferences
 
-    def no_disk(*args, **kwargs):
-        raise AssertionError("disk access while drawing")
-
-    for name in ("isfile", "exists", "getsize", "isdir"):
-        monkeypatch.setattr(os.path, name, no_disk)
-    monkeypatch.setattr(os, "makedirs", no_disk)
-    monkeypatch.setattr(os, "stat", no_disk)
-    monkeypatch.setattr(addon.core.prior, "read_manifest", no_disk)
+    forbid_disk(monkeypatch, (os, "makedirs"), (addon.core.prior, "read_manifest"))
     for panel in panels(addon):
         draw(panel)
     layout = Layout()

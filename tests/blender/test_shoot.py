@@ -9,7 +9,7 @@ import bpy
 import numpy as np
 import pytest
 
-from .conftest import assert_error_report, data_file
+from .conftest import assert_error_report, data_file, forbid_disk, select_markers
 from .layout_recorder import Layout
 
 
@@ -141,21 +141,6 @@ def test_a_folder_without_another_usable_take_is_reported(scene, addon, prior_di
     assert bpy.ops.mocap_gapfill.fill_gaps(method='LINEAR') == {'FINISHED'}  # a method without a prior fills
 
 
-@pytest.fixture
-def squat(scene, addon):
-    path = data_file("real_gaps", "squat.c3d")
-    assert bpy.ops.mocap_gapfill.import_c3d(filepath=str(path)) == {'FINISHED'}
-    return scene.mocap_gapfill.take
-
-
-def _select(addon, root, labels):
-    for obj in bpy.context.view_layer.objects:
-        obj.select_set(False)
-    objects = {o[addon.scene.take_data.LABEL]: o for o in addon.scene.take_data.markers(root)}
-    for label in labels:
-        objects[label].select_set(True)
-
-
 def _keys(addon, root):
     out = {}
     for obj in addon.scene.take_data.markers(root):
@@ -176,12 +161,12 @@ def test_pattern_fill_from_selected_markers(squat, addon):
     span = observed.missing[23:58]
     absent = next(label for j, label in enumerate(observed.labels)
                   if span[:, j].any() and label != "ROHAND")
-    _select(addon, squat, ["ROHAND", absent])
+    select_markers(addon, squat, ["ROHAND", absent])
     assert absent in _poll_message(ops.pattern_fill_selected)
-    _select(addon, squat, ["ROHAND", "ROWR", "RIWR", "RWRE"])
+    select_markers(addon, squat, ["ROHAND", "ROWR", "RIWR", "RWRE"])
     assert "one or two" in _poll_message(ops.pattern_fill_selected)
     before = _keys(addon, squat)
-    _select(addon, squat, ["ROHAND", "ROWR"])
+    select_markers(addon, squat, ["ROHAND", "ROWR"])
     assert ops.pattern_fill_selected.poll()
     assert ops.pattern_fill_selected() == {'FINISHED'}
     take, generated = addon.scene.take_data.read(squat)
@@ -226,13 +211,7 @@ def test_drawing_the_folder_prior_never_touches_the_disk(scene, addon, prior_dir
     bpy.ops.mocap_gapfill.import_c3d(filepath=str(path))
     scene.mocap_gapfill.prior_source = 'FOLDER'
 
-    def no_disk(*args, **kwargs):
-        raise AssertionError("disk access while drawing")
-
-    for name in ("isfile", "exists", "isdir", "getsize"):
-        monkeypatch.setattr(os.path, name, no_disk)
-    monkeypatch.setattr(os, "scandir", no_disk)
-    monkeypatch.setattr(os, "stat", no_disk)
+    forbid_disk(monkeypatch, (os, "scandir"))
     layout = Layout()
     addon.ui.panels.MOCAP_GAPFILL_PT_fill.draw(SimpleNamespace(layout=layout), bpy.context)
     assert any("2 other C3D files in session" in label for label in layout.labels()), layout.labels()
