@@ -150,9 +150,10 @@ def test_cli_gait_quick_subset(tmp_path, capsys):
     (["--gait", "/nonexistent"], "/nonexistent: no such folder"),
     (["--gait", "--masks", "x.c3d"], "separate runs"),
 ])
-def test_cli_yardstick_bad_input_is_one_line(argv, message, capsys):
+def test_cli_yardstick_bad_input_is_one_line(argv, message, capsys, tmp_path):
     from core.__main__ import main
 
-    assert main(["evaluate", *argv]) == 2
+    # A results file of its own: a checkout's out/evaluation.json from an earlier run is refused first.
+    assert main(["evaluate", *argv, "--json", str(tmp_path / "results.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
