@@ -151,6 +151,7 @@ def summary_line(summary: dict) -> str:
         text += f"; {summary['low_confidence']} low confidence"
     if summary["not_filled"]:
         text += f"; {summary['not_filled']} not filled"
+        text += f" ({summary['partly']} of them partly)" if summary["partly"] else ""
         text += " (stopped)" if summary["cancelled"] else " (reasons in the Fill panel and the Info log)"
     return text
 

@@ -36,15 +36,23 @@ def _selected_labels(context, root) -> set[str]:
     return labels
 
 
-def next_row(rows, frame: int, direction: str, labels: set[str], unfilled_only: bool) -> int | None:
-    """Index of the gap row whose start is the nearest after (NEXT) or before (PREVIOUS) ``frame``."""
+def next_row(rows, frame: int, direction: str, labels: set[str], unfilled_only: bool, active: int = -1) -> int | None:
+    """Index of the gap row after (NEXT) or before (PREVIOUS) the playhead, in the order of start
+    frame, then marker. The active row, when it starts at ``frame``, is where the walk stands, so
+    gaps that start on one frame are each reached in turn; with no active row a gap starting at
+    ``frame`` itself comes next (the take's first frame)."""
     chosen = [(row.frame_start, row.marker, i) for i, row in enumerate(rows)
               if (not labels or row.marker in labels) and not (unfilled_only and row.status == 'FILLED')]
+    at = (rows[active].frame_start, rows[active].marker, active) if 0 <= active < len(rows) else None
+    if at is not None and at[0] == frame:
+        here = at
+    else:
+        here = (frame, "", -1) if at is None else (frame, "\U0010ffff", len(rows))
     if direction == 'NEXT':
-        after = [c for c in chosen if c[0] > frame]
+        after = [c for c in chosen if c > here]
         return min(after)[2] if after else None
-    before = [c for c in chosen if c[0] < frame]
-    return max(before, key=lambda c: c[0])[2] if before else None
+    before = [c for c in chosen if c < here]
+    return max(before)[2] if before else None
 
 
 def set_active_row(settings, index: int) -> None:
@@ -61,7 +69,9 @@ class MOCAP_GAPFILL_OT_jump_to_gap(bpy.types.Operator):
 
     bl_idname = "mocap_gapfill.jump_to_gap"
     bl_label = "Jump to Gap"
-    bl_options = {'REGISTER', 'UNDO'}
+    # Like Blender's own frame changes: consecutive jumps are one undo step, merged with arrow keys.
+    bl_options = {'REGISTER', 'UNDO_GROUPED'}
+    bl_undo_group = "Frame Change"
 
     direction: EnumProperty(name="Direction", default='NEXT', items=(
         ('NEXT', "Next", "The first gap starting after the current frame"),
@@ -79,7 +89,8 @@ class MOCAP_GAPFILL_OT_jump_to_gap(bpy.types.Operator):
         if settings.take != root:
             gap_list.refresh(context.scene, root)
         labels = _selected_labels(context, root)
-        index = next_row(settings.gaps, context.scene.frame_current, self.direction, labels, self.unfilled_only)
+        index = next_row(settings.gaps, context.scene.frame_current, self.direction, labels, self.unfilled_only,
+                         settings.gap_index)
         if index is None:  # said, not silent: the key seems to do nothing otherwise
             which = "selected markers" if labels else "take"
             self.report({'INFO'}, f"No further {'unfilled ' if self.unfilled_only else ''}gap "

@@ -313,7 +313,7 @@ class GapsPanel(TakePanel):
             row.operator_menu_enum("mocap_gapfill.fill_gap", "method", text="Fill This Gap", icon='MOD_SMOOTH')
             draw_selected(context, layout, settings.gaps[settings.gap_index])
         else:
-            row.label(text="Click a row to fill it")
+            row.label(text="Select a row to fill one gap")
 
 
 def draw_selected(context, layout, item) -> None:

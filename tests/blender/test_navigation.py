@@ -29,6 +29,36 @@ def test_jump_to_gap_lands_on_the_first_gaps_start(squat, addon):
     assert scene.frame_current == first
 
 
+def test_walking_the_take_with_next_reaches_every_gap_once(squat, addon):
+    """From the first frame with nothing selected, Next again and again: every row once, in order of
+    start frame, gaps that start on one frame (squat has ten such pairs) and the one at frame 1
+    included; then "no further gap"; Previous walks back the same way."""
+    scene, root = bpy.context.scene, squat
+    rows, settings = scene.mocap_gapfill.gaps, scene.mocap_gapfill
+    select_markers(addon, root, [])
+    settings.gap_index = -1
+    scene.frame_set(scene.frame_start)
+    visited = []
+    for _ in range(len(rows) + 1):
+        assert bpy.ops.mocap_gapfill.jump_to_gap(direction='NEXT') == {'FINISHED'}
+        if visited and settings.gap_index == visited[-1]:
+            break
+        visited.append(settings.gap_index)
+        assert scene.frame_current == rows[settings.gap_index].frame_start
+    assert sorted(visited) == list(range(len(rows))), (len(set(visited)), len(rows))
+    assert [rows[i].frame_start for i in visited] == sorted(g.frame_start for g in rows)
+    back = [settings.gap_index]
+    while bpy.ops.mocap_gapfill.jump_to_gap(direction='PREVIOUS') == {'FINISHED'} and settings.gap_index != back[-1]:
+        back.append(settings.gap_index)
+    assert back == visited[::-1]
+
+
+def test_jumps_are_one_undo_step_like_frame_changes(addon):
+    cls = addon.operators.navigate.MOCAP_GAPFILL_OT_jump_to_gap
+    assert 'UNDO_GROUPED' in cls.bl_options and 'UNDO' not in cls.bl_options
+    assert cls.bl_undo_group == "Frame Change"
+
+
 def test_jump_to_gap_follows_the_selected_markers_and_skips_filled_gaps(squat, addon):
     scene, root = bpy.context.scene, squat
     rows = scene.mocap_gapfill.gaps
