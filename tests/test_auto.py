@@ -238,6 +238,51 @@ def test_long_event_falls_back_to_shorter_trials():
     assert result.reports[0].filled
 
 
+
+def test_shortened_trials_stop_at_the_first_candidate_in_fallback_order_that_fills_them(monkeypatch):
+    # Ranked by the fixed order after shortened trials, the candidates after the first one that
+    # filled every trial could only hold what it leaves unfilled: they are not run at all.
+    runs = []
+    run = auto._run
+
+    def counted(name, *args):
+        runs.append(name)
+        return run(name, *args)
+
+    monkeypatch.setattr(auto, "_run", counted)
+    truth = linear_noisy_case()
+    short = truth.with_positions(truth.positions[:150].copy())  # 5 s take
+    punched, gaps = punch(short, 0, 20, 110)  # 3 s gap: shortened trials
+    result = fill(punched, gaps=gaps, method="auto", candidates=("linear", "spline"))
+    info = result.reports[0].info
+    assert "shortened trials only rule out candidates" in info["auto_note"]
+    assert info["auto_trials"] >= 1 and runs == ["spline"] * (info["auto_trials"] + 1)  # trials + event
+    assert "spline filled every shortened trial: linear not tried" in info["auto_note"]
+    assert info["auto_choice"] == {"M0": "spline"} and result.reports[0].filled
+    assert info["auto_validation_mm"]["linear"] is None
+
+
+@pytest.mark.parametrize("mode", auto.MODES)
+def test_shortened_trials_validate_the_others_when_the_first_filling_one_fails_the_event(monkeypatch, mode):
+    # "rigid" (first in the one-marker fallback order) fills the short trials but not the 3 s event:
+    # spline fills it, with the confidence of its own validation, as when every candidate was tried.
+    def trials_only(take, event, prior=None, **options):
+        if event.stop - event.start >= 90:
+            raise CannotFill("not the event")
+        return METHODS["linear"](take, event)
+
+    monkeypatch.setitem(METHODS, "rigid", Method("rigid", trials_only))
+    truth = linear_noisy_case()
+    short = truth.with_positions(truth.positions[:150].copy())  # 5 s take
+    punched, gaps = punch(short, 0, 20, 110)  # 3 s gap: shortened trials
+    result = fill(punched, gaps=gaps, method="auto", mode=mode, candidates=("rigid", "spline"))
+    info = result.reports[0].info
+    assert "shortened trials only rule out candidates" in info["auto_note"]
+    assert info["auto_choice"] == {"M0": "spline"} and result.reports[0].filled
+    spline = info["auto_validation_mm"]["spline"]
+    assert spline is not None and "not tried" not in info["auto_note"]
+    assert np.allclose(result.confidence[20:110, 0], np.exp(-spline / auto.CONFIDENCE_SCALE_MM))
+
 @pytest.mark.parametrize("mode", auto.MODES)
 def test_modes_fill_every_sample_of_a_body_part_event(mode):
     truth = linear_noisy_case()

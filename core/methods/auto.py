@@ -31,8 +31,9 @@ on the event (``core.segments``).
 When no window fits the event's pattern, the trials use a uniform block of the event's markers of
 half the length (then a quarter, down to ``MIN_TRIAL_SECONDS``) and the diagnostics say so; such
 shortened trials only rule out candidates that fail them, and the others are used in the fixed
-fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker); when even that fails the
-candidates are used in that order.
+fallback order (``FALLBACK``, or ``FALLBACK_SINGLE`` for one marker), so the candidates are tried in
+that order and those after the first one that fills every trial are not tried; when even that
+fails the candidates are used in that order.
 
 Candidates are ranked and weighted by their validation errors times ``CALIBRATION`` (a prior
 preference); diagnostics and confidence use the errors as measured. The measurements behind
@@ -46,11 +47,12 @@ to the event's length as ``error * (event length / trial length) ** GROWTH[metho
 
 Diagnostics (``EventFill.info``): ``auto_choice`` (marker -> methods holding its values, dominant
 first), ``auto_weights`` (marker -> blend weights), ``auto_validation_mm`` (method ->
-mean trial error, None where it failed a trial), ``auto_validation_mm_per_marker``, ``auto_trials``,
+mean trial error, None where it failed a trial or was not tried), ``auto_validation_mm_per_marker``, ``auto_trials``,
 ``auto_trial_seconds`` and ``auto_note`` (fallbacks, candidate failures).
 """
 from __future__ import annotations
 
+import threading
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from numbers import Integral, Real
@@ -235,11 +237,13 @@ def _pattern_event(pattern: np.ndarray, markers: list[int], start: int, n_frames
 
 @dataclass(frozen=True)
 class Shortcuts:
-    """When validation may stop early (``validate``): ``rule_out`` x the best error, and a cheap
-    candidate within ``good_enough`` mm; None turns either off."""
+    """When validation may stop early (``validate``): ``rule_out`` x the best error, a cheap
+    candidate within ``good_enough`` mm, and (for shortened trials, where only failures count) the
+    first candidate in the ``first_filling`` order to fill every trial; None turns each off."""
 
     rule_out: float | None = None
     good_enough: float | None = None
+    first_filling: tuple[str, ...] | None = None
 
 
 def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: np.ndarray, prior,
@@ -253,14 +257,18 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
     ``rule_out``: from the ``RULE_OUT_AFTER``-th trial on, candidates whose score (``pooled``
     calibrated mean error so far) exceeds ``rule_out`` times the best for every marker skip the later
     trials (see ``RULE_OUT``); validation stops when one candidate is left.
+    ``first_filling``: the candidates are run in this order (``by_fallback``'s), each on every trial,
+    until one has filled every hidden sample of every trial and the next one's place in the order is
+    after its own: ranked by that order, the later ones could only hold samples it leaves unfilled
+    on the event. The others are not tried (no errors, as if they had failed).
     """
     rule_out, good_enough = shortcuts.rule_out, shortcuts.good_enough
     errors = {name: np.full((len(trials),) + pattern.shape, np.nan) for name in names}
     notes: list[str] = []
     made = TrialTakes(take, trials, list(event.markers), pattern)  # made when first used: validation may stop early
 
-    def run(name: str, k: int) -> bool:
-        """Fill trial k with the candidate; True when it came within ``good_enough`` there."""
+    def run_trial(name: str, k: int) -> None:
+        """Fill trial k with the candidate, its errors in ``errors[name][k]``."""
         trial_take, trial_event, truth = made[k]
         got, why = _run(name, trial_take, trial_event, prior, options)
         err = np.full(pattern.shape, np.inf)
@@ -271,8 +279,14 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
             notes.append(f"{name}: {why}")
         err[~pattern] = np.nan
         errors[name][k] = err
+
+    def run(name: str, k: int) -> bool:
+        """``run_trial``; True when the candidate came within ``good_enough`` there."""
+        run_trial(name, k)
         return good_enough is not None and bool((_marker_scores(errors[name][k:k + 1]) <= good_enough).all())
 
+    if shortcuts.first_filling is not None:
+        return _first_filling(names, len(trials), shortcuts.first_filling, errors, notes, run_trial)
     active, skipped, good = list(names), [], None
     for k in range(len(trials)):
         if k > 0 and len(active) == 1 and not skipped:
@@ -290,6 +304,23 @@ def validate(take: Take, event: GapEvent, names, trials: list[Trial], pattern: n
             active = _survivors(errors, active, rule_out)
     if skipped:
         notes.append(f"{good} within {good_enough:g} mm in every trial: {', '.join(skipped)} not tried")
+    return errors, notes
+
+
+def _first_filling(names: list[str], count: int, order: tuple[str, ...], errors: dict[str, np.ndarray],
+                   notes: list[str], run_trial: Callable[[str, int], None]) -> tuple[dict, list[str]]:
+    """``validate`` with ``first_filling``: the candidates in ``order`` (ties, and those not in it,
+    last, in ``names`` order) on every trial, stopping after the first that filled them all when the
+    next one's place is after its own (``by_fallback`` would weight it 100 ** -BLEND_POWER less)."""
+    place = {n: (order.index(n) if n in order else len(order)) for n in names}
+    queue = sorted(names, key=lambda n: place[n])
+    for i, name in enumerate(queue):
+        for k in range(count):
+            run_trial(name, k)
+        rest = queue[i + 1:]
+        if rest and np.isfinite(_marker_scores(errors[name])).all() and place[rest[0]] > place[name]:
+            notes.append(f"{name} filled every shortened trial: {', '.join(rest)} not tried")
+            break
     return errors, notes
 
 
@@ -311,6 +342,19 @@ def _marker_scores(errors: np.ndarray) -> np.ndarray:
     return np.array(scores)
 
 
+class Completion:
+    """A validation computed when first asked for, once (thread-safe: events run on a pool)."""
+
+    def __init__(self, compute: Callable[[], "Validation"]):
+        self._compute, self._lock, self._done = compute, threading.Lock(), None
+
+    def __call__(self) -> "Validation":
+        with self._lock:
+            if self._done is None:
+                self._done = self._compute()
+            return self._done
+
+
 @dataclass
 class Validation:
     """What the trials measured for one event."""
@@ -322,6 +366,9 @@ class Validation:
     ratio: float  # event length / trial length
     errors: dict[str, np.ndarray]  # per candidate (trials, pattern frames, markers), see ``validate``
     notes: list[str]
+    # Shortened trials whose search stopped at the first candidate that filled them (``validate``'s
+    # ``first_filling``): the validation of every candidate, for an event that needs the others.
+    complete: Completion | None = None
 
     def scores(self, count: int | None = None, calibrated: bool = True) -> np.ndarray:
         """(candidates, markers) error in mm extrapolated to the event's length, from the first
@@ -363,7 +410,16 @@ def self_validate(take: Take, event: GapEvent, names: list[str], trials: int = T
         # Shortened trials rank by the fixed order, not by error: there only failures rule out.
         matched = trial_pattern is pattern
         errors, failures = validate(take, event, names, found, trial_pattern, prior, options,
-                                    Shortcuts(RULE_OUT, GOOD_ENOUGH_MM) if matched else Shortcuts())
+                                    Shortcuts(RULE_OUT, GOOD_ENOUGH_MM) if matched
+                                    else Shortcuts(first_filling=fallback_order(event)))
+        if not matched and any(np.isnan(errors[n]).all() for n in names):  # some not tried
+            validation = Validation(names, found, trial_pattern, False, ratio, errors, notes + failures)
+
+            def every_candidate() -> Validation:
+                every, failed = validate(take, event, names, found, trial_pattern, prior, options)
+                return replace(validation, errors=every, notes=notes + failed, complete=None)
+            validation.complete = Completion(every_candidate)
+            return validation
         notes += failures
     else:
         notes.append("no window for validation; fallback order "
@@ -535,7 +591,9 @@ class SharedValidations:
             return compute()
         if index != owner:
             shared = future.result()
-            return replace(shared, notes=shared.notes + [f"validation shared with event {owner + 1} of the fill"])
+            note = f"validation shared with event {owner + 1} of the fill"
+            complete = shared.complete and Completion(lambda: replace(shared.complete(), notes=shared.complete().notes + [note]))
+            return replace(shared, notes=shared.notes + [note], complete=complete)
         try:
             result = compute()
         except BaseException as error:
@@ -576,19 +634,11 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
         check = planned.shared.validation(planned.index, lambda: _validation(take, event, names, prior, opts))
     else:
         check = _validation(take, event, names, prior, opts)
-    names = check.names  # the validation may leave a candidate out
-    notes = list(check.notes)  # the validation may be shared with other events: never changed here
-    answers = Answers(take, event, prior, opts.passed, notes)
-    scores = check.scores()
-    if opts.mode == "blend":
-        scores = pooled(scores)
-    if check.trials and not check.matched:
-        scores = by_fallback(names, scores, fallback_order(event))
-        notes.append("shortened trials only rule out candidates; the others in fallback order")
-    else:
-        scores = scores + PLAUSIBILITY_WEIGHT * implausibility(take, event, names, scores, answers)
-    ranking = rank(names, scores, opts.mode, fallback_order(event))
-    out, source, weights = combine(pattern, names, scores, ranking, answers, opts.mode)
+    chosen = _chosen(take, event, check, prior, opts)
+    if check.complete is not None and not _all_from_validated(pattern, chosen[2], chosen[5], opts.mode):
+        check = check.complete()  # a sample needs a candidate after the first filling one
+        chosen = _chosen(take, event, check, prior, opts)
+    names, notes, scores, ranking, out, source, weights = chosen
     closed = _interpolate_rest(take, event, out)
     if closed:
         notes.append(f"{closed} interior sample(s) no candidate filled: linear interpolation")
@@ -605,6 +655,35 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
         if (pattern[:, j] & np.isnan(out[:, j]).any(axis=1)).any():
             reasons[m] = "no candidate could fill it: " + ("; ".join(notes) or "every candidate left it missing")
     return EventFill(out, confidence=confidence, reasons=reasons, method=method, info=info)
+
+
+def _chosen(take: Take, event: GapEvent, check: Validation, prior, opts: AutoOptions) -> tuple:
+    """The candidates' names, the notes, scores, ranking and ``combine``'s positions, sources and
+    weights for the event."""
+    names = check.names  # the validation may leave a candidate out
+    notes = list(check.notes)  # the validation may be shared with other events: never changed here
+    answers = Answers(take, event, prior, opts.passed, notes)
+    scores = check.scores()
+    if opts.mode == "blend":
+        scores = pooled(scores)
+    if check.trials and not check.matched:
+        scores = by_fallback(names, scores, fallback_order(event))
+        notes.append("shortened trials only rule out candidates; the others in fallback order")
+    else:
+        scores = scores + PLAUSIBILITY_WEIGHT * implausibility(take, event, names, scores, answers)
+    ranking = rank(names, scores, opts.mode, fallback_order(event))
+    return (names, notes, scores, ranking) + combine(event.mask(), names, scores, ranking, answers, opts.mode)
+
+
+def _all_from_validated(pattern: np.ndarray, scores: np.ndarray, source: np.ndarray, mode: str) -> bool:
+    """True when every gap sample holds values of a candidate with a finite score as ``rank`` sees
+    it (the whole event's in ``event`` mode): ranked ahead of every candidate not tried, so the
+    same as with them tried."""
+    finite = np.isfinite(scores)
+    if mode == "event":
+        finite = np.repeat(finite.all(axis=1, keepdims=True), finite.shape[1], axis=1)
+    held = finite[np.maximum(source, 0), np.arange(source.shape[1])[None, :]] & (source >= 0)
+    return bool(held[pattern].all())
 
 
 def _validation(take: Take, event: GapEvent, names: list[str], prior, opts: AutoOptions) -> Validation:
