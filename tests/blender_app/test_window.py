@@ -208,12 +208,15 @@ def test_import_report_panels_and_list_give_one_gap_count(session):
 
 
 def test_each_jump_moves_the_playhead_on_and_shows_its_row(session):
-    """Ctrl+Alt+Right (the keymap's operator in the viewport) eight times on 03_rolling: the playhead
-    moves forward each time, and the row made active is among the rows the list draws next."""
+    """Ctrl+Alt+Right (the keymap's operator in the viewport) eight times on 03_rolling, from its
+    first frame: each jump makes another gap's row active (many gaps start on the first frame: each
+    is reached in turn), the playhead never moves back, and the row made active is among the rows
+    the list draws next."""
     jumps, steps = session["jumps"], [t for name, t in session["steps"] if name == "jump"]
     assert session["jump_results"] == [["FINISHED"]] * len(jumps) and len(jumps) == 8
     frames = [jump["frame"] for jump in jumps]
-    assert frames == sorted(frames) and len(set(frames)) == len(frames), frames
+    rows = [jump["gap_index"] for jump in jumps]
+    assert frames == sorted(frames) and len(set(rows)) == len(rows) and min(rows) >= 0, (frames, rows)
     for k, jump in enumerate(jumps):
         rows = draws(session, "MOCAP_GAPFILL_UL_gaps", after=steps[k], before=jump["t"])
         assert rows and jump["gap_index"] in {row["index"] for row in rows}, (k, jump)
