@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import files as files_module
-from .errors import C3DError
+from .errors import C3DError, first_line
 from .prior import (Prior, _source_block, _stat, _unchanged, assemble_prior, default_labels, load_prior, merge_priors,
                     read_manifest, source_part, update_prior)
 from .take import Take
@@ -173,10 +173,6 @@ def _read_index(path: Path) -> dict[str, dict]:
         return {}  # no index or a broken one: the files it named are read again
 
 
-def _first_line(error: BaseException) -> str:
-    return (str(error).strip().splitlines() or [type(error).__name__])[0]
-
-
 def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable,
               progress: Callable[[int, int], bool]) -> tuple[list[Take], dict[str, dict]] | None:
     """Of ``files`` (real paths), the takes with the marker set ``key``, and why each other file is
@@ -188,7 +184,7 @@ def _read_new(files: Sequence[str], key: tuple[str, ...], read: Callable,
         try:
             take = read(path)
         except (C3DError, OSError, ValueError) as error:
-            skipped[path] = {**_stat(path), "path": path, "why": f"unreadable ({_first_line(error)})"}
+            skipped[path] = {**_stat(path), "path": path, "why": f"unreadable ({first_line(error)})"}
             continue
         if marker_set(take) == key:
             take.source_path = path

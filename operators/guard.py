@@ -10,14 +10,14 @@ import functools
 import os
 import traceback
 
+from ..core.errors import first_line
 from ..scene import take_data
 
 
 def one_line(error: BaseException, path: str | None = None) -> str:
     """The first line of ``error``'s message (its type name when the message is empty), naming the
     file ``path`` when the message does not already."""
-    lines = str(error).strip().splitlines()
-    text = lines[0] if lines else type(error).__name__
+    text = first_line(error)
     name = os.path.basename(path) if path else ""
     return f"{name}: {text}" if name and name not in text else text
 

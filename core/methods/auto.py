@@ -634,11 +634,10 @@ def fill_auto(take: Take, event: GapEvent, prior, opts: AutoOptions | PlannedEve
         check = planned.shared.validation(planned.index, lambda: _validation(take, event, names, prior, opts))
     else:
         check = _validation(take, event, names, prior, opts)
-    chosen = _chosen(take, event, check, prior, opts)
-    if check.complete is not None and not _all_from_validated(pattern, chosen[2], chosen[5], opts.mode):
+    names, notes, scores, ranking, out, source, weights = _chosen(take, event, check, prior, opts)
+    if check.complete is not None and not _all_from_validated(pattern, scores, source, opts.mode):
         check = check.complete()  # a sample needs a candidate after the first filling one
-        chosen = _chosen(take, event, check, prior, opts)
-    names, notes, scores, ranking, out, source, weights = chosen
+        names, notes, scores, ranking, out, source, weights = _chosen(take, event, check, prior, opts)
     closed = _interpolate_rest(take, event, out)
     if closed:
         notes.append(f"{closed} interior sample(s) no candidate filled: linear interpolation")
